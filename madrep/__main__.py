@@ -1,0 +1,5 @@
+import sys
+
+from madrep.cli import main
+
+sys.exit(main())

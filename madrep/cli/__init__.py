@@ -1,0 +1,67 @@
+"""The ``madrep`` command line: a thin typer layer over importable functions.
+
+Each command family lives in its own module here and registers on ``app`` / ``eval_app`` /
+``datasets_app``; commands only parse options and call ``collect(...)``, ``train(...)``,
+``evaluate(...)``. Bad input (:class:`madrep.errors.BadInput`) becomes one line on stderr and
+exit status 2.
+"""
+from __future__ import annotations
+
+import sys
+
+import typer
+
+app = typer.Typer(
+    name="madrep",
+    help="Offline representation learning for (hierarchical) RL: collect trajectory datasets, learn "
+    "Minimum Action Distance embeddings, plan to goals, partition state spaces, find bottlenecks.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+    context_settings={"help_option_names": ["-h", "--help"]},
+)
+eval_app = typer.Typer(help="Evaluate saved run directories (metrics table, --report JSON, plots).", no_args_is_help=True)
+datasets_app = typer.Typer(help="Inspect and validate trajectory datasets.", no_args_is_help=True)
+app.add_typer(eval_app, name="eval")
+app.add_typer(datasets_app, name="datasets")
+
+
+def _register() -> None:
+    """Import the command modules (each registers its commands on the apps above)."""
+    import importlib
+    import pkgutil
+
+    for mod in pkgutil.iter_modules(__path__):
+        if not mod.name.startswith("_"):
+            importlib.import_module(f"{__name__}.{mod.name}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``madrep`` console script."""
+    from madrep.errors import BadInput
+
+    _register()
+    try:
+        app(args=argv, standalone_mode=False)
+    except BadInput as e:
+        print(f"madrep: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("madrep: interrupted", file=sys.stderr)
+        return 130
+    except SystemExit as e:  # typer/click exits (--help, usage errors)
+        return int(e.code or 0) if isinstance(e.code, int) else 0
+    except Exception as e:  # click usage errors
+        import click
+
+        if isinstance(e, click.exceptions.ClickException):
+            e.show()
+            return 2
+        if isinstance(e, click.exceptions.Abort):
+            return 130
+        raise
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
