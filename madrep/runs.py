@@ -1,0 +1,282 @@
+"""Run directories: what every training command writes and every evaluator reads.
+
+Layout of a run directory (SPEC.md)::
+
+    config.json        kind, every option, seed, dataset fingerprint/source, observation spec,
+                       command line, package versions, start time
+    metrics.csv        one row per logged step (appended; header fixed by the first row)
+    model.safetensors  final weights (tensors only; loading executes no code)
+    checkpoint.pt      resumable state, loaded with ``torch.load(weights_only=True)``
+    summary.json       final metrics and the sha256 of every weights file; written last, so a
+                       run without it did not finish (resume it with ``--resume``)
+
+Every file is written beside its destination and renamed into place (:mod:`madrep.atomic`).
+"""
+from __future__ import annotations
+
+import csv
+import hashlib
+import importlib.metadata
+import json
+import os
+import platform
+import random
+import shlex
+import sys
+import time
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+from madrep.atomic import atomic_path, write_json
+from madrep.errors import RunDirError
+
+CONFIG, METRICS, SUMMARY, WEIGHTS, CHECKPOINT = "config.json", "metrics.csv", "summary.json", "model.safetensors", "checkpoint.pt"
+_PACKAGES = ("madrep", "torch", "numpy", "gymnasium", "minari", "h5py", "scipy", "scikit-learn", "safetensors")
+
+
+def seed_everything(seed: int) -> np.random.Generator:
+    """Seed Python, numpy and torch (CPU determinism); return a numpy Generator for the caller."""
+    random.seed(seed)
+    np.random.seed(seed % (2**32))
+    try:
+        import torch
+
+        torch.manual_seed(seed)
+    except ImportError:  # pragma: no cover
+        pass
+    return np.random.default_rng(seed)
+
+
+def set_threads(n: int | None) -> None:
+    """Set torch's intra-op threads (1 is fastest for small MLPs on a 2-core machine)."""
+    import torch
+
+    if n:
+        torch.set_num_threads(int(n))
+
+
+def package_versions() -> dict[str, str]:
+    """Versions of Python and the packages a run's results depend on."""
+    out = {"python": platform.python_version()}
+    for name in _PACKAGES:
+        try:
+            out[name] = importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
+            out[name] = "not installed"
+    return out
+
+
+def command_line() -> str:
+    """The command line that started this process, shell-quoted."""
+    return " ".join(shlex.quote(a) for a in [Path(sys.argv[0]).name, *sys.argv[1:]])
+
+
+def sha256_file(path: str | os.PathLike) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+class RunDir:
+    """A run directory being written (``create``) or read (``open``)."""
+
+    def __init__(self, path: str | os.PathLike) -> None:
+        self.path = Path(path)
+        self._metric_fields: list[str] | None = None
+
+    # ----------------------------------------------------------------- creating
+    @classmethod
+    def create(
+        cls,
+        path: str | os.PathLike,
+        *,
+        kind: str,
+        config: Mapping[str, Any],
+        dataset: Any | None = None,
+        seed: int | None = None,
+        resume: bool = False,
+        overwrite: bool = False,
+        extra: Mapping[str, Any] | None = None,
+    ) -> "RunDir":
+        """Start a run at ``path`` (or, with ``resume``, reopen an unfinished one with the same config).
+
+        ``dataset`` (a :class:`madrep.data.Dataset`) contributes its fingerprint, source and shapes.
+        An existing finished run is refused unless ``overwrite``.
+        """
+        run = cls(path)
+        record: dict[str, Any] = {
+            "kind": kind,
+            "config": dict(config),
+            "seed": seed,
+            "dataset": dataset_record(dataset) if dataset is not None else None,
+            **(dict(extra) if extra else {}),
+        }
+        if run.path.exists() and any(run.path.iterdir()):
+            old = run.read_config() if (run.path / CONFIG).exists() else None
+            if resume:
+                if old is None:
+                    raise RunDirError(f"{run.path}: --resume given but there is no {CONFIG} to resume from")
+                for key in ("kind", "config", "seed", "dataset"):
+                    if _jsonable(old.get(key)) != _jsonable(record.get(key)):
+                        raise RunDirError(f"{run.path / CONFIG}: cannot resume, '{key}' differs from this command's")
+                return run
+            if not overwrite:
+                raise RunDirError(f"{run.path}: already exists (use --overwrite to replace it or --resume to continue it)")
+            for name in (CONFIG, METRICS, SUMMARY, WEIGHTS, CHECKPOINT):
+                (run.path / name).unlink(missing_ok=True)
+        run.path.mkdir(parents=True, exist_ok=True)
+        record.update({"command": command_line(), "versions": package_versions(), "created": time.strftime("%Y-%m-%dT%H:%M:%S%z")})
+        write_json(run.path / CONFIG, record)
+        return run
+
+    def log_metrics(self, row: Mapping[str, Any]) -> None:
+        """Append one row to metrics.csv (flushed; a crash loses at most the current row)."""
+        p = self.path / METRICS
+        if self._metric_fields is None:
+            if p.exists() and p.stat().st_size:
+                with open(p, newline="") as f:
+                    self._metric_fields = next(csv.reader(f))
+            else:
+                self._metric_fields = list(row)
+                with open(p, "w", newline="") as f:
+                    csv.writer(f).writerow(self._metric_fields)
+        with open(p, "a", newline="") as f:
+            csv.writer(f).writerow([_fmt(row.get(k, "")) for k in self._metric_fields])
+
+    def truncate_metrics(self, after_step: int, step_key: str = "step") -> None:
+        """Drop metric rows logged after ``after_step`` (used on resume from a checkpoint)."""
+        p = self.path / METRICS
+        if not p.exists():
+            return
+        with open(p, newline="") as f:
+            rows = list(csv.reader(f))
+        if not rows:
+            return
+        header, body = rows[0], rows[1:]
+        i = header.index(step_key) if step_key in header else None
+        keep = [r for r in body if i is None or (r[i] and float(r[i]) <= after_step)]
+        with atomic_path(p) as tmp, open(tmp, "w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(header)
+            w.writerows(keep)
+
+    def save_weights(self, tensors: Mapping[str, Any], name: str = WEIGHTS, metadata: Mapping[str, str] | None = None) -> str:
+        """Write tensors as safetensors atomically; return the file's sha256."""
+        from safetensors.torch import save_file
+
+        dest = self.path / name
+        with atomic_path(dest) as tmp:
+            save_file({k: v.detach().contiguous().cpu() for k, v in tensors.items()}, str(tmp), metadata=dict(metadata or {}))
+        return sha256_file(dest)
+
+    def save_checkpoint(self, state: Mapping[str, Any]) -> None:
+        """Write resumable state (tensors, numbers, strings, nested dicts/lists) atomically."""
+        import torch
+
+        with atomic_path(self.path / CHECKPOINT) as tmp:
+            torch.save(dict(state), tmp)
+
+    def write_summary(self, summary: Mapping[str, Any], weights: Mapping[str, str] | None = None) -> None:
+        """Write summary.json last: final metrics plus ``{"weights_sha256": {file: sha}}``."""
+        out = dict(summary)
+        if weights is not None:
+            out["weights_sha256"] = dict(weights)
+        write_json(self.path / SUMMARY, out)
+
+    # ----------------------------------------------------------------- reading
+    @classmethod
+    def open(cls, path: str | os.PathLike, kind: str | None = None, *, finished: bool = True) -> "RunDir":
+        """Open an existing run directory, checking that it is of ``kind`` and (optionally) finished."""
+        run = cls(path)
+        if not run.path.is_dir():
+            raise RunDirError(f"{run.path}: no such run directory")
+        if not (run.path / CONFIG).exists():
+            raise RunDirError(f"{run.path}: not a madrep run directory (no {CONFIG})")
+        cfg = run.read_config()
+        if kind is not None and cfg.get("kind") != kind:
+            raise RunDirError(f"{run.path / CONFIG}: kind is '{cfg.get('kind')}', expected a '{kind}' run")
+        if finished and not (run.path / SUMMARY).exists():
+            raise RunDirError(f"{run.path}: run did not finish (no {SUMMARY}); continue it with --resume")
+        return run
+
+    def read_config(self) -> dict[str, Any]:
+        return _read_json(self.path / CONFIG)
+
+    def read_summary(self) -> dict[str, Any]:
+        return _read_json(self.path / SUMMARY)
+
+    def load_weights(self, name: str = WEIGHTS) -> dict[str, Any]:
+        """Load safetensors weights after checking the sha256 recorded in summary.json."""
+        from safetensors.torch import load_file
+
+        p = self.path / name
+        if not p.exists():
+            raise RunDirError(f"{p}: weights file is missing")
+        expected = self.read_summary().get("weights_sha256", {}).get(name) if (self.path / SUMMARY).exists() else None
+        if expected is None:
+            raise RunDirError(f"{self.path / SUMMARY}: no sha256 recorded for {name}")
+        if sha256_file(p) != expected:
+            raise RunDirError(f"{p}: sha256 does not match summary.json (file changed or corrupt)")
+        try:
+            return load_file(str(p))
+        except Exception as e:  # safetensors raises its own error types
+            raise RunDirError(f"{p}: unreadable safetensors file ({type(e).__name__})") from None
+
+    def load_checkpoint(self) -> dict[str, Any] | None:
+        """The resumable state, or None when there is none. Never executes code from the file."""
+        import torch
+
+        p = self.path / CHECKPOINT
+        if not p.exists():
+            return None
+        try:
+            return torch.load(p, map_location="cpu", weights_only=True)
+        except Exception as e:
+            raise RunDirError(f"{p}: unreadable checkpoint ({type(e).__name__}: {str(e).splitlines()[0][:120]})") from None
+
+    def read_metrics(self) -> list[dict[str, str]]:
+        p = self.path / METRICS
+        if not p.exists():
+            return []
+        with open(p, newline="") as f:
+            return list(csv.DictReader(f))
+
+
+def dataset_record(dataset: Any) -> dict[str, Any]:
+    """What a run records about its dataset: fingerprint, source and shapes."""
+    return {
+        "fingerprint": dataset.fingerprint(),
+        "source": str(getattr(dataset, "source", "") or ""),
+        "n_episodes": int(dataset.n_episodes),
+        "n_steps": int(dataset.n_steps),
+        "obs_shape": list(dataset.obs_shape),
+        "obs_dtype": str(dataset.observations.dtype),
+        "action_shape": list(dataset.actions.shape[1:]),
+        "action_dtype": str(dataset.actions.dtype),
+        "env_id": dataset.metadata.get("env_id"),
+    }
+
+
+def _read_json(p: Path) -> dict[str, Any]:
+    try:
+        return json.loads(p.read_text())
+    except FileNotFoundError:
+        raise RunDirError(f"{p}: missing") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise RunDirError(f"{p}: not valid JSON ({e.__class__.__name__} at line {getattr(e, 'lineno', '?')})") from None
+
+
+def _jsonable(obj: Any) -> Any:
+    return json.loads(json.dumps(obj, default=str))
+
+
+def _fmt(v: Any) -> Any:
+    if isinstance(v, float):
+        return f"{v:.6g}"
+    if isinstance(v, np.floating):
+        return f"{float(v):.6g}"
+    return v
