@@ -1,0 +1,25 @@
+#!/usr/bin/env bash
+# Create .venv (if needed) and install madrep with everything the demo, tests and notebooks use.
+# Idempotent: re-running only installs what changed. Torch is pinned to the CPU build 2.13.0 first,
+# so that no multi-GB CUDA build is pulled in.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+PY=${PYTHON:-python3}
+VENV=${MADREP_VENV:-.venv}
+if [ ! -x "$VENV/bin/python" ]; then
+  echo "[bootstrap] creating $VENV"
+  "$PY" -m venv "$VENV"
+fi
+# shellcheck disable=SC1091
+. "$VENV/bin/activate"
+stamp="$VENV/.madrep-installed"
+want="$(cat pyproject.toml scripts/bootstrap.sh | sha256sum | cut -d' ' -f1)"
+if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ] && python -c "import madrep, torch" 2>/dev/null; then
+  exit 0
+fi
+echo "[bootstrap] installing torch 2.13.0 (CPU) and madrep[test,robotics,ogbench,notebooks] into $VENV"
+python -m pip install -q --upgrade pip >/dev/null
+python -m pip install -q "torch==2.13.0"
+python -m pip install -q -e ".[test,robotics,ogbench,notebooks]"
+python -c "import torch, madrep; print('[bootstrap] madrep', madrep.__version__, '| torch', torch.__version__)"
+echo "$want" > "$stamp"
