@@ -52,12 +52,16 @@ def main(argv: list[str] | None = None) -> int:
     except SystemExit as e:  # typer/click exits (--help, usage errors)
         return int(e.code or 0) if isinstance(e.code, int) else 0
     except Exception as e:  # click usage errors
-        import click
+        try:
+            from click.exceptions import Abort, ClickException
+        except ImportError:  # typer >= 0.2x vendors its own click (no Abort class)
+            from typer._click.exceptions import ClickException
 
-        if isinstance(e, click.exceptions.ClickException):
+            Abort = ()  # type: ignore[assignment]
+        if isinstance(e, ClickException):
             e.show()
             return 2
-        if isinstance(e, click.exceptions.Abort):
+        if isinstance(e, Abort):
             return 130
         raise
     return 0

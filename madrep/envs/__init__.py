@@ -1,0 +1,117 @@
+"""Environments of the thesis under the gymnasium ``madrep/`` namespace, and their exact MAD.
+
+Importing this package registers every env (idempotently, with string entry points, so nothing
+heavy is imported until an env is made)::
+
+    env = madrep.envs.make("NineRooms0-v0", jitter=0.1)      # or "madrep/NineRooms0-v0"
+    graph = madrep.envs.exact_mad("NineRooms0-v0")           # StateGraph with all-pairs d_MAD
+
+Grid worlds accept ``random_start``, ``max_steps``, ``goal`` (None: reward-free, no termination),
+``jitter`` and ``obs_mode`` ("vector" | "image").
+"""
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from madrep.errors import BadInput
+
+from .goal_tasks import GOAL_TASKS
+from .grid import GridSpec, GridWorld
+from .mad import StateGraph, all_pairs_mad, grid_state_graph
+from .worlds import WORLDS
+
+NAMESPACE = "madrep"
+
+__all__ = [
+    "GridSpec", "GridWorld", "StateGraph", "all_pairs_mad", "grid_state_graph", "make", "list_envs",
+    "exact_mad", "describe_env", "is_discrete_world", "register_envs", "env_ids", "full_id",
+]
+
+
+def _descriptions() -> dict[str, str]:
+    out = {name: cls.SPEC.description for name, cls in WORLDS.items()}
+    out.update({name: desc for name, (_, _, desc) in GOAL_TASKS.items()})
+    return out
+
+
+def register_envs() -> None:
+    """Register every madrep env with gymnasium (a no-op for ids already registered)."""
+    for name, cls in WORLDS.items():
+        env_id = f"{NAMESPACE}/{name}"
+        if env_id not in gym.registry:
+            gym.register(id=env_id, entry_point=f"{cls.__module__}:{cls.__name__}")
+    for name, (entry, steps, _) in GOAL_TASKS.items():
+        env_id = f"{NAMESPACE}/{name}"
+        if env_id not in gym.registry:
+            gym.register(id=env_id, entry_point=entry, max_episode_steps=steps)
+
+
+def env_ids() -> list[str]:
+    """Every registered madrep env id, without the namespace."""
+    return list(WORLDS) + list(GOAL_TASKS)
+
+
+def full_id(env_id: str) -> str:
+    """``madrep/<name>`` for a madrep env name (with or without the namespace); BadInput if unknown."""
+    name = env_id.split("/", 1)[1] if env_id.startswith(NAMESPACE + "/") else env_id
+    if name not in WORLDS and name not in GOAL_TASKS:
+        raise BadInput(f"unknown env {env_id!r}; known: {', '.join(env_ids())}")
+    return f"{NAMESPACE}/{name}"
+
+
+def list_envs() -> list[tuple[str, str]]:
+    """(id, one-line description) of every madrep env."""
+    desc = _descriptions()
+    return [(f"{NAMESPACE}/{name}", desc[name]) for name in env_ids()]
+
+
+def is_discrete_world(env_id: str) -> bool:
+    """Whether ``env_id`` is a finite grid world with an exact state graph."""
+    return full_id(env_id).split("/", 1)[1] in WORLDS
+
+
+def make(env_id: str, **kwargs: Any) -> gym.Env:
+    """``gymnasium.make`` for a madrep env (``"NineRooms0-v0"`` or ``"madrep/NineRooms0-v0"``)."""
+    register_envs()
+    fid = full_id(env_id)
+    try:
+        return gym.make(fid, **kwargs)
+    except TypeError as e:
+        if "keyword argument" not in str(e):
+            raise
+        raise BadInput(f"bad keyword argument for env {env_id!r}: {e}") from None
+
+
+def describe_env(env_id: str, **kwargs: Any) -> list[tuple[str, str]]:
+    """(field, value) rows describing one env: spaces, horizon, start, goal and state-graph size."""
+    env = make(env_id, **kwargs)
+    inner = env.unwrapped
+    rows = [("id", full_id(env_id)), ("description", dict(list_envs())[full_id(env_id)]),
+            ("observation_space", str(env.observation_space)), ("action_space", str(env.action_space))]
+    if isinstance(inner, GridWorld):
+        graph = grid_state_graph(inner)
+        rows += [("size", f"{inner.width - 2}x{inner.height - 2} interior"), ("max_steps", str(inner.max_steps)),
+                 ("start", "uniform over free cells" if inner.random_start else str(inner.start)),
+                 ("goal", "sampled per episode" if inner.sample_goal else str(inner.goal)),
+                 ("random_action_prob", str(inner.grid_spec.random_action_prob)),
+                 ("stay_prob", str(inner.grid_spec.stay_prob)), ("n_states", str(graph.n_states)),
+                 ("max_finite_mad", str(int(graph.distances[np.isfinite(graph.distances)].max())))]
+    else:
+        rows += [("max_episode_steps", str(env.spec.max_episode_steps)),
+                 ("goal", str(getattr(inner, "goal_observation", None)))]
+    env.close()
+    return rows
+
+
+def exact_mad(env_id: str, **kwargs: Any) -> StateGraph:
+    """Exact all-pairs Minimum Action Distance of a discrete world (thesis §7.1.1) as a StateGraph."""
+    if not is_discrete_world(env_id):
+        raise BadInput(f"env {env_id!r} has no finite state graph; exact MAD needs one of: {', '.join(WORLDS)}")
+    env = WORLDS[full_id(env_id).split("/", 1)[1]](**kwargs)
+    return grid_state_graph(env)
+
+
+register_envs()

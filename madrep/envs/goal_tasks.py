@@ -1,0 +1,152 @@
+"""Goal-reaching tasks of thesis §8.2.1: classic control with a fixed goal state, and a robot-arm reach.
+
+The classic-control tasks subclass gymnasium's environments, keeping their reward, termination
+and (through the registry) time limit, and add the thesis' goal state: ``goal_observation`` on the
+unwrapped env, ``info["goal"]`` and ``info["goal_distance"]`` (Euclidean, observation space).
+
+``FetchReachGoal`` wraps gymnasium-robotics' FetchReach (an optional extra: ``pip install
+madrep[robotics]``), imported lazily so that ``import madrep`` never imports mujoco.
+"""
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.envs.classic_control import AcrobotEnv, CartPoleEnv, MountainCarEnv, PendulumEnv
+
+from madrep.errors import BadInput
+
+GOAL_STATES: dict[str, list[float]] = {  # thesis §8.2.1
+    "MountainCarGoal-v0": [0.50427865, 0.02712902],
+    "CartPoleGoal-v0": [0.0, 0.0, 0.0, 0.0],
+    "AcrobotGoal-v0": [-0.9661, 0.2581, 0.8875, 0.4607, -1.8354, -5.0],
+    "PendulumGoal-v0": [1.0, 0.0, 0.0],
+}
+FETCH_SUCCESS_M = 0.05
+
+
+def goal_distance(obs: np.ndarray, goal: np.ndarray) -> np.ndarray:
+    """Euclidean distance between observations and goal observations (last axis)."""
+    return np.linalg.norm(np.asarray(obs, np.float64) - np.asarray(goal, np.float64), axis=-1)
+
+
+class _GoalMixin:
+    """Adds a fixed goal observation and its distance to ``info`` of a gymnasium env."""
+
+    GOAL_ID: str
+    goal_observation: np.ndarray
+
+    def _goal_info(self, obs: np.ndarray, info: dict[str, Any]) -> dict[str, Any]:
+        info = dict(info)
+        info["goal"] = self.goal_observation.copy()
+        info["goal_distance"] = float(goal_distance(obs, self.goal_observation))
+        return info
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        self.goal_observation = np.asarray(GOAL_STATES[self.GOAL_ID], dtype=np.float32)
+        obs, info = super().reset(seed=seed, options=options)
+        return obs, self._goal_info(obs, info)
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = super().step(action)
+        return obs, reward, terminated, truncated, self._goal_info(obs, info)
+
+
+class MountainCarGoal(_GoalMixin, MountainCarEnv):
+    """MountainCar-v0 with goal state [0.50427865, 0.02712902]."""
+
+    GOAL_ID = "MountainCarGoal-v0"
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__(**kwargs)
+        self.goal_observation = np.asarray(GOAL_STATES[self.GOAL_ID], dtype=np.float32)
+
+
+class CartPoleGoal(_GoalMixin, CartPoleEnv):
+    """CartPole-v0 with goal state [0, 0, 0, 0]."""
+
+    GOAL_ID = "CartPoleGoal-v0"
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__(**kwargs)
+        self.goal_observation = np.asarray(GOAL_STATES[self.GOAL_ID], dtype=np.float32)
+
+
+class AcrobotGoal(_GoalMixin, AcrobotEnv):
+    """Acrobot-v1 with goal state [-0.9661, 0.2581, 0.8875, 0.4607, -1.8354, -5.0]."""
+
+    GOAL_ID = "AcrobotGoal-v0"
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__(**kwargs)
+        self.goal_observation = np.asarray(GOAL_STATES[self.GOAL_ID], dtype=np.float32)
+
+
+class PendulumGoal(_GoalMixin, PendulumEnv):
+    """Pendulum-v1 with goal state [1, 0, 0] (upright, at rest)."""
+
+    GOAL_ID = "PendulumGoal-v0"
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__(**kwargs)
+        self.goal_observation = np.asarray(GOAL_STATES[self.GOAL_ID], dtype=np.float32)
+
+
+class FetchReachGoal(gym.Env):
+    """FetchReach with a flat Box observation (gripper position first) and a goal per episode.
+
+    ``info["goal"]`` is observation-shaped: the reset observation with the desired goal position in
+    the gripper slots; ``info["desired_goal"]`` is the 3-D goal. The episode terminates on success
+    (gripper within 0.05 m of the goal); the reward is FetchReach's sparse reward (-1 / 0).
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 25}
+
+    def __init__(self, render_mode: str | None = None, **kwargs) -> None:
+        try:
+            from gymnasium_robotics.envs.fetch.reach import MujocoFetchReachEnv
+        except ImportError:
+            raise BadInput("FetchReachGoal-v0 needs gymnasium-robotics: pip install madrep[robotics]") from None
+        self._env = MujocoFetchReachEnv(reward_type="sparse", render_mode=render_mode, **kwargs)
+        self.render_mode = render_mode
+        inner = self._env.observation_space["observation"]
+        self.observation_space = spaces.Box(-np.inf, np.inf, shape=inner.shape, dtype=np.float32)
+        self.action_space = self._env.action_space
+        self.goal_observation = np.zeros(inner.shape, dtype=np.float32)
+        self.desired_goal = np.zeros(3, dtype=np.float32)
+
+    def _info(self, obs: dict[str, np.ndarray], info: dict[str, Any]) -> dict[str, Any]:
+        dist = float(np.linalg.norm(obs["achieved_goal"] - obs["desired_goal"]))
+        return {**info, "goal": self.goal_observation.copy(), "desired_goal": self.desired_goal.copy(),
+                "goal_distance": dist, "is_success": dist < FETCH_SUCCESS_M}
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        obs, info = self._env.reset(seed=seed, options=options)
+        flat = obs["observation"].astype(np.float32)
+        self.desired_goal = obs["desired_goal"].astype(np.float32)
+        self.goal_observation = flat.copy()
+        self.goal_observation[:3] = self.desired_goal
+        return flat, self._info(obs, info)
+
+    def step(self, action):
+        obs, reward, _, truncated, info = self._env.step(action)
+        info = self._info(obs, info)
+        return obs["observation"].astype(np.float32), float(reward), bool(info["is_success"]), bool(truncated), info
+
+    def render(self):
+        return self._env.render()
+
+    def close(self) -> None:
+        self._env.close()
+
+
+GOAL_TASKS: dict[str, tuple[str, int, str]] = {  # id -> (entry point, max_episode_steps, description)
+    "MountainCarGoal-v0": ("madrep.envs.goal_tasks:MountainCarGoal", 200, "MountainCar-v0, goal [0.504, 0.027]"),
+    "CartPoleGoal-v0": ("madrep.envs.goal_tasks:CartPoleGoal", 200, "CartPole-v0, goal [0, 0, 0, 0]"),
+    "AcrobotGoal-v0": ("madrep.envs.goal_tasks:AcrobotGoal", 500, "Acrobot-v1, goal [-0.97, 0.26, 0.89, 0.46, -1.84, -5]"),
+    "PendulumGoal-v0": ("madrep.envs.goal_tasks:PendulumGoal", 200, "Pendulum-v1, goal [1, 0, 0]"),
+    "FetchReachGoal-v0": ("madrep.envs.goal_tasks:FetchReachGoal", 50, "FetchReach (gymnasium-robotics), goal per episode, success < 0.05 m"),
+}
