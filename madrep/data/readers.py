@@ -1,0 +1,427 @@
+"""Read Minari datasets (id or directory), Minari-layout HDF5 files and OGBench ``.npz`` files.
+
+Everything lands in one flat :class:`Dataset` in a single pass: episode lengths come from HDF5
+metadata, the flat arrays are preallocated, and each episode group is copied straight into its
+slice (a loop over episodes, never over steps).
+"""
+from __future__ import annotations
+
+import io
+import json
+import os
+import re
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from madrep.data.dataset import Dataset
+from madrep.data.validate import check_dtype, validate_dataset
+from madrep.errors import DatasetError
+
+MINARI_ID = re.compile(r"^[\w.-]+(/[\w.-]+)*-v\d+$")
+EPISODE_FIELDS = ("observations", "actions", "rewards", "terminations", "truncations")
+GOAL_KEYS = ("observation", "achieved_goal", "desired_goal")
+FLAT_FILE = "madrep_flat.hdf5"  # flat companion of main_data.hdf5 that madrep writes beside it
+FLAT_FIELDS = ("observations", "actions", "rewards", "terminations", "truncations", "step_offsets")
+_READ_ERRORS = (OSError, KeyError, ValueError, RuntimeError, TypeError, EOFError)
+
+
+def minari_root() -> Path:
+    """Minari's datasets root: ``$MINARI_DATASETS_PATH`` or ``~/.minari/datasets``."""
+    env = os.environ.get("MINARI_DATASETS_PATH")
+    return Path(env) if env else Path.home() / ".minari" / "datasets"
+
+
+def looks_like_id(source: str | Path) -> bool:
+    """A string such as ``madrep/grid-random-v0`` (not a Path, not ``./`` ``/`` ``~`` prefixed)."""
+    return (
+        isinstance(source, str)
+        and not source.startswith(("/", ".", "~"))
+        and MINARI_ID.match(source) is not None
+    )
+
+
+def resolve_source(source: str | Path) -> tuple[str, Path]:
+    """(kind, path) with kind in {"minari", "hdf5", "npz"}; for "minari" path is the ``data`` directory."""
+    p = Path(os.path.expanduser(str(source)))
+    if not p.exists() and looks_like_id(source):
+        cand = minari_root() / str(source)
+        if not cand.exists():
+            raise DatasetError(f"{source}: no such file, directory or Minari dataset id (looked under {minari_root()})")
+        p = cand
+    if p.is_dir():
+        for data_dir in (p / "data", p):
+            if (data_dir / "main_data.hdf5").is_file() and (data_dir / "metadata.json").is_file():
+                return "minari", data_dir
+        raise DatasetError(f"{p}: not a Minari dataset directory (no data/main_data.hdf5 with metadata.json)")
+    if p.is_file():
+        if p.suffix == ".npz":
+            return "npz", p
+        if p.name == "main_data.hdf5" and (p.parent / "metadata.json").is_file():
+            return "minari", p.parent
+        return "hdf5", p
+    raise DatasetError(f"{source}: no such file, directory or Minari dataset id")
+
+
+def load_dataset(source: str | Path, *, validate: bool = True) -> Dataset:
+    """Read a dataset from a Minari id / directory, a Minari-layout HDF5 file or an OGBench ``.npz``.
+
+    ``Dataset.metadata`` carries ``env_id``, ``env_kwargs``, ``policy``, ``format``, ``dataset_id``,
+    ``observation_space`` / ``action_space`` (Minari's JSON) and any extra metadata written.
+    """
+    kind, path = resolve_source(source)
+    if kind == "minari":
+        ds = _read_minari(path)
+    elif kind == "hdf5":
+        ds = _read_hdf5_file(path)
+    else:
+        ds = _read_npz(path)
+    ds.source = str(source)
+    if validate:
+        validate_dataset(ds, ds.metadata.get("_file", source))
+    ds.metadata.pop("_file", None)
+    return ds
+
+
+# --------------------------------------------------------------------------- Minari / HDF5
+def main_file_stamp(main: Path) -> list[int]:
+    """(size, mtime_ns) of main_data.hdf5: the flat companion is used only while this matches."""
+    st = main.stat()
+    return [int(st.st_size), int(st.st_mtime_ns)]
+
+
+def _read_flat(data_dir: Path) -> dict[str, np.ndarray] | None:
+    """Arrays of ``madrep_flat.hdf5`` if it exists and still describes main_data.hdf5, else None."""
+    import h5py
+
+    flat = data_dir / FLAT_FILE
+    if not flat.is_file():
+        return None
+    try:
+        with h5py.File(flat, "r") as f:
+            if list(f.attrs.get("main_stamp", [])) != main_file_stamp(data_dir / "main_data.hdf5"):
+                return None
+            return {k: f[k][()] for k in FLAT_FIELDS}
+    except _READ_ERRORS:
+        return None  # a damaged companion is only a lost shortcut: read the episodes instead
+
+
+def _read_minari(data_dir: Path, *, use_flat: bool = True) -> Dataset:
+    meta_file = data_dir / "metadata.json"
+    try:
+        raw = json.loads(meta_file.read_text())
+    except (OSError, ValueError) as e:
+        raise DatasetError(f"{meta_file}: unreadable JSON ({_first_line(e)})") from None
+    fmt = raw.get("data_format", "hdf5")
+    if fmt != "hdf5":
+        raise DatasetError(f"{meta_file}: data_format {fmt!r} is not supported (madrep reads Minari's hdf5 storage)")
+    env_id, env_kwargs = None, {}
+    if raw.get("env_spec"):
+        try:
+            spec = json.loads(raw["env_spec"])
+            env_id, env_kwargs = spec.get("id"), spec.get("kwargs") or {}
+        except (ValueError, AttributeError):
+            pass
+    extra = dict(raw.get("madrep_metadata") or {})
+    meta: dict[str, Any] = {
+        "env_id": env_id,
+        "env_kwargs": env_kwargs,
+        "policy": raw.get("algorithm_name"),
+        **{k: raw[k] for k in ("author", "author_email", "code_permalink", "description", "minari_version") if k in raw},
+        **extra,
+        "format": "minari",
+        "dataset_id": raw.get("dataset_id"),
+        "observation_space": raw.get("observation_space"),
+        "action_space": raw.get("action_space"),
+    }
+    if meta.get("env_id") is None:
+        meta["env_id"] = env_id
+    arrays = _read_flat(data_dir) if use_flat else None
+    if arrays is not None:
+        meta["_file"] = str(data_dir / FLAT_FILE)
+        return Dataset(**arrays, metadata=meta)
+    return _read_episodes(data_dir / "main_data.hdf5", meta, jpeg=bool(raw.get("jpeg_encoding", True)))
+
+
+def _read_hdf5_file(path: Path) -> Dataset:
+    try:
+        import h5py
+
+        with h5py.File(path, "r") as f:
+            text = f.attrs.get("madrep_metadata")
+    except _READ_ERRORS as e:
+        raise DatasetError(f"{path}: unreadable HDF5 file ({_first_line(e)})") from None
+    extra: dict[str, Any] = {}
+    if text is not None:
+        try:
+            extra = json.loads(text.decode() if isinstance(text, bytes) else str(text))
+        except ValueError:
+            raise DatasetError(f"{path}: madrep_metadata attribute is not valid JSON") from None
+    meta = {"env_id": None, "env_kwargs": {}, "policy": None, "dataset_id": None, **extra, "format": "hdf5"}
+    return _read_episodes(path, meta, jpeg=bool(extra.get("jpeg_encoding", False)))
+
+
+def _episode_names(f: Any, path: Path) -> list[str]:
+    names = [k for k in f.keys() if k.startswith("episode_")]
+    try:
+        names.sort(key=lambda k: int(k[len("episode_"):]))
+    except ValueError:
+        bad = next(k for k in names if not k[len("episode_"):].isdigit())
+        raise DatasetError(f"{path}: {bad}: group name is not episode_<int>") from None
+    if not names:
+        raise DatasetError(f"{path}: empty dataset (no episode_<i> groups)")
+    return names
+
+
+def _leaves(node: Any, prefix: str = "") -> list[tuple[str, Any]]:
+    """(key, h5py.Dataset) of a (possibly nested) dict/tuple observation group in a fixed order."""
+    import h5py
+
+    if isinstance(node, h5py.Dataset):
+        return [(prefix, node)]
+    keys = list(node.keys())
+    if keys and all(re.fullmatch(r"_index_\d+", k) for k in keys):
+        keys.sort(key=lambda k: int(k[7:]))
+    else:
+        goal = [k for k in GOAL_KEYS if k in keys]
+        keys = goal + sorted(k for k in keys if k not in goal)
+    out: list[tuple[str, Any]] = []
+    for k in keys:
+        out += _leaves(node[k], f"{prefix}/{k}" if prefix else k)
+    return out
+
+
+def _is_jpeg(dset: Any, space_shape: tuple[int, ...] | None) -> bool:
+    import h5py
+
+    if h5py.check_vlen_dtype(dset.dtype) is not None:
+        return True
+    return space_shape is not None and len(space_shape) in (2, 3) and dset.dtype == np.uint8 and dset.ndim == 2
+
+
+def _decode_jpeg(dset: Any) -> np.ndarray:
+    from PIL import Image
+
+    frames = dset[()]
+    return np.stack([np.asarray(Image.open(io.BytesIO(np.asarray(b, dtype=np.uint8).tobytes())), dtype=np.uint8) for b in frames])
+
+
+def _read_into(d: Any, out: np.ndarray) -> None:
+    """Copy a whole low-level h5py dataset into the contiguous slice ``out`` (casting if needed)."""
+    import h5py
+
+    if out.size == 0:
+        return
+    if d.dtype == out.dtype:
+        d.read(h5py.h5s.ALL, h5py.h5s.ALL, out)
+    else:
+        tmp = np.empty(out.shape, dtype=d.dtype)
+        d.read(h5py.h5s.ALL, h5py.h5s.ALL, tmp)
+        out[...] = tmp
+
+
+def _read_episodes(path: Path, meta: dict[str, Any], *, jpeg: bool) -> Dataset:
+    """One pass over ``episode_<i>`` groups: open, check shapes, preallocate, copy each into its slice.
+
+    Uses h5py's low-level API (``h5d.open`` / ``DatasetID.read``): HDF5's per-object overhead is
+    what costs time with many episodes, so each dataset is opened exactly once.
+    """
+    import h5py
+
+    from madrep.data.spaces import deserialize, infer_observation_space, serialize
+
+    try:
+        obs_space = deserialize(meta.get("observation_space"))
+    except Exception:  # a space Minari cannot rebuild: the arrays still tell us everything
+        obs_space = None
+    img_shape = tuple(obs_space.shape) if isinstance(getattr(obs_space, "dtype", None), np.dtype) and obs_space.dtype == np.uint8 else None
+    name = str(path)
+    try:
+        with h5py.File(path, "r") as f:
+            names = _episode_names(f, path)
+            g0 = f[names[0]]
+            if not isinstance(g0, h5py.Group):
+                raise DatasetError(f"{name}: {names[0]}: not a group")
+            for field in EPISODE_FIELDS:
+                if field not in g0:
+                    raise DatasetError(f"{name}: {names[0]}/{field}: missing")
+                if field != "observations" and not isinstance(g0[field], h5py.Dataset):
+                    raise DatasetError(f"{name}: {names[0]}/{field}: dict/tuple {field} are not supported")
+            leaves0 = _leaves(g0["observations"])
+            obs_paths = ["observations" + (f"/{k}" if k else "") for k, _ in leaves0]
+            paths = ["actions", "rewards", "terminations", "truncations", *obs_paths]
+            flat_obs = len(leaves0) > 1 or leaves0[0][0] != ""
+            jpeg_obs = not flat_obs and jpeg and _is_jpeg(leaves0[0][1], img_shape)
+            for rel in paths[:4]:
+                check_dtype(name, f"{names[0]}/{rel}", np.empty(0, g0[rel].dtype), allow_bool=rel in ("terminations", "truncations"))
+            if not jpeg_obs:
+                for rel in obs_paths:
+                    check_dtype(name, f"{names[0]}/{rel}", np.empty(0, g0[rel].dtype))
+            fid = f.id
+            handles: list[list[Any]] = []
+            lengths = np.empty(len(names), dtype=np.int64)
+            first: list[tuple[Any, tuple[int, ...]]] = []
+            for e, ep in enumerate(names):
+                row = []
+                for rel in paths:
+                    try:
+                        row.append(h5py.h5d.open(fid, f"{ep}/{rel}".encode()))
+                    except KeyError:
+                        raise DatasetError(f"{name}: {ep}/{rel}: missing") from None
+                    except (TypeError, ValueError, OSError):
+                        raise DatasetError(f"{name}: {ep}/{rel}: not a dataset") from None
+                shapes = [d.shape for d in row]
+                if e == 0:
+                    first = [(d.dtype, sh[1:]) for d, sh in zip(row, shapes)]
+                t = shapes[0][0] if shapes[0] else 0
+                lengths[e] = t
+                for rel, d, sh, (dt0, sh0) in zip(paths, row, shapes, first):
+                    rows = sh[0] if sh else 0
+                    want = t + 1 if rel.startswith("observations") else t
+                    if rel in ("rewards", "terminations", "truncations") and len(sh) != 1:
+                        raise DatasetError(f"{name}: {ep}/{rel}: shape {sh}, expected ({t},) (one per step, as actions)")
+                    if rows != want:
+                        what = f"(T+1 for {t} steps)" if want == t + 1 else "(one per step, as actions)"
+                        raise DatasetError(f"{name}: {ep}/{rel}: {rows} rows, expected {want} {what}")
+                    if e and (d.dtype != dt0 or sh[1:] != sh0):
+                        raise DatasetError(
+                            f"{name}: {ep}/{rel}: dtype {d.dtype} shape {sh[1:]}, but episode_0 has dtype {dt0} shape {sh0}"
+                        )
+                handles.append(row)
+            offsets = np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64)
+            n, n_ep = int(offsets[-1]), len(names)
+            act_dt, act_sh = first[0]
+            actions = np.empty((n, *act_sh), dtype=act_dt)
+            rewards = np.empty(n, dtype=np.float64)
+            terminations = np.empty(n, dtype=bool)
+            truncations = np.empty(n, dtype=bool)
+            if flat_obs:
+                widths = [int(np.prod(sh, dtype=np.int64)) for _, sh in first[4:]]
+                dtype = np.result_type(np.float32, *[dt for dt, _ in first[4:] if dt.kind == "f"])
+                observations = np.empty((n + n_ep, sum(widths)), dtype=dtype)
+                cols = np.concatenate([[0], np.cumsum(widths)])
+                meta["obs_keys"] = [k for k, _ in leaves0]
+                meta["obs_key_slices"] = {k: [int(cols[i]), int(cols[i + 1])] for i, (k, _) in enumerate(leaves0)}
+                meta["source_observation_space"] = meta.get("observation_space")
+                meta["observation_space"] = serialize(infer_observation_space(observations))
+            elif jpeg_obs:
+                observations = None  # frame shape known after decoding the first episode
+            else:
+                observations = np.empty((n + n_ep, *first[4][1]), dtype=first[4][0])
+            for e, row in enumerate(handles):
+                s0, s1 = int(offsets[e]), int(offsets[e + 1])
+                o0, o1 = s0 + e, s1 + e + 1
+                _read_into(row[0], actions[s0:s1])
+                _read_into(row[1], rewards[s0:s1])
+                _read_into(row[2], terminations[s0:s1])
+                _read_into(row[3], truncations[s0:s1])
+                if flat_obs:
+                    for i, d in enumerate(row[4:]):
+                        tmp = np.empty((o1 - o0, *first[4 + i][1]), dtype=d.dtype)
+                        _read_into(d, tmp)
+                        observations[o0:o1, cols[i] : cols[i + 1]] = tmp.reshape(o1 - o0, -1)
+                elif jpeg_obs:
+                    frames = _decode_jpeg(f[f"{names[e]}/observations"])
+                    if observations is None:
+                        observations = np.empty((n + n_ep, *frames.shape[1:]), dtype=np.uint8)
+                    observations[o0:o1] = frames
+                else:
+                    _read_into(row[4], observations[o0:o1])
+            del handles
+    except DatasetError:
+        raise
+    except _READ_ERRORS as e:
+        raise DatasetError(f"{name}: unreadable HDF5 file ({_first_line(e)})") from None
+    meta["_file"] = name
+    return Dataset(observations, actions, rewards, terminations, truncations, offsets, metadata=meta)
+
+
+# --------------------------------------------------------------------------- OGBench npz
+def _read_npz(path: Path) -> Dataset:
+    """OGBench layout: per-row ``observations``/``actions``/``terminals`` (1 on each trajectory's last row).
+
+    A trajectory of L rows gives T = L-1 steps (its last action has no next state and is dropped).
+    Also reads the "regular" layout with ``next_observations`` (every row is a transition) and the
+    compact one with ``valids``. Rewards default to 0 and episodes end truncated (OGBench ends
+    episodes by time limit) unless ``rewards`` / ``terminations`` / ``truncations`` are present.
+    """
+    import zipfile
+
+    name = str(path)
+    try:
+        with np.load(path, allow_pickle=False) as f:
+            arrays = {k: f[k] for k in f.files}
+    except (zipfile.BadZipFile, *_READ_ERRORS) as e:
+        raise DatasetError(f"{name}: unreadable npz file ({_first_line(e)})") from None
+    for field in ("observations", "actions", "terminals"):
+        if field not in arrays:
+            raise DatasetError(f"{name}: {field}: missing (OGBench npz needs observations, actions, terminals)")
+    obs, act, terminals = arrays["observations"], arrays["actions"], arrays["terminals"]
+    rows = len(obs)
+    if rows == 0:
+        raise DatasetError(f"{name}: empty dataset (0 rows)")
+    for field in ("actions", "terminals", *[k for k in ("rewards", "terminations", "truncations", "timeouts", "valids", "next_observations") if k in arrays]):
+        if arrays[field].ndim == 0 or len(arrays[field]) != rows:
+            raise DatasetError(f"{name}: {field}: {arrays[field].shape[:1]} rows, expected {rows} (one per observation row)")
+    check_dtype(name, "observations", obs)
+    check_dtype(name, "actions", act)
+    check_dtype(name, "terminals", terminals, allow_bool=True)
+    meta: dict[str, Any] = {"env_id": None, "env_kwargs": {}, "policy": None, "dataset_id": None}
+    if "madrep_metadata" in arrays:
+        try:
+            meta.update(json.loads(str(arrays["madrep_metadata"])))
+        except ValueError:
+            raise DatasetError(f"{name}: madrep_metadata: not valid JSON") from None
+    meta["format"] = "npz"
+    meta["_file"] = name
+    if "next_observations" in arrays:  # regular layout: every row is (s, a, s'); terminals ends a trajectory
+        ends = np.flatnonzero(terminals > 0)
+        if len(ends) == 0 or ends[-1] != rows - 1:
+            ends = np.append(ends, rows - 1)
+        lengths = np.diff(np.concatenate([[-1], ends]))
+        offsets = np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64)
+        n_ep = len(lengths)
+        ep = np.repeat(np.arange(n_ep), lengths)
+        observations = np.empty((rows + n_ep, *obs.shape[1:]), dtype=obs.dtype)
+        observations[np.arange(rows) + ep] = obs
+        observations[ends + np.arange(n_ep) + 1] = arrays["next_observations"][ends]
+        step_rows = np.arange(rows)
+    else:
+        if "valids" in arrays:  # compact layout: valids == 0 on each trajectory's last row
+            ends = np.flatnonzero(arrays["valids"] == 0)
+        else:
+            ends = np.flatnonzero(terminals > 0)
+        if len(ends) == 0 or ends[-1] != rows - 1:
+            ends = np.append(ends, rows - 1)
+        lengths = np.diff(np.concatenate([[-1], ends])) - 1  # L observations -> L-1 steps
+        if (lengths < 1).any():
+            e = int(np.flatnonzero(lengths < 1)[0])
+            raise DatasetError(f"{name}: terminals: trajectory {e} has a single observation (needs at least 2 for one step)")
+        offsets = np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64)
+        mask = np.ones(rows, dtype=bool)
+        mask[ends] = False
+        observations = obs
+        step_rows = np.flatnonzero(mask)
+    n = int(offsets[-1])
+    last = offsets[1:] - 1
+    rewards = arrays["rewards"][step_rows].astype(np.float64) if "rewards" in arrays else np.zeros(n)
+    if "terminations" in arrays:
+        terminations = arrays["terminations"][step_rows].astype(bool)
+    else:
+        terminations = np.zeros(n, dtype=bool)
+    if "truncations" in arrays:
+        truncations = arrays["truncations"][step_rows].astype(bool)
+    elif "timeouts" in arrays:
+        truncations = arrays["timeouts"][step_rows].astype(bool)
+    else:
+        truncations = np.zeros(n, dtype=bool)
+        truncations[last] = ~terminations[last]
+    if "rewards" not in arrays:
+        meta.setdefault("rewards_missing", True)
+    return Dataset(observations, act[step_rows], rewards, terminations, truncations, offsets, metadata=meta)
+
+
+def _first_line(e: BaseException) -> str:
+    text = str(e).strip().splitlines()
+    return text[0] if text else type(e).__name__

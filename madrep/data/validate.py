@@ -1,0 +1,96 @@
+"""Checks every dataset passes on read and on write; each failure is one line naming file and field."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from madrep.data.dataset import Dataset
+from madrep.errors import DatasetError
+
+STEP_FIELDS = ("actions", "rewards", "terminations", "truncations")
+
+
+def _episode_of(ds_offsets: np.ndarray, index: int) -> int:
+    return int(np.searchsorted(ds_offsets, index, side="right") - 1)
+
+
+def check_dtype(name: str, field: str, arr: np.ndarray, *, allow_bool: bool = False) -> None:
+    """Reject object, string, complex, void (and, unless allowed, bool) arrays."""
+    kind = arr.dtype.kind
+    if kind == "b" and allow_bool:
+        return
+    if kind not in "iuf":
+        what = {"O": "object", "U": "string", "S": "bytes", "c": "complex", "b": "bool", "V": "void"}.get(kind, str(arr.dtype))
+        raise DatasetError(f"{name}: {field}: dtype {arr.dtype} ({what}) is not a numeric array")
+
+
+def validate_dataset(ds: Dataset, source: str | Path | None = None) -> Dataset:
+    """Raise :class:`DatasetError` (one line: file, field, episode, problem) unless ``ds`` is well formed.
+
+    Checks: offsets, field lengths (T+1 observations per T steps), dtypes, NaN/inf, empty datasets
+    and episodes, terminations/truncations only at an episode's last step and never both.
+    Returns ``ds``.
+    """
+    name = str(source if source is not None else (ds.source or "dataset"))
+    off = np.asarray(ds.step_offsets)
+    for field in ("observations", *STEP_FIELDS, "step_offsets"):
+        if not isinstance(getattr(ds, field, None), np.ndarray):
+            raise DatasetError(f"{name}: {field}: missing (got {type(getattr(ds, field, None)).__name__})")
+    if off.ndim != 1 or len(off) < 1 or not np.issubdtype(off.dtype, np.integer):
+        raise DatasetError(f"{name}: step_offsets: expected a 1-d integer array, got {off.dtype} {off.shape}")
+    if ds.n_episodes == 0:
+        raise DatasetError(f"{name}: empty dataset (0 episodes)")
+    if off[0] != 0 or np.any(np.diff(off) < 0):
+        raise DatasetError(f"{name}: step_offsets: must start at 0 and be non-decreasing")
+    n, e = ds.n_steps, ds.n_episodes
+    if n == 0:
+        raise DatasetError(f"{name}: empty dataset ({e} episodes, 0 steps)")
+    empty = np.flatnonzero(np.diff(off) == 0)
+    if len(empty):
+        raise DatasetError(f"{name}: episode_{int(empty[0])}: 0 steps (every episode needs at least one transition)")
+    if len(ds.observations) != n + e:
+        raise DatasetError(
+            f"{name}: observations: {len(ds.observations)} rows, expected {n + e} (T+1 per episode for {n} steps in {e} episodes)"
+        )
+    for field in STEP_FIELDS:
+        arr = getattr(ds, field)
+        if len(arr) != n:
+            raise DatasetError(f"{name}: {field}: {len(arr)} rows, expected {n} (one per step)")
+    for field in ("rewards", "terminations", "truncations"):
+        if getattr(ds, field).ndim != 1:
+            raise DatasetError(f"{name}: {field}: shape {getattr(ds, field).shape}, expected ({n},)")
+    check_dtype(name, "observations", ds.observations)
+    check_dtype(name, "actions", ds.actions)
+    check_dtype(name, "rewards", ds.rewards)
+    check_dtype(name, "terminations", ds.terminations, allow_bool=True)
+    check_dtype(name, "truncations", ds.truncations, allow_bool=True)
+    obs_off = ds.obs_offsets
+    for field, arr, offsets in (("observations", ds.observations, obs_off), ("actions", ds.actions, off), ("rewards", ds.rewards, off)):
+        if arr.dtype.kind == "f":
+            bad = ~np.isfinite(arr.reshape(len(arr), -1)).all(axis=1)
+            if bad.any():
+                i = int(np.flatnonzero(bad)[0])
+                ep = _episode_of(offsets, i)
+                what = "NaN" if np.isnan(arr[i]).any() else "inf"
+                unit = "row" if field == "observations" else "step"
+                raise DatasetError(
+                    f"{name}: episode_{ep}/{field}: {what} at {unit} {i - int(offsets[ep])} ({int(bad.sum())} non-finite rows in all)"
+                )
+    term, trunc = ds.terminations.astype(bool), ds.truncations.astype(bool)
+    both = term & trunc
+    if both.any():
+        i = int(np.flatnonzero(both)[0])
+        ep = _episode_of(off, i)
+        raise DatasetError(f"{name}: episode_{ep}/terminations: both terminated and truncated at step {i - int(off[ep])}")
+    last = np.zeros(n, dtype=bool)
+    last[off[1:] - 1] = True
+    for field, flags in (("terminations", term), ("truncations", trunc)):
+        early = flags & ~last
+        if early.any():
+            i = int(np.flatnonzero(early)[0])
+            ep = _episode_of(off, i)
+            raise DatasetError(
+                f"{name}: episode_{ep}/{field}: set at step {i - int(off[ep])} of {int(off[ep + 1] - off[ep])} (only the last step may end an episode)"
+            )
+    return ds
