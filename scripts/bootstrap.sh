@@ -18,8 +18,10 @@ if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ] && python -c "import madre
   exit 0
 fi
 echo "[bootstrap] installing torch 2.13.0 (CPU) and madrep[test,robotics,ogbench,notebooks] into $VENV"
-python -m pip install -q --upgrade pip >/dev/null
-python -m pip install -q "torch==2.13.0"
-python -m pip install -q -e ".[test,robotics,ogbench,notebooks]"
+log="$VENV/bootstrap.log"
+pipi() { python -m pip install --disable-pip-version-check "$@" >>"$log" 2>&1 || { tail -n 30 "$log" >&2; echo "[bootstrap] pip install $* failed (full log: $log)" >&2; exit 1; }; }
+: > "$log"
+pipi "torch==2.13.0"
+pipi -e ".[test,robotics,ogbench,notebooks]"
 python -c "import torch, madrep; print('[bootstrap] madrep', madrep.__version__, '| torch', torch.__version__)"
 echo "$want" > "$stamp"
