@@ -42,7 +42,9 @@ def main(argv: list[str] | None = None) -> int:
 
     _register()
     try:
-        app(args=argv, standalone_mode=False)
+        rv = app(args=argv, standalone_mode=False)
+        if rv == 130:  # typer turns KeyboardInterrupt into Exit(130) and returns its code
+            raise KeyboardInterrupt
     except BadInput as e:
         print(f"madrep: error: {e}", file=sys.stderr)
         return 2

@@ -1,0 +1,35 @@
+"""Pieces shared by the agents: small MLPs, target-network updates, seeded construction."""
+from __future__ import annotations
+
+import contextlib
+from typing import Iterator, Sequence
+
+import torch
+from torch import nn
+
+
+def mlp(in_dim: int, hidden: Sequence[int], out_dim: int, activation: type[nn.Module] = nn.ReLU) -> nn.Sequential:
+    """A plain multi-layer perceptron ``in_dim -> hidden... -> out_dim``."""
+    layers: list[nn.Module] = []
+    last = in_dim
+    for h in hidden:
+        layers += [nn.Linear(last, int(h)), activation()]
+        last = int(h)
+    layers.append(nn.Linear(last, out_dim))
+    return nn.Sequential(*layers)
+
+
+@torch.no_grad()
+def soft_update(target: nn.Module, source: nn.Module, tau: float) -> None:
+    """Polyak averaging θ⁻ ← τ θ + (1 − τ) θ⁻ (τ = 1 is a hard copy)."""
+    for tp, sp in zip(target.parameters(), source.parameters()):
+        tp.lerp_(sp, tau)
+
+
+@contextlib.contextmanager
+def seeded(seed: int) -> Iterator[None]:
+    """Run a block (network construction) under ``torch.manual_seed(seed)`` without touching the
+    global generator outside it."""
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(int(seed))
+        yield

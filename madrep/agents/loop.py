@@ -1,0 +1,78 @@
+"""The online learning loop: act, step, store, update; every episode is recorded.
+
+Used by ``madrep collect`` (the DDQN / DDPG datasets of thesis Table 8.1 are the trajectories
+these agents produce while learning) and by the reward-shaping experiments.
+"""
+from __future__ import annotations
+
+from typing import Any, Callable
+
+import gymnasium as gym
+import numpy as np
+
+from madrep.agents.replay import PrioritizedReplayBuffer, ReplayBuffer
+
+Episode = dict[str, np.ndarray]
+
+
+def make_buffer(config: Any, observation_space: gym.Space, action_space: gym.Space):
+    """The replay memory an agent's config asks for (prioritized when ``config.per``)."""
+    obs_shape = tuple(observation_space.shape)
+    if isinstance(action_space, gym.spaces.Discrete):
+        act_shape, act_dtype = (), np.int64
+    else:
+        act_shape, act_dtype = tuple(action_space.shape), np.float32
+    if getattr(config, "per", False):
+        return PrioritizedReplayBuffer(config.buffer_size, obs_shape, act_shape, act_dtype, alpha=config.per_alpha,
+                                       beta0=config.per_beta0, beta_steps=config.per_beta_steps, eps=config.per_eps)
+    return ReplayBuffer(config.buffer_size, obs_shape, act_shape, act_dtype)
+
+
+def learn_episodes(env: gym.Env, agent: Any, n_episodes: int, *, seed: int,
+                   on_episode: Callable[[int, float, int], None] | None = None) -> list[Episode]:
+    """Run ``agent`` on ``env`` for ``n_episodes`` episodes, learning as it goes.
+
+    ``agent`` has ``config`` (``learning_starts``, ``train_freq``, ``gradient_steps``,
+    ``batch_size``, ``buffer_size``, ``per``), ``act(obs_batch, step)``, ``update(batch) -> info``
+    (with ``td_errors``) and ``reset()``. Returns the episodes in Minari's layout (T + 1
+    observations per T steps), with the environment's own rewards.
+    """
+    cfg = agent.config
+    buffer = make_buffer(cfg, env.observation_space, env.action_space)
+    rng = np.random.default_rng([seed, 1])
+    discrete = isinstance(env.action_space, gym.spaces.Discrete)
+    episodes: list[Episode] = []
+    step = 0
+    for e in range(n_episodes):
+        obs, _ = env.reset(seed=seed if e == 0 else None)
+        agent.reset()
+        observations, actions, rewards, terms, truncs = [obs], [], [], [], []
+        while True:
+            action = agent.act(obs[None], step)[0]
+            env_action = int(action) if discrete else action
+            next_obs, reward, terminated, truncated, _ = env.step(env_action)
+            buffer.add(obs[None], np.asarray(action)[None], np.float32(reward), next_obs[None], np.float32(terminated))
+            step += 1
+            if step >= cfg.learning_starts and step % cfg.train_freq == 0:
+                for _ in range(cfg.gradient_steps):
+                    batch = buffer.sample(cfg.batch_size, rng)
+                    info = agent.update(batch)
+                    buffer.update_priorities(batch["indices"], info["td_errors"])
+            observations.append(next_obs)
+            actions.append(action)
+            rewards.append(reward)
+            terms.append(terminated)
+            truncs.append(truncated)
+            obs = next_obs
+            if terminated or truncated:
+                break
+        episodes.append({
+            "observations": np.stack(observations),
+            "actions": np.asarray(actions, dtype=np.int64 if discrete else np.float32),
+            "rewards": np.asarray(rewards, dtype=np.float64),
+            "terminations": np.asarray(terms, dtype=bool),
+            "truncations": np.asarray(truncs, dtype=bool),
+        })
+        if on_episode is not None:
+            on_episode(e, float(np.sum(rewards)), len(rewards))
+    return episodes

@@ -1,0 +1,301 @@
+"""``collect``: roll out a policy (random, or DDQN / DDPG while they learn) and write one dataset.
+
+Everything is collected in memory and written once through :func:`madrep.data.write_dataset`
+(built beside the destination, renamed into place), so an interrupted collect leaves nothing at
+the destination.
+"""
+from __future__ import annotations
+
+import dataclasses
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+import gymnasium as gym
+import numpy as np
+
+from madrep.errors import BadInput
+
+POLICIES = ("random", "ddqn", "ddpg")
+
+
+@dataclass
+class CollectResult:
+    path: Path
+    summary: dict[str, Any]
+
+
+# --------------------------------------------------------------------------- environments
+def is_madrep_env(env_id: str) -> bool:
+    import madrep.envs as menvs
+
+    return env_id.startswith(menvs.NAMESPACE + "/") or env_id in menvs.env_ids()
+
+
+def make_env(env_id: str, env_kwargs: dict | None = None, max_steps: int | None = None) -> gym.Env:
+    """A madrep env (``madrep/...``) or any registered gymnasium env; BadInput when unknown.
+
+    ``max_steps`` is the grid worlds' own ``max_steps`` argument, and the ``TimeLimit`` of others.
+    """
+    kwargs = dict(env_kwargs or {})
+    if is_madrep_env(env_id):
+        import madrep.envs as menvs
+
+        if max_steps is not None:
+            if menvs.is_discrete_world(env_id):
+                kwargs["max_steps"] = max_steps
+            else:
+                kwargs["max_episode_steps"] = max_steps
+        return menvs.make(env_id, **kwargs)
+    try:
+        spec = gym.spec(env_id)
+    except gym.error.Error as e:
+        raise BadInput(f"--env: unknown environment {env_id!r} ({str(e).splitlines()[0]})") from None
+    try:
+        return gym.make(spec, max_episode_steps=max_steps, **kwargs)
+    except TypeError as e:
+        raise BadInput(f"--env-kwargs: bad keyword argument for env {env_id!r}: {e}") from None
+
+
+def _grid_world(env: gym.Env):
+    from madrep.envs.grid import GridWorld
+
+    return env.unwrapped if isinstance(env.unwrapped, GridWorld) else None
+
+
+def _vector_factory(env_id: str, env_kwargs: dict, max_steps: int | None) -> Callable[[int], gym.vector.VectorEnv]:
+    """``n -> VectorEnv``: the env's native vector implementation when it has one, else SyncVectorEnv."""
+    spec = None if is_madrep_env(env_id) else gym.spec(env_id)
+    if spec is not None and spec.vector_entry_point is not None:
+        extra = {"max_episode_steps": max_steps} if max_steps is not None else {}
+        return lambda n: gym.make_vec(spec, num_envs=n, vectorization_mode="vector_entry_point", **env_kwargs, **extra)
+    return lambda n: gym.vector.SyncVectorEnv([lambda: make_env(env_id, env_kwargs, max_steps) for _ in range(n)])
+
+
+# --------------------------------------------------------------------------- agents
+def agent_config(policy: str, overrides: dict[str, Any] | None = None):
+    """The DDQN / DDPG config with ``overrides`` applied; ``lr`` and ``hidden`` set both DDPG nets."""
+    from madrep.agents import DDPGConfig, DDQNConfig
+
+    cls = DDQNConfig if policy == "ddqn" else DDPGConfig
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    values: dict[str, Any] = {}
+    for key, value in (overrides or {}).items():
+        if value is None:
+            continue
+        targets = [f"actor_{key}", f"critic_{key}"] if policy == "ddpg" and key in ("lr", "hidden") else [key]
+        for name in targets:
+            if name not in fields:
+                raise BadInput(f"agent option {key!r} does not exist for {policy} (known: {', '.join(fields)})")
+            values[name] = _coerce(key, value, fields[name].default)
+    if values.get("noise", "gaussian") not in ("gaussian", "ou"):
+        raise BadInput(f"--noise: must be 'gaussian' or 'ou', got {values['noise']!r}")
+    return cls(**values)
+
+
+def _coerce(key: str, value: Any, default: Any) -> Any:
+    """``value`` as the type of the config field's ``default``; BadInput naming ``key`` otherwise."""
+    try:
+        if isinstance(default, tuple):
+            out = tuple(int(v) for v in (value.split(",") if isinstance(value, str) else value))
+            if not out or min(out) < 1:
+                raise ValueError
+            return out
+        if isinstance(default, bool):
+            if not isinstance(value, bool):
+                raise ValueError
+            return value
+        if isinstance(default, int):
+            if isinstance(value, float) and not value.is_integer():
+                raise ValueError
+            out = int(value)
+        elif isinstance(default, float):
+            out = float(value)
+        else:
+            return str(value)
+    except (TypeError, ValueError):
+        raise BadInput(f"agent option {key!r}: bad value {value!r} (expected like {default!r})") from None
+    if out < 0 or (key in ("lr", "actor_lr", "critic_lr", "batch_size", "buffer_size", "train_freq") and out <= 0):
+        raise BadInput(f"agent option {key!r}: must be positive, got {value!r}")
+    return out
+
+
+def _check_inputs(env: gym.Env, env_id: str, policy: str, episodes: int, format: str, n_envs: int) -> None:
+    from madrep.data import FORMATS
+
+    if policy not in POLICIES:
+        raise BadInput(f"--policy: unknown policy {policy!r} (choose from {', '.join(POLICIES)})")
+    if episodes < 1:
+        raise BadInput(f"--episodes: must be >= 1, got {episodes}")
+    if n_envs < 1:
+        raise BadInput(f"n_envs: must be >= 1, got {n_envs}")
+    if format not in FORMATS:
+        raise BadInput(f"--format: unknown dataset format {format!r} (choose from {', '.join(FORMATS)})")
+    act, obs = env.action_space, env.observation_space
+    if policy == "ddqn" and not isinstance(act, gym.spaces.Discrete):
+        raise BadInput(f"--policy ddqn needs a discrete action space; {env_id} has {act} (use --policy ddpg)")
+    if policy == "ddpg" and not (isinstance(act, gym.spaces.Box) and np.all(np.isfinite(act.low)) and np.all(np.isfinite(act.high))):
+        raise BadInput(f"--policy ddpg needs a bounded continuous (Box) action space; {env_id} has {act} (use --policy ddqn)")
+    if policy != "random" and not (isinstance(obs, gym.spaces.Box) and len(obs.shape) == 1):
+        raise BadInput(f"--policy {policy} needs flat vector observations; {env_id} has {obs}")
+
+
+def _destination(out: str | Path, format: str) -> Path:
+    """Where ``write_dataset`` will put ``out`` (a Minari id resolves under the Minari root)."""
+    from madrep.data.readers import looks_like_id, minari_root
+
+    if format == "minari" and looks_like_id(out) and not Path(out).exists():
+        return minari_root() / str(out)
+    return Path(out).expanduser()
+
+
+# --------------------------------------------------------------------------- collect
+def collect(
+    env_id: str,
+    policy: str = "random",
+    episodes: int = 100,
+    out: str | Path = "dataset",
+    *,
+    seed: int = 0,
+    format: str = "minari",
+    env_kwargs: dict | None = None,
+    max_steps: int | None = None,
+    overwrite: bool = False,
+    quiet: bool = False,
+    n_envs: int = 16,
+    agent_options: dict[str, Any] | None = None,
+    dataset_id: str | None = None,
+    threads: int = 1,
+) -> CollectResult:
+    """Collect ``episodes`` episodes of ``policy`` on ``env_id`` and write them to ``out``.
+
+    ``random``: uniform actions (batched random walks on madrep grid worlds, a vector env of
+    ``n_envs`` copies otherwise). ``ddqn`` / ``ddpg``: the agent learns online from its first step
+    and every training episode is recorded (thesis §8.2.1). Same seed, same dataset on CPU.
+    """
+    from madrep.data import Dataset, write_dataset
+
+    env_kwargs = dict(env_kwargs or {})
+    if max_steps is not None and max_steps < 1:
+        raise BadInput(f"--max-steps: must be >= 1, got {max_steps}")
+    env = make_env(env_id, env_kwargs, max_steps)
+    _check_inputs(env, env_id, policy, episodes, format, n_envs)
+    if policy == "random" and agent_options and any(v is not None for v in agent_options.values()):
+        raise BadInput("agent options (--lr, --gamma, ...) apply only to --policy ddqn or ddpg")
+    cfg = agent_config(policy, agent_options) if policy != "random" else None
+    dest = _destination(out, format)
+    if dest.exists() and not overwrite:
+        raise BadInput(f"{dest}: already exists (pass --overwrite to replace it)")
+
+    from tqdm.auto import tqdm
+
+    bar = tqdm(total=episodes, unit="ep", desc=f"collect {policy}", disable=quiet or not sys.stderr.isatty(),
+               dynamic_ncols=True, leave=False)
+    running: list[float] = []
+
+    def on_episode(e: int, ret: float, length: int) -> None:
+        running.append(ret)
+        bar.update(1)
+        bar.set_postfix(mean_return=f"{np.mean(running[-20:]):.1f}", refresh=False)
+
+    if policy != "random":
+        import torch
+
+        from madrep.agents import DDPGAgent, DDQNAgent, learn_episodes
+    t0 = time.perf_counter()
+    try:
+        grid = _grid_world(env)
+        # batched walks share one goal; per-episode goals (GridWorld40) step the env itself
+        if policy == "random" and grid is not None and not getattr(grid, "sample_goal", False):
+            from madrep.collect.grid_walks import grid_random_walks
+
+            ds = grid_random_walks(grid, episodes, seed, max_steps)
+            bar.update(episodes)
+        elif policy == "random":
+            from madrep.collect.random_walks import vector_random_episodes
+
+            eps = vector_random_episodes(_vector_factory(env_id, env_kwargs, max_steps), episodes, seed, n_envs, on_episode)
+            ds = Dataset.from_episodes(eps)
+        else:
+            old_threads = torch.get_num_threads()
+            torch.set_num_threads(threads)
+            try:
+                obs_dim = int(np.prod(env.observation_space.shape))
+                if policy == "ddqn":
+                    agent = DDQNAgent.create(seed, obs_dim, int(env.action_space.n), cfg)
+                else:
+                    agent = DDPGAgent.create(seed, obs_dim, env.action_space.low, env.action_space.high, cfg)
+                eps = learn_episodes(env, agent, episodes, seed=seed, on_episode=on_episode)
+            finally:
+                torch.set_num_threads(old_threads)
+            ds = Dataset.from_episodes(eps)
+    finally:
+        bar.close()
+        env.close()
+    seconds = time.perf_counter() - t0
+
+    returns = ds.episode_returns()
+    full_env_id = _full_id(env_id)
+    if max_steps is not None and _grid_world_id(full_env_id):
+        env_kwargs = {**env_kwargs, "max_steps": max_steps}
+    metadata = {
+        "seed": seed,
+        "episodes": episodes,
+        "max_steps": max_steps,
+        "n_envs": n_envs if policy == "random" and (grid is None or getattr(grid, "sample_goal", False)) else None,
+        "agent_config": dataclasses.asdict(cfg) if cfg is not None else None,
+        "episode_returns": returns.tolist(),
+        "collect_seconds": round(seconds, 3),
+    }
+    path = write_dataset(ds, out, format=format, dataset_id=dataset_id, env_id=full_env_id, env_kwargs=env_kwargs,
+                         policy=policy, metadata=metadata, overwrite=overwrite)
+    summary = {
+        "path": str(path),
+        "env_id": full_env_id,
+        "policy": policy,
+        "episodes": int(ds.n_episodes),
+        "steps": int(ds.n_steps),
+        "mean_return": float(returns.mean()),
+        "max_return": float(returns.max()),
+        "min_return": float(returns.min()),
+        "seconds": seconds,
+        "steps_per_s": ds.n_steps / max(seconds, 1e-9),
+        "fingerprint": ds.fingerprint(),
+    }
+    return CollectResult(path=Path(path), summary=summary)
+
+
+def _full_id(env_id: str) -> str:
+    if not is_madrep_env(env_id):
+        return env_id
+    import madrep.envs as menvs
+
+    return menvs.full_id(env_id)
+
+
+def _grid_world_id(env_id: str) -> bool:
+    if not is_madrep_env(env_id):
+        return False
+    import madrep.envs as menvs
+
+    return menvs.is_discrete_world(env_id)
+
+
+def format_summary(summary: dict[str, Any]) -> str:
+    """Aligned two-column table of a collect summary."""
+    rows = [
+        ("Environment", summary["env_id"]),
+        ("Policy", summary["policy"]),
+        ("Episodes", f"{summary['episodes']}"),
+        ("Steps", f"{summary['steps']}"),
+        ("Mean return", f"{summary['mean_return']:+.2f}"),
+        ("Max return", f"{summary['max_return']:+.2f}"),
+        ("Time", f"{summary['seconds']:.1f} s"),
+        ("Steps / s", f"{summary['steps_per_s']:.0f}"),
+        ("Fingerprint", summary["fingerprint"][:23] + "…"),
+        ("Written to", summary["path"]),
+    ]
+    width = max(len(k) for k, _ in rows)
+    return "\n".join(f"{k:<{width}}  {v}" for k, v in rows)
