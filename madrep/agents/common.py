@@ -33,3 +33,24 @@ def seeded(seed: int) -> Iterator[None]:
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(int(seed))
         yield
+
+
+class ObsScale(nn.Module):
+    """Fixed affine map of bounded observation coordinates onto [-1, 1]; unbounded ones pass through.
+
+    MountainCar's velocity lives in ±0.07 and its position in [-1.2, 0.6]: without this the
+    Q-network barely sees the velocity, and DDQN needs many more episodes to leave the valley.
+    """
+
+    def __init__(self, low, high) -> None:
+        super().__init__()
+        import numpy as np
+
+        low = np.asarray(low, dtype=np.float64).ravel()
+        high = np.asarray(high, dtype=np.float64).ravel()
+        ok = np.isfinite(low) & np.isfinite(high) & (high > low) & (high - low < 1e6)
+        self.register_buffer("center", torch.as_tensor(np.where(ok, (high + low) / 2, 0.0), dtype=torch.float32))
+        self.register_buffer("scale", torch.as_tensor(np.where(ok, (high - low) / 2, 1.0), dtype=torch.float32))
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return (obs - self.center) / self.scale

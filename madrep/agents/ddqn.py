@@ -14,7 +14,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from madrep.agents.common import mlp, seeded, soft_update
+from madrep.agents.common import ObsScale, mlp, seeded, soft_update
 
 Shaping = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
@@ -87,11 +87,17 @@ class DDQNAgent:
 
     @classmethod
     def create(cls, seed: int, obs_dim: int, n_actions: int, config: DDQNConfig | None = None,
-               shaping: Shaping | None = None) -> "DDQNAgent":
-        """A fresh agent whose weights and exploration depend only on ``seed``."""
+               shaping: Shaping | None = None, obs_low=None, obs_high=None) -> "DDQNAgent":
+        """A fresh agent whose weights and exploration depend only on ``seed``.
+
+        ``obs_low`` / ``obs_high`` (the observation space's bounds) put a fixed :class:`ObsScale`
+        in front of the Q-network.
+        """
         cfg = config or DDQNConfig()
         with seeded(seed):
             q = mlp(obs_dim, cfg.hidden, n_actions)
+        if obs_low is not None and obs_high is not None:
+            q = torch.nn.Sequential(ObsScale(obs_low, obs_high), *q)
         q_target = copy.deepcopy(q).requires_grad_(False)
         opt = torch.optim.Adam(q.parameters(), lr=cfg.lr)
         return cls(q, q_target, opt, cfg, int(n_actions), np.random.default_rng(seed), shaping)

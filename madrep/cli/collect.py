@@ -48,6 +48,7 @@ def collect_cmd(
     noise_sigma: Optional[float] = typer.Option(None, "--noise-sigma", help="DDPG noise scale as a fraction of the action half-range (default 0.1)."),
     agent_config: Optional[str] = typer.Option(None, "--agent-config", help="JSON object of any other agent config fields (see DDQNConfig / DDPGConfig), e.g. '{\"target_update_interval\": 500}'."),
     threads: int = typer.Option(1, "--threads", help="torch CPU threads for DDQN/DDPG (default 1)."),
+    warmup_episodes: int = typer.Option(0, "--warmup-episodes", help="DDQN/DDPG: learn for this many episodes before recording starts; the recorded episodes are still played while learning (default 0: record from the first episode)."),
 ) -> None:
     """Collect a trajectory dataset by running a policy on an environment.
 
@@ -59,5 +60,6 @@ def collect_cmd(
                "learning_starts": learning_starts, "hidden": hidden, "tau": tau, "eps_decay_steps": eps_decay_steps,
                "per": per, "noise": noise, "noise_sigma": noise_sigma, **_json_object(agent_config, "--agent-config")}
     result = collect(env, policy, episodes, out, seed=seed, format=format, env_kwargs=_json_object(env_kwargs, "--env-kwargs"),
-                     max_steps=max_steps, overwrite=overwrite, quiet=quiet, n_envs=n_envs, agent_options=options, threads=threads)
+                     max_steps=max_steps, overwrite=overwrite, quiet=quiet, n_envs=n_envs, agent_options=options, threads=threads,
+                     warmup_episodes=warmup_episodes)
     typer.echo(format_summary(result.summary))

@@ -168,12 +168,15 @@ def collect(
     agent_options: dict[str, Any] | None = None,
     dataset_id: str | None = None,
     threads: int = 1,
+    warmup_episodes: int = 0,
 ) -> CollectResult:
     """Collect ``episodes`` episodes of ``policy`` on ``env_id`` and write them to ``out``.
 
     ``random``: uniform actions (batched random walks on madrep grid worlds, a vector env of
     ``n_envs`` copies otherwise). ``ddqn`` / ``ddpg``: the agent learns online from its first step
-    and every training episode is recorded (thesis §8.2.1). Same seed, same dataset on CPU.
+    and every training episode is recorded (thesis §8.2.1); with ``warmup_episodes`` = K the agent
+    first learns for K unrecorded episodes (MountainCar's DDQN needs a few hundred before it leaves
+    the valley). Same seed, same dataset on CPU.
     """
     from madrep.data import Dataset, write_dataset
 
@@ -182,6 +185,8 @@ def collect(
         raise BadInput(f"--max-steps: must be >= 1, got {max_steps}")
     env = make_env(env_id, env_kwargs, max_steps)
     _check_inputs(env, env_id, policy, episodes, format, n_envs)
+    if warmup_episodes < 0 or (warmup_episodes and policy == "random"):
+        raise BadInput(f"--warmup-episodes: must be >= 0 and applies only to --policy ddqn or ddpg, got {warmup_episodes}")
     if policy == "random" and agent_options and any(v is not None for v in agent_options.values()):
         raise BadInput("agent options (--lr, --gamma, ...) apply only to --policy ddqn or ddpg")
     cfg = agent_config(policy, agent_options) if policy != "random" else None
@@ -191,7 +196,7 @@ def collect(
 
     from tqdm.auto import tqdm
 
-    bar = tqdm(total=episodes, unit="ep", desc=f"collect {policy}", disable=quiet or not sys.stderr.isatty(),
+    bar = tqdm(total=episodes + warmup_episodes, unit="ep", desc=f"collect {policy}", disable=quiet or not sys.stderr.isatty(),
                dynamic_ncols=True, leave=False)
     running: list[float] = []
 
@@ -224,10 +229,12 @@ def collect(
             try:
                 obs_dim = int(np.prod(env.observation_space.shape))
                 if policy == "ddqn":
-                    agent = DDQNAgent.create(seed, obs_dim, int(env.action_space.n), cfg)
+                    agent = DDQNAgent.create(seed, obs_dim, int(env.action_space.n), cfg,
+                                             obs_low=env.observation_space.low, obs_high=env.observation_space.high)
                 else:
                     agent = DDPGAgent.create(seed, obs_dim, env.action_space.low, env.action_space.high, cfg)
-                eps = learn_episodes(env, agent, episodes, seed=seed, on_episode=on_episode)
+                eps = learn_episodes(env, agent, warmup_episodes + episodes, seed=seed, on_episode=on_episode)
+                eps = eps[warmup_episodes:]
             finally:
                 torch.set_num_threads(old_threads)
             ds = Dataset.from_episodes(eps)
@@ -243,6 +250,7 @@ def collect(
     metadata = {
         "seed": seed,
         "episodes": episodes,
+        "warmup_episodes": warmup_episodes,
         "max_steps": max_steps,
         "n_envs": n_envs if policy == "random" and (grid is None or getattr(grid, "sample_goal", False)) else None,
         "agent_config": dataclasses.asdict(cfg) if cfg is not None else None,
