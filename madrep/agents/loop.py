@@ -62,7 +62,7 @@ def learn_episodes(env: gym.Env, agent: Any, n_episodes: int, *, seed: int,
             actions.append(action)
             rewards.append(reward)
             terms.append(terminated)
-            truncs.append(truncated)
+            truncs.append(truncated and not terminated)  # a time limit hit on arrival is a termination
             obs = next_obs
             if terminated or truncated:
                 break

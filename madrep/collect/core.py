@@ -210,6 +210,7 @@ def collect(
 
         from madrep.agents import DDPGAgent, DDQNAgent, learn_episodes
     t0 = time.perf_counter()
+    env_steps = None  # environment steps taken, when more than the recorded ones (warm-up)
     try:
         grid = _grid_world(env)
         # batched walks share one goal; per-episode goals (GridWorld40) step the env itself
@@ -234,6 +235,7 @@ def collect(
                 else:
                     agent = DDPGAgent.create(seed, obs_dim, env.action_space.low, env.action_space.high, cfg)
                 eps = learn_episodes(env, agent, warmup_episodes + episodes, seed=seed, on_episode=on_episode)
+                env_steps = sum(len(ep["actions"]) for ep in eps)
                 eps = eps[warmup_episodes:]
             finally:
                 torch.set_num_threads(old_threads)
@@ -269,7 +271,8 @@ def collect(
         "max_return": float(returns.max()),
         "min_return": float(returns.min()),
         "seconds": seconds,
-        "steps_per_s": ds.n_steps / max(seconds, 1e-9),
+        "env_steps": int(env_steps or ds.n_steps),
+        "steps_per_s": (env_steps or ds.n_steps) / max(seconds, 1e-9),
         "fingerprint": ds.fingerprint(),
     }
     return CollectResult(path=Path(path), summary=summary)
@@ -297,7 +300,7 @@ def format_summary(summary: dict[str, Any]) -> str:
         ("Environment", summary["env_id"]),
         ("Policy", summary["policy"]),
         ("Episodes", f"{summary['episodes']}"),
-        ("Steps", f"{summary['steps']}"),
+        ("Steps", f"{summary['steps']}" + (f" recorded ({summary['env_steps']} with warm-up)" if summary["env_steps"] != summary["steps"] else "")),
         ("Mean return", f"{summary['mean_return']:+.2f}"),
         ("Max return", f"{summary['max_return']:+.2f}"),
         ("Time", f"{summary['seconds']:.1f} s"),

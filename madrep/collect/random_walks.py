@@ -76,6 +76,6 @@ def _split(O, A, R, TE, TR, quota) -> list[Episode]:
                 "actions": A[s : e + 1, i],
                 "rewards": R[s : e + 1, i].astype(np.float64),
                 "terminations": TE[s : e + 1, i].astype(bool),
-                "truncations": TR[s : e + 1, i].astype(bool),
+                "truncations": TR[s : e + 1, i] & ~TE[s : e + 1, i],  # a time limit hit on arrival is a termination
             })
     return episodes

@@ -134,7 +134,9 @@ class FetchReachGoal(gym.Env):
     def step(self, action):
         obs, reward, _, truncated, info = self._env.step(action)
         info = self._info(obs, info)
-        return obs["observation"].astype(np.float32), float(reward), bool(info["is_success"]), bool(truncated), info
+        success = bool(info["is_success"])
+        # reaching the goal on the time limit's last step is a termination, not also a truncation
+        return obs["observation"].astype(np.float32), float(reward), success, bool(truncated) and not success, info
 
     def render(self):
         return self._env.render()

@@ -1,0 +1,81 @@
+"""Plan-Dist decisions per second (Algorithm 8.1) on a grid goal, N sequences of length H.
+
+    python benchmarks/bench_plan_dist.py                                   # random-init default architecture
+    python benchmarks/bench_plan_dist.py --embedding runs/emb --dynamics runs/dyn   # trained runs
+
+One decision = sample N action sequences, unroll all N·H latent steps in one batched pass per depth,
+score them, pick the best first action. ``--batch B`` plans for B episodes at once (as the evaluators
+do) and reports decisions per second over all of them. Prints the machine's load average beside the
+figure, since the 2-core development machine is shared.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+import numpy as np
+import torch
+
+
+def _planner(args):
+    from madrep.eval.plan_dist import PlanDist, PlanDistConfig, load_planner
+
+    cfg = PlanDistConfig(n_sequences=args.n_sequences, horizon=args.horizon, seed=0)
+    if args.embedding:
+        return load_planner(args.embedding, args.dynamics, cfg)
+    from madrep.models.dynamics import TransitionModel
+    from madrep.models.heads import make_head
+    from madrep.train.dynamics import ActionSpec, DynamicsRun
+
+    class _Latent:  # the head of an embedding run, on random latents
+        head = make_head(args.head, args.dim)
+
+        def distance(self, zs, zg):
+            return self.head(zs, zg)
+
+    torch.manual_seed(0)
+    model = TransitionModel(args.dim, 4, True, args.hidden, args.layers).eval()
+    torch.nn.init.normal_(model.out.weight, std=0.1)
+    return PlanDist(_Latent(), DynamicsRun(None, model, ActionSpec(True, 4), {}, (2,), {}), cfg)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--embedding", help="embedding run (with --dynamics); default: random-init models")
+    p.add_argument("--dynamics")
+    p.add_argument("--n-sequences", type=int, default=1024)
+    p.add_argument("--horizon", type=int, default=10)
+    p.add_argument("--dim", type=int, default=64, help="latent size of the random-init models (default 64)")
+    p.add_argument("--hidden", type=int, default=128, help="dynamics width of the random-init models (default 128)")
+    p.add_argument("--layers", type=int, default=2)
+    p.add_argument("--head", default="maxmean", help="distance head of the random-init models (default maxmean)")
+    p.add_argument("--batch", type=int, nargs="+", default=[1, 16], help="episodes planned together (default 1 16)")
+    p.add_argument("--decisions", type=int, default=50, help="timed decisions per batch size (default 50)")
+    p.add_argument("--threads", type=int, default=1)
+    args = p.parse_args()
+    torch.set_num_threads(args.threads)
+    planner = _planner(args)
+    rng = np.random.default_rng(0)
+    D = planner.dynamics.model.latent_dim
+    print(f"Plan-Dist N={args.n_sequences} H={args.horizon} latent={D} "
+          f"dynamics={planner.dynamics.model.hidden[0].out_features}x{len(planner.dynamics.model.hidden)} threads={args.threads}")
+    for B in args.batch:
+        if args.embedding:
+            obs = rng.integers(1, 41, size=(B, 2)).astype(np.float32)
+            goal = rng.integers(1, 41, size=(B, 2)).astype(np.float32)
+            z, zg = planner.latent.embed(obs), planner.latent.embed(goal)
+        else:
+            z, zg = torch.randn(B, D), torch.randn(B, D)
+        planner.plan(z, zg)  # warm-up
+        reps = max(1, args.decisions // B)
+        t0 = time.perf_counter()
+        for _ in range(reps):
+            planner.plan(z, zg)
+        dt = time.perf_counter() - t0
+        print(f"batch {B:3d}: {reps * B / dt:8.1f} decisions/s  ({1e3 * dt / reps:7.2f} ms per planning call)  "
+              f"load average {os.getloadavg()[0]:.2f}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,191 @@
+"""``madrep train-compression``, ``madrep eval partition | bottleneck | compression-curve``."""
+from __future__ import annotations
+
+import sys
+from typing import Optional
+
+import typer
+
+from madrep.cli import app, eval_app
+from madrep.cli.embedding import json_object
+from madrep.errors import BadInput
+
+_W = {"steps": "Gradient steps (default 3000).", "batch": "Transitions per step, drawn uniformly from the whole dataset (default 32, Table 6.1).",
+      "w_h": "Weight w_H of L_H = -entropy of the mean region distribution (default 2.0: equal-sized regions, NineRooms0; use 0.2, the Table 6.1 value, where regions are unequal, e.g. KeyDoor0's has-key split).",
+      "w_d": "Weight w_D of L_D = mean per-state entropy (default 0.1, Table 6.1).", "lr": "AdamW learning rate (default 1e-3, Table 6.1).",
+      "restarts": "Independent trainings (seeds seed, seed + 1, ...); the one with the lowest loss 6.1 over the whole dataset is kept (default 3; escapes merged-room local optima)."}
+
+
+def _quiet(quiet: bool) -> bool:
+    return quiet or not sys.stderr.isatty()
+
+
+def _config(regions, encoder, steps, batch, w_h, w_d, lr, weight_decay, hidden, layers, bins, seed, threads, batchnorm=True, restarts=3):
+    from madrep.train.compression import CompressionConfig
+
+    return CompressionConfig(n_regions=regions, encoder=encoder, steps=steps, batch=batch, w_h=w_h, w_d=w_d, lr=lr,
+                             weight_decay=weight_decay, hidden=hidden, layers=layers, bins=bins, batchnorm=batchnorm,
+                             restarts=restarts, seed=seed, threads=threads)
+
+
+@app.command("train-compression")
+def train_compression_cmd(
+    dataset: str = typer.Argument(..., help="Dataset: a Minari id, a Minari dataset directory, a Minari-layout HDF5 file or an OGBench .npz file."),
+    regions: int = typer.Option(..., "--regions", "-k", help="Number of regions |Z| (>= 2): 9 for NineRooms0, 2 for KeyDoor0, 20 for MountainCar."),
+    out: str = typer.Option(..., "--out", help="Run directory to write (config.json, metrics.csv, model.safetensors, summary.json)."),
+    encoder: str = typer.Option("auto", "--encoder", help="mlp (vector observations, radial-basis inputs) | cnn (image observations, the Table 6.1 network) | auto (default: cnn for (C, H, W) observations, else mlp)."),
+    steps: int = typer.Option(3000, "--steps", help=_W["steps"]),
+    batch: int = typer.Option(32, "--batch", help=_W["batch"]),
+    w_h: float = typer.Option(2.0, "--w-h", help=_W["w_h"]),
+    w_d: float = typer.Option(0.1, "--w-d", help=_W["w_d"]),
+    lr: float = typer.Option(1e-3, "--lr", help=_W["lr"]),
+    weight_decay: float = typer.Option(1e-2, "--weight-decay", help="AdamW weight decay (default 1e-2)."),
+    hidden: int = typer.Option(128, "--hidden", help="MLP width (default 128)."),
+    layers: int = typer.Option(2, "--layers", help="MLP hidden layers (default 2)."),
+    bins: int = typer.Option(-1, "--bins", help="Radial-basis input bins per coordinate for the MLP (-1: 32 for <= 4-D observations, 8 up to 16-D, none above; 0: raw inputs)."),
+    restarts: int = typer.Option(3, "--restarts", help=_W["restarts"]),
+    batchnorm: bool = typer.Option(True, "--batchnorm/--no-batchnorm", help="BatchNorm1d on the MLP's last hidden layer, as in Table 6.1 (default on; the CNN always has it)."),
+    seed: int = typer.Option(0, "--seed", help="Seed of initialisation and transition sampling; same seed, same weights on CPU (default 0)."),
+    threads: int = typer.Option(1, "--threads", help="torch CPU threads (default 1)."),
+    overwrite: bool = typer.Option(False, "--overwrite", help="Replace an existing run in --out (default: refuse)."),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar (also off when stderr is not a terminal)."),
+) -> None:
+    """Learn a compression function f_psi(z|s) with loss 6.1; g(s) = argmax_z f_psi(z|s) partitions the states.
+
+    Example: madrep train-compression walks.hdf5 --regions 9 --out runs/comp9, then
+    madrep eval partition runs/comp9 --env madrep/NineRooms0-v0
+    """
+    from madrep.data import load_dataset
+    from madrep.eval.partition import format_table
+    from madrep.train.compression import train_compression
+
+    cfg = _config(regions, encoder, steps, batch, w_h, w_d, lr, weight_decay, hidden, layers, bins, seed, threads, batchnorm, restarts)
+    from madrep.train.compression import check_config
+
+    check_config(cfg)
+    run = train_compression(load_dataset(dataset), out, cfg, overwrite=overwrite, quiet=_quiet(quiet))
+    summary = {k: v for k, v in run.read_summary().items() if k != "weights_sha256"}
+    typer.echo(format_table([("run", str(run.path)), *summary.items()]))
+
+
+@eval_app.command("partition")
+def eval_partition_cmd(
+    run_dir: Optional[str] = typer.Argument(None, help="A finished train-compression run (omit with --embedding)."),
+    embedding: Optional[str] = typer.Option(None, "--embedding", help="A train-embedding run: build the MAD centroid partition (Algorithm 7.1, g(s, C) of eq. 7.13) from its learned distance over --dataset."),
+    dataset: Optional[str] = typer.Option(None, "--dataset", help="Dataset whose states, in trajectory order, propose the centroids (needed with --embedding); with a compression run: also report regions over it."),
+    threshold: Optional[float] = typer.Option(None, "--threshold", "-t", help="Distance threshold d_t of Algorithm 7.1: a state farther than d_t from every centroid becomes a centroid (needed with --embedding)."),
+    env: Optional[str] = typer.Option(None, "--env", help="Grid world with a known state graph (e.g. madrep/NineRooms0-v0): report M, |E|, strong connectivity, equivalent subMDPs, ARI/NMI against its rooms."),
+    env_kwargs: Optional[str] = typer.Option(None, "--env-kwargs", help="JSON object of keyword arguments for --env (obs_mode is set from the run's observations). Default: none."),
+    report: Optional[str] = typer.Option(None, "--report", help="Also write the figures as flat JSON to this path (default: none)."),
+    plot: Optional[str] = typer.Option(None, "--plot", help="PNG region map: with --env over the grid, one panel per inventory value (Fig. 6.1, 6.2); without, over the 2-D box of --dataset's observations (MountainCar position x velocity, Fig. 6.7). Default: none."),
+    seed: int = typer.Option(0, "--seed", help="Accepted for a uniform interface: the evaluation draws no random numbers (default 0)."),
+) -> None:
+    """Evaluate a state partition: number of regions, max subMDP size M (Def. 2), exit states |E| (Def. 4),
+    strong connectivity (Def. 5), candidate equivalent subMDPs (Def. 3), agreement with the known rooms."""
+    from madrep.atomic import write_json
+    from madrep.eval.partition import CompressionPartition, centroid_partition, evaluate_partition, format_table
+
+    ds = _load(dataset)
+    if (run_dir is None) == (embedding is None):
+        raise BadInput("give either a compression RUN or --embedding RUN (with --dataset and --threshold)")
+    if embedding is not None:
+        if ds is None or threshold is None:
+            raise BadInput("--embedding needs --dataset (states that propose centroids) and --threshold d_t")
+        emb = _embedding(embedding, ds)
+        part = centroid_partition(emb, ds.observations, threshold)
+        shape, source = emb.obs_shape, embedding
+    else:
+        from madrep.train.compression import load_compression
+
+        comp = load_compression(run_dir)
+        if ds is not None and tuple(ds.obs_shape) != comp.obs_shape:
+            raise BadInput(f"{dataset}: observations have shape {tuple(ds.obs_shape)}, the compression run {run_dir} takes {comp.obs_shape}")
+        part, shape, source = CompressionPartition(comp), comp.obs_shape, run_dir
+    result = evaluate_partition(part, env_id=env, dataset=ds, obs_shape=shape, env_kwargs=json_object(env_kwargs, "--env-kwargs"),
+                                plot=plot)
+    result = {"source": str(source), **result}
+    typer.echo(format_table(list(result.items())))
+    if report is not None:
+        write_json(report, result)
+
+
+@eval_app.command("bottleneck")
+def eval_bottleneck_cmd(
+    embedding: str = typer.Option(..., "--embedding", help="A finished train-embedding run whose learned distance d_MAD is used."),
+    env: Optional[str] = typer.Option(None, "--env", help="Grid world with a known state graph: score all its states and compare with exact MAD and networkx closeness/betweenness. Default: none (score --dataset's states)."),
+    dataset: Optional[str] = typer.Option(None, "--dataset", help="Without --env: score the dataset's distinct observations (at most --max-states of them)."),
+    top: int = typer.Option(10, "--top-k", help="Number of top states to list and to compare rankings on (overlap@k) (default 10)."),
+    ranking: str = typer.Option("closeness", "--ranking", help="closeness (default): eq. 7.15, (sum_s' d_MAD(s, s'))^-1, the thesis' measure and computable from learned distances alone; it peaks around KeyDoorGridWorld's key (Fig. 7.2) but in the middle of the four-room map. betweenness: fraction of sampled pairs with s on a shortest path by the same distances; it singles out the four-room doorways."),
+    symmetrize: str = typer.Option("min", "--symmetrize", help="min (default): d(s, s') := min(d(s, s'), d(s', s)), finite when either direction is reachable; none: outgoing distances as in eq. 7.15. Unreachable (inf) pairs are ignored with the Wasserman-Faust scaling."),
+    pairs: int = typer.Option(20000, "--pairs", help="Sampled (a, b) pairs for betweenness (default 20000)."),
+    max_states: int = typer.Option(2000, "--max-states", help="Without --env: at most this many distinct dataset states (a seeded random subset) (default 2000)."),
+    env_kwargs: Optional[str] = typer.Option(None, "--env-kwargs", help="JSON object of keyword arguments for --env. Default: none."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the pair sample and the state subset (default 0)."),
+    report: Optional[str] = typer.Option(None, "--report", help="Also write the figures as flat JSON to this path (default: none)."),
+    plot: Optional[str] = typer.Option(None, "--plot", help="PNG heat map of the score with the top-k marked (Fig. 7.2). Default: none."),
+) -> None:
+    """Bottleneck states by MAD centrality (eq. 7.15) of a learned embedding; with --env, compared with
+    exact-MAD centrality and networkx closeness and betweenness (Spearman, overlap@k)."""
+    from madrep.atomic import write_json
+    from madrep.eval.bottleneck import evaluate_bottlenecks, format_bottlenecks
+
+    ds = _load(dataset)
+    emb = _embedding(embedding, ds)
+    rep, tops = evaluate_bottlenecks(emb, env_id=env, dataset=ds, obs_shape=emb.obs_shape, env_kwargs=json_object(env_kwargs, "--env-kwargs"),
+                                     top=top, ranking=ranking, how=symmetrize, n_pairs=pairs, max_states=max_states, seed=seed, plot=plot)
+    typer.echo(format_bottlenecks({"embedding": embedding, **rep}, tops))
+    if report is not None:
+        write_json(report, {"embedding": embedding, **rep, "top_states": [list(s) if isinstance(s, tuple) else s for s, _ in tops],
+                            "top_scores": [v for _, v in tops]})
+
+
+@eval_app.command("compression-curve")
+def eval_compression_curve_cmd(
+    env: str = typer.Option("madrep/NineRooms0-v0", "--env", help="Grid world with known rooms (default madrep/NineRooms0-v0)."),
+    sizes: str = typer.Option("50,100,200,500,1000", "--sizes", help="Replay-memory sizes in trajectories, comma separated (default 50,100,200,500,1000)."),
+    seeds: int = typer.Option(3, "--seeds", help="Seeds per size (default 3)."),
+    out: str = typer.Option(..., "--out", help="Directory for curve.json, curve.png and the runs/ trained on the way."),
+    regions: int = typer.Option(9, "--regions", "-k", help="Number of regions |Z| (default 9)."),
+    episode_steps: int = typer.Option(100, "--episode-steps", help="Length of every random trajectory (default 100, §6.2.1)."),
+    steps: int = typer.Option(3000, "--steps", help=_W["steps"]),
+    batch: int = typer.Option(32, "--batch", help=_W["batch"]),
+    w_h: float = typer.Option(2.0, "--w-h", help=_W["w_h"]),
+    w_d: float = typer.Option(0.1, "--w-d", help=_W["w_d"]),
+    lr: float = typer.Option(1e-3, "--lr", help=_W["lr"]),
+    restarts: int = typer.Option(3, "--restarts", help=_W["restarts"]),
+    env_kwargs: Optional[str] = typer.Option(None, "--env-kwargs", help="JSON object of keyword arguments for --env. Default: none."),
+    seed: int = typer.Option(0, "--seed", help="Base seed: run s trains with seed + s on walks seeded 1000 * s + size (default 0)."),
+    threads: int = typer.Option(1, "--threads", help="torch CPU threads (default 1)."),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar (also off when stderr is not a terminal)."),
+) -> None:
+    """Fig. 6.3: error of the compression function against the rooms as the replay memory grows."""
+    from madrep.eval.compression_curve import compression_curve, format_curve
+
+    try:
+        ns = [int(s) for s in sizes.split(",") if s.strip()]
+    except ValueError:
+        raise BadInput(f"--sizes: expected comma-separated integers, got {sizes!r}") from None
+    cfg = _config(regions, "auto", steps, batch, w_h, w_d, lr, 1e-2, 128, 2, -1, seed, threads, True, restarts)
+    from madrep.train.compression import check_config
+
+    check_config(cfg)
+    result = compression_curve(env, ns, seeds, out, cfg, env_kwargs=json_object(env_kwargs, "--env-kwargs"),
+                               episode_steps=episode_steps, quiet=_quiet(quiet))
+    typer.echo(format_curve(result))
+
+
+def _load(dataset: Optional[str]):
+    if dataset is None:
+        return None
+    from madrep.data import load_dataset
+
+    return load_dataset(dataset)
+
+
+def _embedding(run: str, ds):
+    import madrep
+
+    emb = madrep.load_embedding(run)
+    if ds is not None and tuple(ds.obs_shape) != tuple(emb.obs_shape):
+        raise BadInput(f"{ds.source or 'dataset'}: observations have shape {tuple(ds.obs_shape)}, the embedding {run} takes {tuple(emb.obs_shape)}")
+    return emb

@@ -1,0 +1,115 @@
+"""``madrep eval compare``: the chapter-8 table (Figs. 8.2, 8.3) — Plan-Dist, GCSL, GCSL-TVP, the shaped
+and unshaped agents when given, and the dataset itself, on the same goal episodes."""
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from madrep.errors import BadInput
+from madrep.eval.plan_dist import PlanDistConfig, evaluate_plan_dist, format_metrics
+
+
+def dataset_row(dataset: Any) -> dict[str, Any]:
+    """The dataset's own figures: mean return, terminated fraction (success), mean episode length."""
+    rets = dataset.episode_returns()
+    ends = dataset.step_offsets[1:] - 1
+    term = dataset.terminations[ends] if dataset.n_steps else np.zeros(0, bool)
+    return {"method": "dataset", "n_episodes": int(dataset.n_episodes), "success_rate": float(np.mean(term)),
+            "mean_final_distance": None, "mean_path_length": float(dataset.episode_lengths.mean()),
+            "mean_return": float(rets.mean()), "max_return": float(rets.max())}
+
+
+def shaping_rows(report: str | os.PathLike) -> dict[str, dict[str, Any]]:
+    """Rows for DDQN(-PR) / DDPG(-PR) from an ``eval shaping --report`` JSON (final return over seeds)."""
+    p = Path(report)
+    try:
+        data = json.loads(p.read_text())
+    except (OSError, ValueError) as e:
+        raise BadInput(f"{p}: not a readable shaping report ({type(e).__name__})") from None
+    rows = {}
+    for name in ("DDQN", "DDQN-PR", "DDPG", "DDPG-PR"):
+        key = name.lower().replace("-", "_")
+        if f"{key}_final_return_mean" in data:
+            rows[name] = {"method": name, "n_episodes": None, "mean_return": float(data[f"{key}_final_return_mean"])}
+    if not rows:
+        raise BadInput(f"{p}: no *_final_return_mean keys (expected the --report of 'madrep eval shaping')")
+    return rows
+
+
+def evaluate_compare(env_id: str, *, dataset: str | None = None, embedding: str | None = None, dynamics: str | None = None,
+                     gcsl: str | None = None, gcsl_tvp: str | None = None, shaping_report: str | None = None,
+                     episodes: int = 20, seed: int = 0, n_sequences: int = 1024, horizon: int = 10, bins: int = 5,
+                     plots: str | os.PathLike | None = None, report: str | os.PathLike | None = None,
+                     threads: int | None = 1, progress: bool = False) -> dict[str, dict[str, Any]]:
+    """Evaluate every given method on the same ``episodes`` goal episodes (seeds ``seed + i``); return rows by method."""
+    from madrep.atomic import write_json
+    from madrep.eval.gcsl import evaluate_gcsl
+
+    if (embedding is None) != (dynamics is None):
+        raise BadInput("--embedding and --dynamics go together (Plan-Dist needs both)")
+    rows: dict[str, dict[str, Any]] = {}
+    eps: dict[str, list] = {}
+    if embedding is not None:
+        m = evaluate_plan_dist(embedding, dynamics, env_id, PlanDistConfig(n_sequences, horizon, bins, episodes, seed),
+                               threads=threads, progress=progress)
+        eps["Plan-Dist"] = m.pop("_episodes")
+        rows["Plan-Dist"] = m
+    for name, run in (("GCSL", gcsl), ("GCSL-TVP", gcsl_tvp)):
+        if run is not None:
+            m = evaluate_gcsl(run, env_id, episodes=episodes, seed=seed, threads=threads, progress=progress)
+            eps[name] = m.pop("_episodes")
+            rows[name] = m
+    if shaping_report is not None:
+        rows.update(shaping_rows(shaping_report))
+    if dataset is not None:
+        from madrep.data import load_dataset
+
+        rows["dataset"] = dataset_row(load_dataset(dataset))
+    if not rows:
+        raise BadInput("nothing to compare: give --embedding/--dynamics, --gcsl, --gcsl-tvp, --shaping or --dataset")
+    if plots is not None and eps:
+        _plot(eps, rows, Path(plots), env_id)
+    if report is not None:
+        write_json(report, {"env_id": env_id, "episodes": episodes, "seed": seed,
+                            **{f"{k.lower().replace('-', '_')}_{m}": v for k, r in rows.items() for m, v in r.items()
+                               if m not in ("method", "env_id") and isinstance(v, (int, float)) and v is not None}})
+    return rows
+
+
+def format_compare(rows: dict[str, dict[str, Any]]) -> str:
+    return format_metrics(rows)
+
+
+def _plot(eps: dict[str, list], rows: dict[str, dict[str, Any]], out: Path, env_id: str) -> None:
+    """Fig. 8.3-style boxes (final distance, path length) and Fig. 8.2-style returns."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from madrep.atomic import atomic_path
+
+    out.mkdir(parents=True, exist_ok=True)
+    names = list(eps)
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4))
+    for ax, key, label in ((axes[0], "final_distance", "final distance to goal"), (axes[1], "path_length", "path length"),
+                           (axes[2], "ret", "episode return")):
+        data = [[getattr(e, key) for e in eps[n]] for n in names]
+        ax.boxplot(data, showmeans=True)
+        ax.set_xticks(range(1, len(names) + 1), names)
+        ax.set_title(label)
+        if key == "ret":
+            for ref in ("dataset", "DDQN", "DDQN-PR", "DDPG", "DDPG-PR"):
+                if ref in rows:
+                    ax.axhline(rows[ref]["mean_return"], ls="--", lw=1, label=f"{ref} mean", color={"dataset": "gray"}.get(ref))
+            if any(r in rows for r in ("dataset", "DDQN", "DDPG")):
+                ax.legend(fontsize=8)
+    fig.suptitle(f"{env_id}: {', '.join(names)} ({len(eps[names[0]])} goal episodes each)")
+    fig.tight_layout()
+    with atomic_path(out / "compare.png") as tmp:
+        fig.savefig(tmp, format="png", dpi=100)
+    plt.close(fig)

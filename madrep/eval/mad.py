@@ -1,0 +1,127 @@
+"""``madrep eval mad``: a MAD embedding against exact MAD over every pair of states.
+
+Metrics (Steccanella et al. 2025): Pearson and Spearman correlation, ratio CV (std/mean of
+predicted/true over pairs with 0 < true < inf), MSE, mean and max absolute error; the rate of
+held-out trajectory pairs whose prediction exceeds the trajectory-distance upper bound (eq. 7.5);
+and an asymmetry score mean|d(a,b) - d(b,a)| / mean d for prediction and truth.
+"""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from madrep.errors import RunDirError
+
+from .metrics import asymmetry, mad_metrics
+
+
+def exact_graph(env_id: str, env_kwargs: dict[str, Any] | None = None) -> Any:
+    """Exact MAD StateGraph of a registered discrete world (``madrep.envs.exact_mad``)."""
+    import madrep.envs as envs
+
+    return envs.exact_mad(env_id, **dict(env_kwargs or {}))
+
+
+def check_observation_space(env_shape: Sequence[int], run_shape: Sequence[int], what: str) -> None:
+    """Refuse an env whose observations don't have the run's observation shape."""
+    if tuple(env_shape) != tuple(run_shape):
+        raise RunDirError(f"{what}: observations have shape {tuple(env_shape)}, but the embedding was trained on shape {tuple(run_shape)}")
+
+
+def holdout_pairs(dataset: Any, n_pairs: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Observations (src, dst) and d_TD of ``n_pairs`` within-episode pairs of ``dataset``."""
+    from madrep.data.samplers import PairSampler
+
+    pb = PairSampler(dataset, np.random.default_rng(seed)).sample(n_pairs)
+    return dataset.observations[pb.i], dataset.observations[pb.j], pb.d_td
+
+
+def random_walk_dataset(env_id: str, env_kwargs: dict[str, Any], n_episodes: int, seed: int) -> Any:
+    """A fresh random-walk dataset of the env (held out from training: a different seed stream)."""
+    import madrep.envs as envs
+    from madrep.collect.grid_walks import grid_random_walks
+
+    env = envs.make(env_id, **env_kwargs).unwrapped
+    return grid_random_walks(env, n_episodes, seed=seed)
+
+
+def evaluate_mad(
+    run_dir: str | os.PathLike,
+    env_id: str,
+    env_kwargs: dict[str, Any] | None = None,
+    *,
+    dataset: Any | None = None,
+    n_holdout_pairs: int = 20000,
+    n_holdout_episodes: int = 100,
+    plots: str | os.PathLike | None = None,
+    seed: int = 12345,
+) -> dict[str, Any]:
+    """Metrics of the embedding in ``run_dir`` against exact MAD of ``env_id`` (flat dict).
+
+    Upper-bound violations are counted on pairs of ``dataset`` (a Dataset) or, by default, of a
+    fresh random-walk rollout of the env seeded with ``seed``; a violation is a prediction above
+    d_TD + 1e-3.
+    """
+    from madrep.embedding import load_embedding
+
+    emb = load_embedding(run_dir)
+    env_kwargs = dict(env_kwargs or {})
+    graph = exact_graph(env_id, env_kwargs)
+    obs = np.asarray(graph.observations)
+    check_observation_space(obs.shape[1:], emb.obs_shape, f"--env {env_id}")
+    pred = emb.pairwise(obs)
+    true = graph.distances
+    out: dict[str, Any] = {"env_id": env_id, "run_dir": str(run_dir), "n_states": int(graph.n_states)}
+    out.update(mad_metrics(pred, true))
+    finite = np.isfinite(true)
+    out["asymmetry_pred"] = asymmetry(pred, finite)
+    out["asymmetry_true"] = asymmetry(true, finite)
+
+    if dataset is None:
+        dataset = random_walk_dataset(env_id, env_kwargs, n_holdout_episodes, seed)
+        out["holdout"] = f"random walks ({n_holdout_episodes} episodes, seed {seed})"
+    else:
+        out["holdout"] = str(getattr(dataset, "source", "") or "dataset")
+    check_observation_space(dataset.obs_shape, emb.obs_shape, f"holdout dataset {out['holdout']}")
+    src, dst, d_td = holdout_pairs(dataset, n_holdout_pairs, seed)
+    p = emb.distance(src, dst)
+    out["upper_bound_violation_rate"] = float(np.mean(p > d_td + 1e-3))
+    out["mean_upper_bound_excess"] = float(np.mean(np.maximum(p - d_td, 0.0)))
+    out["n_holdout_pairs"] = int(len(d_td))
+    out["objective"] = emb.config.get("objective_resolved")
+    out["head"] = emb.head
+    if plots is not None:
+        from .plots import mad_plots
+
+        out["plots"] = [str(p) for p in mad_plots(Path(plots), graph, pred, emb.embed(obs), title=f"{Path(run_dir).name} on {env_id}")]
+    return out
+
+
+def format_table(rows: Sequence[tuple[str, Any]], header: tuple[str, str] | None = None) -> str:
+    """Two aligned columns: names left, values right-aligned (floats with 4 significant digits)."""
+    def fmt(v: Any) -> str:
+        if isinstance(v, float):
+            return f"{v:.4g}" if np.isfinite(v) else str(v)
+        if isinstance(v, (list, tuple)):
+            return ", ".join(map(str, v))
+        return str(v)
+
+    cells = [(str(k), fmt(v)) for k, v in rows]
+    if header:
+        cells = [header, ("-" * len(header[0]), "-" * len(header[1]))] + cells
+    w0 = max(len(k) for k, _ in cells)
+    w1 = max(len(v) for _, v in cells)
+    return "\n".join(f"{k:<{w0}}  {v:>{w1}}" for k, v in cells)
+
+
+REPORT_ORDER = ("pearson", "spearman", "ratio_cv", "mse", "mean_abs_error", "max_abs_error", "upper_bound_violation_rate",
+                "mean_upper_bound_excess", "asymmetry_pred", "asymmetry_true", "n_pairs", "n_states", "n_holdout_pairs",
+                "objective", "head", "env_id", "holdout")
+
+
+def report_rows(metrics: dict[str, Any]) -> list[tuple[str, Any]]:
+    keys = [k for k in REPORT_ORDER if k in metrics] + [k for k in metrics if k not in REPORT_ORDER and k not in ("plots", "run_dir")]
+    return [(k, metrics[k]) for k in keys]

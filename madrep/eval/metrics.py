@@ -1,0 +1,71 @@
+"""Quality of a learned distance against exact MAD (the metrics of Steccanella et al. 2025)."""
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+
+def pairwise_distances(distance: Callable[[np.ndarray, np.ndarray], np.ndarray], obs: np.ndarray, chunk: int = 1 << 16) -> np.ndarray:
+    """Matrix D[a, b] = distance(obs[a], obs[b]) over all ordered pairs, batched."""
+    n = len(obs)
+    ia, ib = np.divmod(np.arange(n * n), n)
+    out = np.empty(n * n, dtype=np.float64)
+    for k in range(0, n * n, chunk):
+        out[k : k + chunk] = distance(obs[ia[k : k + chunk]], obs[ib[k : k + chunk]])
+    return out.reshape(n, n)
+
+
+def pearson(a: np.ndarray, b: np.ndarray) -> float:
+    """Pearson correlation (numpy; scipy.stats takes seconds to import)."""
+    a, b = a - a.mean(), b - b.mean()
+    den = np.sqrt((a * a).sum() * (b * b).sum())
+    return float((a * b).sum() / den) if den > 0 else float("nan")
+
+
+def average_ranks(x: np.ndarray) -> np.ndarray:
+    """Ranks 1..n with ties given their average rank (as scipy.stats.rankdata)."""
+    _, inv, counts = np.unique(x, return_inverse=True, return_counts=True)
+    ends = np.cumsum(counts)
+    return ((ends - counts + 1 + ends) / 2.0)[inv]
+
+
+def spearman(a: np.ndarray, b: np.ndarray) -> float:
+    """Spearman rank correlation with average ranks for ties."""
+    return pearson(average_ranks(a), average_ranks(b))
+
+
+def mad_metrics(pred: np.ndarray, true: np.ndarray) -> dict[str, float]:
+    """Compare predicted and exact MAD over ordered pairs with 0 < true < inf.
+
+    pearson, spearman, ratio_cv = std/mean of pred/true, mse, mean/max absolute error, n_pairs.
+    """
+    pred, true = np.asarray(pred, np.float64).ravel(), np.asarray(true, np.float64).ravel()
+    m = np.isfinite(true) & (true > 0)
+    p, t = pred[m], true[m]
+    if len(t) < 2:
+        return {"pearson": float("nan"), "spearman": float("nan"), "ratio_cv": float("nan"), "mse": float("nan"),
+                "mean_abs_error": float("nan"), "max_abs_error": float("nan"), "n_pairs": int(len(t))}
+    r = p / t
+    err = p - t
+    const = np.ptp(p) == 0
+    return {
+        "pearson": float("nan") if const else pearson(p, t),
+        "spearman": float("nan") if const else spearman(p, t),
+        "ratio_cv": float(r.std() / r.mean()) if r.mean() != 0 else float("inf"),
+        "mse": float(np.mean(err**2)),
+        "mean_abs_error": float(np.mean(np.abs(err))),
+        "max_abs_error": float(np.max(np.abs(err))),
+        "n_pairs": int(len(t)),
+    }
+
+
+def asymmetry(d: np.ndarray, mask: np.ndarray | None = None) -> float:
+    """mean |d(a, b) - d(b, a)| / mean d over ordered pairs (a != b) where ``mask`` holds both ways."""
+    d = np.asarray(d, np.float64)
+    m = ~np.eye(len(d), dtype=bool) if mask is None else mask & mask.T & ~np.eye(len(d), dtype=bool)
+    m &= np.isfinite(d) & np.isfinite(d.T)
+    if not m.any():
+        return float("nan")
+    mean = d[m].mean()
+    return float(np.abs(d - d.T)[m].mean() / mean) if mean > 0 else 0.0

@@ -1,0 +1,113 @@
+"""PNG plots of a MAD embedding against exact MAD (matplotlib, Agg backend)."""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from madrep.atomic import atomic_path
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig: Any, dest: Path) -> Path:
+    with atomic_path(dest) as tmp:
+        fig.savefig(tmp, dpi=110, bbox_inches="tight", format="png")
+    _plt().close(fig)
+    return dest
+
+
+def scatter_plot(dest: Path, pred: np.ndarray, true: np.ndarray, title: str = "", max_points: int = 20000, seed: int = 0) -> Path:
+    """Predicted vs exact MAD over ordered pairs with 0 < true < inf, with the identity line."""
+    plt = _plt()
+    m = np.isfinite(true) & (true > 0)
+    p, t = pred[m], true[m]
+    if len(t) > max_points:
+        k = np.random.default_rng(seed).choice(len(t), max_points, replace=False)
+        p, t = p[k], t[k]
+    fig, ax = plt.subplots(figsize=(5, 5))
+    jitter = np.random.default_rng(seed).uniform(-0.2, 0.2, len(t))
+    ax.scatter(t + jitter, p, s=2, alpha=0.25, color="tab:blue", rasterized=True)
+    hi = float(max(t.max(), p.max())) if len(t) else 1.0
+    ax.plot([0, hi], [0, hi], "k--", lw=1, label="prediction = MAD")
+    ax.set_xlabel("exact MAD d(s, g)")
+    ax.set_ylabel("predicted d(phi(s), phi(g))")
+    ax.set_title(title or "predicted vs exact MAD")
+    ax.legend(loc="upper left")
+    return _save(fig, dest)
+
+
+def _grid_image(states: np.ndarray, values: np.ndarray, inv: int) -> np.ndarray:
+    w, h = int(states[:, 0].max()) + 1, int(states[:, 1].max()) + 1
+    img = np.full((h, w), np.nan)
+    m = states[:, 2] == inv if states.shape[1] > 2 else np.ones(len(states), bool)
+    img[states[m, 1], states[m, 0]] = values[m]
+    return img
+
+
+def heatmap_plot(dest: Path, states: np.ndarray, pred: np.ndarray, true: np.ndarray, ref: int, title: str = "") -> Path:
+    """Exact and predicted distance from state ``ref`` to every state, drawn on the grid (one row per inventory)."""
+    plt = _plt()
+    invs = np.unique(states[:, 2]) if states.shape[1] > 2 else np.array([0])
+    fig, axes = plt.subplots(len(invs), 2, figsize=(8, 3.6 * len(invs)), squeeze=False)
+    t = np.where(np.isfinite(true[ref]), true[ref], np.nan)
+    vmax = np.nanmax(t) if np.isfinite(t).any() else 1.0
+    for r, inv in enumerate(invs):
+        for c, (vals, name) in enumerate(((t, "exact MAD"), (pred[ref], "predicted"))):
+            ax = axes[r, c]
+            im = ax.imshow(_grid_image(states, vals, inv), cmap="viridis", vmin=0, vmax=vmax, origin="upper")
+            if states[ref, 2] == inv:
+                ax.plot(states[ref, 0], states[ref, 1], "r*", ms=12)
+            ax.set_title(f"{name} from {tuple(int(v) for v in states[ref])}" + (f", inventory {inv}" if len(invs) > 1 else ""))
+            ax.set_xticks([]), ax.set_yticks([])
+            fig.colorbar(im, ax=ax, fraction=0.046)
+    fig.suptitle(title)
+    return _save(fig, dest)
+
+
+def projection_plot(dest: Path, states: np.ndarray, z: np.ndarray, true: np.ndarray, ref: int, title: str = "") -> Path:
+    """2-D PCA projection of phi over every state (thesis Fig. 7.1), coloured by exact MAD from ``ref``."""
+    from sklearn.decomposition import PCA
+
+    plt = _plt()
+    xy = PCA(n_components=2, random_state=0).fit_transform(z.astype(np.float64)) if z.shape[1] >= 2 else np.c_[z, np.zeros(len(z))]
+    fig, ax = plt.subplots(figsize=(5.5, 5))
+    color = np.where(np.isfinite(true[ref]), true[ref], np.nan)
+    invs = np.unique(states[:, 2]) if states.shape[1] > 2 else np.array([0])
+    markers = "os^Dv"
+    sc = None
+    for k, inv in enumerate(invs):
+        m = states[:, 2] == inv if states.shape[1] > 2 else np.ones(len(states), bool)
+        sc = ax.scatter(xy[m, 0], xy[m, 1], c=color[m], cmap="viridis", s=18, marker=markers[k % len(markers)],
+                        label=f"inventory {inv}" if len(invs) > 1 else None, edgecolors="none")
+    if sc is not None:
+        fig.colorbar(sc, ax=ax, label=f"exact MAD from {tuple(int(v) for v in states[ref])}")
+    if len(invs) > 1:
+        ax.legend()
+    ax.set_xlabel("PC 1")
+    ax.set_ylabel("PC 2")
+    ax.set_title(title or "embedding, 2-D PCA")
+    return _save(fig, dest)
+
+
+def mad_plots(out_dir: Path, graph: Any, pred: np.ndarray, z: np.ndarray, title: str = "") -> list[Path]:
+    """scatter.png, heatmap.png (from the first state) and projection.png in ``out_dir``."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    states = np.asarray(graph.states)
+    true = np.asarray(graph.distances)
+    reach = np.isfinite(true).sum(1)
+    ref = int(np.argmax(reach))  # a state from which most states are reachable
+    return [
+        scatter_plot(out_dir / "scatter.png", pred, true, title),
+        heatmap_plot(out_dir / "heatmap.png", states, pred, true, ref, title),
+        projection_plot(out_dir / "projection.png", states, z.reshape(len(states), -1), true, ref, title),
+    ]

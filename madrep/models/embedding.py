@@ -1,0 +1,51 @@
+"""The MAD embedding network: an encoder phi_theta and a distance head d (thesis §7.1.2-7.1.3, §8.1).
+
+``MADNet.distance(x_s, x_g) = d(phi(x_s), phi(x_g))`` estimates d_MAD(s, g). The architecture is
+rebuilt from a plain dict (``arch``) stored in the run's config.json, and the weights (including
+the input statistics, which are buffers) come from safetensors: loading executes no code.
+"""
+from __future__ import annotations
+
+from typing import Any
+
+import torch
+from torch import nn
+
+from .encoders import CNNEncoder, InputFeatures, MLPEncoder
+from .heads import make_head
+
+
+class MADNet(nn.Module):
+    """phi_theta followed by a distance head."""
+
+    def __init__(self, encoder: nn.Module, head: nn.Module) -> None:
+        super().__init__()
+        self.encoder, self.head = encoder, head
+
+    def embed(self, x: torch.Tensor) -> torch.Tensor:
+        return self.encoder(x)
+
+    def forward(self, xs: torch.Tensor, xg: torch.Tensor) -> torch.Tensor:
+        return self.head(self.encoder(xs), self.encoder(xg))
+
+
+def build_mad_net(arch: dict[str, Any], stats: dict[str, torch.Tensor] | None = None) -> MADNet:
+    """Build a MADNet from ``arch`` (obs_shape, encoder, dim, hidden, layers, bins, head, live, scale).
+
+    ``stats`` (low, high, mean, std of the training observations) initialise the input
+    standardisation; without them placeholders are used that ``load_state_dict`` overwrites.
+    """
+    obs_shape = tuple(arch["obs_shape"])
+    dim = int(arch["dim"])
+    if arch["encoder"] == "cnn":
+        enc: nn.Module = CNNEncoder(obs_shape, dim=dim, hidden=int(arch["hidden"]), scale=float(arch.get("scale", 1 / 255)))
+    else:
+        n = 1
+        for k in obs_shape:
+            n *= int(k)
+        if stats is None:
+            live = torch.tensor(arch["live"], dtype=torch.bool)
+            stats = {"low": torch.zeros(n), "high": live.float(), "mean": torch.zeros(n), "std": torch.ones(n)}
+        feats = InputFeatures(stats["low"], stats["high"], stats["mean"], stats["std"], bins=int(arch["bins"]))
+        enc = MLPEncoder(feats, dim=dim, hidden=int(arch["hidden"]), layers=int(arch["layers"]))
+    return MADNet(enc, make_head(arch["head"], dim, groups=int(arch.get("head_groups", 8)), alpha=float(arch.get("head_alpha", 0.5))))

@@ -1,0 +1,102 @@
+"""Encoders phi_theta: observation -> R^dim (thesis §7.1.2). MLP for vectors, CNN for images.
+
+Vector inputs are first standardised with statistics of the training data (stored in the run, so
+a loaded embedding reproduces them) and optionally expanded into per-coordinate radial-basis
+features ("soft one-hot bins" spanning the data range). The expansion lets a small MLP cut sharply
+at walls that separate observations which are close in input space, while staying a smooth
+function that answers for observations never seen (jittered or continuous states).
+"""
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+
+class InputFeatures(nn.Module):
+    """x -> [(x - mean) / std, rbf_1(x_1) .. rbf_B(x_1), .., rbf_B(x_n)].
+
+    rbf_b(x_i) = exp(-((x_i - c_ib) / w_i)^2 / 2) (0 below 1e-4) with B centres c_ib evenly spread over the data
+    range [low_i, high_i] and width w_i = (high_i - low_i) / (B - 1). Coordinates that take a single
+    value in the data get no bins (their width would be 0).
+    """
+
+    def __init__(self, low: torch.Tensor, high: torch.Tensor, mean: torch.Tensor, std: torch.Tensor, bins: int = 0) -> None:
+        super().__init__()
+        self.register_buffer("mean", mean.float().clone())
+        self.register_buffer("std", std.float().clamp_min(1e-6).clone())
+        self.bins = int(bins)
+        span = (high - low).float()
+        live = span > 1e-6
+        self.register_buffer("live", live.clone())
+        if self.bins > 1:
+            t = torch.linspace(0.0, 1.0, self.bins)
+            centres = low.float()[:, None] + span[:, None] * t[None, :]
+            width = (span / (self.bins - 1)).clamp_min(1e-6)
+            self.register_buffer("centres", centres[live])
+            self.register_buffer("width", width[live])
+        self.out_dim = int(mean.numel()) + (int(live.sum()) * self.bins if self.bins > 1 else 0)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        x = x.float()
+        feats = [(x - self.mean) / self.std]
+        if self.bins > 1:
+            u = (x[..., self.live, None] - self.centres) / self.width[:, None]
+            rbf = torch.exp(-0.5 * u.square())
+            # truncate the tails: tiny values would be denormal floats, which slow matmuls ~3x
+            feats.append(torch.where(rbf < 1e-4, torch.zeros_like(rbf), rbf).flatten(-2))
+        return torch.cat(feats, dim=-1)
+
+
+class MLPEncoder(nn.Module):
+    """phi(x) = MLP(InputFeatures(x)) for flat vector observations."""
+
+    def __init__(self, features: InputFeatures, dim: int = 64, hidden: int = 256, layers: int = 2) -> None:
+        super().__init__()
+        self.features = features
+        mods: list[nn.Module] = []
+        n = features.out_dim
+        for _ in range(layers):
+            mods += [nn.Linear(n, hidden), nn.ReLU()]
+            n = hidden
+        mods.append(nn.Linear(n, dim))
+        self.net = nn.Sequential(*mods)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.net(self.features(x.flatten(1) if x.dim() > 2 else x))
+
+
+class CNNEncoder(nn.Module):
+    """phi(x) for image observations (H, W, C) or (C, H, W); pixels are multiplied by ``scale``."""
+
+    def __init__(self, obs_shape: tuple[int, ...], dim: int = 64, hidden: int = 256, channels_last: bool | None = None, scale: float = 1.0 / 255.0) -> None:
+        super().__init__()
+        self.scale = float(scale)
+        if len(obs_shape) != 3:
+            raise ValueError(f"CNNEncoder needs (H, W, C) or (C, H, W) observations, got shape {obs_shape}")
+        self.channels_last = obs_shape[-1] <= 4 if channels_last is None else channels_last
+        c, h, w = (obs_shape[2], obs_shape[0], obs_shape[1]) if self.channels_last else obs_shape
+        self.conv = nn.Sequential(
+            nn.Conv2d(c, 32, 3, stride=2, padding=1), nn.ReLU(),
+            nn.Conv2d(32, 64, 3, stride=2, padding=1), nn.ReLU(),
+            nn.Conv2d(64, 64, 3, stride=1, padding=1), nn.ReLU(),
+        )
+        with torch.no_grad():
+            n = self.conv(torch.zeros(1, c, h, w)).numel()
+        self.head = nn.Sequential(nn.Flatten(), nn.Linear(n, hidden), nn.ReLU(), nn.Linear(hidden, dim))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        x = x.float() * self.scale
+        if self.channels_last:
+            x = x.permute(0, 3, 1, 2)
+        return self.head(self.conv(x))
+
+
+def default_bins(obs_dim: int) -> int:
+    """Radial-basis bins per coordinate: many for low-dimensional states, none for wide inputs."""
+    if obs_dim <= 4:
+        return 32
+    if obs_dim <= 16:
+        return 8
+    return 0
+
+

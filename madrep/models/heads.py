@@ -1,0 +1,106 @@
+"""Distance heads d(z_s, z_g) on embeddings: norms, Wide Norms, the max-mean quasimetric.
+
+Every head satisfies d(z, z) = 0 and the triangle inequality d(x, z) <= d(x, y) + d(y, z) by
+construction, so a learned embedding only has to get the *values* right (thesis §7.1.2-7.1.3).
+``forward(zs, zg)`` is the *directed* estimate of the MAD from s to g.
+"""
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+
+def maxmean(x: torch.Tensor, alpha: float, dim: int = -1) -> torch.Tensor:
+    """maxmean(x_1..x_n) = alpha * max_i x_i + (1 - alpha) * mean_i x_i (thesis §7.1.3)."""
+    return alpha * x.amax(dim=dim) + (1.0 - alpha) * x.mean(dim=dim)
+
+
+class LpHead(nn.Module):
+    """Symmetric d(x, y) = ||y - x||_p (eqs. 7.8, 8.1); learns min(d_MAD(s, s'), d_MAD(s', s)) (eq. 7.7)."""
+
+    symmetric = True
+
+    def __init__(self, dim: int, p: float = 1.0) -> None:
+        super().__init__()
+        self.dim, self.p = dim, float(p)
+
+    def forward(self, zs: torch.Tensor, zg: torch.Tensor) -> torch.Tensor:
+        diff = zg - zs
+        if self.p == 1.0:
+            return diff.abs().sum(-1)
+        if self.p == 2.0:  # smooth at 0 so gradients stay finite for d(s, s)
+            return (diff.square().sum(-1) + 1e-12).sqrt() - 1e-6
+        return diff.abs().pow(self.p).sum(-1).pow(1.0 / self.p)
+
+
+class WideNormHead(nn.Module):
+    """Wide Norm (Pitis et al. 2020; thesis §7.1.3), reduced over components with max-mean.
+
+    symmetric:   ||h||_WN = maxmean_i ||W_i h||_2
+    asymmetric:  ||h||_WN = maxmean_i ||W_i relu(h :: -h)||_2   with W_i >= 0 (eqs. 7.11, 7.12)
+
+    where h = z_g - z_s. Non-negative W_i keeps the asymmetric form subadditive (a semi-norm), so
+    d(x, z) <= d(x, y) + d(y, z) holds.
+    """
+
+    def __init__(self, dim: int, components: int = 16, component_dim: int = 16, asymmetric: bool = True, alpha: float = 0.5) -> None:
+        super().__init__()
+        self.dim, self.asymmetric, self.alpha = dim, asymmetric, float(alpha)
+        self.symmetric = not asymmetric
+        n_in = 2 * dim if asymmetric else dim
+        self.W = nn.Parameter(torch.randn(components, component_dim, n_in) / n_in**0.5)
+
+    def weights(self) -> torch.Tensor:
+        return F.softplus(self.W) * 0.1 if self.asymmetric else self.W
+
+    def forward(self, zs: torch.Tensor, zg: torch.Tensor) -> torch.Tensor:
+        h = zg - zs
+        if self.asymmetric:
+            h = F.relu(torch.cat([h, -h], dim=-1))
+        wh = torch.einsum("kmn,...n->...km", self.weights(), h)
+        norms = (wh.square().sum(-1) + 1e-12).sqrt() - 1e-6
+        return maxmean(norms, self.alpha)
+
+
+class MaxMeanHead(nn.Module):
+    """Max-mean quasimetric d(x, y) = alpha * max_k relu(y_k - x_k) + (1 - alpha) * mean_k relu(y_k - x_k).
+
+    The cheap asymmetric distance of Steccanella et al. (2025). With ``groups`` > 1 the embedding is
+    split into groups, the max-mean is taken inside each and the groups are summed (a sum of
+    quasimetrics is a quasimetric), which spreads the work across more coordinates.
+    """
+
+    symmetric = False
+
+    def __init__(self, dim: int, alpha: float = 0.5, groups: int = 1) -> None:
+        super().__init__()
+        if dim % groups:
+            raise ValueError(f"dim {dim} is not divisible by groups {groups}")
+        self.dim, self.alpha, self.groups = dim, float(alpha), int(groups)
+
+    def forward(self, zs: torch.Tensor, zg: torch.Tensor) -> torch.Tensor:
+        r = F.relu(zg - zs)
+        r = r.reshape(*r.shape[:-1], self.groups, self.dim // self.groups)
+        return maxmean(r, self.alpha).sum(-1)
+
+
+HEADS = ("maxmean", "l1", "l2", "widenorm", "widenorm-sym")
+
+
+def make_head(name: str, dim: int, groups: int = 8, alpha: float = 0.5) -> nn.Module:
+    """Build a head by name: maxmean | l1 | l2 | widenorm (asymmetric) | widenorm-sym.
+
+    ``groups`` / ``alpha`` configure the max-mean quasimetric (and alpha the Wide Norm reduction).
+    """
+    if name == "l1":
+        return LpHead(dim, 1.0)
+    if name == "l2":
+        return LpHead(dim, 2.0)
+    if name == "widenorm":
+        return WideNormHead(dim, asymmetric=True, alpha=alpha)
+    if name == "widenorm-sym":
+        return WideNormHead(dim, asymmetric=False, alpha=alpha)
+    if name == "maxmean":
+        return MaxMeanHead(dim, alpha=alpha, groups=groups if dim % groups == 0 else 1)
+    raise ValueError(f"unknown head {name!r} (choose from {', '.join(HEADS)})")

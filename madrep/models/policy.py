@@ -1,0 +1,100 @@
+"""Goal-conditioned policies π_θ(a | s, g) and π_θ(a | s, g, h) for GCSL / GCSL-TVP (thesis §2.6, §8.2.4)."""
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+CONTINUOUS_LOSSES = ("mse", "gaussian")
+
+
+@dataclass
+class GCSLConfig:
+    """Offline GCSL (Ghosh et al. 2020) with hindsight relabelling of sub-trajectories (eq. 2.39):
+
+        max_θ  E_{e, t, k} [ log π_θ(a_t | s_t, g = s_{t+k} [, h = k]) ],   1 <= k <= min(H, T_e − t)
+
+    with (e, t) uniform over the dataset's steps and k uniform, all inside episode e. Discrete actions:
+    cross-entropy. Box actions: Gaussian NLL (``continuous_loss="gaussian"``) or its fixed-variance form,
+    the squared error ||μ_θ(s, g[, h]) − a_t||² (``"mse"``). GCSL-TVP (``tvp``) also feeds h / H.
+    """
+
+    hidden: tuple[int, ...] = (256, 256)
+    batch_size: int = 512
+    lr: float = 5e-4
+    weight_decay: float = 0.0
+    steps: int = 10_000
+    horizon: int | None = None  # largest relabelling offset H (None: the longest episode)
+    tvp: bool = False  # time-varying policy π(a | s, g, h)
+    continuous_loss: str = "mse"
+    holdout: float = 0.1  # fraction of episodes held out for the validation loss
+    log_every: int = 250
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+class GCSLPolicy(nn.Module):
+    """MLP over [(s − μ)/σ, (g − μ)/σ (, h / H)] -> logits (discrete) or a tanh-squashed mean in the box."""
+
+    def __init__(self, obs_dim: int, action_dim: int, discrete: bool, hidden: tuple[int, ...] = (256, 256),
+                 tvp: bool = False, horizon: int = 1, obs_mean: torch.Tensor | None = None,
+                 obs_std: torch.Tensor | None = None, a_low: torch.Tensor | None = None,
+                 a_high: torch.Tensor | None = None) -> None:
+        super().__init__()
+        self.obs_dim, self.action_dim, self.discrete, self.tvp = int(obs_dim), int(action_dim), bool(discrete), bool(tvp)
+        self.register_buffer("horizon", torch.tensor(float(horizon)))
+        self.register_buffer("obs_mean", torch.zeros(obs_dim) if obs_mean is None else obs_mean.float())
+        self.register_buffer("obs_std", torch.ones(obs_dim) if obs_std is None else obs_std.float())
+        n_a = 1 if discrete else action_dim
+        self.register_buffer("a_low", -torch.ones(n_a) if a_low is None else a_low.float().reshape(n_a))
+        self.register_buffer("a_high", torch.ones(n_a) if a_high is None else a_high.float().reshape(n_a))
+        layers: list[nn.Module] = []
+        last = 2 * obs_dim + (1 if tvp else 0)
+        for h in hidden:
+            layers += [nn.Linear(last, int(h)), nn.ReLU()]
+            last = int(h)
+        layers.append(nn.Linear(last, action_dim))
+        self.net = nn.Sequential(*layers)
+        self.log_std = nn.Parameter(torch.zeros(action_dim))
+
+    def forward(self, s: torch.Tensor, g: torch.Tensor, h: torch.Tensor | None = None) -> torch.Tensor:
+        """Logits (B, n_actions) or mean actions (B, action_dim) in the env's box."""
+        x = [(s.flatten(1).float() - self.obs_mean) / self.obs_std, (g.flatten(1).float() - self.obs_mean) / self.obs_std]
+        if self.tvp:
+            if h is None:
+                raise ValueError("a GCSL-TVP policy needs the remaining horizon h")
+            x.append((h.float().reshape(-1, 1) / self.horizon))
+        out = self.net(torch.cat(x, dim=-1))
+        if self.discrete:
+            return out
+        return self.a_low + (torch.tanh(out) + 1.0) * 0.5 * (self.a_high - self.a_low)
+
+    @torch.no_grad()
+    def act(self, s: torch.Tensor, g: torch.Tensor, h: torch.Tensor | None = None) -> torch.Tensor:
+        """Greedy action: argmax of the logits, or the mean."""
+        out = self(s, g, h)
+        return out.argmax(-1) if self.discrete else out
+
+
+def gcsl_loss(policy: GCSLPolicy, out: torch.Tensor, actions: torch.Tensor, continuous_loss: str = "mse") -> torch.Tensor:
+    """−(1/|B|) Σ log π_θ(a_t | s_t, g, h) on relabelled samples (eq. 2.39).
+
+    Discrete: cross-entropy of the logits. Box: Gaussian NLL with a learned log σ, or the squared error
+    (the NLL of a unit-variance Gaussian up to constants).
+    """
+    if policy.discrete:
+        return F.cross_entropy(out, actions.long())
+    a = actions.float().reshape(out.shape)
+    scale = 0.5 * (policy.a_high - policy.a_low).clamp_min(1e-8)  # compare in [−1, 1] units
+    err = (out - a) / scale
+    if continuous_loss == "mse":
+        return err.square().sum(-1).mean()
+    if continuous_loss == "gaussian":
+        log_std = policy.log_std.clamp(-5.0, 2.0)
+        nll = 0.5 * (err / log_std.exp()).square() + log_std + 0.5 * math.log(2 * math.pi)
+        return nll.sum(-1).mean()
+    raise ValueError(f"continuous_loss must be one of {', '.join(CONTINUOUS_LOSSES)}, got {continuous_loss!r}")

@@ -1,0 +1,251 @@
+"""Learned compression function f_psi(z|s) from a trajectory dataset (thesis §6.1.1, loss 6.1).
+
+Each iteration draws a batch D of transitions (s_t, s_{t+1}) uniformly at random from the whole
+replay memory (the dataset), so consecutive samples are uncorrelated, and takes one AdamW step on
+loss 6.1. Of ``restarts`` independent runs the one with the lowest loss 6.1 over the whole memory
+is kept. The deterministic compression g(s) = argmax_z f_psi(z|s) (§6.1.2) partitions the states.
+
+    run = train_compression(load_dataset("walks.hdf5"), "runs/comp", CompressionConfig(n_regions=9))
+    comp = load_compression("runs/comp")
+    comp.probs(obs)    # (N, |Z|) f_psi(.|s)
+    comp.region(obs)   # (N,) g(s)
+"""
+from __future__ import annotations
+
+import os
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+import torch
+
+from madrep.data.dataset import Dataset
+from madrep.errors import BadInput, RunDirError
+from madrep.models.compression import build_compression_net
+from madrep.models.encoders import default_bins
+from madrep.runs import WEIGHTS, RunDir, seed_everything, set_threads
+
+KIND = "compression"
+ENCODERS = ("auto", "mlp", "cnn")
+
+
+@dataclass
+class CompressionConfig:
+    """Hyper-parameters of the compression function (Table 6.1; defaults chosen on NineRooms0).
+
+    Loss 6.1 over a batch D of m transitions chi = (s_t, s_{t+1}) drawn uniformly from the dataset:
+
+        L(D)   = L_Z(D) + w_H * L_H(D) + w_D * L_D(D)
+        L_Z(D) = -(1/m) sum_chi sum_z f(z|s_t) log f(z|s_{t+1})      cross-entropy of consecutive states
+        L_H(D) = sum_z F(z|D) log F(z|D),   F(z|D) = (1/m) sum_chi f(z|s_t)   (-entropy of the mean)
+        L_D(D) = -(1/m) sum_chi sum_z f(z|s_t) log f(z|s_t)          mean per-state entropy
+
+    The thesis writes L_Z as a sum over D; we average it so that w_H and w_D do not change meaning
+    with the batch size (a sum equals the mean with w_H, w_D divided by m). The thesis uses
+    w_H, w_D = 0.2, 0.1 with batch 32 and 4000 iterations on the grid worlds (2, 0.1 on MountainCar).
+
+    w_H trades equally likely regions against few region changes, and no single value serves
+    every world (1000 random trajectories, measured, see benchmarks/partition_acceptance.sh):
+    NineRooms0 (9 equal rooms) needs w_H ~ 2 (ARI 0.96; w_H = 0.2 or 0.5 uses only 5 regions),
+    KeyDoor0 (has-key states are 22 % of the data) needs w_H <= 0.2 (ARI 1.0 with the has-key
+    split; w_H >= 1 cuts the no-key room in two instead). The default is 2.0; pass
+    ``--w-h 0.2`` for KeyDoor0. BatchNorm1d (Table 6.1) keeps f from collapsing to one region
+    when w_H is small.
+
+    Training sometimes settles in a local optimum (two rooms merged, one split: 1 of 3 seeds at
+    200 and at 500 NineRooms0 trajectories, measured); ``restarts`` independent runs are compared
+    by loss 6.1 over every transition of the memory, which ranks those optima last, and the lowest
+    is kept (no labels involved).
+    """
+
+    n_regions: int = 9  # |Z|
+    encoder: str = "auto"  # mlp (vectors) | cnn (images, Table 6.1) | auto: by observation rank
+    steps: int = 3000  # iterations
+    batch: int = 32  # transitions per iteration, m = |D|
+    lr: float = 1e-3  # AdamW learning rate
+    weight_decay: float = 1e-2  # AdamW weight decay
+    w_h: float = 2.0  # weight of L_H (uniform use of regions)
+    w_d: float = 0.1  # weight of L_D (deterministic f)
+    hidden: int = 128  # MLP width
+    layers: int = 2  # MLP hidden layers
+    bins: int = -1  # radial-basis bins per input coordinate for the MLP (-1: by observation size)
+    batchnorm: bool = True  # BatchNorm1d on the MLP's last hidden layer (Table 6.1; the CNN always has it)
+    restarts: int = 3  # independent trainings (seeds seed, seed + 1, ...); the lowest loss 6.1 on the whole memory is kept
+    seed: int = 0
+    threads: int = 1
+    log_every: int = 100
+
+
+def compression_loss(logits_t: torch.Tensor, logits_t1: torch.Tensor, w_h: float, w_d: float) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+    """Loss 6.1 (eq. 6.1) of a batch of consecutive-state logits (m, |Z|) and (m, |Z|)."""
+    p_t = torch.softmax(logits_t, dim=-1)
+    logp_t, logp_t1 = torch.log_softmax(logits_t, dim=-1), torch.log_softmax(logits_t1, dim=-1)
+    l_z = -(p_t * logp_t1).sum(-1).mean()
+    f = p_t.mean(0)
+    l_h = (f * torch.log(f.clamp_min(1e-12))).sum()
+    l_d = -(p_t * logp_t).sum(-1).mean()
+    loss = l_z + w_h * l_h + w_d * l_d
+    return loss, {"loss": loss.detach(), "l_z": l_z.detach(), "l_h": l_h.detach(), "l_d": l_d.detach()}
+
+
+def check_config(cfg: CompressionConfig) -> None:
+    """Refuse options that cannot train (one line naming the option)."""
+    if cfg.n_regions < 2:
+        raise BadInput(f"--regions must be >= 2, got {cfg.n_regions}")
+    if cfg.encoder not in ENCODERS:
+        raise BadInput(f"--encoder must be one of {', '.join(ENCODERS)}, got {cfg.encoder!r}")
+    for name in ("steps", "batch", "hidden", "layers", "restarts"):
+        if getattr(cfg, name) < 1:
+            raise BadInput(f"--{name} must be >= 1, got {getattr(cfg, name)}")
+    if not cfg.lr > 0:
+        raise BadInput(f"--lr must be > 0, got {cfg.lr}")
+
+
+def check_dataset(dataset: Dataset) -> None:
+    """A dataset must hold transitions between at least two distinct observations."""
+    src = dataset.source or "dataset"
+    if dataset.n_steps < 1:
+        raise BadInput(f"{src}: has no transitions to train a compression function on")
+    obs = dataset.observations.reshape(len(dataset.observations), -1)
+    if not (obs != obs[:1]).any():
+        raise BadInput(f"{src}: every observation is the same state; a partition needs at least two states")
+
+
+def _arch(cfg: CompressionConfig, dataset: Dataset) -> dict[str, Any]:
+    shape = list(dataset.obs_shape)
+    encoder = cfg.encoder
+    if encoder == "auto":
+        encoder = "cnn" if len(shape) == 3 else "mlp"
+    if encoder == "cnn" and len(shape) != 3:
+        raise BadInput(f"{dataset.source or 'dataset'}: --encoder cnn needs image observations (C, H, W), got shape {tuple(shape)}")
+    n = int(np.prod(shape))
+    bins = cfg.bins if cfg.bins >= 0 else default_bins(n)
+    return {"obs_shape": shape, "encoder": encoder, "n_regions": cfg.n_regions, "hidden": cfg.hidden, "layers": cfg.layers, "bins": bins, "batchnorm": cfg.batchnorm}
+
+
+def _stats(obs: np.ndarray) -> dict[str, torch.Tensor]:
+    x = torch.as_tensor(obs.reshape(len(obs), -1), dtype=torch.float32)
+    return {"low": x.min(0).values, "high": x.max(0).values, "mean": x.mean(0), "std": x.std(0) if len(x) > 1 else torch.ones(x.shape[1])}
+
+
+def train_compression(
+    dataset: Dataset,
+    out: str | os.PathLike,
+    config: CompressionConfig | None = None,
+    *,
+    overwrite: bool = False,
+    quiet: bool = True,
+) -> RunDir:
+    """Train f_psi with loss 6.1 on ``dataset``; write a ``compression`` run directory at ``out``."""
+    from tqdm import tqdm
+
+    cfg = config or CompressionConfig()
+    check_config(cfg)
+    check_dataset(dataset)
+    arch = _arch(cfg, dataset)
+    set_threads(cfg.threads)
+    stats = _stats(dataset.observations) if arch["encoder"] == "mlp" else None
+    if stats is not None:
+        arch["live"] = ((stats["high"] - stats["low"]) > 1e-6).tolist()
+    run = RunDir.create(out, kind=KIND, config=asdict(cfg), dataset=dataset, seed=cfg.seed, overwrite=overwrite,
+                        extra={"arch": arch, "env_kwargs": dataset.metadata.get("env_kwargs")})
+    obs = torch.as_tensor(dataset.observations)
+    first = torch.as_tensor(dataset.step_obs_index())  # s_t of every transition; s_{t+1} = first + 1
+    bar = tqdm(total=cfg.steps * cfg.restarts, desc="train-compression", disable=quiet, leave=False)
+    best: tuple[float, int, torch.nn.Module] | None = None
+    losses = []
+    for r in range(cfg.restarts):
+        net = _train_one(cfg, arch, stats, obs, first, cfg.seed + r, r, run, bar)
+        full = replay_loss(net, obs, first, cfg)  # loss 6.1 over every transition of the replay memory
+        losses.append(full)
+        if best is None or full["loss"] < best[0]:
+            best = (full["loss"], r, net)
+    bar.close()
+    _, chosen, net = best
+    comp = Compression(net.eval(), arch)
+    used = np.bincount(comp.region(dataset.observations), minlength=cfg.n_regions)
+    sha = run.save_weights(net.state_dict())
+    run.write_summary(
+        {**{f"final_{k}": v for k, v in losses[chosen].items()}, "restart_chosen": chosen,
+         "restart_losses": [round(x["loss"], 6) for x in losses], "regions_used": int((used > 0).sum()), "steps": cfg.steps},
+        weights={WEIGHTS: sha},
+    )
+    return run
+
+
+def _train_one(cfg: CompressionConfig, arch: dict[str, Any], stats: dict[str, torch.Tensor] | None, obs: torch.Tensor,
+               first: torch.Tensor, seed: int, restart: int, run: RunDir, bar: Any) -> torch.nn.Module:
+    """One training run of f_psi: ``cfg.steps`` AdamW steps on batches drawn uniformly from the replay memory."""
+    rng = seed_everything(seed)
+    net = build_compression_net(arch, stats)
+    opt = torch.optim.AdamW(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    m = cfg.batch
+    net.train()
+    for step in range(1, cfg.steps + 1):
+        idx = first[torch.as_tensor(rng.integers(len(first), size=m))]
+        logits = net(torch.cat([obs[idx], obs[idx + 1]]))
+        loss, terms = compression_loss(logits[:m], logits[m:], cfg.w_h, cfg.w_d)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        bar.update(1)
+        if step % cfg.log_every == 0 or step == cfg.steps:
+            parts = {k: float(v) for k, v in terms.items()}
+            run.log_metrics({"restart": restart, "step": step, **parts})
+            bar.set_postfix(loss=f"{parts['loss']:.3f}")
+    return net.eval()
+
+
+@torch.no_grad()
+def replay_loss(net: torch.nn.Module, obs: torch.Tensor, first: torch.Tensor, cfg: CompressionConfig, chunk: int = 8192) -> dict[str, float]:
+    """Loss 6.1 with D = every transition of the replay memory (how restarts are compared)."""
+    net.eval()
+    lt = torch.cat([net(obs[first[k : k + chunk]]) for k in range(0, len(first), chunk)])
+    lt1 = torch.cat([net(obs[first[k : k + chunk] + 1]) for k in range(0, len(first), chunk)])
+    _, terms = compression_loss(lt, lt1, cfg.w_h, cfg.w_d)
+    return {k: float(v) for k, v in terms.items()}
+
+
+class Compression:
+    """A trained compression function: ``probs(obs)`` = f_psi(.|s), ``region(obs)`` = g(s) = argmax."""
+
+    def __init__(self, net: torch.nn.Module, arch: dict[str, Any], source: str = "") -> None:
+        self.net, self.arch, self.source = net.eval(), dict(arch), source
+        self.obs_shape = tuple(int(k) for k in arch["obs_shape"])
+        self.n_regions = int(arch["n_regions"])
+
+    def _check(self, obs: np.ndarray) -> np.ndarray:
+        obs = np.asarray(obs)
+        if tuple(obs.shape[1:]) != self.obs_shape:
+            raise BadInput(f"{self.source or 'compression run'}: trained on observations of shape {self.obs_shape}, got {tuple(obs.shape[1:])}")
+        return obs
+
+    @torch.no_grad()
+    def logits(self, obs: np.ndarray, batch: int = 4096) -> np.ndarray:
+        obs = self._check(obs)
+        out = [self.net(torch.as_tensor(obs[i : i + batch])).numpy() for i in range(0, len(obs), batch)]
+        return np.concatenate(out) if out else np.zeros((0, self.n_regions), np.float32)
+
+    def probs(self, obs: np.ndarray) -> np.ndarray:
+        """f_psi(z|s) of each observation, (N, |Z|)."""
+        return torch.softmax(torch.as_tensor(self.logits(obs)), dim=-1).numpy()
+
+    def region(self, obs: np.ndarray) -> np.ndarray:
+        """The deterministic compression g(s) = argmax_z f_psi(z|s) (§6.1.2), (N,) int64."""
+        return self.logits(obs).argmax(-1).astype(np.int64)
+
+
+def load_compression(run_dir: str | os.PathLike) -> Compression:
+    """Load a finished ``compression`` run (weights checked against summary.json's sha256)."""
+    run = RunDir.open(run_dir, kind=KIND)
+    cfg = run.read_config()
+    arch = cfg.get("arch")
+    if not isinstance(arch, dict):
+        raise RunDirError(f"{run.path / 'config.json'}: no 'arch' record")
+    net = build_compression_net(arch)
+    try:
+        net.load_state_dict(run.load_weights())
+    except RuntimeError as e:
+        raise RunDirError(f"{run.path / WEIGHTS}: weights do not match the architecture ({str(e).splitlines()[0][:100]})") from None
+    return Compression(net, arch, source=str(run.path))
+

@@ -1,0 +1,83 @@
+"""Distance heads are (quasi)metrics by construction; encoders have the right shapes."""
+import numpy as np
+import pytest
+import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from madrep.models import CNNEncoder, InputFeatures, LpHead, MaxMeanHead, WideNormHead, build_mad_net, make_head, maxmean
+
+DIM = 8
+HEAD_NAMES = ["maxmean", "l1", "l2", "widenorm", "widenorm-sym"]
+vec = arrays(np.float32, (3, DIM), elements=st.floats(-50, 50, width=32))
+
+
+def _head(name: str) -> torch.nn.Module:
+    torch.manual_seed(0)
+    return make_head(name, DIM)
+
+
+@pytest.mark.parametrize("name", HEAD_NAMES)
+@settings(max_examples=60, deadline=None)
+@given(z=vec)
+def test_identity_nonnegative_triangle(name, z):
+    h = _head(name)
+    x, y, w = (torch.as_tensor(z[k])[None] for k in range(3))
+    with torch.no_grad():
+        dxx, dxy, dyw, dxw = h(x, x).item(), h(x, y).item(), h(y, w).item(), h(x, w).item()
+    assert abs(dxx) < 1e-5
+    assert dxy >= -1e-5
+    assert dxw <= dxy + dyw + 1e-3 * (1 + abs(dxw))
+
+
+@pytest.mark.parametrize("name,symmetric", [("l1", True), ("l2", True), ("widenorm-sym", True), ("maxmean", False), ("widenorm", False)])
+def test_symmetry_of_heads(name, symmetric):
+    h = _head(name)
+    g = torch.Generator().manual_seed(1)
+    x, y = torch.randn(64, DIM, generator=g), torch.randn(64, DIM, generator=g)
+    with torch.no_grad():
+        gap = (h(x, y) - h(y, x)).abs().max().item()
+    if symmetric:
+        assert gap < 1e-4
+    else:
+        assert gap > 1e-2  # directed: d(x, y) != d(y, x) in general
+
+
+def test_maxmean_formula():
+    x = torch.tensor([[0.0, 0.0, 0.0, 0.0]])
+    y = torch.tensor([[1.0, -2.0, 3.0, 0.0]])
+    h = MaxMeanHead(4, alpha=0.25, groups=1)
+    # relu(y - x) = (1, 0, 3, 0): 0.25 * 3 + 0.75 * 1
+    assert h(x, y).item() == pytest.approx(0.25 * 3 + 0.75 * 1.0)
+    assert h(y, x).item() == pytest.approx(0.25 * 2 + 0.75 * 0.5)
+    assert maxmean(torch.tensor([1.0, 3.0]), 0.5).item() == pytest.approx(2.5)
+    assert LpHead(4, 1.0)(x, y).item() == pytest.approx(6.0)
+
+
+def test_asymmetric_widenorm_weights_nonnegative():
+    h = WideNormHead(DIM, asymmetric=True)
+    assert (h.weights() >= 0).all()
+
+
+def test_input_features_shape_and_truncation():
+    low, high = torch.tensor([0.0, 0.0, 5.0]), torch.tensor([10.0, 4.0, 5.0])  # third coordinate is constant
+    f = InputFeatures(low, high, torch.zeros(3), torch.ones(3), bins=16)
+    assert f.out_dim == 3 + 2 * 16
+    out = f(torch.tensor([[0.0, 4.0, 5.0], [10.0, 0.0, 5.0]]))
+    assert out.shape == (2, 35)
+    rbf = out[:, 3:]
+    assert rbf.max().item() == pytest.approx(1.0)
+    assert ((rbf == 0) | (rbf >= 1e-4)).all()  # no denormal tails
+
+
+def test_build_mlp_and_cnn():
+    arch = {"obs_shape": [3], "encoder": "mlp", "dim": 16, "hidden": 32, "layers": 2, "bins": 8, "head": "maxmean", "live": [True, True, False]}
+    net = build_mad_net(arch)
+    assert net.embed(torch.zeros(5, 3)).shape == (5, 16)
+    assert net(torch.zeros(5, 3), torch.ones(5, 3)).shape == (5,)
+    enc = CNNEncoder((3, 12, 12), dim=16, hidden=32)
+    assert not enc.channels_last
+    assert enc(torch.zeros(4, 3, 12, 12, dtype=torch.uint8)).shape == (4, 16)
+    cnn = build_mad_net({"obs_shape": [12, 12, 3], "encoder": "cnn", "dim": 16, "hidden": 32, "head": "l1"})
+    assert cnn(torch.zeros(2, 12, 12, 3), torch.ones(2, 12, 12, 3)).shape == (2,)

@@ -1,0 +1,103 @@
+"""Plan-Dist (Algorithm 8.1): beats a random policy on a small multi-goal grid, the batched prefix-tree
+scores equal the per-sequence unroll, box actions are discretised, and `madrep eval plan-dist` runs end
+to end, is deterministic and refuses mismatched runs and envs."""
+import json
+import shutil
+
+import numpy as np
+import pytest
+import torch
+
+from _goal_helpers import build, random_actor, small_grid
+from madrep.cli import main
+from madrep.eval.plan_dist import PlanDistConfig, discretise_actions, goal_metrics, load_planner, run_goal_episodes
+from madrep.train.dynamics import ActionSpec
+
+
+@pytest.fixture(scope="session")
+def runs(tmp_path_factory):
+    return build(tmp_path_factory.getbasetemp() / "goal_runs")
+
+
+def test_plan_dist_beats_random_on_small_grid(runs):
+    planner = load_planner(runs["emb"], runs["dyn"], PlanDistConfig(n_sequences=256, horizon=6, seed=0))
+    plan = goal_metrics(run_goal_episodes(small_grid, planner.act, 24, seed=100))
+    rand = goal_metrics(run_goal_episodes(small_grid, random_actor(0), 24, seed=100))
+    assert plan["success_rate"] >= 0.9 and plan["success_rate"] >= rand["success_rate"] + 0.4, (plan, rand)
+    assert plan["mean_path_length"] < 0.6 * rand["mean_path_length"]
+    assert plan["mean_final_distance"] < rand["mean_final_distance"]
+    assert plan["mean_return"] > rand["mean_return"]
+
+
+def test_tree_scores_equal_reference_unroll(runs):
+    planner = load_planner(runs["emb"], runs["dyn"], PlanDistConfig(n_sequences=300, horizon=7))
+    obs = np.array([[1, 1], [5, 3], [8, 8]], np.float32)
+    goal = np.array([[8, 8], [2, 7], [1, 1]], np.float32)
+    z, zg = planner.latent.embed(obs), planner.latent.embed(goal)
+    idx = torch.randint(4, (3 * 300, 7), generator=torch.Generator().manual_seed(0))
+    tree = planner.tree_scores(z, zg, idx)
+    ref = planner.reference_scores(z, zg, idx)
+    assert torch.allclose(tree, ref, rtol=1e-4, atol=1e-3)
+    # the chosen first action moves towards the goal in the true grid
+    a = planner.plan(z, zg)
+    moves = np.array([[0, -1], [0, 1], [-1, 0], [1, 0]])
+    before = np.abs(goal - obs).sum(1)
+    after = np.abs(goal - (obs + moves[a])).sum(1)
+    assert (after < before).all(), a
+
+
+def test_box_actions_are_discretised_per_dimension():
+    grid = discretise_actions(ActionSpec(False, low=[-2.0, 0.0], high=[2.0, 1.0]), 3)
+    assert grid.shape == (9, 2)
+    assert set(np.unique(grid[:, 0])) == {-2.0, 0.0, 2.0} and set(np.unique(grid[:, 1])) == {0.0, 0.5, 1.0}
+    assert (discretise_actions(ActionSpec(True, n=4), 5) == np.arange(4)).all()
+
+
+def _plan_cli(runs, tmp_path, name, *extra):
+    report = tmp_path / f"{name}.json"
+    rc = main(["eval", "plan-dist", "--embedding", str(runs["emb"]), "--dynamics", str(runs["dyn"]), "--env",
+               "madrep/GridWorld40-v0", "--episodes", "3", "--n-sequences", "64", "--horizon", "3", "--report",
+               str(report), "-q", *extra])
+    return rc, report
+
+
+def test_cli_plan_dist_end_to_end_and_deterministic(runs, tmp_path, capsys):
+    rc, rep = _plan_cli(runs, tmp_path, "a", "--plots", str(tmp_path / "plots"), "--seed", "4")
+    assert rc == 0
+    out = capsys.readouterr().out
+    assert "success_rate" in out and "Plan-Dist" in out
+    a = json.loads(rep.read_text())
+    for k in ("success_rate", "mean_final_distance", "mean_path_length", "mean_return"):
+        assert isinstance(a[k], float)
+    assert len(a["episodes"]) == 3 and all(1 <= e["path_length"] <= 50 for e in a["episodes"])
+    assert a["mean_path_length"] == pytest.approx(np.mean([e["path_length"] for e in a["episodes"]]))
+    npz = np.load(tmp_path / "plots" / "trajectories.npz")
+    assert npz["obs_offsets"][-1] == len(npz["observations"]) == sum(e["path_length"] + 1 for e in a["episodes"])
+    assert (tmp_path / "plots" / "trajectories.png").stat().st_size > 1000
+    rc, rep_b = _plan_cli(runs, tmp_path, "b", "--seed", "4")
+    assert rc == 0 and json.loads(rep_b.read_text())["episodes"] == a["episodes"]
+
+
+def test_cli_refuses_other_embedding_and_mismatched_env(runs, tmp_path, capsys):
+    other = tmp_path / "emb2"
+    shutil.copytree(runs["emb"], other)
+    summ = json.loads((other / "summary.json").read_text())
+    from safetensors.torch import load_file, save_file
+
+    from madrep.runs import sha256_file
+
+    t = load_file(str(other / "model.safetensors"))
+    k = next(iter(t))
+    t[k] = t[k] + 0.01
+    save_file(t, str(other / "model.safetensors"))
+    summ["weights_sha256"]["model.safetensors"] = sha256_file(other / "model.safetensors")
+    (other / "summary.json").write_text(json.dumps(summ))
+    rc = main(["eval", "plan-dist", "--embedding", str(other), "--dynamics", str(runs["dyn"]), "--env", "madrep/GridWorld40-v0"])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and len(err.splitlines()) == 1 and "trained on embedding" in err
+    rc = main(["eval", "plan-dist", "--embedding", str(runs["emb"]), "--dynamics", str(runs["dyn"]), "--env", "AcrobotGoal-v0"])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and len(err.splitlines()) == 1 and "observation shape" in err
+    rc = main(["eval", "plan-dist", "--embedding", str(runs["emb"]), "--dynamics", str(runs["dyn"]), "--env", "NoSuchEnv-v9"])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and len(err.splitlines()) == 1 and "NoSuchEnv-v9" in err
