@@ -60,9 +60,10 @@ def test_eval_bottleneck_cli_learned_vs_exact(capsys):
     from madrep.cli import main
 
     emb = str(four_rooms_embedding())
-    rep, png = tmpdir() / "bn.json", tmpdir() / "bn.png"
+    rep, plots = tmpdir() / "bn.json", tmpdir() / "bn-plots"
+    png = plots / "bottleneck.png"
     rc = main(["eval", "bottleneck", "--embedding", emb, "--env", "madrep/FourRooms-v0", "--env-kwargs", '{"goal": null}',
-               "--top-k", "10", "--report", str(rep), "--plot", str(png)])
+               "--top-k", "10", "--report", str(rep), "--plots", str(plots)])
     out = capsys.readouterr().out
     assert rc == 0 and "spearman_vs_exact_closeness" in out and "rank" in out
     r = json.loads(rep.read_text())

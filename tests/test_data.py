@@ -136,6 +136,17 @@ def test_same_fingerprint_from_every_format(tmp_path):
     assert prints == {ds.fingerprint()}
 
 
+def test_relative_destinations_and_relative_minari_root(tmp_path, monkeypatch):
+    """`--out ./dir-v0` and a relative MINARI_DATASETS_PATH (Minari joins relative roots twice)."""
+    ds = make_dataset(seed=5)
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("MINARI_DATASETS_PATH", "rel-root")
+    assert_same(load_dataset(write_dataset(ds, "./out/rel-v0")), ds)
+    assert_same(load_dataset(write_dataset(ds, "madrep/rel-id-v0")), ds)
+    assert (tmp_path / "rel-root" / "madrep" / "rel-id-v0").is_dir()
+    assert not [p for p in (tmp_path / "out").iterdir() if p.name.startswith(".")]
+
+
 def test_write_refuses_to_overwrite_and_replaces_with_overwrite(tmp_path):
     a, b = make_dataset(seed=1), make_dataset(seed=2)
     write_dataset(a, "madrep/ow-v0")

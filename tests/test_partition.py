@@ -135,9 +135,10 @@ def test_eval_partition_from_learned_embedding_cli(capsys):
 
     emb, data = str(four_rooms_embedding()), str(four_rooms_dataset())
     rep = tmpdir() / "part.json"
-    png = tmpdir() / "part.png"
+    plots = tmpdir() / "part-plots"
+    png = plots / "regions.png"
     rc = main(["eval", "partition", "--embedding", emb, "--dataset", data, "--threshold", "4", "--env", "madrep/FourRooms-v0",
-               "--env-kwargs", json.dumps({"goal": None}), "--report", str(rep), "--plot", str(png)])
+               "--env-kwargs", json.dumps({"goal": None}), "--report", str(rep), "--plots", str(plots)])
     out = capsys.readouterr().out
     assert rc == 0 and "max_submdp_size" in out
     r = json.loads(rep.read_text())

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import sys
+from pathlib import Path
 from typing import Optional
 
 import typer
@@ -77,7 +78,7 @@ def eval_partition_cmd(
     env: Optional[str] = typer.Option(None, "--env", help="Grid world with a known state graph (e.g. madrep/NineRooms0-v0): report M, |E|, strong connectivity, equivalent subMDPs, ARI/NMI against its rooms."),
     env_kwargs: Optional[str] = typer.Option(None, "--env-kwargs", help="JSON object of keyword arguments for --env (obs_mode is set from the run's observations). Default: none."),
     report: Optional[str] = typer.Option(None, "--report", help="Also write the figures as flat JSON to this path (default: none)."),
-    plot: Optional[str] = typer.Option(None, "--plot", help="PNG region map: with --env over the grid, one panel per inventory value (Fig. 6.1, 6.2); without, over the 2-D box of --dataset's observations (MountainCar position x velocity, Fig. 6.7). Default: none."),
+    plots: Optional[str] = typer.Option(None, "--plots", help="Directory for regions.png, the region map: with --env over the grid, one panel per inventory value (Fig. 6.1, 6.2); without, over the 2-D box of --dataset's observations (MountainCar position x velocity, Fig. 6.7). Default: none."),
     seed: int = typer.Option(0, "--seed", help="Accepted for a uniform interface: the evaluation draws no random numbers (default 0)."),
 ) -> None:
     """Evaluate a state partition: number of regions, max subMDP size M (Def. 2), exit states |E| (Def. 4),
@@ -102,7 +103,7 @@ def eval_partition_cmd(
             raise BadInput(f"{dataset}: observations have shape {tuple(ds.obs_shape)}, the compression run {run_dir} takes {comp.obs_shape}")
         part, shape, source = CompressionPartition(comp), comp.obs_shape, run_dir
     result = evaluate_partition(part, env_id=env, dataset=ds, obs_shape=shape, env_kwargs=json_object(env_kwargs, "--env-kwargs"),
-                                plot=plot)
+                                plot=_in_dir(plots, "regions.png"))
     result = {"source": str(source), **result}
     typer.echo(format_table(list(result.items())))
     if report is not None:
@@ -122,7 +123,7 @@ def eval_bottleneck_cmd(
     env_kwargs: Optional[str] = typer.Option(None, "--env-kwargs", help="JSON object of keyword arguments for --env. Default: none."),
     seed: int = typer.Option(0, "--seed", help="Seed of the pair sample and the state subset (default 0)."),
     report: Optional[str] = typer.Option(None, "--report", help="Also write the figures as flat JSON to this path (default: none)."),
-    plot: Optional[str] = typer.Option(None, "--plot", help="PNG heat map of the score with the top-k marked (Fig. 7.2). Default: none."),
+    plots: Optional[str] = typer.Option(None, "--plots", help="Directory for bottleneck.png, the heat map of the score with the top-k marked (Fig. 7.2). Default: none."),
 ) -> None:
     """Bottleneck states by MAD centrality (eq. 7.15) of a learned embedding; with --env, compared with
     exact-MAD centrality and networkx closeness and betweenness (Spearman, overlap@k)."""
@@ -132,7 +133,7 @@ def eval_bottleneck_cmd(
     ds = _load(dataset)
     emb = _embedding(embedding, ds)
     rep, tops = evaluate_bottlenecks(emb, env_id=env, dataset=ds, obs_shape=emb.obs_shape, env_kwargs=json_object(env_kwargs, "--env-kwargs"),
-                                     top=top, ranking=ranking, how=symmetrize, n_pairs=pairs, max_states=max_states, seed=seed, plot=plot)
+                                     top=top, ranking=ranking, how=symmetrize, n_pairs=pairs, max_states=max_states, seed=seed, plot=_in_dir(plots, "bottleneck.png"))
     typer.echo(format_bottlenecks({"embedding": embedding, **rep}, tops))
     if report is not None:
         write_json(report, {"embedding": embedding, **rep, "top_states": [list(s) if isinstance(s, tuple) else s for s, _ in tops],
@@ -189,3 +190,8 @@ def _embedding(run: str, ds):
     if ds is not None and tuple(ds.obs_shape) != tuple(emb.obs_shape):
         raise BadInput(f"{ds.source or 'dataset'}: observations have shape {tuple(ds.obs_shape)}, the embedding {run} takes {tuple(emb.obs_shape)}")
     return emb
+
+
+def _in_dir(directory: Optional[str], name: str) -> Optional[str]:
+    """``directory/name`` for a ``--plots DIR`` option (None when not given)."""
+    return None if directory is None else str(Path(directory) / name)

@@ -194,11 +194,11 @@ def _episodes(ds: Dataset, progress: bool, what: str) -> Any:
 def _write_minari(ds, dest, dataset_id, env_spec, policy, info, madrep_meta, obs_space, act_space, overwrite, progress, flat) -> Path:
     """Build with ``minari.create_dataset_from_buffers`` in a hidden temporary root beside ``dest``."""
     if looks_like_id(dest) and not Path(dest).exists():
-        root = minari_root()
+        root = minari_root().absolute()
         dataset_id = dataset_id or str(dest)
         final = root / str(dest)
     else:
-        final = Path(os.path.expanduser(str(dest)))
+        final = Path(os.path.expanduser(str(dest))).absolute()  # Minari joins relative roots twice
         dataset_id = dataset_id or _default_id(final)
         root = None
     if dataset_id is not None and not looks_like_id(dataset_id):
