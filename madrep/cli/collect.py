@@ -1,25 +1,12 @@
 """``madrep collect``: roll out random / DDQN / DDPG policies into a trajectory dataset."""
 from __future__ import annotations
 
-import json
 from typing import Optional
 
 import typer
 
 from madrep.cli import app
-from madrep.errors import BadInput
-
-
-def _json_object(text: Optional[str], option: str) -> dict:
-    if text is None:
-        return {}
-    try:
-        value = json.loads(text)
-    except json.JSONDecodeError as e:
-        raise BadInput(f"{option}: not valid JSON ({e.msg} at character {e.pos})") from None
-    if not isinstance(value, dict):
-        raise BadInput(f"{option}: expected a JSON object like '{{\"max_steps\": 100}}', got {text!r}")
-    return value
+from madrep.cli._options import json_object
 
 
 @app.command("collect")
@@ -58,8 +45,8 @@ def collect_cmd(
 
     options = {"lr": lr, "gamma": gamma, "batch_size": batch_size, "buffer_size": buffer_size,
                "learning_starts": learning_starts, "hidden": hidden, "tau": tau, "eps_decay_steps": eps_decay_steps,
-               "per": per, "noise": noise, "noise_sigma": noise_sigma, **_json_object(agent_config, "--agent-config")}
-    result = collect(env, policy, episodes, out, seed=seed, format=format, env_kwargs=_json_object(env_kwargs, "--env-kwargs"),
+               "per": per, "noise": noise, "noise_sigma": noise_sigma, **json_object(agent_config, "--agent-config")}
+    result = collect(env, policy, episodes, out, seed=seed, format=format, env_kwargs=json_object(env_kwargs, "--env-kwargs"),
                      max_steps=max_steps, overwrite=overwrite, quiet=quiet, n_envs=n_envs, agent_options=options, threads=threads,
                      warmup_episodes=warmup_episodes)
     typer.echo(format_summary(result.summary))

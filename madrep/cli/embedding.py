@@ -7,20 +7,7 @@ from typing import Optional
 import typer
 
 from madrep.cli import app
-from madrep.errors import BadInput
-
-
-def json_object(text: Optional[str], option: str) -> dict:
-    """Parse a JSON object option; BadInput naming the option otherwise."""
-    if text is None:
-        return {}
-    try:
-        value = json.loads(text)
-    except json.JSONDecodeError as e:
-        raise BadInput(f"{option}: not valid JSON ({e.msg} at character {e.pos})") from None
-    if not isinstance(value, dict):
-        raise BadInput(f"{option}: expected a JSON object like '{{\"jitter\": 0.3}}', got {text!r}")
-    return value
+from madrep.cli._options import json_object
 
 
 @app.command("train-embedding")

@@ -6,7 +6,7 @@ from typing import Optional
 import typer
 
 from madrep.cli import eval_app
-from madrep.cli.embedding import json_object
+from madrep.cli._options import json_object
 
 
 @eval_app.command("mad")

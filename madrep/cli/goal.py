@@ -7,7 +7,7 @@ from typing import Optional
 import typer
 
 from madrep.cli import app, eval_app
-from madrep.cli.embedding import json_object
+from madrep.cli._options import json_object
 
 DATASET_HELP = "Dataset: a Minari id, a Minari dataset directory, a Minari-layout HDF5 file or an OGBench .npz file."
 ENV_HELP = ("Goal-reaching env id: madrep/GridWorld40-v0 (a goal per episode), MountainCarGoal-v0, CartPoleGoal-v0, "

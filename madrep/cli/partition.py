@@ -8,7 +8,7 @@ from typing import Optional
 import typer
 
 from madrep.cli import app, eval_app
-from madrep.cli.embedding import json_object
+from madrep.cli._options import json_object
 from madrep.errors import BadInput
 
 _W = {"steps": "Gradient steps (default 3000).", "batch": "Transitions per step, drawn uniformly from the whole dataset (default 32, Table 6.1).",

@@ -202,7 +202,7 @@ def _scatter(states: np.ndarray, scores: np.ndarray, idx: np.ndarray, path: str 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from madrep.atomic import atomic_path
+    from madrep.eval.plots import save_png
 
     fig, ax = plt.subplots(figsize=(5, 4.2))
     sc = ax.scatter(states[:, 0], states[:, 1], c=scores, s=8, cmap="viridis")
@@ -212,9 +212,7 @@ def _scatter(states: np.ndarray, scores: np.ndarray, idx: np.ndarray, path: str 
     ax.set_xlabel("obs[0]")
     ax.set_ylabel("obs[1]")
     fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
-    plt.close(fig)
+    path = save_png(fig, path)
     return Path(path)
 
 

@@ -91,7 +91,7 @@ def _plot(eps: dict[str, list], rows: dict[str, dict[str, Any]], out: Path, env_
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from madrep.atomic import atomic_path
+    from madrep.eval.plots import save_png
 
     out.mkdir(parents=True, exist_ok=True)
     names = list(eps)
@@ -110,6 +110,4 @@ def _plot(eps: dict[str, list], rows: dict[str, dict[str, Any]], out: Path, env_
                 ax.legend(fontsize=8)
     fig.suptitle(f"{env_id}: {', '.join(names)} ({len(eps[names[0]])} goal episodes each)")
     fig.tight_layout()
-    with atomic_path(out / "compare.png") as tmp:
-        fig.savefig(tmp, format="png", dpi=100)
-    plt.close(fig)
+    save_png(fig, out / "compare.png")

@@ -15,7 +15,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from madrep.atomic import atomic_path, write_json
+from madrep.atomic import write_json
+from madrep.eval.plots import save_png
 from madrep.errors import BadInput
 from madrep.eval.partition import CompressionPartition, doorway_states, partition_properties, reference_regions, world_graph
 from madrep.train.compression import CompressionConfig, load_compression, train_compression
@@ -98,10 +99,7 @@ def plot_curve(curve: list[dict[str, Any]], path: str | os.PathLike, title: str 
     ax.set_title(title, fontsize=9)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    path = Path(path)
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
-    plt.close(fig)
+    path = save_png(fig, path)
     return path
 
 

@@ -340,7 +340,7 @@ def plot_region_map(env: Any, graph: Any, values: np.ndarray, path: str | os.Pat
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from madrep.atomic import atomic_path
+    from madrep.eval.plots import save_png
 
     inv = graph.states[:, 2]
     layers = np.unique(inv)
@@ -369,10 +369,7 @@ def plot_region_map(env: Any, graph: Any, values: np.ndarray, path: str | os.Pat
             fig.colorbar(im, ax=ax, fraction=0.046)
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
-    path = Path(path)
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
-    plt.close(fig)
+    path = save_png(fig, path)
     return path
 
 
@@ -445,7 +442,7 @@ def plot_region_plane(partition: Partition, observations: np.ndarray, path: str 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from madrep.atomic import atomic_path
+    from madrep.eval.plots import save_png
 
     obs = np.asarray(observations, dtype=np.float32)
     lo, hi = obs.min(0), obs.max(0)
@@ -462,10 +459,7 @@ def plot_region_plane(partition: Partition, observations: np.ndarray, path: str 
     ax.set_ylabel(axes[1])
     ax.set_title(title, fontsize=9)
     fig.tight_layout()
-    path = Path(path)
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
-    plt.close(fig)
+    path = save_png(fig, path)
     return path
 
 

@@ -210,6 +210,7 @@ def save_episodes(episodes: list[Episode], metrics: dict[str, Any], out_dir: str
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from madrep.eval.plots import save_png
     from madrep.atomic import atomic_path, write_json
 
     out = Path(out_dir)
@@ -246,9 +247,7 @@ def save_episodes(episodes: list[Episode], metrics: dict[str, Any], out_dir: str
     ax.set_ylabel("episodes")
     ax.set_title(f"success {metrics['success_rate']:.2f}, mean path {metrics['mean_path_length']:.1f}")
     fig.tight_layout()
-    with atomic_path(out / "trajectories.png") as tmp:
-        fig.savefig(tmp, format="png", dpi=100)
-    plt.close(fig)
+    save_png(fig, out / "trajectories.png")
     paths.append(out / "trajectories.png")
     return paths
 

@@ -18,9 +18,11 @@ def _plt():
     return plt
 
 
-def _save(fig: Any, dest: Path) -> Path:
+def save_png(fig: Any, dest: str | Path, dpi: int = 110) -> Path:
+    """Write a matplotlib figure as PNG beside ``dest``, rename it into place, close the figure."""
+    dest = Path(dest)
     with atomic_path(dest) as tmp:
-        fig.savefig(tmp, dpi=110, bbox_inches="tight", format="png")
+        fig.savefig(tmp, dpi=dpi, bbox_inches="tight", format="png")
     _plt().close(fig)
     return dest
 
@@ -42,7 +44,7 @@ def scatter_plot(dest: Path, pred: np.ndarray, true: np.ndarray, title: str = ""
     ax.set_ylabel("predicted d(phi(s), phi(g))")
     ax.set_title(title or "predicted vs exact MAD")
     ax.legend(loc="upper left")
-    return _save(fig, dest)
+    return save_png(fig, dest)
 
 
 def _grid_image(states: np.ndarray, values: np.ndarray, inv: int) -> np.ndarray:
@@ -70,7 +72,7 @@ def heatmap_plot(dest: Path, states: np.ndarray, pred: np.ndarray, true: np.ndar
             ax.set_xticks([]), ax.set_yticks([])
             fig.colorbar(im, ax=ax, fraction=0.046)
     fig.suptitle(title)
-    return _save(fig, dest)
+    return save_png(fig, dest)
 
 
 def projection_plot(dest: Path, states: np.ndarray, z: np.ndarray, true: np.ndarray, ref: int, title: str = "") -> Path:
@@ -95,7 +97,7 @@ def projection_plot(dest: Path, states: np.ndarray, z: np.ndarray, true: np.ndar
     ax.set_xlabel("PC 1")
     ax.set_ylabel("PC 2")
     ax.set_title(title or "embedding, 2-D PCA")
-    return _save(fig, dest)
+    return save_png(fig, dest)
 
 
 def mad_plots(out_dir: Path, graph: Any, pred: np.ndarray, z: np.ndarray, title: str = "") -> list[Path]:

@@ -199,7 +199,7 @@ def _plot(curves: dict[str, np.ndarray], grid: np.ndarray, out: Path, env_id: st
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from madrep.atomic import atomic_path
+    from madrep.eval.plots import save_png
 
     out.mkdir(parents=True, exist_ok=True)
     fig, ax = plt.subplots(figsize=(6, 4))
@@ -214,6 +214,4 @@ def _plot(curves: dict[str, np.ndarray], grid: np.ndarray, out: Path, env_id: st
     ax.set_title(f"{env_id}: reward shaping, {cfg.seeds} seeds (mean ± std)")
     ax.legend()
     fig.tight_layout()
-    with atomic_path(out / "shaping_curves.png") as tmp:
-        fig.savefig(tmp, format="png", dpi=100)
-    plt.close(fig)
+    save_png(fig, out / "shaping_curves.png")
