@@ -17,7 +17,8 @@ torch.set_num_threads(1)
 
 # --------------------------------------------------------------------------- sum tree
 @settings(max_examples=60, deadline=None)
-@given(st.lists(st.floats(0.0, 100.0), min_size=1, max_size=70), st.integers(0, 2**31 - 1))
+# empty leaves and priorities as PER writes them (p = (|δ| + ε)^α with ε = 1e-6; never subnormal)
+@given(st.lists(st.one_of(st.just(0.0), st.floats(1e-6, 100.0)), min_size=1, max_size=70), st.integers(0, 2**31 - 1))
 def test_sumtree_nodes_are_sums_and_find_matches_cumsum(values, seed):
     values = np.array(values)
     tree = SumTree(len(values))

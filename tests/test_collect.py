@@ -126,7 +126,8 @@ def test_sigint_to_cli_leaves_no_dataset(tmp_path):
     assert proc.poll() is None, proc.communicate()
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130, err
+    # 130, or death by SIGINT itself (-2): a shell reports both as $? = 130
+    assert proc.returncode in (130, -signal.SIGINT), err
     assert err.strip().splitlines()[-1] == "madrep: interrupted"
     assert not out.exists() and _leftovers(tmp_path) == []
 

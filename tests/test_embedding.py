@@ -189,3 +189,18 @@ def test_jittered_observations_two_rooms(tmp_path):
     # across the wall: cells (5, 1) and (7, 1) are 2 apart in input space but 8 steps apart (through the door at (6, 4))
     emb = madrep.load_embedding(tmp_path / "j")
     assert emb.distance(np.array([5.0, 1.0], np.float32), np.array([7.0, 1.0], np.float32)) > 6.0
+
+
+def test_auto_on_sparse_walks_uses_thesis_ch8_with_raw_inputs(tmp_path):
+    """Few short walks on an open 20x20 grid: observed paths are detours, so auto falls back."""
+    from madrep.data.samplers import action_coverage
+
+    env = _grid(20)
+    ds, graph = grid_random_walks(env, 30, seed=0, max_steps=30), grid_state_graph(env)
+    assert action_coverage(ds) < 0.9 and action_coverage(grid_random_walks(env, 300, seed=0)) == 1.0
+    train_embedding(ds, tmp_path / "auto", EmbeddingConfig(steps=600, eval_every=600), eval_graph=graph, quiet=True)
+    train_embedding(ds, tmp_path / "graph", EmbeddingConfig(steps=600, eval_every=600, objective="graph"), eval_graph=graph, quiet=True)
+    auto, forced = _summary(tmp_path / "auto"), _summary(tmp_path / "graph")
+    cfg = json.loads((tmp_path / "auto" / "config.json").read_text())
+    assert auto["objective"] == "thesis-ch8" and cfg["arch"]["bins"] == 0
+    assert auto["eval_pearson"] >= 0.97 and auto["eval_pearson"] > forced["eval_pearson"] + 0.1

@@ -48,9 +48,12 @@ class ObsScale(nn.Module):
 
         low = np.asarray(low, dtype=np.float64).ravel()
         high = np.asarray(high, dtype=np.float64).ravel()
-        ok = np.isfinite(low) & np.isfinite(high) & (high > low) & (high - low < 1e6)
-        self.register_buffer("center", torch.as_tensor(np.where(ok, (high + low) / 2, 0.0), dtype=torch.float32))
-        self.register_buffer("scale", torch.as_tensor(np.where(ok, (high - low) / 2, 1.0), dtype=torch.float32))
+        ok = np.isfinite(low) & np.isfinite(high)
+        ok[ok] = (high[ok] > low[ok]) & (high[ok] - low[ok] < 1e6)
+        center, scale = np.zeros_like(low), np.ones_like(low)
+        center[ok], scale[ok] = (high[ok] + low[ok]) / 2, (high[ok] - low[ok]) / 2
+        self.register_buffer("center", torch.as_tensor(center, dtype=torch.float32))
+        self.register_buffer("scale", torch.as_tensor(scale, dtype=torch.float32))
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         return (obs - self.center) / self.scale

@@ -40,8 +40,8 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``madrep`` console script."""
     from madrep.errors import BadInput
 
-    _register()
     try:
+        _register()
         rv = app(args=argv, standalone_mode=False)
         if rv == 130:  # typer turns KeyboardInterrupt into Exit(130) and returns its code
             raise KeyboardInterrupt

@@ -220,6 +220,23 @@ def repeat_ratio(dataset: Dataset) -> float:
     return 1.0 - len(first) / max(len(ids), 1)
 
 
+def action_coverage(dataset: Dataset, node_of_obs: np.ndarray | None = None) -> float | None:
+    """Fraction of (visited state, action) pairs the data contain, for discrete actions (else None).
+
+    States are distinct observations, or the groups ``node_of_obs``. Shortest paths over observed
+    transitions are exact MAD only where every action was tried from the states on the way; random
+    walks of a few hundred episodes on the thesis grids give 1.0, a sparse 100-walk dataset of the
+    40x40 GridWorld 0.58.
+    """
+    if not dataset.discrete_actions or dataset.n_steps == 0:
+        return None
+    node = observation_ids(dataset.observations)[0] if node_of_obs is None else np.asarray(node_of_obs)
+    src = node[dataset.step_obs_index()].astype(np.int64)
+    actions = dataset.actions.reshape(len(dataset.actions)).astype(np.int64)
+    n_actions = int(actions.max()) + 1
+    return len(np.unique(src * n_actions + actions)) / (len(np.unique(src)) * n_actions)
+
+
 def transition_graph(dataset: Dataset, rng: np.random.Generator, max_entries: int = 1 << 24, node_of_obs: np.ndarray | None = None) -> TransitionGraph:
     """Build the observed transition graph and its shortest paths (at most ``max_entries`` distances).
 

@@ -22,6 +22,7 @@ from madrep.data.samplers import (
     PairSampler,
     PrioritizedPairSampler,
     TransitionSampler,
+    action_coverage,
     aggregate_observations,
     check_pairs,
     repeat_ratio,
@@ -55,7 +56,11 @@ class EmbeddingConfig:
     qrl              max E_(s,g)[-softplus(offset - d(s, g))] s.t. E_(s,s')[relu(d(s,s') - 1)^2] <= eps^2
                      (Lagrange multiplier), for data whose observations never repeat.
     auto (default)   graph when at least ``graph_min_repeat`` of the observations repeat or the
-                     observations form credible groups, else qrl.
+                     observations form credible groups, and the data tried at least
+                     ``graph_min_coverage`` of the (state, action) pairs; thesis-ch8 with raw
+                     inputs (no radial-basis bins) when they repeat but coverage is sparse (e.g.
+                     100 walks of 50 steps on the 40x40 GridWorld: Pearson 0.998 against 0.46
+                     for graph); qrl when nothing repeats.
 
     Defaults chosen by measurement (full table in madrep/train/README_API.md): on random-walk
     datasets of EmptyGridWorld, NineRooms0, CorridorMaze, CliffWalking, OneWayMaze and
@@ -82,6 +87,7 @@ class EmbeddingConfig:
     per_alpha: float = 0.6
     per_beta: float = 0.4
     graph_min_repeat: float = 0.5
+    graph_min_coverage: float = 0.9  # auto: below this (state, action) coverage, thesis-ch8 with raw inputs
     graph_max_entries: int = 1 << 24
     graph_power: float = 1.0  # graph loss (d - t)^2 / t^power
     qrl_eps: float = 0.05
@@ -129,7 +135,13 @@ def resolve_objective(config: EmbeddingConfig, dataset: Dataset) -> tuple[str, f
                        f"(repeat ratio {rr:.3f}, no credible grouping); use --objective qrl")
     if config.objective != "auto":
         return config.objective, rr, groups
-    return ("graph" if rr >= config.graph_min_repeat or groups is not None else "qrl"), rr, groups
+    if rr < config.graph_min_repeat and groups is None:
+        return "qrl", rr, groups
+    coverage = action_coverage(dataset, None if groups is None else groups[0])
+    if coverage is not None and coverage < config.graph_min_coverage:
+        # observed paths are long detours on sparse data; regress to d_TD with a smooth encoder instead
+        return "thesis-ch8", rr, groups
+    return "graph", rr, groups
 
 
 def architecture(config: EmbeddingConfig, dataset: Dataset, objective: str, stats: dict[str, np.ndarray]) -> dict[str, Any]:
@@ -139,7 +151,9 @@ def architecture(config: EmbeddingConfig, dataset: Dataset, objective: str, stat
     if objective == "thesis-ch7-wide":
         head = "widenorm"  # eqs. 7.11, 7.12
     n = int(np.prod(obs_shape))
-    bins = default_bins(n) if config.bins < 0 else config.bins
+    # auto on sparse data (thesis-ch8): raw inputs, so that phi generalises to unvisited cells
+    sparse_auto = config.objective == "auto" and objective == "thesis-ch8"
+    bins = (0 if sparse_auto else default_bins(n)) if config.bins < 0 else config.bins
     arch = {
         "obs_shape": obs_shape,
         "obs_dtype": str(dataset.observations.dtype),
