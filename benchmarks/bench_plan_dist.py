@@ -47,7 +47,7 @@ def main() -> None:
     p.add_argument("--n-sequences", type=int, default=1024)
     p.add_argument("--horizon", type=int, default=10)
     p.add_argument("--dim", type=int, default=64, help="latent size of the random-init models (default 64)")
-    p.add_argument("--hidden", type=int, default=128, help="dynamics width of the random-init models (default 128)")
+    p.add_argument("--hidden", type=int, default=64, help="dynamics width of the random-init models (default 64, as train-dynamics)")
     p.add_argument("--layers", type=int, default=2)
     p.add_argument("--head", default="maxmean", help="distance head of the random-init models (default maxmean)")
     p.add_argument("--batch", type=int, nargs="+", default=[1, 16], help="episodes planned together (default 1 16)")

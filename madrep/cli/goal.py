@@ -30,7 +30,7 @@ def train_dynamics_cmd(
     batch_size: int = typer.Option(512, "--batch-size", help="Transitions per step (default 512)."),
     lr: float = typer.Option(5e-4, "--lr", help="AdamW learning rate (default 5e-4)."),
     weight_decay: float = typer.Option(1e-2, "--weight-decay", help="AdamW weight decay (default 1e-2)."),
-    hidden: int = typer.Option(128, "--hidden", help="Width of the residual MLP (default 128)."),
+    hidden: int = typer.Option(64, "--hidden", help="Width of the residual MLP (default 64: planning cost grows with it; 128 gave no better Plan-Dist on GridWorld40)."),
     layers: int = typer.Option(2, "--layers", help="Hidden layers of the residual MLP (default 2)."),
     holdout: float = typer.Option(0.1, "--holdout", help="Fraction of episodes held out for the prediction errors (default 0.1)."),
     seed: int = typer.Option(0, "--seed", help=SEED_OPT),
