@@ -226,6 +226,15 @@ class RunDir:
         except Exception as e:  # safetensors raises its own error types
             raise RunDirError(f"{p}: unreadable safetensors file ({type(e).__name__})") from None
 
+    def load_into(self, module: Any, name: str = WEIGHTS) -> Any:
+        """Load the sha-checked weights ``name`` into a torch module; one-line RunDirError when they
+        do not fit its architecture. Returns the module."""
+        try:
+            module.load_state_dict(self.load_weights(name))
+        except RuntimeError as e:
+            raise RunDirError(f"{self.path / name}: weights do not fit the recorded architecture ({str(e).splitlines()[0][:100]})") from None
+        return module
+
     def load_checkpoint(self) -> dict[str, Any] | None:
         """The resumable state, or None when there is none. Never executes code from the file."""
         import torch

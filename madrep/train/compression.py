@@ -243,9 +243,6 @@ def load_compression(run_dir: str | os.PathLike) -> Compression:
     if not isinstance(arch, dict):
         raise RunDirError(f"{run.path / 'config.json'}: no 'arch' record")
     net = build_compression_net(arch)
-    try:
-        net.load_state_dict(run.load_weights())
-    except RuntimeError as e:
-        raise RunDirError(f"{run.path / WEIGHTS}: weights do not match the architecture ({str(e).splitlines()[0][:100]})") from None
+    run.load_into(net)
     return Compression(net, arch, source=str(run.path))
 

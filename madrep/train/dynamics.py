@@ -103,10 +103,7 @@ def open_embedding(run_dir: str | os.PathLike) -> Latent:
         if not isinstance(arch, dict):
             raise RunDirError(f"{run.path / 'config.json'}: no 'arch' to rebuild the embedding network from")
         net = build_mad_net(arch)
-        try:
-            net.load_state_dict(run.load_weights())
-        except RuntimeError as e:
-            raise RunDirError(f"{run.path / 'model.safetensors'}: weights do not fit the recorded arch ({str(e).splitlines()[0][:100]})") from None
+        run.load_into(net)
         embedding = embedding if embedding is not None else net
         if _find_net(embedding) is None:
             embedding.net = net
@@ -337,9 +334,6 @@ def load_dynamics(run_dir: str | os.PathLike) -> DynamicsRun:
         model = TransitionModel(int(cfg["latent_dim"]), spec.dim, spec.discrete, int(arch["hidden"]), int(arch["layers"]))
     except (KeyError, TypeError, ValueError) as e:
         raise RunDirError(f"{run.path / 'config.json'}: malformed dynamics config ({e})") from None
-    try:
-        model.load_state_dict(run.load_weights())
-    except RuntimeError as e:
-        raise RunDirError(f"{run.path / 'model.safetensors'}: weights do not fit the recorded architecture ({str(e).splitlines()[0][:100]})") from None
+    run.load_into(model)
     model.eval().requires_grad_(False)
     return DynamicsRun(run.path, model, spec, dict(cfg.get("embedding") or {}), tuple(cfg.get("obs_shape") or ()), cfg)

@@ -149,9 +149,6 @@ def load_gcsl(run_dir: str | os.PathLike) -> GCSLRun:
         policy = GCSLPolicy(int(arch["obs_dim"]), spec.dim, spec.discrete, tuple(arch["hidden"]), bool(cfg["tvp"]), int(arch["horizon"]))
     except (KeyError, TypeError, ValueError) as e:
         raise RunDirError(f"{run.path / 'config.json'}: malformed gcsl config ({e})") from None
-    try:
-        policy.load_state_dict(run.load_weights())
-    except RuntimeError as e:
-        raise RunDirError(f"{run.path / 'model.safetensors'}: weights do not fit the recorded architecture ({str(e).splitlines()[0][:100]})") from None
+    run.load_into(policy)
     policy.eval().requires_grad_(False)
     return GCSLRun(run.path, policy, spec, tuple(cfg.get("obs_shape") or ()), bool(cfg["tvp"]), int(arch["horizon"]), cfg)

@@ -1,0 +1,48 @@
+"""Run directories: resume checks, tamper detection, weights that do not fit."""
+from __future__ import annotations
+
+import pytest
+import torch
+
+from madrep.collect.grid_walks import grid_random_walks
+from madrep.envs.grid import GridSpec, GridWorld
+from madrep.errors import RunDirError
+from madrep.runs import WEIGHTS, RunDir
+
+
+def _dataset():
+    return grid_random_walks(GridWorld(GridSpec(layout=("#####", "#...#", "#####"), max_steps=10)), 5, seed=0)
+
+
+def _finished(path, module):
+    run = RunDir.create(path, kind="test", config={"lr": 1e-3}, dataset=_dataset(), seed=0)
+    run.log_metrics({"step": 1, "loss": 0.5})
+    run.write_summary({"loss": 0.5}, {WEIGHTS: run.save_weights(module.state_dict())})
+    return run
+
+
+def test_round_trip_resume_and_refusals(tmp_path):
+    net = torch.nn.Linear(3, 2)
+    _finished(tmp_path / "run", net)
+    run = RunDir.open(tmp_path / "run", "test")
+    loaded = run.load_into(torch.nn.Linear(3, 2))
+    assert torch.equal(loaded.weight, net.weight) and run.read_metrics() == [{"step": "1", "loss": "0.5"}]
+    assert run.read_config()["dataset"]["fingerprint"] == _dataset().fingerprint()
+    with pytest.raises(RunDirError, match="kind is 'test'"):
+        RunDir.open(tmp_path / "run", "embedding")
+    with pytest.raises(RunDirError, match="already exists"):
+        RunDir.create(tmp_path / "run", kind="test", config={"lr": 1e-3}, dataset=_dataset(), seed=0)
+    with pytest.raises(RunDirError, match="'config' differs"):
+        RunDir.create(tmp_path / "run", kind="test", config={"lr": 2e-3}, dataset=_dataset(), seed=0, resume=True)
+    with pytest.raises(RunDirError, match="do not fit the recorded architecture"):
+        run.load_into(torch.nn.Linear(4, 2))
+    with open(tmp_path / "run" / WEIGHTS, "ab") as f:
+        f.write(b"\0")
+    with pytest.raises(RunDirError, match="sha256 does not match"):
+        run.load_into(torch.nn.Linear(3, 2))
+
+
+def test_unfinished_run_is_refused(tmp_path):
+    RunDir.create(tmp_path / "run", kind="test", config={}, seed=0)
+    with pytest.raises(RunDirError, match="did not finish"):
+        RunDir.open(tmp_path / "run", "test")
