@@ -255,6 +255,13 @@ class RunDir:
             return list(csv.DictReader(f))
 
 
+def check_obs_shape(got: Any, expected: Any, source: str, consumer: str) -> None:
+    """RunDirError (exit 2, one line) unless observations of shape ``got`` (from ``source``: an
+    env, a dataset) fit ``consumer`` (a run), which takes observations of shape ``expected``."""
+    if tuple(got) != tuple(expected):
+        raise RunDirError(f"{source}: observation shape {tuple(got)} does not match {consumer}, which takes {tuple(expected)}")
+
+
 def dataset_record(dataset: Any) -> dict[str, Any]:
     """What a run records about its dataset: fingerprint, source and shapes."""
     return {

@@ -10,6 +10,7 @@ import typer
 from madrep.cli import app, eval_app
 from madrep.cli._options import json_object
 from madrep.errors import BadInput
+from madrep.runs import check_obs_shape
 
 _W = {"steps": "Gradient steps (default 3000).", "batch": "Transitions per step, drawn uniformly from the whole dataset (default 32, Table 6.1).",
       "w_h": "Weight w_H of L_H = -entropy of the mean region distribution (default 2.0: equal-sized regions, NineRooms0; use 0.2, the Table 6.1 value, where regions are unequal, e.g. KeyDoor0's has-key split).",
@@ -99,8 +100,8 @@ def eval_partition_cmd(
         from madrep.train.compression import load_compression
 
         comp = load_compression(run_dir)
-        if ds is not None and tuple(ds.obs_shape) != comp.obs_shape:
-            raise BadInput(f"{dataset}: observations have shape {tuple(ds.obs_shape)}, the compression run {run_dir} takes {comp.obs_shape}")
+        if ds is not None:
+            check_obs_shape(ds.obs_shape, comp.obs_shape, str(dataset), f"the compression run {run_dir}")
         part, shape, source = CompressionPartition(comp), comp.obs_shape, run_dir
     result = evaluate_partition(part, env_id=env, dataset=ds, obs_shape=shape, env_kwargs=json_object(env_kwargs, "--env-kwargs"),
                                 plot=_in_dir(plots, "regions.png"))
@@ -187,8 +188,8 @@ def _embedding(run: str, ds):
     import madrep
 
     emb = madrep.load_embedding(run)
-    if ds is not None and tuple(ds.obs_shape) != tuple(emb.obs_shape):
-        raise BadInput(f"{ds.source or 'dataset'}: observations have shape {tuple(ds.obs_shape)}, the embedding {run} takes {tuple(emb.obs_shape)}")
+    if ds is not None:
+        check_obs_shape(ds.obs_shape, emb.obs_shape, ds.source or "dataset", f"the embedding {run}")
     return emb
 
 

@@ -30,6 +30,7 @@ import numpy as np
 from scipy.stats import spearmanr
 
 from madrep.errors import BadInput
+from madrep.runs import check_obs_shape
 from madrep.eval.partition import distance_matrix, format_table, plot_region_map, world_graph
 
 RANKINGS = ("closeness", "betweenness")
@@ -140,9 +141,8 @@ def evaluate_bottlenecks(
     if env_id is not None:
         mode = "image" if obs_shape is not None and len(obs_shape) == 3 else "vector"
         env, graph = world_graph(env_id, obs_mode=mode, **(env_kwargs or {}))
-        if obs_shape is not None and tuple(graph.observations.shape[1:]) != tuple(obs_shape):
-            raise BadInput(f"--env {env_id}: observations have shape {tuple(graph.observations.shape[1:])}, "
-                           f"the embedding takes observations of shape {tuple(obs_shape)}")
+        if obs_shape is not None:
+            check_obs_shape(graph.observations.shape[1:], obs_shape, f"--env {env_id}", "the embedding")
         obs = graph.observations
         learned = symmetrize(distance_matrix(metric, obs, obs), how)
         exact = symmetrize(graph.distances, how)

@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from madrep.errors import BadInput
-from madrep.eval.plan_dist import (check_observation_shape, goal_metrics, make_goal_env, per_episode, run_goal_episodes,
+from madrep.eval.plan_dist import (goal_metrics, make_goal_env, per_episode, run_goal_episodes,
                                    save_episodes)
 from madrep.train.gcsl import load_gcsl
 
@@ -21,7 +21,7 @@ def evaluate_gcsl(run_dir: str | os.PathLike, env_id: str, *, episodes: int = 20
                   report: str | os.PathLike | None = None, threads: int | None = 1, progress: bool = False) -> dict[str, Any]:
     """Run a GCSL run's greedy policy for ``episodes`` goal episodes of ``env_id``; return the metrics."""
     from madrep.atomic import write_json
-    from madrep.runs import seed_everything, set_threads
+    from madrep.runs import check_obs_shape, seed_everything, set_threads
 
     if episodes < 1:
         raise BadInput(f"--episodes must be >= 1, got {episodes}")
@@ -30,7 +30,7 @@ def evaluate_gcsl(run_dir: str | os.PathLike, env_id: str, *, episodes: int = 20
     run = load_gcsl(run_dir)
     env_fn = lambda: make_goal_env(env_id, **(env_kwargs or {}))  # noqa: E731
     probe = env_fn()
-    check_observation_shape(probe, run.obs_shape, env_id, run_dir)
+    check_obs_shape(probe.observation_space.shape, run.obs_shape, f"--env {env_id}", str(run_dir))
     run.action_spec.check_env(probe.action_space, str(run_dir))
 
     def act(obs: np.ndarray, goal: np.ndarray, remaining: np.ndarray) -> np.ndarray:

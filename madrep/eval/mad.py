@@ -13,7 +13,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from madrep.errors import RunDirError
+from madrep.runs import check_obs_shape
 
 from .metrics import asymmetry, mad_metrics
 
@@ -23,12 +23,6 @@ def exact_graph(env_id: str, env_kwargs: dict[str, Any] | None = None) -> Any:
     import madrep.envs as envs
 
     return envs.exact_mad(env_id, **dict(env_kwargs or {}))
-
-
-def check_observation_space(env_shape: Sequence[int], run_shape: Sequence[int], what: str) -> None:
-    """Refuse an env whose observations don't have the run's observation shape."""
-    if tuple(env_shape) != tuple(run_shape):
-        raise RunDirError(f"{what}: observations have shape {tuple(env_shape)}, but the embedding was trained on shape {tuple(run_shape)}")
 
 
 def holdout_pairs(dataset: Any, n_pairs: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -71,7 +65,7 @@ def evaluate_mad(
     env_kwargs = dict(env_kwargs or {})
     graph = exact_graph(env_id, env_kwargs)
     obs = np.asarray(graph.observations)
-    check_observation_space(obs.shape[1:], emb.obs_shape, f"--env {env_id}")
+    check_obs_shape(obs.shape[1:], emb.obs_shape, f"--env {env_id}", f"the embedding {run_dir}")
     pred = emb.pairwise(obs)
     true = graph.distances
     out: dict[str, Any] = {"env_id": env_id, "run_dir": str(run_dir), "n_states": int(graph.n_states)}
@@ -85,7 +79,7 @@ def evaluate_mad(
         out["holdout"] = f"random walks ({n_holdout_episodes} episodes, seed {seed})"
     else:
         out["holdout"] = str(getattr(dataset, "source", "") or "dataset")
-    check_observation_space(dataset.obs_shape, emb.obs_shape, f"holdout dataset {out['holdout']}")
+    check_obs_shape(dataset.obs_shape, emb.obs_shape, f"holdout dataset {out['holdout']}", f"the embedding {run_dir}")
     src, dst, d_td = holdout_pairs(dataset, n_holdout_pairs, seed)
     p = emb.distance(src, dst)
     out["upper_bound_violation_rate"] = float(np.mean(p > d_td + 1e-3))

@@ -29,6 +29,7 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 
 from madrep.errors import BadInput
+from madrep.runs import check_obs_shape
 
 
 class Metric(Protocol):
@@ -406,9 +407,8 @@ def evaluate_partition(
     if env_id is not None:
         mode = "image" if obs_shape is not None and len(obs_shape) == 3 else "vector"
         env, graph = world_graph(env_id, obs_mode=mode, **(env_kwargs or {}))
-        if obs_shape is not None and tuple(graph.observations.shape[1:]) != tuple(obs_shape):
-            raise BadInput(f"--env {env_id}: observations have shape {tuple(graph.observations.shape[1:])}, "
-                           f"the partition was built on observations of shape {tuple(obs_shape)}")
+        if obs_shape is not None:
+            check_obs_shape(graph.observations.shape[1:], obs_shape, f"--env {env_id}", "the partition")
         labels = partition.assign(graph.observations)
         ref = reference_regions(env, graph)
         doors = doorway_states(env, graph) if ref is not None and env.grid_spec.regions == "rooms" else None

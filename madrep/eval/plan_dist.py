@@ -71,13 +71,6 @@ def is_grid(env: gym.Env) -> bool:
     return isinstance(env.unwrapped, GridWorld)
 
 
-def check_observation_shape(env: gym.Env, shape: tuple[int, ...], env_id: str, run: str | os.PathLike) -> None:
-    """BadInput unless the env's observations have the shape the run was trained on."""
-    if tuple(env.observation_space.shape or ()) != tuple(shape):
-        raise BadInput(f"--env {env_id}: observation shape {tuple(env.observation_space.shape or ())} does not match "
-                       f"{run} (trained on {tuple(shape)})")
-
-
 def true_distance(env: gym.Env, obs: np.ndarray, info: dict[str, Any], goal: np.ndarray) -> float:
     """The env's own distance to the goal: cell L1 on grids (the MAD of open grids), else Euclidean."""
     if is_grid(env):
@@ -343,7 +336,7 @@ def evaluate_plan_dist(embedding_run: str | os.PathLike, dynamics_run: str | os.
                        threads: int | None = 1, progress: bool = False) -> dict[str, Any]:
     """Run Plan-Dist on ``env_id`` for ``config.episodes`` goal episodes; return (and optionally write) metrics."""
     from madrep.atomic import write_json
-    from madrep.runs import seed_everything, set_threads
+    from madrep.runs import check_obs_shape, seed_everything, set_threads
 
     cfg = config or PlanDistConfig()
     if cfg.n_sequences < 1 or cfg.horizon < 1 or cfg.episodes < 1:
@@ -353,7 +346,7 @@ def evaluate_plan_dist(embedding_run: str | os.PathLike, dynamics_run: str | os.
     planner = load_planner(embedding_run, dynamics_run, cfg)
     env_fn = lambda: make_goal_env(env_id, **(env_kwargs or {}))  # noqa: E731
     probe = env_fn()
-    check_observation_shape(probe, planner.dynamics.obs_shape, env_id, dynamics_run)
+    check_obs_shape(probe.observation_space.shape, planner.dynamics.obs_shape, f"--env {env_id}", str(dynamics_run))
     planner.dynamics.action_spec.check_env(probe.action_space, f"{dynamics_run}")
     episodes = run_goal_episodes(env_fn, planner.act, cfg.episodes, cfg.seed, progress=progress, desc="plan-dist")
     metrics = {"method": "plan-dist", "env_id": env_id, **goal_metrics(episodes), "n_sequences": cfg.n_sequences,

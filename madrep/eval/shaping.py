@@ -118,7 +118,8 @@ def evaluate_shaping(embedding_run: str | os.PathLike, env_id: str, config: Shap
     from tqdm import tqdm
 
     from madrep.atomic import write_json
-    from madrep.eval.plan_dist import check_observation_shape, make_goal_env
+    from madrep.eval.plan_dist import make_goal_env
+    from madrep.runs import check_obs_shape
     from madrep.runs import RunDir, set_threads
     from madrep.train.dynamics import open_embedding
 
@@ -129,8 +130,8 @@ def evaluate_shaping(embedding_run: str | os.PathLike, env_id: str, config: Shap
     latent = open_embedding(embedding_run)
     emb_cfg = RunDir(embedding_run).read_config()
     probe = make_goal_env(env_id)
-    check_observation_shape(probe, tuple((emb_cfg.get("dataset") or {}).get("obs_shape") or probe.observation_space.shape),
-                            env_id, embedding_run)
+    check_obs_shape(probe.observation_space.shape, (emb_cfg.get("dataset") or {}).get("obs_shape") or probe.observation_space.shape,
+                    f"--env {env_id}", str(embedding_run))
     discrete = isinstance(probe.action_space, gym.spaces.Discrete)
     probe.close()
     embedding = _NumpyDistance(latent)

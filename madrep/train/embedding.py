@@ -30,7 +30,7 @@ from madrep.data.samplers import (
 )
 from madrep.errors import BadInput, RunDirError
 from madrep.models import HEADS, MADNet, build_mad_net, default_bins
-from madrep.runs import RunDir, seed_everything, set_threads
+from madrep.runs import RunDir, check_obs_shape, seed_everything, set_threads
 
 from .objectives import loss_graph, loss_thesis_ch7, loss_thesis_ch8, qrl_objective
 
@@ -260,9 +260,7 @@ def train_embedding(
         eval_graph = exact_graph(eval_env, eval_env_kwargs or {})
     evaluator = None
     if eval_graph is not None:
-        from madrep.eval.mad import check_observation_space
-
-        check_observation_space(np.asarray(eval_graph.observations).shape[1:], arch["obs_shape"], "eval env")
+        check_obs_shape(np.asarray(eval_graph.observations).shape[1:], arch["obs_shape"], "eval env", "the embedding being trained")
         evaluator = _Evaluator(eval_graph)
 
     run = RunDir.create(
