@@ -51,7 +51,8 @@ def main() -> None:
     p.add_argument("--layers", type=int, default=2)
     p.add_argument("--head", default="maxmean", help="distance head of the random-init models (default maxmean)")
     p.add_argument("--batch", type=int, nargs="+", default=[1, 16], help="episodes planned together (default 1 16)")
-    p.add_argument("--decisions", type=int, default=50, help="timed decisions per batch size (default 50)")
+    p.add_argument("--decisions", type=int, default=100, help="timed decisions per repeat (default 100)")
+    p.add_argument("--repeats", type=int, default=5, help="timed repeats per batch size; the median is reported (default 5)")
     p.add_argument("--threads", type=int, default=1)
     args = p.parse_args()
     torch.set_num_threads(args.threads)
@@ -67,14 +68,18 @@ def main() -> None:
             z, zg = planner.latent.embed(obs), planner.latent.embed(goal)
         else:
             z, zg = torch.randn(B, D), torch.randn(B, D)
-        planner.plan(z, zg)  # warm-up
+        for _ in range(3):
+            planner.plan(z, zg)  # warm-up (allocates the scratch buffers)
         reps = max(1, args.decisions // B)
-        t0 = time.perf_counter()
-        for _ in range(reps):
-            planner.plan(z, zg)
-        dt = time.perf_counter() - t0
-        print(f"batch {B:3d}: {reps * B / dt:8.1f} decisions/s  ({1e3 * dt / reps:7.2f} ms per planning call)  "
-              f"load average {os.getloadavg()[0]:.2f}")
+        rates = []
+        for _ in range(args.repeats):
+            t0 = time.perf_counter()
+            for _ in range(reps):
+                planner.plan(z, zg)
+            rates.append(reps * B / (time.perf_counter() - t0))
+        med = float(np.median(rates))
+        print(f"batch {B:3d}: {med:8.1f} decisions/s median of {args.repeats} (range {min(rates):.0f}-{max(rates):.0f}; "
+              f"{1e3 * B / med:6.2f} ms per planning call)  load average {os.getloadavg()[0]:.2f}")
 
 
 if __name__ == "__main__":

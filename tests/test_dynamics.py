@@ -51,9 +51,10 @@ def test_loaded_model_reproduces_the_summary(runs):
     assert torch.allclose(unroll(dyn.model, z0, feats)[:, 1], dyn.predict(z0, A[:8]), atol=1e-6)
 
 
-def test_fused_step_equals_model():
+@pytest.mark.parametrize("activation", ["relu", "silu"])
+def test_fused_step_equals_model(activation):
     torch.manual_seed(0)
-    m = TransitionModel(6, 3, False, 16, 2, z_mean=torch.randn(6), z_std=torch.rand(6) + 0.5,
+    m = TransitionModel(6, 3, False, 16, 2, activation, z_mean=torch.randn(6), z_std=torch.rand(6) + 0.5,
                         a_low=torch.tensor([-2.0, 0.0, -1.0]), a_high=torch.tensor([2.0, 1.0, 3.0]))
     torch.nn.init.normal_(m.out.weight)
     acts = torch.rand(5, 3) * torch.tensor([4.0, 1.0, 4.0]) - torch.tensor([2.0, 0.0, 1.0])
@@ -61,6 +62,9 @@ def test_fused_step_equals_model():
     z, idx = torch.randn(40, 6), torch.randint(5, (40,))
     with torch.no_grad():
         assert torch.allclose(fused(z, idx), m(z, acts[idx]), atol=1e-5)
+        out = torch.empty(40, 6)  # written in place, scratch buffers reused across calls of other sizes
+        assert fused(z, idx, out=out) is out and torch.allclose(out, m(z, acts[idx]), atol=1e-5)
+        assert torch.allclose(fused(z[:7], idx[:7]), m(z[:7], acts[idx[:7]]), atol=1e-5)
     assert float(transition_loss(z, z)) == 0.0
 
 

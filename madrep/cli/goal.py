@@ -32,6 +32,7 @@ def train_dynamics_cmd(
     weight_decay: float = typer.Option(1e-2, "--weight-decay", help="AdamW weight decay (default 1e-2)."),
     hidden: int = typer.Option(64, "--hidden", help="Width of the residual MLP (default 64: planning cost grows with it; 128 gave no better Plan-Dist on GridWorld40)."),
     layers: int = typer.Option(2, "--layers", help="Hidden layers of the residual MLP (default 2)."),
+    activation: str = typer.Option("relu", "--activation", help="Hidden activation, relu or silu (default relu: cheapest per planning step)."),
     holdout: float = typer.Option(0.1, "--holdout", help="Fraction of episodes held out for the prediction errors (default 0.1)."),
     seed: int = typer.Option(0, "--seed", help=SEED_OPT),
     threads: int = typer.Option(1, "--threads", help=THREADS_OPT),
@@ -43,10 +44,13 @@ def train_dynamics_cmd(
     Example: madrep train-dynamics data/grid40.hdf5 --embedding runs/emb --out runs/dyn
     """
     from madrep.data import load_dataset
-    from madrep.models.dynamics import DynamicsConfig
+    from madrep.errors import BadInput
+    from madrep.models.dynamics import ACTIVATIONS, DynamicsConfig
     from madrep.train.dynamics import train_dynamics
 
-    cfg = DynamicsConfig(hidden=hidden, layers=layers, batch_size=batch_size, lr=lr, weight_decay=weight_decay,
+    if activation not in ACTIVATIONS:
+        raise BadInput(f"--activation: expected one of {', '.join(ACTIVATIONS)}, got {activation!r}")
+    cfg = DynamicsConfig(hidden=hidden, layers=layers, activation=activation, batch_size=batch_size, lr=lr, weight_decay=weight_decay,
                          steps=steps, holdout=holdout)
     train_dynamics(load_dataset(dataset), embedding, out, cfg, seed=seed, threads=threads, overwrite=overwrite,
                    progress=_progress(quiet), log=typer.echo)

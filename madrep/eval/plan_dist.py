@@ -271,6 +271,7 @@ class PlanDist:
     latent: Latent
     dynamics: DynamicsRun
     config: PlanDistConfig = field(default_factory=PlanDistConfig)
+    rows_per_pass: int = 2048  # sequences scored per prefix-tree pass (a speed knob, not part of the algorithm)
 
     def __post_init__(self) -> None:
         self.actions = discretise_actions(self.dynamics.action_spec, self.config.bins)
@@ -278,6 +279,7 @@ class PlanDist:
         self.action_feats = self.dynamics.model.encode_action(a)  # (M, action_dim), encoded once
         self.step = FusedActionStep(self.dynamics.model, self.action_feats)
         self.gen = torch.Generator().manual_seed(int(self.config.seed))
+        self._bufs: dict[str, torch.Tensor] = {}
 
     @torch.no_grad()
     def plan(self, z: torch.Tensor, z_goal: torch.Tensor) -> np.ndarray:
@@ -285,7 +287,10 @@ class PlanDist:
         B = len(z)
         N, H = self.config.n_sequences, self.config.horizon
         idx = torch.randint(len(self.actions), (B * N, H), generator=self.gen)
-        best = self.tree_scores(z, z_goal, idx).reshape(B, N).argmax(dim=1)
+        per = max(1, self.rows_per_pass // N)  # episodes per tree pass: small passes stay in cache
+        scores = torch.cat([self.tree_scores(z[b:b + per], z_goal[b:b + per], idx[b * N:(b + per) * N])
+                            for b in range(0, B, per)])
+        best = scores.reshape(B, N).argmax(dim=1)
         return self.actions[idx.reshape(B, N, H)[torch.arange(B), best, 0].numpy()]
 
     @torch.no_grad()
@@ -293,22 +298,43 @@ class PlanDist:
         """r of every sequence ``idx`` (B·N, H) (action-set indices; rows b·N..(b+1)·N−1 start at z[b]).
 
         The sequences form a prefix tree: rollouts that share a prefix share its latents (ρ_ζ is
-        deterministic), so depth t unrolls only the distinct prefixes, all in one batched pass, and each
-        sequence gathers the distances of its nodes. Equal to :meth:`reference_scores`.
+        deterministic). Sorted lexicographically once, equal prefixes are adjacent rows, so the tree's
+        nodes, parents and each row's node at every depth are found up front with a few vectorised
+        ops; depth t then unrolls only its distinct prefixes in one batched pass, and the distances of
+        all nodes to the goal are taken together at the end. Equal to :meth:`reference_scores`.
         """
         B, M = len(z), len(self.actions)
-        N = len(idx) // B
-        parent = torch.arange(B).repeat_interleave(N)  # node of each sequence at the current depth
-        nodes, node_ep = z, torch.arange(B)
-        scores = -self.latent.distance(z, z_goal)[parent]  # the t = 0 term
-        for t in range(idx.shape[1]):
-            key, inv = torch.unique(parent * M + idx[:, t], return_inverse=True)
-            prev = key // M
-            nodes = self.step(nodes[prev], key % M)
-            node_ep = node_ep[prev]
-            scores = scores - self.latent.distance(nodes, z_goal[node_ep])[inv]
-            parent = inv
-        return scores
+        n, H = idx.shape
+        ep = torch.arange(B).repeat_interleave(n // B)
+        code, k, cap = ep.clone(), 0, (1 << 62) // max(B, 1)
+        while k < H and M ** (k + 1) <= cap:  # sort key: (episode, a_0..a_{k-1}) for the deepest k fitting int64
+            code, k = code * M + idx[:, k], k + 1
+        order = torch.argsort(code)
+        seq, ep = idx.index_select(0, order), ep.index_select(0, order)
+        # new[i, t]: row i starts a new depth-t node (its prefix a_0..a_{t-1} differs from row i-1's)
+        new = torch.ones(n, H + 1, dtype=torch.bool)
+        new[1:, 0] = ep[1:] != ep[:-1]
+        new[1:, 1:] = seq[1:] != seq[:-1]
+        new = new.cumsum(1, dtype=torch.int32) > 0
+        node_of = new.cumsum(0) - 1  # (n, H+1): each row's node at every depth (depth 0: its episode's z)
+        counts = new.sum(0).tolist()
+        offsets = [0, *itertools.accumulate(counts)]
+        node_of += torch.tensor(offsets[:-1])  # ... as an index into all nodes, depth after depth
+        t_of, row = new[:, 1:].t().nonzero().unbind(1)  # the nodes below the roots, depth-major
+        act = seq[row, t_of].split(counts[1:])
+        parent = node_of[row, t_of].split(counts[1:])
+        goal_of = torch.cat([torch.arange(B), ep[row]]) if B > 1 else None
+        nodes = self._scratch("nodes", offsets[-1], z.shape[1])
+        nodes[:B] = z
+        for t in range(H):  # depth t+1 from depth t, one batched ρ_ζ pass
+            prev = nodes.index_select(0, parent[t]) if counts[t + 1] != counts[t] or t == 0 else nodes[offsets[t]:offsets[t + 1]]
+            self.step(prev, act[t], out=nodes[offsets[t + 1]:offsets[t + 2]])
+        d = torch.cat([self.latent.distance(nodes[a:a + 1024], z_goal if goal_of is None else z_goal.index_select(0, goal_of[a:a + 1024]))
+                       for a in range(0, offsets[-1], 1024)])  # in chunks: megabyte temporaries cost page faults
+        scores = -d[node_of].sum(1)
+        out = torch.empty(n)
+        out[order] = scores
+        return out
 
     @torch.no_grad()
     def reference_scores(self, z: torch.Tensor, z_goal: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
@@ -316,6 +342,12 @@ class PlanDist:
         N = len(idx) // len(z)
         zs = unroll(self.dynamics.model, z.repeat_interleave(N, dim=0), self.action_feats[idx])
         return plan_scores(self.latent, zs, z_goal.repeat_interleave(N, dim=0))
+
+    def _scratch(self, name: str, rows: int, cols: int) -> torch.Tensor:
+        buf = self._bufs.get(name)
+        if buf is None or buf.shape[0] < rows or buf.shape[1] != cols:
+            buf = self._bufs[name] = torch.empty(rows, cols)
+        return buf[:rows]
 
     def act(self, obs: np.ndarray, goal: np.ndarray, remaining: np.ndarray | None = None) -> np.ndarray:
         return self.plan(self.latent.embed(obs), self.latent.embed(goal))

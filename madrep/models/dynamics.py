@@ -12,6 +12,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+ACTIVATIONS = {"relu": F.relu, "silu": F.silu}
+
 
 @dataclass
 class DynamicsConfig:
@@ -24,6 +26,7 @@ class DynamicsConfig:
 
     hidden: int = 64  # width of the residual MLP (64: Plan-Dist 1.8x faster than 128, same success on GridWorld40)
     layers: int = 2  # hidden layers
+    activation: str = "relu"  # "relu" or "silu" (relu: 4x cheaper per planning step on CPU)
     batch_size: int = 512
     lr: float = 5e-4
     weight_decay: float = 1e-2  # AdamW decoupled weight decay
@@ -40,10 +43,14 @@ class TransitionModel(nn.Module):
     """ρ_ζ(z, a) = z + σ ⊙ f_ζ((z − μ)/σ, enc(a)) (eq. 8.4)."""
 
     def __init__(self, latent_dim: int, action_dim: int, discrete: bool, hidden: int = 64, layers: int = 2,
-                 z_mean: torch.Tensor | None = None, z_std: torch.Tensor | None = None,
+                 activation: str = "relu", z_mean: torch.Tensor | None = None, z_std: torch.Tensor | None = None,
                  a_low: torch.Tensor | None = None, a_high: torch.Tensor | None = None) -> None:
         super().__init__()
+        if activation not in ACTIVATIONS:
+            raise ValueError(f"activation {activation!r}: expected one of {sorted(ACTIVATIONS)}")
         self.latent_dim, self.action_dim, self.discrete = int(latent_dim), int(action_dim), bool(discrete)
+        self.activation = activation
+        self.act = ACTIVATIONS[activation]
         self.register_buffer("z_mean", torch.zeros(latent_dim) if z_mean is None else z_mean.float())
         self.register_buffer("z_std", torch.ones(latent_dim) if z_std is None else z_std.float())
         n_a = 1 if discrete else action_dim
@@ -69,7 +76,7 @@ class TransitionModel(nn.Module):
         """ρ_ζ on already-encoded actions (the planner encodes its action set once)."""
         x = torch.cat([(z - self.z_mean) / self.z_std, a_feat], dim=-1)
         for layer in self.hidden:
-            x = F.silu(layer(x))
+            x = self.act(layer(x))
         return z + self.z_std * self.out(x)
 
 
@@ -91,7 +98,8 @@ def unroll(model: TransitionModel, z0: torch.Tensor, a_feats: torch.Tensor) -> t
 
 class FusedActionStep:
     """ρ_ζ over a fixed finite action set with the input/output scaling and the action features folded
-    into the weights: z' = z + W_L h_L + b_L,  h_1 = act(W_z' z + B[a]),  B[a] = W_a enc(a) + b_1 − W_z' μ.
+    into the weights: z' = z + W_L h_L + b_L,  h_1 = act(W_z' z + B[a]),  B[a] = W_a enc(a) + b_1 − W_z' μ,
+    where W_z' = W_z / σ and W_L, b_L are scaled by σ.
 
     Numerically the same map as :class:`TransitionModel` (up to float rounding), with fewer tensor
     operations per step, for the planner's inner loop.
@@ -107,9 +115,26 @@ class FusedActionStep:
             self.rest = [(layer.weight.t().contiguous(), layer.bias.clone()) for layer in model.hidden[1:]]
             self.w_out = (model.out.weight * model.z_std[:, None]).t().contiguous()  # (hidden, D)
             self.b_out = (model.out.bias * model.z_std).clone()
+        self.act = torch.relu_ if model.activation == "relu" else model.act  # in place on fresh addmm outputs
 
-    def __call__(self, z: torch.Tensor, action_index: torch.Tensor) -> torch.Tensor:
-        h = F.silu(torch.addmm(self.bias[action_index], z, self.w_z))
-        for w, b in self.rest:
-            h = F.silu(torch.addmm(b, h, w))
-        return torch.addmm(z + self.b_out, h, self.w_out)
+    def __call__(self, z: torch.Tensor, action_index: torch.Tensor, out: torch.Tensor | None = None) -> torch.Tensor:
+        """ρ_ζ(z_i, a_i) for rows z (n, D) and action-set indices (n,), written into ``out`` when given.
+
+        Hidden activations live in scratch buffers kept between calls: the planner calls this H times
+        per decision, and fresh megabyte-sized tensors each time cost more in page faults than the
+        matmuls themselves.
+        """
+        n = len(z)
+        h = torch.index_select(self.bias, 0, action_index, out=self._scratch(0, n, self.bias.shape[1]))
+        h = self.act(h.addmm_(z, self.w_z))
+        for i, (w, b) in enumerate(self.rest, start=1):
+            h = self.act(torch.addmm(b, h, w, out=self._scratch(i, n, w.shape[1])))
+        out = torch.add(z, self.b_out, out=out if out is not None else torch.empty_like(z))
+        return out.addmm_(h, self.w_out)
+
+    def _scratch(self, slot: int, rows: int, cols: int) -> torch.Tensor:
+        bufs = self.__dict__.setdefault("_bufs", {})
+        buf = bufs.get(slot)
+        if buf is None or buf.shape[0] < rows or buf.shape[1] != cols:
+            buf = bufs[slot] = torch.empty(max(rows, 1024), cols)
+        return buf[:rows]

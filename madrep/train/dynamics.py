@@ -244,14 +244,15 @@ def train_dynamics(dataset: Dataset, embedding_run: str | os.PathLike, out: str 
     obs_idx = torch.as_tensor(dataset.step_obs_index())
     z_train = Z[obs_idx[torch.as_tensor(train_steps)]]
     model = TransitionModel(
-        Z.shape[1], spec.dim, spec.discrete, cfg.hidden, cfg.layers,
+        Z.shape[1], spec.dim, spec.discrete, cfg.hidden, cfg.layers, cfg.activation,
         z_mean=z_train.mean(0), z_std=z_train.std(0).clamp_min(1e-3),
         a_low=None if spec.discrete else torch.tensor(spec.low), a_high=None if spec.discrete else torch.tensor(spec.high),
     )
     run = RunDir.create(out, kind=KIND, config={**cfg.to_dict(), "threads": threads}, dataset=dataset, seed=seed,
                         overwrite=overwrite, extra={"embedding": latent.identity, "action_spec": spec.to_dict(),
                                                     "latent_dim": int(Z.shape[1]), "obs_shape": list(dataset.obs_shape),
-                                                    "arch": {"hidden": cfg.hidden, "layers": cfg.layers}})
+                                                    "arch": {"hidden": cfg.hidden, "layers": cfg.layers,
+                                                             "activation": cfg.activation}})
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     train_steps_t = torch.as_tensor(train_steps)
     gen = torch.Generator().manual_seed(int(seed))
@@ -331,7 +332,8 @@ def load_dynamics(run_dir: str | os.PathLike) -> DynamicsRun:
     try:
         spec = ActionSpec.from_dict(cfg["action_spec"])
         arch = cfg["arch"]
-        model = TransitionModel(int(cfg["latent_dim"]), spec.dim, spec.discrete, int(arch["hidden"]), int(arch["layers"]))
+        model = TransitionModel(int(cfg["latent_dim"]), spec.dim, spec.discrete, int(arch["hidden"]), int(arch["layers"]),
+                                str(arch.get("activation", "silu")))  # runs before the option were SiLU
     except (KeyError, TypeError, ValueError) as e:
         raise RunDirError(f"{run.path / 'config.json'}: malformed dynamics config ({e})") from None
     run.load_into(model)
