@@ -62,6 +62,18 @@ def test_ddqn_collect_round_trip_and_metadata(tmp_path):
     assert again.summary["fingerprint"] == res.summary["fingerprint"]
 
 
+def test_mountaincar_ddqn_preset_under_user_overrides():
+    from madrep.agents.presets import agent_config
+
+    base = agent_config("ddqn")
+    for env_id in ("MountainCar-v0", "madrep/MountainCarGoal-v0"):
+        cfg = agent_config("ddqn", None, env_id)
+        assert (cfg.lr, cfg.gamma, cfg.hidden, cfg.train_freq, cfg.per) == (4e-3, 0.98, (256, 256), 16, False)
+    over = agent_config("ddqn", {"lr": 1e-4, "gamma": None}, "MountainCar-v0")
+    assert over.lr == 1e-4 and over.gamma == 0.98  # the user's value wins, None keeps the preset
+    assert agent_config("ddqn", None, "CartPole-v1") == base and agent_config("ddpg", None, "MountainCar-v0") == agent_config("ddpg")
+
+
 def test_vector_random_collect_is_seeded_and_well_formed(tmp_path):
     a = collect("CartPole-v1", "random", 120, tmp_path / "a", seed=4, quiet=True)
     b = collect("CartPole-v1", "random", 120, tmp_path / "b", seed=4, quiet=True)

@@ -204,3 +204,24 @@ def test_auto_on_sparse_walks_uses_thesis_ch8_with_raw_inputs(tmp_path):
     cfg = json.loads((tmp_path / "auto" / "config.json").read_text())
     assert auto["objective"] == "thesis-ch8" and cfg["arch"]["bins"] == 0
     assert auto["eval_pearson"] >= 0.97 and auto["eval_pearson"] > forced["eval_pearson"] + 0.1
+
+
+def test_auto_on_continuous_states_uses_thesis_ch8(tmp_path):
+    """A 2-D point mass moved by box actions in [-1, 1]^2: no observation repeats, and the learned
+    distance follows the number of steps needed, the L-inf distance (rounded up)."""
+    rng = np.random.default_rng(0)
+    eps = []
+    for _ in range(60):
+        a = rng.uniform(-1, 1, size=(25, 2)).astype(np.float32)
+        s = np.clip(rng.uniform(1, 7, size=2) + np.concatenate([[0, 0], *a.cumsum(0)]).reshape(-1, 2), 0, 8)
+        eps.append({"observations": s.astype(np.float32), "actions": a, "rewards": np.zeros(25),
+                    "terminations": np.zeros(25, bool), "truncations": np.r_[np.zeros(24, bool), True]})
+    ds = Dataset.from_episodes(eps)
+    train_embedding(ds, tmp_path / "auto", EmbeddingConfig(steps=800, eval_every=800), quiet=True)
+    cfg = json.loads((tmp_path / "auto" / "config.json").read_text())
+    assert _summary(tmp_path / "auto")["objective"] == "thesis-ch8" and cfg["arch"]["bins"] == 0
+    emb = madrep.load_embedding(tmp_path / "auto")
+    i, j = rng.integers(len(ds.observations), size=(2, 2000))
+    x, y = ds.observations[i], ds.observations[j]
+    d = np.asarray(emb.distance(x, y))
+    assert np.corrcoef(d, np.abs(x - y).max(1))[0, 1] >= 0.9

@@ -24,7 +24,7 @@ def test_registration_is_idempotent_with_string_entry_points():
     E.register_envs()
     E.register_envs()
     ids = [eid for eid, _ in E.list_envs()]
-    assert len(ids) == len(set(ids)) == len(E.WORLDS) + len(E.GOAL_TASKS) == 23
+    assert len(ids) == len(set(ids)) == len(E.WORLDS) + len(E.GOAL_TASKS) == 24
     for eid in ids:
         assert isinstance(gym.spec(eid).entry_point, str) and gym.spec(eid).entry_point.startswith("madrep.envs.")
     assert E.is_discrete_world("NineRooms0-v0") and E.is_discrete_world("madrep/CliffWalking-v0")
@@ -56,7 +56,7 @@ def test_grid_envs_pass_check_env(env_id):
 
 @pytest.mark.parametrize("env_id", GOAL_IDS)
 def test_goal_envs_pass_check_env(env_id):
-    if env_id.endswith("FetchReachGoal-v0") and not HAS_ROBOTICS:
+    if "FetchReach" in env_id and not HAS_ROBOTICS:
         pytest.skip("gymnasium_robotics not installed")
     env = gym.make(env_id)
     check_env(env.unwrapped, skip_render_check=True)  # pygame (rendering) is not a dependency
@@ -101,6 +101,20 @@ def test_fetch_reach_goal():
     assert info["goal_distance"] == pytest.approx(float(np.linalg.norm(obs[:3] - info["desired_goal"])), abs=1e-5)
     _, reward, term, _, info = env.step(np.zeros(4, dtype=np.float32))
     assert reward == (0.0 if info["goal_distance"] < 0.05 else -1.0) and term == (info["goal_distance"] < 0.05)
+
+
+@pytest.mark.skipif(not HAS_ROBOTICS, reason="gymnasium_robotics not installed")
+def test_fetch_reach_xyz_observes_the_gripper_position():
+    full, xyz = E.make("FetchReachGoal-v0"), E.make("FetchReachXYZGoal-v0")
+    (o_full, i_full), (o, info) = full.reset(seed=3), xyz.reset(seed=3)
+    assert o.shape == (3,) and xyz.observation_space.shape == (3,)
+    np.testing.assert_allclose(o, o_full[:3])
+    np.testing.assert_allclose(info["goal"], info["desired_goal"])  # the goal is a state: the position itself
+    a = np.array([1.0, -1.0, 0.5, 0.0], np.float32)
+    o2, _, _, _, info2 = xyz.step(a)
+    o2_full, *_ = full.step(a)
+    np.testing.assert_allclose(o2, o2_full[:3], atol=1e-6)
+    assert info2["goal_distance"] == pytest.approx(float(np.linalg.norm(o2 - info["goal"])), abs=1e-5)
 
 
 def test_fetch_reach_without_robotics_is_bad_input(monkeypatch):

@@ -14,7 +14,7 @@ from madrep.cli._options import json_object
 def train_embedding_cmd(
     dataset: str = typer.Argument(..., help="Dataset: a Minari id, a Minari dataset directory, a Minari-layout HDF5 file or an OGBench .npz file."),
     out: str = typer.Option(..., "--out", help="Run directory to write (config.json, metrics.csv, model.safetensors, summary.json)."),
-    objective: str = typer.Option("auto", "--objective", help="auto (default): 'graph' (regression to shortest paths over the dataset's observed transitions) when observations repeat or noisy observations form separable groups, else 'qrl'. Also: graph | qrl (quasimetric RL, Lagrangian) | thesis-ch8 (eqs. 8.2, 8.3 + PER) | thesis-ch7 (eqs. 7.9, 7.10) | thesis-ch7-wide (eqs. 7.11, 7.12, asymmetric Wide Norm)."),
+    objective: str = typer.Option("auto", "--objective", help="auto (default): 'graph' (regression to shortest paths over the dataset's observed transitions) when observations repeat or noisy observations form separable groups and cover at least 90 % of the (state, action) pairs, else 'thesis-ch8' with raw inputs. Also: graph | qrl (quasimetric RL, Lagrangian) | thesis-ch8 (eqs. 8.2, 8.3 + PER) | thesis-ch7 (eqs. 7.9, 7.10) | thesis-ch7-wide (eqs. 7.11, 7.12, asymmetric Wide Norm)."),
     head: str = typer.Option("", "--head", help="Distance head: maxmean (asymmetric max-mean quasimetric) | l1 | l2 (symmetric norms) | widenorm (asymmetric Wide Norm) | widenorm-sym. Default: maxmean; l1 for thesis-ch8 / thesis-ch7; thesis-ch7-wide always uses widenorm.", show_default=False),
     dim: int = typer.Option(64, "--dim", help="Embedding dimension (default 64, thesis §8.2.2)."),
     hidden: int = typer.Option(128, "--hidden", help="Width of the MLP's hidden layers (default 128)."),

@@ -74,54 +74,6 @@ def _vector_factory(env_id: str, env_kwargs: dict, max_steps: int | None) -> Cal
     return lambda n: gym.vector.SyncVectorEnv([lambda: make_env(env_id, env_kwargs, max_steps) for _ in range(n)])
 
 
-# --------------------------------------------------------------------------- agents
-def agent_config(policy: str, overrides: dict[str, Any] | None = None):
-    """The DDQN / DDPG config with ``overrides`` applied; ``lr`` and ``hidden`` set both DDPG nets."""
-    from madrep.agents import DDPGConfig, DDQNConfig
-
-    cls = DDQNConfig if policy == "ddqn" else DDPGConfig
-    fields = {f.name: f for f in dataclasses.fields(cls)}
-    values: dict[str, Any] = {}
-    for key, value in (overrides or {}).items():
-        if value is None:
-            continue
-        targets = [f"actor_{key}", f"critic_{key}"] if policy == "ddpg" and key in ("lr", "hidden") else [key]
-        for name in targets:
-            if name not in fields:
-                raise BadInput(f"agent option {key!r} does not exist for {policy} (known: {', '.join(fields)})")
-            values[name] = _coerce(key, value, fields[name].default)
-    if values.get("noise", "gaussian") not in ("gaussian", "ou"):
-        raise BadInput(f"--noise: must be 'gaussian' or 'ou', got {values['noise']!r}")
-    return cls(**values)
-
-
-def _coerce(key: str, value: Any, default: Any) -> Any:
-    """``value`` as the type of the config field's ``default``; BadInput naming ``key`` otherwise."""
-    try:
-        if isinstance(default, tuple):
-            out = tuple(int(v) for v in (value.split(",") if isinstance(value, str) else value))
-            if not out or min(out) < 1:
-                raise ValueError
-            return out
-        if isinstance(default, bool):
-            if not isinstance(value, bool):
-                raise ValueError
-            return value
-        if isinstance(default, int):
-            if isinstance(value, float) and not value.is_integer():
-                raise ValueError
-            out = int(value)
-        elif isinstance(default, float):
-            out = float(value)
-        else:
-            return str(value)
-    except (TypeError, ValueError):
-        raise BadInput(f"agent option {key!r}: bad value {value!r} (expected like {default!r})") from None
-    if out < 0 or (key in ("lr", "actor_lr", "critic_lr", "batch_size", "buffer_size", "train_freq") and out <= 0):
-        raise BadInput(f"agent option {key!r}: must be positive, got {value!r}")
-    return out
-
-
 def _check_inputs(env: gym.Env, env_id: str, policy: str, episodes: int, format: str, n_envs: int) -> None:
     from madrep.data import FORMATS
 
@@ -189,7 +141,9 @@ def collect(
         raise BadInput(f"--warmup-episodes: must be >= 0 and applies only to --policy ddqn or ddpg, got {warmup_episodes}")
     if policy == "random" and agent_options and any(v is not None for v in agent_options.values()):
         raise BadInput("agent options (--lr, --gamma, ...) apply only to --policy ddqn or ddpg")
-    cfg = agent_config(policy, agent_options) if policy != "random" else None
+    from madrep.agents.presets import agent_config
+
+    cfg = agent_config(policy, agent_options, env_id) if policy != "random" else None
     dest = _destination(out, format)
     if dest.exists() and not overwrite:
         raise BadInput(f"{dest}: already exists (pass --overwrite to replace it)")

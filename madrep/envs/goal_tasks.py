@@ -104,17 +104,19 @@ class FetchReachGoal(gym.Env):
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 25}
 
+    OBS_DIMS: int | None = None  # observe the first OBS_DIMS entries of FetchReach's observation (None: all 10)
+
     def __init__(self, render_mode: str | None = None, **kwargs) -> None:
         try:
             from gymnasium_robotics.envs.fetch.reach import MujocoFetchReachEnv
-        except ImportError:
-            raise BadInput("FetchReachGoal-v0 needs gymnasium-robotics: pip install madrep[robotics]") from None
+        except ImportError as e:
+            raise BadInput(f"FetchReachGoal-v0 needs gymnasium-robotics: pip install madrep[robotics] (import failed: {e})") from None
         self._env = MujocoFetchReachEnv(reward_type="sparse", render_mode=render_mode, **kwargs)
         self.render_mode = render_mode
-        inner = self._env.observation_space["observation"]
-        self.observation_space = spaces.Box(-np.inf, np.inf, shape=inner.shape, dtype=np.float32)
+        shape = (self.OBS_DIMS or self._env.observation_space["observation"].shape[0],)
+        self.observation_space = spaces.Box(-np.inf, np.inf, shape=shape, dtype=np.float32)
         self.action_space = self._env.action_space
-        self.goal_observation = np.zeros(inner.shape, dtype=np.float32)
+        self.goal_observation = np.zeros(shape, dtype=np.float32)
         self.desired_goal = np.zeros(3, dtype=np.float32)
 
     def _info(self, obs: dict[str, np.ndarray], info: dict[str, Any]) -> dict[str, Any]:
@@ -125,7 +127,7 @@ class FetchReachGoal(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
         obs, info = self._env.reset(seed=seed, options=options)
-        flat = obs["observation"].astype(np.float32)
+        flat = self._observe(obs)
         self.desired_goal = obs["desired_goal"].astype(np.float32)
         self.goal_observation = flat.copy()
         self.goal_observation[:3] = self.desired_goal
@@ -136,7 +138,10 @@ class FetchReachGoal(gym.Env):
         info = self._info(obs, info)
         success = bool(info["is_success"])
         # reaching the goal on the time limit's last step is a termination, not also a truncation
-        return obs["observation"].astype(np.float32), float(reward), success, bool(truncated) and not success, info
+        return self._observe(obs), float(reward), success, bool(truncated) and not success, info
+
+    def _observe(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        return obs["observation"][: self.OBS_DIMS].astype(np.float32)
 
     def render(self):
         return self._env.render()
@@ -145,10 +150,20 @@ class FetchReachGoal(gym.Env):
         self._env.close()
 
 
+class FetchReachXYZGoal(FetchReachGoal):
+    """FetchReach observed by the gripper position alone (3-D), as SawyerReachXYZEnv-v1 of thesis
+    Table 8.1 is; the goal observation is the desired position. The mocap-driven gripper is close to
+    kinematic, so the position is (nearly) a Markov state, and every goal is a state of the dataset
+    rather than a position paired with the velocities and finger state of the reset."""
+
+    OBS_DIMS = 3
+
+
 GOAL_TASKS: dict[str, tuple[str, int, str]] = {  # id -> (entry point, max_episode_steps, description)
     "MountainCarGoal-v0": ("madrep.envs.goal_tasks:MountainCarGoal", 200, "MountainCar-v0, goal [0.504, 0.027]"),
     "CartPoleGoal-v0": ("madrep.envs.goal_tasks:CartPoleGoal", 200, "CartPole-v0, goal [0, 0, 0, 0]"),
     "AcrobotGoal-v0": ("madrep.envs.goal_tasks:AcrobotGoal", 500, "Acrobot-v1, goal [-0.97, 0.26, 0.89, 0.46, -1.84, -5]"),
     "PendulumGoal-v0": ("madrep.envs.goal_tasks:PendulumGoal", 200, "Pendulum-v1, goal [1, 0, 0]"),
     "FetchReachGoal-v0": ("madrep.envs.goal_tasks:FetchReachGoal", 50, "FetchReach (gymnasium-robotics), goal per episode, success < 0.05 m"),
+    "FetchReachXYZGoal-v0": ("madrep.envs.goal_tasks:FetchReachXYZGoal", 50, "FetchReach observed by gripper position (3-D, as SawyerReachXYZ), goal per episode"),
 }

@@ -70,16 +70,19 @@ def _learn(env_id: str, shaped: bool, seed: int, steps: int, embedding: Any, sca
     if goal is None or goal.ndim == 0:
         raise BadInput(f"--env {env_id}: has no fixed goal state (info['goal']) to shape towards")
     obs_dim = int(np.prod(env.observation_space.shape))
+    from madrep.agents.presets import agent_config
+
     if isinstance(env.action_space, gym.spaces.Discrete):
-        from madrep.agents.ddqn import DDQNAgent, DDQNConfig
+        from madrep.agents.ddqn import DDQNAgent
 
-        cfg = DDQNConfig()
+        cfg = agent_config("ddqn", None, env_id)  # as `collect`: the env's tuned preset, observation scaling
         agent = DDQNAgent.create(seed, obs_dim, int(env.action_space.n), cfg,
-                                 shaping=make_shaping(embedding, goal, cfg.gamma, scale) if shaped else None)
+                                 shaping=make_shaping(embedding, goal, cfg.gamma, scale) if shaped else None,
+                                 obs_low=env.observation_space.low, obs_high=env.observation_space.high)
     else:
-        from madrep.agents.ddpg import DDPGAgent, DDPGConfig
+        from madrep.agents.ddpg import DDPGAgent
 
-        cfg = DDPGConfig()
+        cfg = agent_config("ddpg", None, env_id)
         agent = DDPGAgent.create(seed, obs_dim, env.action_space.low, env.action_space.high, cfg,
                                  shaping=make_shaping(embedding, goal, cfg.gamma, scale) if shaped else None)
     ends, returns = [], []

@@ -60,7 +60,8 @@ class EmbeddingConfig:
                      ``graph_min_coverage`` of the (state, action) pairs; thesis-ch8 with raw
                      inputs (no radial-basis bins) when they repeat but coverage is sparse (e.g.
                      100 walks of 50 steps on the 40x40 GridWorld: Pearson 0.998 against 0.46
-                     for graph); qrl when nothing repeats.
+                     for graph) and when nothing repeats or groups (continuous states: on 100
+                     random FetchReach episodes Pearson 0.98 against the gripper distance, qrl 0.79).
 
     Defaults chosen by measurement (full table in madrep/train/README_API.md): on random-walk
     datasets of EmptyGridWorld, NineRooms0, CorridorMaze, CliffWalking, OneWayMaze and
@@ -136,7 +137,7 @@ def resolve_objective(config: EmbeddingConfig, dataset: Dataset) -> tuple[str, f
     if config.objective != "auto":
         return config.objective, rr, groups
     if rr < config.graph_min_repeat and groups is None:
-        return "qrl", rr, groups
+        return "thesis-ch8", rr, groups  # continuous states: no graph to search; qrl measured worse
     coverage = action_coverage(dataset, None if groups is None else groups[0])
     if coverage is not None and coverage < config.graph_min_coverage:
         # observed paths are long detours on sparse data; regress to d_TD with a smooth encoder instead
@@ -151,7 +152,7 @@ def architecture(config: EmbeddingConfig, dataset: Dataset, objective: str, stat
     if objective == "thesis-ch7-wide":
         head = "widenorm"  # eqs. 7.11, 7.12
     n = int(np.prod(obs_shape))
-    # auto on sparse data (thesis-ch8): raw inputs, so that phi generalises to unvisited cells
+    # auto on sparse or continuous data (thesis-ch8): raw inputs, so that phi generalises to unvisited states
     sparse_auto = config.objective == "auto" and objective == "thesis-ch8"
     bins = (0 if sparse_auto else default_bins(n)) if config.bins < 0 else config.bins
     arch = {

@@ -1,0 +1,80 @@
+"""Agent configs per task: the defaults of :class:`DDQNConfig` / :class:`DDPGConfig`, tuned presets
+for tasks where they do not learn in a dataset's budget, and user overrides on top.
+
+MountainCar's reward is −1 until the flag, so ε-greedy DDQN with the generic defaults never leaves
+the valley (all of 400 episodes at −200, measured). Its preset follows rl-baselines3-zoo's tuned
+DQN (lr 4e-3, batch 128, 10 k buffer, γ 0.98, 8 updates every 16 steps, 256×256, ε to 0.07 over
+24 k steps, target copy every 600 steps = 300 updates, uniform replay): episodes average about −170
+after 300 episodes and −155 after 500 (seed 0).
+"""
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+from madrep.errors import BadInput
+
+PRESETS: dict[tuple[str, str], dict[str, Any]] = {
+    ("ddqn", "MountainCar-v0"): {
+        "lr": 4e-3, "batch_size": 128, "buffer_size": 10_000, "learning_starts": 1000, "gamma": 0.98,
+        "train_freq": 16, "gradient_steps": 8, "target_update_interval": 300, "hidden": (256, 256),
+        "eps_end": 0.07, "eps_decay_steps": 24_000, "per": False,
+    },
+}
+GOAL_TASK_OF = {"MountainCarGoal-v0": "MountainCar-v0", "CartPoleGoal-v0": "CartPole-v0", "AcrobotGoal-v0": "Acrobot-v1",
+                "PendulumGoal-v0": "Pendulum-v1"}
+
+
+def preset(policy: str, env_id: str) -> dict[str, Any]:
+    """The tuned config fields for ``policy`` on ``env_id`` (goal-task ids and ``madrep/`` prefixes
+    map to the gymnasium task), ``{}`` where the defaults apply."""
+    name = env_id.split("/", 1)[-1]
+    return dict(PRESETS.get((policy, GOAL_TASK_OF.get(name, name)), {}))
+
+
+def agent_config(policy: str, overrides: dict[str, Any] | None = None, env_id: str | None = None):
+    """The DDQN / DDPG config: defaults, then the env's :data:`PRESETS`, then ``overrides``;
+    ``lr`` and ``hidden`` set both DDPG nets."""
+    from madrep.agents import DDPGConfig, DDQNConfig
+
+    cls = DDQNConfig if policy == "ddqn" else DDPGConfig
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    values: dict[str, Any] = preset(policy, env_id) if env_id else {}
+    for key, value in (overrides or {}).items():
+        if value is None:
+            continue
+        targets = [f"actor_{key}", f"critic_{key}"] if policy == "ddpg" and key in ("lr", "hidden") else [key]
+        for name in targets:
+            if name not in fields:
+                raise BadInput(f"agent option {key!r} does not exist for {policy} (known: {', '.join(fields)})")
+            values[name] = _coerce(key, value, fields[name].default)
+    if values.get("noise", "gaussian") not in ("gaussian", "ou"):
+        raise BadInput(f"--noise: must be 'gaussian' or 'ou', got {values['noise']!r}")
+    return cls(**values)
+
+
+def _coerce(key: str, value: Any, default: Any) -> Any:
+    """``value`` as the type of the config field's ``default``; BadInput naming ``key`` otherwise."""
+    try:
+        if isinstance(default, tuple):
+            out = tuple(int(v) for v in (value.split(",") if isinstance(value, str) else value))
+            if not out or min(out) < 1:
+                raise ValueError
+            return out
+        if isinstance(default, bool):
+            if not isinstance(value, bool):
+                raise ValueError
+            return value
+        if isinstance(default, int):
+            if isinstance(value, float) and not value.is_integer():
+                raise ValueError
+            out = int(value)
+        elif isinstance(default, float):
+            out = float(value)
+        else:
+            return str(value)
+    except (TypeError, ValueError):
+        raise BadInput(f"agent option {key!r}: bad value {value!r} (expected like {default!r})") from None
+    if out < 0 or (key in ("lr", "actor_lr", "critic_lr", "batch_size", "buffer_size", "train_freq") and out <= 0):
+        raise BadInput(f"agent option {key!r}: must be positive, got {value!r}")
+    return out
