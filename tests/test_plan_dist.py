@@ -101,3 +101,27 @@ def test_cli_refuses_other_embedding_and_mismatched_env(runs, tmp_path, capsys):
     rc = main(["eval", "plan-dist", "--embedding", str(runs["emb"]), "--dynamics", str(runs["dyn"]), "--env", "NoSuchEnv-v9"])
     err = capsys.readouterr().err.strip()
     assert rc == 2 and len(err.splitlines()) == 1 and "NoSuchEnv-v9" in err
+
+
+def test_plan_dist_reaches_fetch_reach_goals_from_random_data(tmp_path):
+    """FetchReach (gripper position, box actions discretised): tiny budgets, still most goals."""
+    pytest.importorskip("gymnasium_robotics")
+    from madrep.collect import collect
+    from madrep.data import load_dataset
+    from madrep.eval.plan_dist import make_goal_env
+    from madrep.models.dynamics import DynamicsConfig
+    from madrep.train import EmbeddingConfig, train_embedding
+    from madrep.train.dynamics import train_dynamics
+
+    torch.set_num_threads(1)
+    res = collect("madrep/FetchReachXYZGoal-v0", "random", 40, tmp_path / "data.hdf5", seed=0, format="hdf5", quiet=True)
+    ds = load_dataset(res.path)
+    train_embedding(ds, tmp_path / "emb", EmbeddingConfig(steps=800, eval_every=800), quiet=True)
+    train_dynamics(ds, tmp_path / "emb", tmp_path / "dyn", DynamicsConfig(steps=1500, log_every=1500), progress=False)
+    planner = load_planner(tmp_path / "emb", tmp_path / "dyn", PlanDistConfig(n_sequences=256, horizon=5, bins=3, seed=0))
+    env_fn = lambda: make_goal_env("madrep/FetchReachXYZGoal-v0")  # noqa: E731
+    plan = goal_metrics(run_goal_episodes(env_fn, planner.act, 8, seed=100))
+    rng = np.random.default_rng(0)
+    rand = goal_metrics(run_goal_episodes(env_fn, lambda o, g, r: rng.uniform(-1, 1, (len(o), 4)).astype(np.float32), 8, seed=100))
+    assert plan["success_rate"] >= 0.75 and plan["success_rate"] >= rand["success_rate"] + 0.5, (plan, rand)
+    assert plan["mean_final_distance"] < 0.5 * rand["mean_final_distance"]

@@ -11,7 +11,7 @@ from madrep.cli._options import json_object
 
 DATASET_HELP = "Dataset: a Minari id, a Minari dataset directory, a Minari-layout HDF5 file or an OGBench .npz file."
 ENV_HELP = ("Goal-reaching env id: madrep/GridWorld40-v0 (a goal per episode), MountainCarGoal-v0, CartPoleGoal-v0, "
-            "AcrobotGoal-v0, PendulumGoal-v0 (fixed goal states of §8.2.1; MountainCar-v0 etc. are aliases), FetchReachGoal-v0.")
+            "AcrobotGoal-v0, PendulumGoal-v0 (fixed goal states of §8.2.1; MountainCar-v0 etc. are aliases), FetchReachXYZGoal-v0 (gripper position) and FetchReachGoal-v0 (full observation), a goal per episode.")
 SEED_OPT = "Seed (default 0): same seed, same result on CPU."
 THREADS_OPT = "torch CPU threads (default 1: fastest for small MLPs)."
 QUIET_OPT = "No progress bar (also off when stderr is not a terminal)."
