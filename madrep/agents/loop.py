@@ -29,8 +29,10 @@ def make_buffer(config: Any, observation_space: gym.Space, action_space: gym.Spa
 
 
 def learn_episodes(env: gym.Env, agent: Any, n_episodes: int, *, seed: int,
-                   on_episode: Callable[[int, float, int], None] | None = None) -> list[Episode]:
-    """Run ``agent`` on ``env`` for ``n_episodes`` episodes, learning as it goes.
+                   on_episode: Callable[[int, float, int], None] | None = None,
+                   max_steps: int | None = None) -> list[Episode]:
+    """Run ``agent`` on ``env`` for ``n_episodes`` episodes, learning as it goes; with ``max_steps``,
+    stop after the episode in which the environment-step budget is reached.
 
     ``agent`` has ``config`` (``learning_starts``, ``train_freq``, ``gradient_steps``,
     ``batch_size``, ``buffer_size``, ``per``), ``act(obs_batch, step)``, ``update(batch) -> info``
@@ -75,4 +77,6 @@ def learn_episodes(env: gym.Env, agent: Any, n_episodes: int, *, seed: int,
         })
         if on_episode is not None:
             on_episode(e, float(np.sum(rewards)), len(rewards))
+        if max_steps is not None and step >= max_steps:
+            break
     return episodes

@@ -55,13 +55,10 @@ def make_shaping(embedding: Any, goal: np.ndarray, gamma: float, scale: float = 
     return shaping
 
 
-class _Budget(Exception):
-    """Raised from the episode callback once the step budget is spent."""
-
-
 def _learn(env_id: str, shaped: bool, seed: int, steps: int, embedding: Any, scale: float) -> tuple[np.ndarray, np.ndarray]:
     """One agent's learning curve: (env steps at the end of each episode, episode return with the env reward)."""
     from madrep.agents.loop import learn_episodes
+    from madrep.agents.presets import agent_config
     from madrep.eval.plan_dist import make_goal_env
 
     env = make_goal_env(env_id)
@@ -70,8 +67,6 @@ def _learn(env_id: str, shaped: bool, seed: int, steps: int, embedding: Any, sca
     if goal is None or goal.ndim == 0:
         raise BadInput(f"--env {env_id}: has no fixed goal state (info['goal']) to shape towards")
     obs_dim = int(np.prod(env.observation_space.shape))
-    from madrep.agents.presets import agent_config
-
     if isinstance(env.action_space, gym.spaces.Discrete):
         from madrep.agents.ddqn import DDQNAgent
 
@@ -85,20 +80,9 @@ def _learn(env_id: str, shaped: bool, seed: int, steps: int, embedding: Any, sca
         cfg = agent_config("ddpg", None, env_id)
         agent = DDPGAgent.create(seed, obs_dim, env.action_space.low, env.action_space.high, cfg,
                                  shaping=make_shaping(embedding, goal, cfg.gamma, scale) if shaped else None)
-    ends, returns = [], []
-    total = [0]
-
-    def on_episode(e: int, ret: float, length: int) -> None:
-        total[0] += length
-        ends.append(total[0])
-        returns.append(ret)
-        if total[0] >= steps:
-            raise _Budget
-
-    try:
-        learn_episodes(env, agent, n_episodes=10**9, seed=seed, on_episode=on_episode)
-    except _Budget:
-        pass
+    eps = learn_episodes(env, agent, n_episodes=10**9, seed=seed, max_steps=steps)
+    ends = np.cumsum([len(ep["actions"]) for ep in eps])
+    returns = np.array([float(ep["rewards"].sum()) for ep in eps])
     env.close()
     return np.asarray(ends), np.asarray(returns)
 
