@@ -62,7 +62,7 @@ def test_cli_shaping_and_compare_end_to_end(runs, tmp_path, capsys):
                "--horizon", "3", "--report", str(cmp_rep), "--plots", str(tmp_path / "cmp"), "-q"])
     assert rc == 0
     table = capsys.readouterr().out.splitlines()
-    assert [ln.split()[0] for ln in table[1:]] == ["Plan-Dist", "GCSL", "GCSL-TVP", "DDQN", "DDQN-PR", "dataset"]
+    assert [ln.split()[0] for ln in table[1:]] == ["Plan-Dist", "GCSL", "GCSL-TVP", "shortest", "DDQN", "DDQN-PR", "dataset"]
     c = json.loads(cmp_rep.read_text())
     assert c["plan_dist_n_episodes"] == c["gcsl_n_episodes"] == 2
     assert c["dataset_mean_return"] == pytest.approx(-c["dataset_mean_path_length"])  # -1 per step, 0 at the goal
@@ -70,3 +70,22 @@ def test_cli_shaping_and_compare_end_to_end(runs, tmp_path, capsys):
     rc = main(["eval", "compare", "--env", "madrep/GridWorld40-v0", "--embedding", str(runs["emb"])])
     err = capsys.readouterr().err.strip()
     assert rc == 2 and len(err.splitlines()) == 1 and "--dynamics" in err
+
+
+def test_shortest_path_row_is_the_ceiling_on_grid_goals():
+    """On the open 40x40 grid the MAD is the cell L1 distance; goals farther than the 50-step limit
+    cannot be reached by any policy."""
+    from madrep.eval.compare import shortest_path_row
+    from madrep.eval.plan_dist import make_goal_env
+
+    row = shortest_path_row("madrep/GridWorld40-v0", 100, 0)
+    env = make_goal_env("madrep/GridWorld40-v0")
+    l1 = []
+    for i in range(100):
+        _, info = env.reset(seed=i)
+        l1.append(np.abs(np.asarray(info["state"])[:2] - np.asarray(env.unwrapped.goal)).sum())
+    l1 = np.array(l1, dtype=float)
+    assert row["success_rate"] == pytest.approx(np.mean(l1 <= 50)) and 0.9 < row["success_rate"] < 1.0
+    assert row["mean_path_length"] == pytest.approx(np.minimum(l1, 50).mean())
+    assert row["mean_final_distance"] == pytest.approx(np.maximum(l1 - 50, 0).mean())
+    assert shortest_path_row("MountainCar-v0", 3, 0) is None

@@ -23,6 +23,30 @@ def dataset_row(dataset: Any) -> dict[str, Any]:
             "mean_return": float(rets.mean()), "max_return": float(rets.max())}
 
 
+def shortest_path_row(env_id: str, episodes: int, seed: int) -> dict[str, Any] | None:
+    """The best any policy can do on grid goal episodes (seeds ``seed + i``): follow a shortest path,
+    so success = exact MAD within the time limit, path = min(MAD, limit). None for other envs (or
+    worlds with items, whose goal state is not a cell)."""
+    from madrep.envs.mad import grid_state_graph
+    from madrep.eval.plan_dist import is_grid, make_goal_env, max_episode_steps
+
+    env = make_goal_env(env_id)
+    if not is_grid(env) or env.unwrapped.n_items:
+        env.close()
+        return None
+    limit = max_episode_steps(env)
+    starts, goals = [], []
+    for i in range(episodes):
+        _, info = env.reset(seed=seed + i)
+        starts.append(np.asarray(info["state"])[:2])
+        goals.append(np.asarray(env.unwrapped.goal)[:2])
+    d = grid_state_graph(env.unwrapped, terminal_goal=False).mad(np.array(starts), np.array(goals))
+    env.close()
+    return {"method": "shortest path", "n_episodes": episodes, "success_rate": float(np.mean(d <= limit)),
+            "mean_final_distance": float(np.maximum(d - limit, 0).mean()),
+            "mean_path_length": float(np.minimum(d, limit).mean()), "mean_return": None}
+
+
 def shaping_rows(report: str | os.PathLike) -> dict[str, dict[str, Any]]:
     """Rows for DDQN(-PR) / DDPG(-PR) from an ``eval shaping --report`` JSON (final return over seeds)."""
     p = Path(report)
@@ -63,6 +87,10 @@ def evaluate_compare(env_id: str, *, dataset: str | None = None, embedding: str 
             m = evaluate_gcsl(run, env_id, episodes=episodes, seed=seed, threads=threads, progress=progress)
             eps[name] = m.pop("_episodes")
             rows[name] = m
+    if eps:
+        best = shortest_path_row(env_id, episodes, seed)
+        if best is not None:
+            rows["shortest path"] = best
     if shaping_report is not None:
         rows.update(shaping_rows(shaping_report))
     if dataset is not None:
@@ -102,6 +130,9 @@ def _plot(eps: dict[str, list], rows: dict[str, dict[str, Any]], out: Path, env_
         ax.boxplot(data, showmeans=True)
         ax.set_xticks(range(1, len(names) + 1), names)
         ax.set_title(label)
+        if key == "path_length" and "shortest path" in rows:
+            ax.axhline(rows["shortest path"]["mean_path_length"], ls=":", lw=1, color="gray", label="shortest path mean")
+            ax.legend(fontsize=8)
         if key == "ret":
             for ref in ("dataset", "DDQN", "DDQN-PR", "DDPG", "DDPG-PR"):
                 if ref in rows:
