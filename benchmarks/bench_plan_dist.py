@@ -28,8 +28,12 @@ def _planner(args):
     from madrep.models.heads import make_head
     from madrep.train.dynamics import ActionSpec, DynamicsRun
 
-    class _Latent:  # the head of an embedding run, on random latents
-        head = make_head(args.head, args.dim)
+    from madrep.train import EmbeddingConfig
+
+    emb = EmbeddingConfig()
+
+    class _Latent:  # the head of an embedding run (train-embedding's defaults), on random latents
+        head = make_head(args.head, args.dim, groups=emb.head_groups, alpha=emb.head_alpha)
 
         def distance(self, zs, zg):
             return self.head(zs, zg)

@@ -13,7 +13,7 @@ from torch import nn
 
 def maxmean(x: torch.Tensor, alpha: float, dim: int = -1) -> torch.Tensor:
     """maxmean(x_1..x_n) = alpha * max_i x_i + (1 - alpha) * mean_i x_i (thesis §7.1.3)."""
-    return alpha * x.amax(dim=dim) + (1.0 - alpha) * x.mean(dim=dim)
+    return alpha * x.amax(dim=dim) + ((1.0 - alpha) / x.shape[dim]) * x.sum(dim=dim)
 
 
 class LpHead(nn.Module):
@@ -28,7 +28,7 @@ class LpHead(nn.Module):
     def forward(self, zs: torch.Tensor, zg: torch.Tensor) -> torch.Tensor:
         diff = zg - zs
         if self.p == 1.0:
-            return diff.abs().sum(-1)
+            return diff.abs_().sum(-1)  # in place on the fresh difference (autograd-safe; the planner's hot path)
         if self.p == 2.0:  # smooth at 0 so gradients stay finite for d(s, s)
             return (diff.square().sum(-1) + 1e-12).sqrt() - 1e-6
         return diff.abs().pow(self.p).sum(-1).pow(1.0 / self.p)
@@ -80,7 +80,7 @@ class MaxMeanHead(nn.Module):
         self.dim, self.alpha, self.groups = dim, float(alpha), int(groups)
 
     def forward(self, zs: torch.Tensor, zg: torch.Tensor) -> torch.Tensor:
-        r = F.relu(zg - zs)
+        r = (zg - zs).clamp_min_(0.0)  # relu in place on the fresh difference (autograd-safe; the planner's hot path)
         r = r.reshape(*r.shape[:-1], self.groups, self.dim // self.groups)
         return maxmean(r, self.alpha).sum(-1)
 
