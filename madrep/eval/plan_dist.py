@@ -21,7 +21,7 @@ import numpy as np
 import torch
 
 from madrep.errors import BadInput
-from madrep.models.dynamics import FusedActionStep, unroll
+from madrep.models.dynamics import FusedActionStep, Scratch, unroll
 from madrep.train.dynamics import ActionSpec, DynamicsRun, Latent, load_dynamics, open_embedding
 
 # Plain gymnasium ids map to the goal tasks of §8.2.1 (same dynamics and reward, plus the goal state).
@@ -279,7 +279,7 @@ class PlanDist:
         self.action_feats = self.dynamics.model.encode_action(a)  # (M, action_dim), encoded once
         self.step = FusedActionStep(self.dynamics.model, self.action_feats)
         self.gen = torch.Generator().manual_seed(int(self.config.seed))
-        self._bufs: dict[str, torch.Tensor] = {}
+        self._scratch = Scratch()  # the latents of every tree node
 
     @torch.no_grad()
     def plan(self, z: torch.Tensor, z_goal: torch.Tensor) -> np.ndarray:
@@ -327,7 +327,8 @@ class PlanDist:
         nodes = self._scratch("nodes", offsets[-1], z.shape[1])
         nodes[:B] = z
         for t in range(H):  # depth t+1 from depth t, one batched ρ_ζ pass
-            prev = nodes.index_select(0, parent[t]) if counts[t + 1] != counts[t] or t == 0 else nodes[offsets[t]:offsets[t + 1]]
+            # one child per node (as deep in the tree) means parent[t] is the previous depth, in order
+            prev = nodes[offsets[t]:offsets[t + 1]] if counts[t + 1] == counts[t] else nodes.index_select(0, parent[t])
             self.step(prev, act[t], out=nodes[offsets[t + 1]:offsets[t + 2]])
         d = torch.cat([self.latent.distance(nodes[a:a + 1024], z_goal if goal_of is None else z_goal.index_select(0, goal_of[a:a + 1024]))
                        for a in range(0, offsets[-1], 1024)])  # in chunks: megabyte temporaries cost page faults
@@ -342,12 +343,6 @@ class PlanDist:
         N = len(idx) // len(z)
         zs = unroll(self.dynamics.model, z.repeat_interleave(N, dim=0), self.action_feats[idx])
         return plan_scores(self.latent, zs, z_goal.repeat_interleave(N, dim=0))
-
-    def _scratch(self, name: str, rows: int, cols: int) -> torch.Tensor:
-        buf = self._bufs.get(name)
-        if buf is None or buf.shape[0] < rows or buf.shape[1] != cols:
-            buf = self._bufs[name] = torch.empty(rows, cols)
-        return buf[:rows]
 
     def act(self, obs: np.ndarray, goal: np.ndarray, remaining: np.ndarray | None = None) -> np.ndarray:
         return self.plan(self.latent.embed(obs), self.latent.embed(goal))

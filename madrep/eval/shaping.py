@@ -84,7 +84,7 @@ def _learn(env_id: str, shaped: bool, seed: int, steps: int, embedding: Any, sca
     ends = np.cumsum([len(ep["actions"]) for ep in eps])
     returns = np.array([float(ep["rewards"].sum()) for ep in eps])
     env.close()
-    return np.asarray(ends), np.asarray(returns)
+    return ends, returns
 
 
 def curve_on_grid(ends: np.ndarray, returns: np.ndarray, grid: np.ndarray, window: int) -> np.ndarray:

@@ -96,6 +96,22 @@ def unroll(model: TransitionModel, z0: torch.Tensor, a_feats: torch.Tensor) -> t
     return torch.stack(zs, dim=1)
 
 
+class Scratch:
+    """Reusable buffers, grown on demand and kept between calls: code called many times per decision
+    (the planner's inner loop) would otherwise allocate fresh megabyte-sized tensors each time, which
+    costs more in page faults than the matmuls themselves."""
+
+    def __init__(self) -> None:
+        self._bufs: dict[object, torch.Tensor] = {}
+
+    def __call__(self, key: object, rows: int, cols: int) -> torch.Tensor:
+        """A (rows, cols) float32 view of the buffer ``key``; its contents are undefined."""
+        buf = self._bufs.get(key)
+        if buf is None or buf.shape[0] < rows or buf.shape[1] != cols:
+            buf = self._bufs[key] = torch.empty(max(rows, 1024), cols)
+        return buf[:rows]
+
+
 class FusedActionStep:
     """ρ_ζ over a fixed finite action set with the input/output scaling and the action features folded
     into the weights: z' = z + W_L h_L + b_L,  h_1 = act(W_z' z + B[a]),  B[a] = W_a enc(a) + b_1 − W_z' μ,
@@ -116,14 +132,10 @@ class FusedActionStep:
             self.w_out = (model.out.weight * model.z_std[:, None]).t().contiguous()  # (hidden, D)
             self.b_out = (model.out.bias * model.z_std).clone()
         self.act = torch.relu_ if model.activation == "relu" else model.act  # in place on fresh addmm outputs
+        self._scratch = Scratch()  # hidden activations
 
     def __call__(self, z: torch.Tensor, action_index: torch.Tensor, out: torch.Tensor | None = None) -> torch.Tensor:
-        """ρ_ζ(z_i, a_i) for rows z (n, D) and action-set indices (n,), written into ``out`` when given.
-
-        Hidden activations live in scratch buffers kept between calls: the planner calls this H times
-        per decision, and fresh megabyte-sized tensors each time cost more in page faults than the
-        matmuls themselves.
-        """
+        """ρ_ζ(z_i, a_i) for rows z (n, D) and action-set indices (n,), written into ``out`` when given."""
         n = len(z)
         h = torch.index_select(self.bias, 0, action_index, out=self._scratch(0, n, self.bias.shape[1]))
         h = self.act(h.addmm_(z, self.w_z))
@@ -131,10 +143,3 @@ class FusedActionStep:
             h = self.act(torch.addmm(b, h, w, out=self._scratch(i, n, w.shape[1])))
         out = torch.add(z, self.b_out, out=out if out is not None else torch.empty_like(z))
         return out.addmm_(h, self.w_out)
-
-    def _scratch(self, slot: int, rows: int, cols: int) -> torch.Tensor:
-        bufs = self.__dict__.setdefault("_bufs", {})
-        buf = bufs.get(slot)
-        if buf is None or buf.shape[0] < rows or buf.shape[1] != cols:
-            buf = bufs[slot] = torch.empty(max(rows, 1024), cols)
-        return buf[:rows]
