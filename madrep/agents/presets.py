@@ -21,15 +21,15 @@ PRESETS: dict[tuple[str, str], dict[str, Any]] = {
         "eps_end": 0.07, "eps_decay_steps": 24_000, "per": False,
     },
 }
-GOAL_TASK_OF = {"MountainCarGoal-v0": "MountainCar-v0", "CartPoleGoal-v0": "CartPole-v0", "AcrobotGoal-v0": "Acrobot-v1",
-                "PendulumGoal-v0": "Pendulum-v1"}
 
 
 def preset(policy: str, env_id: str) -> dict[str, Any]:
     """The tuned config fields for ``policy`` on ``env_id`` (goal-task ids and ``madrep/`` prefixes
     map to the gymnasium task), ``{}`` where the defaults apply."""
+    from madrep.envs.goal_tasks import BASE_TASKS
+
     name = env_id.split("/", 1)[-1]
-    return dict(PRESETS.get((policy, GOAL_TASK_OF.get(name, name)), {}))
+    return dict(PRESETS.get((policy, BASE_TASKS.get(name, name)), {}))
 
 
 def agent_config(policy: str, overrides: dict[str, Any] | None = None, env_id: str | None = None):

@@ -24,6 +24,10 @@ GOAL_STATES: dict[str, list[float]] = {  # thesis §8.2.1
     "AcrobotGoal-v0": [-0.9661, 0.2581, 0.8875, 0.4607, -1.8354, -5.0],
     "PendulumGoal-v0": [1.0, 0.0, 0.0],
 }
+BASE_TASKS: dict[str, str] = {  # goal task -> the gymnasium task it adds a goal state to
+    "MountainCarGoal-v0": "MountainCar-v0", "CartPoleGoal-v0": "CartPole-v0", "AcrobotGoal-v0": "Acrobot-v1",
+    "PendulumGoal-v0": "Pendulum-v1",
+}
 FETCH_SUCCESS_M = 0.05
 
 

@@ -20,14 +20,14 @@ import gymnasium as gym
 import numpy as np
 import torch
 
+from madrep.envs.goal_tasks import BASE_TASKS
 from madrep.errors import BadInput
 from madrep.models.dynamics import FusedActionStep, Scratch, unroll
 from madrep.train.dynamics import ActionSpec, DynamicsRun, Latent, load_dynamics, open_embedding
 
 # Plain gymnasium ids map to the goal tasks of §8.2.1 (same dynamics and reward, plus the goal state).
-GOAL_ALIASES = {
-    "MountainCar-v0": "MountainCarGoal-v0", "CartPole-v0": "CartPoleGoal-v0", "CartPole-v1": "CartPoleGoal-v0",
-    "Acrobot-v1": "AcrobotGoal-v0", "Pendulum-v0": "PendulumGoal-v0", "Pendulum-v1": "PendulumGoal-v0",
+GOAL_ALIASES = {base: goal for goal, base in BASE_TASKS.items()} | {
+    "CartPole-v1": "CartPoleGoal-v0", "Pendulum-v0": "PendulumGoal-v0",
     "FetchReach": "FetchReachGoal-v0", "FetchReach-v4": "FetchReachGoal-v0",
 }
 SUCCESS_RADIUS = 0.1  # success on goal tasks whose termination is not the goal (Euclidean, obs space)
