@@ -38,7 +38,7 @@ def throughput(tmp: Path) -> list[tuple[str, str]]:
     for objective in ("auto", "thesis-ch8"):
         for threads in (1, 2):
             out = tmp / f"tp-{objective}-{threads}"
-            train_embedding(ds, out, EmbeddingConfig(objective=objective, steps=300, eval_every=100, threads=threads), quiet=True)
+            train_embedding(ds, out, EmbeddingConfig(objective=objective, steps=300, eval_every=100, threads=threads), progress=False)
             m = RunDir(out).read_metrics()[1:]  # skip the first window (warm-up)
             sps = np.mean([float(r["steps_per_s"]) for r in m])
             pps = np.mean([float(r["pairs_per_s"]) for r in m])
@@ -50,7 +50,7 @@ def time_to_quality(tmp: Path, env_id: str, steps: int, eval_every: int, jitter:
     ds, graph = dataset(env_id, jitter)
     out = tmp / f"q-{env_id.split('/')[-1]}-{jitter}"
     t = time.perf_counter()
-    train_embedding(ds, out, EmbeddingConfig(steps=steps, eval_every=eval_every), eval_graph=graph, quiet=True)
+    train_embedding(ds, out, EmbeddingConfig(steps=steps, eval_every=eval_every), eval_graph=graph, progress=False)
     wall = time.perf_counter() - t
     summ = RunDir(out).read_summary()
     setup = float(summ["setup_s"])

@@ -88,6 +88,19 @@ class RunDir:
         self.path = Path(path)
         self._metric_fields: list[str] | None = None
 
+    # a RunDir stands for its path wherever one is taken: open(run / "summary.json"), Path(run)
+    def __fspath__(self) -> str:
+        return str(self.path)
+
+    def __truediv__(self, name: str) -> Path:
+        return self.path / name
+
+    def __str__(self) -> str:
+        return str(self.path)
+
+    def __repr__(self) -> str:
+        return f"RunDir({str(self.path)!r})"
+
     # ----------------------------------------------------------------- creating
     @classmethod
     def create(

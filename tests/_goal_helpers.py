@@ -42,7 +42,7 @@ def build(root: Path) -> dict[str, Path]:
     write_dataset(ds, paths["data.hdf5"], format="hdf5")
     ds = load_dataset(paths["data.hdf5"])
     train_embedding(ds, paths["emb"], EmbeddingConfig(objective="thesis-ch8", head="l1", bins=0, dim=16, hidden=64, steps=200,
-                                                     batch=256, eval_every=200, seed=0), quiet=True)
+                                                     batch=256, eval_every=200, seed=0), progress=False)
     train_dynamics(ds, paths["emb"], paths["dyn"], DynamicsConfig(hidden=64, steps=400, batch_size=256, lr=3e-3, log_every=400),
                    seed=0, progress=False)
     for name, tvp in (("gcsl", False), ("gcsl_tvp", True)):

@@ -47,7 +47,7 @@ def four_rooms_embedding() -> Path:
     from madrep.train import EmbeddingConfig, train_embedding
 
     out = tmpdir() / "emb-four"
-    train_embedding(load_dataset(four_rooms_dataset()), out, EmbeddingConfig(steps=500, batch=256, seed=0), quiet=True)
+    train_embedding(load_dataset(four_rooms_dataset()), out, EmbeddingConfig(steps=500, batch=256, seed=0), progress=False)
     return out
 
 

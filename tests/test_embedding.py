@@ -31,7 +31,7 @@ def grid_data():
 def grid_run(tmp_path_factory, grid_data):
     ds, graph = grid_data
     out = tmp_path_factory.mktemp("emb") / "run"
-    train_embedding(ds, out, EmbeddingConfig(steps=300, eval_every=150, seed=0), eval_graph=graph, quiet=True)
+    train_embedding(ds, out, EmbeddingConfig(steps=300, eval_every=150, seed=0), eval_graph=graph, progress=False)
     return out
 
 
@@ -71,7 +71,7 @@ def test_same_seed_same_weights(tmp_path, grid_data):
     ds, _ = grid_data
     cfg = dict(steps=30, eval_every=30)
     for name, seed in (("a", 3), ("b", 3), ("c", 4)):
-        train_embedding(ds, tmp_path / name, EmbeddingConfig(seed=seed, **cfg), quiet=True)
+        train_embedding(ds, tmp_path / name, EmbeddingConfig(seed=seed, **cfg), progress=False)
     a, b, c = ((tmp_path / n / "model.safetensors").read_bytes() for n in "abc")
     assert a == b
     assert a != c
@@ -80,17 +80,17 @@ def test_same_seed_same_weights(tmp_path, grid_data):
 def test_resume_continues_bitwise(tmp_path, grid_data):
     ds, _ = grid_data
     cfg = EmbeddingConfig(steps=60, checkpoint_every=20, eval_every=20, seed=1, objective="thesis-ch8")
-    train_embedding(ds, tmp_path / "full", cfg, quiet=True)
-    train_embedding(ds, tmp_path / "cut", cfg, quiet=True, stop_at_step=45)  # interrupted after the step-40 checkpoint
+    train_embedding(ds, tmp_path / "full", cfg, progress=False)
+    train_embedding(ds, tmp_path / "cut", cfg, progress=False, stop_at_step=45)  # interrupted after the step-40 checkpoint
     assert not (tmp_path / "cut" / "summary.json").exists() and (tmp_path / "cut" / "checkpoint.pt").exists()
     with pytest.raises(RunDirError, match="did not finish"):
         madrep.load_embedding(tmp_path / "cut")
-    train_embedding(ds, tmp_path / "cut", cfg, quiet=True, resume=True)
+    train_embedding(ds, tmp_path / "cut", cfg, progress=False, resume=True)
     assert (tmp_path / "full" / "model.safetensors").read_bytes() == (tmp_path / "cut" / "model.safetensors").read_bytes()
     steps = [int(r["step"]) for r in madrep.runs.RunDir(tmp_path / "cut").read_metrics()]
     assert steps == [20, 40, 60]
     with pytest.raises(RunDirError, match="already finished"):
-        train_embedding(ds, tmp_path / "cut", cfg, quiet=True, resume=True)
+        train_embedding(ds, tmp_path / "cut", cfg, progress=False, resume=True)
 
 
 def test_tampered_or_missing_weights_are_refused(tmp_path, grid_run, capsys):
@@ -117,7 +117,7 @@ def test_asymmetric_head_beats_l1_on_cliff_walking(tmp_path):
     ds, graph = grid_random_walks(env, 200, seed=0), grid_state_graph(env)
     res = {}
     for head in ("maxmean", "l1"):
-        train_embedding(ds, tmp_path / head, EmbeddingConfig(steps=200, eval_every=200, head=head), eval_graph=graph, quiet=True)
+        train_embedding(ds, tmp_path / head, EmbeddingConfig(steps=200, eval_every=200, head=head), eval_graph=graph, progress=False)
         res[head] = _summary(tmp_path / head)
     assert res["maxmean"]["eval_spearman"] > res["l1"]["eval_spearman"]
     assert res["maxmean"]["eval_ratio_cv"] < res["l1"]["eval_ratio_cv"]
@@ -127,11 +127,12 @@ def test_asymmetric_head_beats_l1_on_cliff_walking(tmp_path):
 def test_thesis_objectives_run_and_learn(tmp_path, grid_data):
     ds, graph = grid_data
     for obj, steps in (("thesis-ch8", 100), ("thesis-ch7", 100), ("thesis-ch7-wide", 250)):
-        train_embedding(ds, tmp_path / obj, EmbeddingConfig(steps=steps, eval_every=steps, objective=obj), eval_graph=graph, quiet=True)
+        train_embedding(ds, tmp_path / obj, EmbeddingConfig(steps=steps, eval_every=steps, objective=obj), eval_graph=graph, progress=False)
         s = _summary(tmp_path / obj)
-        assert s["objective"] == obj and s["eval_pearson"] > 0.8, (obj, s)
+        canonical = {"thesis-ch8": "td-regression", "thesis-ch7": "td-discounted", "thesis-ch7-wide": "td-discounted"}[obj]
+        assert s["objective"] == canonical and s["eval_pearson"] > 0.8, (obj, s)
     # QRL (the fallback for observations without repeats or groups), with the local tie constraint
-    train_embedding(ds, tmp_path / "qrl", EmbeddingConfig(steps=150, eval_every=150, objective="qrl", qrl_tie=0.25), eval_graph=graph, quiet=True)
+    train_embedding(ds, tmp_path / "qrl", EmbeddingConfig(steps=150, eval_every=150, objective="qrl", qrl_tie=0.25), eval_graph=graph, progress=False)
     s = _summary(tmp_path / "qrl")
     assert s["objective"] == "qrl" and s["eval_pearson"] > 0.8, s
     assert _summary(tmp_path / "thesis-ch7-wide")["head"] == "widenorm"
@@ -169,9 +170,9 @@ def test_diverging_training_stops_with_one_line(tmp_path, grid_data):
                   truncations=ds.truncations, step_offsets=ds.step_offsets)
     bad.observations[3, 0] = np.nan
     with pytest.raises(BadInput, match="not finite"):
-        train_embedding(bad, tmp_path / "nan", EmbeddingConfig(steps=10), quiet=True)
+        train_embedding(bad, tmp_path / "nan", EmbeddingConfig(steps=10), progress=False)
     with pytest.raises(BadInput, match="diverged"):
-        train_embedding(ds, tmp_path / "div", EmbeddingConfig(steps=200, lr=1e12, lr_decay=False, objective="thesis-ch7"), quiet=True)
+        train_embedding(ds, tmp_path / "div", EmbeddingConfig(steps=200, lr=1e12, lr_decay=False, objective="thesis-ch7"), progress=False)
 
 
 def test_jittered_observations_two_rooms(tmp_path):
@@ -181,7 +182,7 @@ def test_jittered_observations_two_rooms(tmp_path):
     env = GridWorld(GridSpec(layout=layout, max_steps=100), jitter=0.3, **kw)
     ds = grid_random_walks(env, 100, seed=0)
     graph = grid_state_graph(GridWorld(GridSpec(layout=layout, max_steps=100), **kw))
-    train_embedding(ds, tmp_path / "j", EmbeddingConfig(steps=300, eval_every=300), eval_graph=graph, quiet=True)
+    train_embedding(ds, tmp_path / "j", EmbeddingConfig(steps=300, eval_every=300), eval_graph=graph, progress=False)
     s = _summary(tmp_path / "j")
     cfg = json.loads((tmp_path / "j" / "config.json").read_text())
     assert cfg["repeat_ratio"] < 0.01 and cfg["observation_groups"]["n_groups"] == graph.n_states
@@ -198,11 +199,11 @@ def test_auto_on_sparse_walks_uses_thesis_ch8_with_raw_inputs(tmp_path):
     env = _grid(20)
     ds, graph = grid_random_walks(env, 30, seed=0, max_steps=30), grid_state_graph(env)
     assert action_coverage(ds) < 0.9 and action_coverage(grid_random_walks(env, 300, seed=0)) == 1.0
-    train_embedding(ds, tmp_path / "auto", EmbeddingConfig(steps=600, eval_every=600), eval_graph=graph, quiet=True)
-    train_embedding(ds, tmp_path / "graph", EmbeddingConfig(steps=600, eval_every=600, objective="graph"), eval_graph=graph, quiet=True)
+    train_embedding(ds, tmp_path / "auto", EmbeddingConfig(steps=600, eval_every=600), eval_graph=graph, progress=False)
+    train_embedding(ds, tmp_path / "graph", EmbeddingConfig(steps=600, eval_every=600, objective="graph"), eval_graph=graph, progress=False)
     auto, forced = _summary(tmp_path / "auto"), _summary(tmp_path / "graph")
     cfg = json.loads((tmp_path / "auto" / "config.json").read_text())
-    assert auto["objective"] == "thesis-ch8" and cfg["arch"]["bins"] == 0
+    assert auto["objective"] == "td-regression" and cfg["arch"]["bins"] == 0
     assert auto["eval_pearson"] >= 0.97 and auto["eval_pearson"] > forced["eval_pearson"] + 0.1
 
 
@@ -217,9 +218,9 @@ def test_auto_on_continuous_states_uses_thesis_ch8(tmp_path):
         eps.append({"observations": s.astype(np.float32), "actions": a, "rewards": np.zeros(25),
                     "terminations": np.zeros(25, bool), "truncations": np.r_[np.zeros(24, bool), True]})
     ds = Dataset.from_episodes(eps)
-    train_embedding(ds, tmp_path / "auto", EmbeddingConfig(steps=800, eval_every=800), quiet=True)
+    train_embedding(ds, tmp_path / "auto", EmbeddingConfig(steps=800, eval_every=800), progress=False)
     cfg = json.loads((tmp_path / "auto" / "config.json").read_text())
-    assert _summary(tmp_path / "auto")["objective"] == "thesis-ch8" and cfg["arch"]["bins"] == 0
+    assert _summary(tmp_path / "auto")["objective"] == "td-regression" and cfg["arch"]["bins"] == 0
     emb = madrep.load_embedding(tmp_path / "auto")
     i, j = rng.integers(len(ds.observations), size=(2, 2000))
     x, y = ds.observations[i], ds.observations[j]

@@ -9,7 +9,7 @@ from madrep.collect.grid_walks import grid_random_walks
 from madrep.envs import make
 from madrep.errors import RunDirError
 from madrep.eval.mad import evaluate_mad, format_table
-from madrep.eval.metrics import asymmetry, mad_metrics
+from madrep.metrics import asymmetry, mad_metrics
 from madrep.train import EmbeddingConfig, train_embedding
 
 ENV = "madrep/OneWayMaze-v0"
@@ -21,7 +21,7 @@ def run(tmp_path_factory):
     env = make(ENV, **KW).unwrapped
     ds = grid_random_walks(env, 100, seed=0)
     out = tmp_path_factory.mktemp("evalmad") / "run"
-    train_embedding(ds, out, EmbeddingConfig(steps=200, eval_every=200), quiet=True)
+    train_embedding(ds, out, EmbeddingConfig(steps=200, eval_every=200), progress=False)
     return out, ds
 
 

@@ -114,9 +114,9 @@ def test_plan_dist_reaches_fetch_reach_goals_from_random_data(tmp_path):
     from madrep.train.dynamics import train_dynamics
 
     torch.set_num_threads(1)
-    res = collect("madrep/FetchReachXYZGoal-v0", "random", 40, tmp_path / "data.hdf5", seed=0, format="hdf5", quiet=True)
+    res = collect("madrep/FetchReachXYZGoal-v0", "random", 40, tmp_path / "data.hdf5", seed=0, format="hdf5", progress=False)
     ds = load_dataset(res.path)
-    train_embedding(ds, tmp_path / "emb", EmbeddingConfig(steps=800, eval_every=800), quiet=True)
+    train_embedding(ds, tmp_path / "emb", EmbeddingConfig(steps=800, eval_every=800), progress=False)
     train_dynamics(ds, tmp_path / "emb", tmp_path / "dyn", DynamicsConfig(steps=1500, log_every=1500), progress=False)
     planner = load_planner(tmp_path / "emb", tmp_path / "dyn", PlanDistConfig(n_sequences=256, horizon=5, bins=3, seed=0))
     env_fn = lambda: make_goal_env("madrep/FetchReachXYZGoal-v0")  # noqa: E731

@@ -108,7 +108,7 @@ def test_transition_graph_is_exact_mad_on_a_covered_world():
 
 def test_aggregation_recovers_states_of_jittered_observations():
     from madrep.data.samplers import aggregate_observations
-    from madrep.train.embedding import transition_scale
+    from madrep.data.samplers import transition_scale
 
     env = worlds.NineRooms0(random_start=True, max_steps=100, goal=None, jitter=0.3)
     ds = grid_random_walks(env, 150, seed=0)

@@ -47,6 +47,6 @@ def collect_cmd(
                "learning_starts": learning_starts, "hidden": hidden, "tau": tau, "eps_decay_steps": eps_decay_steps,
                "per": per, "noise": noise, "noise_sigma": noise_sigma, **json_object(agent_config, "--agent-config")}
     result = collect(env, policy, episodes, out, seed=seed, format=format, env_kwargs=json_object(env_kwargs, "--env-kwargs"),
-                     max_steps=max_steps, overwrite=overwrite, quiet=quiet, n_envs=n_envs, agent_options=options, threads=threads,
+                     max_steps=max_steps, overwrite=overwrite, progress=not quiet, n_envs=n_envs, agent_options=options, threads=threads,
                      warmup_episodes=warmup_episodes)
     typer.echo(format_summary(result.summary))

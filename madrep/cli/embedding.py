@@ -49,8 +49,8 @@ def train_embedding_cmd(
         kwargs = default_eval_kwargs(ds, eval_env)
     cfg = EmbeddingConfig(objective=objective, head=head, dim=dim, hidden=hidden, layers=layers, bins=bins, steps=steps,
                           batch=batch, lr=lr, weight_decay=weight_decay, gamma=gamma, seed=seed, threads=threads,
-                          eval_every=eval_every, checkpoint_every=checkpoint_every)
-    run = train_embedding(ds, out, cfg, eval_env=eval_env, eval_env_kwargs=kwargs, resume=resume, overwrite=overwrite, quiet=quiet)
+                          eval_every=eval_every, checkpoint_every=checkpoint_every, eval_env=eval_env, eval_env_kwargs=kwargs)
+    run = train_embedding(ds, out, cfg, resume=resume, overwrite=overwrite, progress=not quiet)
     summary = json.loads((run / "summary.json").read_text())
     typer.echo(format_table([(k, v) for k, v in summary.items() if k != "weights_sha256"], header=("train-embedding", str(run))))
 

@@ -65,7 +65,7 @@ def train_compression_cmd(
     from madrep.train.compression import check_config
 
     check_config(cfg)
-    run = train_compression(load_dataset(dataset), out, cfg, overwrite=overwrite, quiet=_quiet(quiet))
+    run = train_compression(load_dataset(dataset), out, cfg, overwrite=overwrite, progress=not _quiet(quiet))
     summary = {k: v for k, v in run.read_summary().items() if k != "weights_sha256"}
     typer.echo(format_table([("run", str(run.path)), *summary.items()]))
 
@@ -172,7 +172,7 @@ def eval_compression_curve_cmd(
 
     check_config(cfg)
     result = compression_curve(env, ns, seeds, out, cfg, env_kwargs=json_object(env_kwargs, "--env-kwargs"),
-                               episode_steps=episode_steps, quiet=_quiet(quiet))
+                               episode_steps=episode_steps, progress=not _quiet(quiet))
     typer.echo(format_curve(result))
 
 

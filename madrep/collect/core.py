@@ -115,7 +115,7 @@ def collect(
     env_kwargs: dict | None = None,
     max_steps: int | None = None,
     overwrite: bool = False,
-    quiet: bool = False,
+    progress: bool = True,
     n_envs: int = 16,
     agent_options: dict[str, Any] | None = None,
     dataset_id: str | None = None,
@@ -150,7 +150,7 @@ def collect(
 
     from tqdm.auto import tqdm
 
-    bar = tqdm(total=episodes + warmup_episodes, unit="ep", desc=f"collect {policy}", disable=quiet or not sys.stderr.isatty(),
+    bar = tqdm(total=episodes + warmup_episodes, unit="ep", desc=f"collect {policy}", disable=not progress or not sys.stderr.isatty(),
                dynamic_ncols=True, leave=False)
     running: list[float] = []
 

@@ -128,6 +128,14 @@ class TransitionSampler:
         return i, i + 1, self.terminated[t]
 
 
+def transition_scale(dataset: Dataset) -> np.ndarray:
+    """Per-coordinate RMS displacement of one transition (the input-space size of one action)."""
+    o = dataset.observations.reshape(len(dataset.observations), -1)
+    so = dataset.step_obs_index()
+    delta = o[so + 1].astype(np.float64) - o[so].astype(np.float64)
+    return np.sqrt(np.mean(delta**2, axis=0)) if len(so) else np.ones(o.shape[1])
+
+
 def observation_ids(observations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Hash observations by exact bytes: (node id of every observation, first index of every node)."""
     flat = np.ascontiguousarray(observations.reshape(len(observations), -1))

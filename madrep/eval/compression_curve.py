@@ -31,7 +31,7 @@ def compression_curve(
     *,
     env_kwargs: dict[str, Any] | None = None,
     episode_steps: int = 100,
-    quiet: bool = True,
+    progress: bool = False,
 ) -> dict[str, Any]:
     """Train one compression function per (size, seed); write ``curve.json``, ``curve.png`` and the runs under ``out``."""
     from tqdm import tqdm
@@ -53,7 +53,7 @@ def compression_curve(
     out.mkdir(parents=True, exist_ok=True)
     rows: list[dict[str, Any]] = []
     jobs = [(n, s) for n in sizes for s in range(seeds)]
-    for n, s in tqdm(jobs, desc="compression-curve", disable=quiet, leave=False):
+    for n, s in tqdm(jobs, desc="compression-curve", disable=not progress, leave=False):
         data = grid_random_walks(env, n, seed=1000 * s + n, max_steps=episode_steps)
         data.metadata.update({"env_id": env_id, "env_kwargs": dict(env_kwargs or {})})
         run = out / "runs" / f"n{n}_seed{s}"

@@ -15,7 +15,7 @@ import numpy as np
 
 from madrep.runs import check_obs_shape
 
-from .metrics import asymmetry, mad_metrics
+from madrep.metrics import asymmetry, mad_metrics
 
 
 def exact_graph(env_id: str, env_kwargs: dict[str, Any] | None = None) -> Any:

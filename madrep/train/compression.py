@@ -134,7 +134,7 @@ def train_compression(
     config: CompressionConfig | None = None,
     *,
     overwrite: bool = False,
-    quiet: bool = True,
+    progress: bool = False,
 ) -> RunDir:
     """Train f_psi with loss 6.1 on ``dataset``; write a ``compression`` run directory at ``out``."""
     from tqdm import tqdm
@@ -151,7 +151,7 @@ def train_compression(
                         extra={"arch": arch, "env_kwargs": dataset.metadata.get("env_kwargs")})
     obs = torch.as_tensor(dataset.observations)
     first = torch.as_tensor(dataset.step_obs_index())  # s_t of every transition; s_{t+1} = first + 1
-    bar = tqdm(total=cfg.steps * cfg.restarts, desc="train-compression", disable=quiet, leave=False)
+    bar = tqdm(total=cfg.steps * cfg.restarts, desc="train-compression", disable=not progress, leave=False)
     best: tuple[float, int, torch.nn.Module] | None = None
     losses = []
     for r in range(cfg.restarts):

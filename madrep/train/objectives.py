@@ -1,76 +1,321 @@
-"""Objectives for learning a MAD embedding, one function per equation.
+"""MAD embedding objectives: one class each, in one registry.
 
-Notation: d = d(phi(s_i), phi(s_j)) the predicted distance, d_TD = j - i the trajectory
-distance of a pair on one trajectory (eq. 7.4), an upper bound on d_MAD (eq. 7.5).
+An objective decides which pairs of observations a training step sees and the loss on them; the
+trainer (``mad_embedding.train_embedding``) owns the network, the optimiser, checkpoints and
+logging. The losses themselves are equations in ``losses.py``.
+
+Adding an objective is one class::
+
+    @register
+    class MyObjective(Objective):
+        \"\"\"What it fits (eq. N.M).\"\"\"
+        name = "my-objective"
+        default_lr = 3e-3           # used when --lr is 0
+        default_head = "maxmean"    # used when --head is ""
+
+        def setup(self, net):       # build samplers / targets; return JSON info for config.json
+            self.pairs = PairSampler(self.dataset, self.rng)
+            return {}
+
+        def loss(self, model, batch, step):
+            pb = self.pairs.sample(batch)
+            return my_loss(model.dist(pb.i, pb.j), ...), {}
+
+``resolve_auto`` (the ``--objective auto`` rule) is the one place that chooses between them.
 """
 from __future__ import annotations
 
+from functools import cached_property
+from typing import TYPE_CHECKING, Any, Callable, ClassVar
+
+import numpy as np
 import torch
-import torch.nn.functional as F
+
+from madrep.data.dataset import Dataset
+from madrep.data.samplers import (
+    GraphPairSampler,
+    PairSampler,
+    PrioritizedPairSampler,
+    TransitionSampler,
+    action_coverage,
+    aggregate_observations,
+    repeat_ratio,
+    transition_graph,
+    transition_scale,
+)
+from madrep.errors import BadInput
+
+from .losses import loss_graph, loss_thesis_ch7, loss_thesis_ch8, qrl_objective
+
+if TYPE_CHECKING:
+    from .mad_embedding import EmbeddingConfig
 
 
-def loss_thesis_ch8(d: torch.Tensor, d_td: torch.Tensor, weight: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
-    """Eqs. 8.2 + 8.3: E[(d - d_TD)^2 / d_TD^2] + E[max(0, d - d_TD)^2 / d_TD^2] over all sampled pairs.
+class PairModel:
+    """What an objective may call: phi and d on observations given by dataset index.
 
-    ``weight`` are PER importance weights (§8.2.2). Returns (loss, per-pair violation
-    max(0, d - d_TD) / d_TD, the PER priority).
+    ``embed(idx)`` = phi(obs[idx]); ``head(za, zb)`` = d(za, zb); ``dist(i, j)`` = d(phi(obs[i]),
+    phi(obs[j])) with one encoder pass for both sides.
     """
-    inv2 = 1.0 / d_td.square()
-    per_pair = inv2 * (d - d_td).square() + inv2 * F.relu(d - d_td).square()
-    w = torch.ones_like(d) if weight is None else weight
-    return (w * per_pair).mean(), (F.relu(d - d_td) / d_td).detach()
+
+    def __init__(self, net: Any, inputs: torch.Tensor, encode: Callable[[torch.Tensor], torch.Tensor]) -> None:
+        self.net, self.inputs, self.encode = net, inputs, encode
+
+    def embed(self, idx: np.ndarray) -> torch.Tensor:
+        return self.encode(self.inputs[idx])
+
+    def head(self, za: torch.Tensor, zb: torch.Tensor) -> torch.Tensor:
+        return self.net.head(za, zb)
+
+    def dist(self, i: np.ndarray, j: np.ndarray) -> torch.Tensor:
+        z = self.embed(np.concatenate([i, j]))
+        return self.net.head(z[: len(i)], z[len(i) :])
 
 
-def loss_thesis_ch7(d: torch.Tensor, d_td: torch.Tensor, d_step: torch.Tensor, gamma: float) -> torch.Tensor:
-    """Eq. 7.9 (with the Lp norm) / eq. 7.11 (with the Wide Norm): E[gamma^d_TD (d - d_TD)^2] + C.
+class DataFacts:
+    """What ``resolve_auto`` and the objectives ask of a dataset, each computed once."""
 
-    C is the one-step penalty of eq. 7.10 / 7.12, E[max(0, d(s, s') - 1)^2] over transitions.
+    def __init__(self, dataset: Dataset, min_repeat: float) -> None:
+        self.dataset, self.min_repeat = dataset, float(min_repeat)
+
+    @cached_property
+    def repeat_ratio(self) -> float:
+        return repeat_ratio(self.dataset)
+
+    @cached_property
+    def repeats(self) -> bool:
+        return self.repeat_ratio >= self.min_repeat
+
+    @cached_property
+    def groups(self) -> tuple[np.ndarray, dict] | None:
+        """Noisy observations grouped into states (None when observations repeat or no grouping is credible)."""
+        return None if self.repeats else aggregate_observations(self.dataset, transition_scale(self.dataset))
+
+    @cached_property
+    def coverage(self) -> float | None:
+        return action_coverage(self.dataset, None if self.groups is None else self.groups[0])
+
+    def record(self) -> dict[str, Any]:
+        """JSON for config.json (only what was computed)."""
+        out: dict[str, Any] = {"repeat_ratio": self.repeat_ratio}
+        if "groups" in self.__dict__:
+            out["observation_groups"] = None if self.groups is None else dict(self.groups[1])
+        return out
+
+
+class Objective:
+    """Base class: how pairs are drawn and the loss on them (see the module docstring)."""
+
+    name: ClassVar[str] = ""
+    aliases: ClassVar[dict[str, dict[str, Any]]] = {}  # alias -> options it forces, e.g. {"head": "widenorm"}
+    default_lr: ClassVar[float] = 3e-3
+    default_head: ClassVar[str] = "maxmean"
+    auto_bins: ClassVar[int | None] = None  # radial-basis bins when `auto` picks it (None: by observation size)
+    pairs_per_step: ClassVar[int] = 1  # pairs seen per step, in units of the batch (for pairs/s)
+
+    def __init__(self, config: "EmbeddingConfig", dataset: Dataset, rng: np.random.Generator, facts: DataFacts) -> None:
+        self.config, self.dataset, self.rng, self.facts = config, dataset, rng, facts
+
+    def setup(self, net: Any) -> dict[str, Any]:
+        """Build samplers and targets (``net`` is the freshly built MADNet); return JSON info."""
+        return {}
+
+    def loss(self, model: PairModel, batch: int, step: int) -> tuple[torch.Tensor, dict[str, float]]:
+        """The loss of one step of ``batch`` pairs, and scalars to log with the metrics."""
+        raise NotImplementedError
+
+    def state_dict(self) -> dict[str, Any]:
+        """Extra state a checkpoint must hold to resume bit-identically (tensors / plain values)."""
+        return {}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        pass
+
+
+OBJECTIVES: dict[str, type[Objective]] = {}
+ALIASES: dict[str, tuple[str, dict[str, Any]]] = {}
+
+
+def register(cls: type[Objective]) -> type[Objective]:
+    """Add an objective class to the registry (by its name and its aliases)."""
+    OBJECTIVES[cls.name] = cls
+    for alias, forced in cls.aliases.items():
+        ALIASES[alias] = (cls.name, forced)
+    return cls
+
+
+def objective_names() -> list[str]:
+    """Every name --objective accepts: auto, the objectives, their aliases."""
+    return ["auto", *OBJECTIVES, *ALIASES]
+
+
+def canonical(name: str) -> tuple[str, dict[str, Any]]:
+    """(registered name, options the alias forces) of an objective name or alias."""
+    if name in OBJECTIVES:
+        return name, {}
+    if name in ALIASES:
+        return ALIASES[name]
+    raise BadInput(f"objective: unknown {name!r} (choose from {', '.join(objective_names())})")
+
+
+def resolve_auto(config: "EmbeddingConfig", facts: DataFacts) -> str:
+    """The ``--objective auto`` rule.
+
+    graph          when observations repeat (or noisy ones form credible groups) and the data
+                   tried at least ``graph_min_coverage`` of the (state, action) pairs: shortest
+                   observed paths are then d_MAD;
+    td-regression  otherwise, with raw inputs: sparse data (100 walks of 50 steps on the 40x40
+                   GridWorld: Pearson 0.998 against 0.46 for graph) and continuous states where
+                   nothing repeats (100 random FetchReach episodes: 0.98 against the gripper
+                   distance, qrl 0.79).
     """
-    return (gamma**d_td * (d - d_td).square()).mean() + penalty_one_step(d_step)
+    if not facts.repeats and facts.groups is None:
+        return "td-regression"
+    if facts.coverage is not None and facts.coverage < config.graph_min_coverage:
+        return "td-regression"
+    return "graph"
 
 
-def penalty_one_step(d_step: torch.Tensor) -> torch.Tensor:
-    """Eqs. 7.10 / 7.12: C = E[max(0, d(phi(s), phi(s')) - d_TD(s, s'))^2] with d_TD = 1 on transitions."""
-    return F.relu(d_step - 1.0).square().mean()
+# --------------------------------------------------------------------------- the objectives
+@register
+class TDRegression(Objective):
+    """Regression to trajectory distances, weighted 1/d_TD^2, with the upper-bound penalty on every
+    pair (eqs. 8.2, 8.3); pairs drawn by PER on the violation (§8.2.2); L1 head, lr 5e-4.
 
-
-def loss_graph(d: torch.Tensor, d_graph: torch.Tensor, d_far: float, power: float = 1.0) -> torch.Tensor:
-    """Regression to shortest observed paths on the dataset's transition graph.
-
-    By eqs. 7.3 and 7.5 the shortest path over observed transitions between two observations is
-    an upper bound on d_MAD, exact when the data cover a shortest path. Finite targets t are
-    fitted with the squared error scaled by t^-power, (d - t)^2 / t (power 1, pairs at distance 1 matter as much to the
-    ratio of prediction to truth as far ones); pairs with no observed path are pushed above
-    ``d_far`` with max(0, d_far - d)^2 / d_far.
+    L = E_pairs[w (d - d_TD)^2 / d_TD^2] + E_pairs[w max(0, d - d_TD)^2 / d_TD^2]
     """
-    finite = torch.isfinite(d_graph)
-    t = torch.where(finite, d_graph, torch.zeros_like(d_graph))
-    pos = finite & (t > 0)
-    fit = torch.where(pos, (d - t).square() / t.clamp_min(1.0) ** power, torch.where(finite, d.square(), torch.zeros_like(d)))
-    far = torch.where(finite, torch.zeros_like(d), F.relu(d_far - d).square() / d_far)
-    return (fit + far).mean()
+
+    name = "td-regression"
+    aliases = {"thesis-ch8": {}}
+    default_lr = 5e-4
+    default_head = "l1"
+    auto_bins = 0
+
+    def setup(self, net: Any) -> dict[str, Any]:
+        self.pairs = PrioritizedPairSampler(self.dataset, self.rng, alpha=self.config.per_alpha, beta=self.config.per_beta)
+        return {}
+
+    def loss(self, model: PairModel, batch: int, step: int) -> tuple[torch.Tensor, dict[str, float]]:
+        pb = self.pairs.sample(batch)
+        d = model.dist(pb.i, pb.j)
+        loss, viol = loss_thesis_ch8(d, torch.as_tensor(pb.d_td, dtype=torch.float32), torch.as_tensor(pb.weight, dtype=torch.float32))
+        self.pairs.update(pb.anchor, viol.numpy())
+        return loss, {}
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"priority": torch.as_tensor(self.pairs.priority)}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.pairs.priority = state["priority"].numpy().astype(np.float64)
+        self.pairs._cum = None
 
 
-def qrl_objective(d_rand: torch.Tensor, d_step: torch.Tensor, lagrange: torch.Tensor, eps: float, offset: float, beta: float,
-                  d_tie: torch.Tensor | None = None, tie_bound: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """Quasimetric RL (Wang et al. 2023): max E[phi(d(s, g))] s.t. E[relu(d(s, s') - 1)^2] <= eps^2.
+@register
+class TDDiscounted(Objective):
+    """Regression to trajectory distances weighted gamma^d_TD plus the one-step penalty (eqs. 7.9,
+    7.10); with the asymmetric Wide Norm head (alias thesis-ch7-wide) eqs. 7.11, 7.12. lr 5e-4.
 
-    Optional local tie: d(x, x + delta) <= tie_bound = ||delta / step||_1 for small input
-    perturbations delta (step: typical per-coordinate displacement of one transition), so that
-    observations of one state that never share a trajectory (jitter, noise) are not pushed apart.
-
-    phi(x) = -softplus(offset - x; beta) saturates distances beyond ``offset``. With a quasimetric
-    head the largest distance consistent with d(s, s') <= 1 on every transition is the shortest
-    path distance (triangle inequality), i.e. d_MAD on the covered states. The constraint is
-    enforced with a Lagrange multiplier lambda >= 0 trained by dual ascent.
-
-    Returns (loss for the network, loss for the multiplier, constraint value).
+    L = E_pairs[gamma^d_TD (d - d_TD)^2] + E_(s,s')[max(0, d(s, s') - 1)^2]
     """
-    spread = F.softplus(offset - d_rand, beta=beta).mean()
-    viol = F.relu(d_step - 1.0).square().mean()
-    if d_tie is not None:
-        viol = viol + F.relu(d_tie - tie_bound).square().mean()
-    lam = F.softplus(lagrange)
-    loss = spread + lam.detach() * viol
-    lam_loss = -lam * (viol.detach() - eps**2)
-    return loss, lam_loss, viol.detach()
+
+    name = "td-discounted"
+    aliases = {"thesis-ch7": {}, "thesis-ch7-wide": {"head": "widenorm"}}
+    default_lr = 5e-4
+    default_head = "l1"
+    pairs_per_step = 2
+
+    def setup(self, net: Any) -> dict[str, Any]:
+        self.pairs, self.trans = PairSampler(self.dataset, self.rng), TransitionSampler(self.dataset, self.rng)
+        return {}
+
+    def loss(self, model: PairModel, batch: int, step: int) -> tuple[torch.Tensor, dict[str, float]]:
+        pb = self.pairs.sample(batch)
+        si, sj, _ = self.trans.sample(batch)
+        d = model.dist(np.concatenate([pb.i, si]), np.concatenate([pb.j, sj]))
+        return loss_thesis_ch7(d[:batch], torch.as_tensor(pb.d_td, dtype=torch.float32), d[batch:], self.config.gamma), {}
+
+
+@register
+class ObservedGraph(Objective):
+    """Regression to shortest paths over the dataset's observed transitions (BFS from sampled sources).
+
+    L = E_(u,v)[(d - t)^2 / t^power] (+ max(0, d_far - d)^2 / d_far where no path). Nodes are exact
+    observations when they repeat, else groups of noisy observations of one state found by density
+    (``aggregate_observations``); each node is fed to phi through its own observations, so phi
+    answers for unseen ones. A symmetric head fits min(t(u, v), t(v, u)) (eq. 7.7).
+    """
+
+    name = "graph"
+
+    def __init__(self, config: "EmbeddingConfig", dataset: Dataset, rng: np.random.Generator, facts: DataFacts) -> None:
+        super().__init__(config, dataset, rng, facts)
+        if not facts.repeats and facts.groups is None:
+            raise BadInput(f"{dataset.source or 'dataset'}: objective 'graph' needs observations that repeat or form separable groups "
+                           f"(repeat ratio {facts.repeat_ratio:.3f}, no credible grouping); use --objective qrl")
+
+    def setup(self, net: Any) -> dict[str, Any]:
+        groups = self.facts.groups
+        graph = transition_graph(self.dataset, self.rng, max_entries=self.config.graph_max_entries,
+                                 node_of_obs=None if groups is None else groups[0])
+        finite = graph.distances[np.isfinite(graph.distances)]
+        self.d_far = float(finite.max() + 1.0) if len(finite) else 1.0
+        if getattr(net.head, "symmetric", False) and len(graph.sources) == graph.n_nodes:
+            graph.distances = np.minimum(graph.distances, graph.distances.T)  # eq. 7.7
+        self.pairs = GraphPairSampler(graph, self.rng)
+        return {}
+
+    def loss(self, model: PairModel, batch: int, step: int) -> tuple[torch.Tensor, dict[str, float]]:
+        i, j, t = self.pairs.sample(batch)
+        return loss_graph(model.dist(i, j), torch.as_tensor(t, dtype=torch.float32), self.d_far, self.config.graph_power), {}
+
+
+@register
+class QRL(Objective):
+    """Quasimetric RL (Wang et al. 2023): spread random pairs apart while every transition stays
+    within one step, by a Lagrange multiplier trained by dual ascent.
+
+    max E_(s,g)[-softplus(offset - d(s, g))] s.t. E_(s,s')[relu(d(s, s') - 1)^2] <= eps^2
+    """
+
+    name = "qrl"
+    pairs_per_step = 2
+
+    def setup(self, net: Any) -> dict[str, Any]:
+        cfg = self.config
+        self.trans = TransitionSampler(self.dataset, self.rng)
+        self.lagrange = torch.zeros((), requires_grad=True)
+        self.lam_opt = torch.optim.Adam([self.lagrange], lr=cfg.qrl_lagrange_lr)
+        self.offset = 2.0 * float(self.dataset.episode_lengths.max()) + 10.0
+        self.step_scale = torch.as_tensor(transition_scale(self.dataset), dtype=torch.float32)
+        self.tie = cfg.qrl_tie > 0 and len(self.dataset.obs_shape) != 3  # the local tie needs the MLP's input features
+        self.net = net
+        return {}
+
+    def loss(self, model: PairModel, batch: int, step: int) -> tuple[torch.Tensor, dict[str, float]]:
+        cfg, b = self.config, batch
+        si, sj, _ = self.trans.sample(b)
+        g = self.rng.integers(len(self.dataset.observations), size=b)
+        z = model.embed(np.concatenate([si, sj, g]))
+        zs, zn, zg = z[:b], z[b : 2 * b], z[2 * b :]
+        d_tie = tie_bound = None
+        if self.tie:
+            x = torch.as_tensor(self.dataset.observations[si], dtype=torch.float32).reshape(b, -1)
+            delta = torch.randn(x.shape) * (cfg.qrl_tie * self.step_scale)
+            zt = model.encode(self.net.encoder.features(x + delta))
+            d_tie = torch.cat([model.head(zs, zt), model.head(zt, zs)])
+            tie_bound = (delta / self.step_scale.clamp_min(1e-9)).abs().sum(-1).repeat(2)
+        loss, lam_loss, _ = qrl_objective(model.head(zs, zg), model.head(zs, zn), self.lagrange, cfg.qrl_eps, self.offset,
+                                          cfg.qrl_beta, d_tie, tie_bound)
+        self.lam_opt.zero_grad(set_to_none=True)
+        lam_loss.backward()
+        self.lam_opt.step()
+        return loss, {"lagrange": float(torch.nn.functional.softplus(self.lagrange.detach()))}
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"lam_opt": self.lam_opt.state_dict(), "lagrange": self.lagrange.detach().clone()}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.lam_opt.load_state_dict(state["lam_opt"])
+        with torch.no_grad():
+            self.lagrange.copy_(state["lagrange"])
+

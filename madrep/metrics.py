@@ -1,19 +1,10 @@
-"""Quality of a learned distance against exact MAD (the metrics of Steccanella et al. 2025)."""
+"""Quality of a learned distance against exact MAD (the metrics of Steccanella et al. 2025).
+
+numpy only: the trainers log these during training and the evaluators report them.
+"""
 from __future__ import annotations
 
-from typing import Callable
-
 import numpy as np
-
-
-def pairwise_distances(distance: Callable[[np.ndarray, np.ndarray], np.ndarray], obs: np.ndarray, chunk: int = 1 << 16) -> np.ndarray:
-    """Matrix D[a, b] = distance(obs[a], obs[b]) over all ordered pairs, batched."""
-    n = len(obs)
-    ia, ib = np.divmod(np.arange(n * n), n)
-    out = np.empty(n * n, dtype=np.float64)
-    for k in range(0, n * n, chunk):
-        out[k : k + chunk] = distance(obs[ia[k : k + chunk]], obs[ib[k : k + chunk]])
-    return out.reshape(n, n)
 
 
 def pearson(a: np.ndarray, b: np.ndarray) -> float:

@@ -1,0 +1,71 @@
+"""Config dataclasses with their help text: each option's default and meaning are written once.
+
+A config field is declared with :func:`option`; its help is the field's docstring. The command
+line generates its options from these fields (``madrep.cli._options.config_options``), and the
+run directory records ``asdict(config)``::
+
+    @dataclass
+    class MyConfig:
+        steps: int = option(3000, "Gradient steps.")
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import MISSING, field
+from typing import Any
+
+from madrep.errors import BadInput
+
+
+def option(default: Any, help: str, *, flag: str | None = None, cli: bool = True, minimum: float | None = None,
+           choices: Any = None) -> Any:
+    """A config field: its default, its help (the field's docstring) and how the CLI shows it.
+
+    ``flag``: the option's name on the command line (default ``--field-name``); ``cli=False``:
+    not a command-line option; ``minimum``: smallest valid value (checked by :func:`check_config`);
+    ``choices``: valid values (a sequence, or a zero-argument callable returning one).
+    """
+    meta = {"help": help, "flag": flag, "cli": cli, "minimum": minimum, "choices": choices}
+    if isinstance(default, (list, dict)):
+        return field(default_factory=lambda d=default: type(d)(d), metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+def config_fields(cls: type) -> list[dataclasses.Field]:
+    return list(dataclasses.fields(cls))
+
+
+def field_help(f: dataclasses.Field) -> str:
+    return str(f.metadata.get("help", ""))
+
+
+def field_default(f: dataclasses.Field) -> Any:
+    if f.default is not MISSING:
+        return f.default
+    if f.default_factory is not MISSING:  # type: ignore[misc]
+        return f.default_factory()  # type: ignore[misc]
+    return MISSING
+
+
+def check_config(config: Any) -> None:
+    """BadInput (one line naming the field) for a value below its ``minimum``, outside its
+    ``choices``, or a float that is not finite."""
+    for f in dataclasses.fields(config):
+        v = getattr(config, f.name)
+        if isinstance(v, float) and not math.isfinite(v):
+            raise BadInput(f"{f.name}: must be a finite number, got {v}")
+        lo = f.metadata.get("minimum")
+        if lo is not None and isinstance(v, (int, float)) and not isinstance(v, bool) and v < lo:
+            raise BadInput(f"{f.name}: must be at least {lo:g}, got {v}")
+        choices = f.metadata.get("choices")
+        if choices is not None:
+            allowed = list(choices() if callable(choices) else choices)
+            if v not in allowed:
+                raise BadInput(f"{f.name}: unknown {v!r} (choose from {', '.join(map(str, allowed))})")
+
+
+def from_dict(cls: type, values: dict[str, Any]) -> Any:
+    """Build ``cls`` from a dict (e.g. a run's recorded config), ignoring unknown keys."""
+    names = {f.name for f in dataclasses.fields(cls)}
+    return cls(**{k: v for k, v in values.items() if k in names})
