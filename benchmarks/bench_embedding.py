@@ -20,7 +20,7 @@ import numpy as np
 from madrep.collect.grid_walks import grid_random_walks
 from madrep.envs import make
 from madrep.envs.mad import grid_state_graph
-from madrep.eval.mad import format_table
+from madrep.tables import format_table
 from madrep.runs import RunDir
 from madrep.train import EmbeddingConfig, train_embedding
 

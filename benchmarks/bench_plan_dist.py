@@ -19,29 +19,29 @@ import torch
 
 
 def _planner(args):
-    from madrep.eval.plan_dist import PlanDist, PlanDistConfig, load_planner
+    from madrep.algorithms.plan_dist import PlanDist, PlanDistConfig, load_planner
 
-    cfg = PlanDistConfig(n_sequences=args.n_sequences, horizon=args.horizon, seed=0)
+    cfg = PlanDistConfig(n_sequences=args.n_sequences, horizon=args.horizon)
     if args.embedding:
-        return load_planner(args.embedding, args.dynamics, cfg)
+        return load_planner(args.embedding, args.dynamics, cfg, seed=0)
+    from madrep.data.actions import ActionSpec
+    from madrep.load import Dynamics
     from madrep.models.dynamics import TransitionModel
     from madrep.models.heads import make_head
-    from madrep.train.dynamics import ActionSpec, DynamicsRun
-
     from madrep.train import EmbeddingConfig
 
     emb = EmbeddingConfig()
 
-    class _Latent:  # the head of an embedding run (train-embedding's defaults), on random latents
+    class _Head:  # the head of an embedding run (train-embedding's defaults), on random latents
         head = make_head(args.head, args.dim, groups=emb.head_groups, alpha=emb.head_alpha)
 
-        def distance(self, zs, zg):
+        def distance_t(self, zs, zg):
             return self.head(zs, zg)
 
     torch.manual_seed(0)
     model = TransitionModel(args.dim, 4, True, args.hidden, args.layers).eval()
     torch.nn.init.normal_(model.out.weight, std=0.1)
-    return PlanDist(_Latent(), DynamicsRun(None, model, ActionSpec(True, 4), {}, (2,), {}), cfg)
+    return PlanDist(_Head(), Dynamics(None, model, ActionSpec(True, 4), {}, (2,), {}), cfg, seed=0)
 
 
 def main() -> None:
@@ -69,7 +69,7 @@ def main() -> None:
         if args.embedding:
             obs = rng.integers(1, 41, size=(B, 2)).astype(np.float32)
             goal = rng.integers(1, 41, size=(B, 2)).astype(np.float32)
-            z, zg = planner.latent.embed(obs), planner.latent.embed(goal)
+            z, zg = planner.embedding.embed_t(obs), planner.embedding.embed_t(goal)
         else:
             z, zg = torch.randn(B, D), torch.randn(B, D)
         for _ in range(3):

@@ -8,13 +8,14 @@ from __future__ import annotations
 
 __version__ = "0.1.0"
 
-__all__ = ["__version__", "load_embedding"]
+_LOADERS = ("load_embedding", "load_dynamics", "load_gcsl", "load_compression")
+__all__ = ["__version__", *_LOADERS]
 
 
 def __getattr__(name: str):
     # Loaders are imported lazily so that `import madrep` stays light (no torch until needed).
-    if name == "load_embedding":
-        from madrep.embedding import load_embedding
+    if name in _LOADERS:
+        import madrep.load
 
-        return load_embedding
+        return getattr(madrep.load, name)
     raise AttributeError(name)

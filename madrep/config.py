@@ -48,21 +48,27 @@ def field_default(f: dataclasses.Field) -> Any:
     return MISSING
 
 
+def flag_of(f: dataclasses.Field) -> str:
+    """The command-line option of a config field (``--steps``; ``--regions`` where the field says so)."""
+    flag = f.metadata.get("flag") or "--" + f.name.replace("_", "-")
+    return (flag if isinstance(flag, str) else flag[0]).split("/")[0]
+
+
 def check_config(config: Any) -> None:
-    """BadInput (one line naming the field) for a value below its ``minimum``, outside its
+    """BadInput (one line naming the option) for a value below its ``minimum``, outside its
     ``choices``, or a float that is not finite."""
     for f in dataclasses.fields(config):
-        v = getattr(config, f.name)
+        v, name = getattr(config, f.name), flag_of(f)
         if isinstance(v, float) and not math.isfinite(v):
-            raise BadInput(f"{f.name}: must be a finite number, got {v}")
+            raise BadInput(f"{name}: must be a finite number, got {v}")
         lo = f.metadata.get("minimum")
         if lo is not None and isinstance(v, (int, float)) and not isinstance(v, bool) and v < lo:
-            raise BadInput(f"{f.name}: must be at least {lo:g}, got {v}")
+            raise BadInput(f"{name}: must be at least {lo:g}, got {v}")
         choices = f.metadata.get("choices")
         if choices is not None:
             allowed = list(choices() if callable(choices) else choices)
             if v not in allowed:
-                raise BadInput(f"{f.name}: unknown {v!r} (choose from {', '.join(map(str, allowed))})")
+                raise BadInput(f"{name}: unknown {v!r} (choose from {', '.join(map(str, allowed)) or '-'})")
 
 
 def from_dict(cls: type, values: dict[str, Any]) -> Any:

@@ -26,8 +26,8 @@ def build(root: Path) -> dict[str, Path]:
     import torch
 
     from madrep.data import load_dataset
-    from madrep.models.dynamics import DynamicsConfig
-    from madrep.models.policy import GCSLConfig
+    from madrep.train.dynamics import DynamicsConfig
+    from madrep.train.gcsl import GCSLConfig
     from madrep.train import EmbeddingConfig, train_embedding
     from madrep.train.dynamics import train_dynamics
     from madrep.train.gcsl import train_gcsl
@@ -43,10 +43,10 @@ def build(root: Path) -> dict[str, Path]:
     ds = load_dataset(paths["data.hdf5"])
     train_embedding(ds, paths["emb"], EmbeddingConfig(objective="thesis-ch8", head="l1", bins=0, dim=16, hidden=64, steps=200,
                                                      batch=256, eval_every=200, seed=0), progress=False)
-    train_dynamics(ds, paths["emb"], paths["dyn"], DynamicsConfig(hidden=64, steps=400, batch_size=256, lr=3e-3, log_every=400),
-                   seed=0, progress=False)
+    train_dynamics(ds, paths["dyn"], DynamicsConfig(embedding=str(paths["emb"]), hidden=64, steps=400, batch_size=256, lr=3e-3,
+                                                    log_every=400, seed=0), progress=False)
     for name, tvp in (("gcsl", False), ("gcsl_tvp", True)):
-        train_gcsl(ds, paths[name], GCSLConfig(hidden=(64, 64), steps=250, batch_size=256, lr=2e-3, tvp=tvp, log_every=250), seed=0, progress=False)
+        train_gcsl(ds, paths[name], GCSLConfig(hidden=(64, 64), steps=250, batch_size=256, lr=2e-3, tvp=tvp, log_every=250, seed=0), progress=False)
     return paths
 
 

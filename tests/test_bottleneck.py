@@ -8,8 +8,10 @@ import numpy as np
 import pytest
 from scipy.stats import spearmanr
 
-from madrep.eval.bottleneck import centrality, mad_betweenness, overlap_at_k, symmetrize, top_k
-from madrep.eval.partition import ExactMetric, world_graph
+from madrep.algorithms.centrality import centrality, mad_betweenness, symmetrize
+from madrep.algorithms.partition import ExactMetric
+from madrep.envs.regions import world_graph
+from madrep.eval.bottleneck import overlap_at_k, top_k
 from tests._partition_helpers import four_rooms_dataset, four_rooms_embedding, one_line_error, tmpdir
 
 
@@ -37,7 +39,7 @@ def test_betweenness_from_exact_mad_matches_networkx_on_four_rooms():
     ref = nx.betweenness_centrality(nx.from_scipy_sparse_array(g.adjacency, create_using=nx.DiGraph))
     ref = np.array([ref[i] for i in range(g.n_states)])
     assert spearmanr(b, ref).statistic > 0.85
-    from madrep.eval.partition import doorway_states
+    from madrep.envs.regions import doorway_states
 
     doors = g.states[doorway_states(env, g), :2]
     to_door = np.abs(g.states[:, None, :2] - doors[None]).sum(-1).min(1)

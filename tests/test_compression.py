@@ -9,8 +9,11 @@ import torch
 
 from madrep.collect.grid_walks import grid_random_walks
 from madrep.data import write_dataset
-from madrep.eval.partition import CompressionPartition, partition_properties, reference_regions
-from madrep.train.compression import CompressionConfig, compression_loss, load_compression, train_compression
+from madrep.algorithms.partition import CompressionPartition
+from madrep.envs.regions import reference_regions
+from madrep.eval.partition import partition_properties
+from madrep.load import load_compression
+from madrep.train.compression import CompressionConfig, compression_loss, train_compression
 from tests._partition_helpers import one_line_error, tmpdir, two_rooms_env
 
 
@@ -114,7 +117,7 @@ def test_train_compression_cli_and_bad_input(capsys, two_rooms_run):
 
 def test_keydoor0_two_regions_split_has_key_from_no_key():
     """Fig. 6.1 at a small budget (w_H = 0.2 as in Table 6.1; at this budget the split is seed-dependent, 2 of 3 seeds)."""
-    from madrep.eval.partition import world_graph
+    from madrep.envs.regions import world_graph
 
     env, g = world_graph("KeyDoor0-v0")
     ds = grid_random_walks(env, 300, seed=0)

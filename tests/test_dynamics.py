@@ -10,8 +10,9 @@ from _goal_helpers import build
 from madrep.cli import main
 from madrep.data import load_dataset
 from madrep.data.dataset import Dataset
-from madrep.models.dynamics import DynamicsConfig, FusedActionStep, TransitionModel, transition_loss, unroll
-from madrep.train.dynamics import load_dynamics, multistep_errors, open_embedding, train_dynamics
+from madrep.models.dynamics import FusedActionStep, TransitionModel, transition_loss, unroll
+from madrep.load import load_dynamics, load_embedding
+from madrep.train.dynamics import DynamicsConfig, multistep_errors, train_dynamics
 
 
 @pytest.fixture(scope="session")
@@ -39,11 +40,11 @@ def test_dynamics_beats_no_change_baseline_and_records_identity(runs):
 
 def test_loaded_model_reproduces_the_summary(runs):
     ds = load_dataset(runs["data.hdf5"])
-    dyn, latent = load_dynamics(runs["dyn"]), open_embedding(runs["emb"])
-    dyn.check_embedding(latent)
-    Z = latent.embed(ds.observations)
+    dyn, emb = load_dynamics(runs["dyn"]), load_embedding(runs["emb"])
+    dyn.check_embedding(emb)
+    Z = emb.embed_t(ds.observations)
     A = torch.as_tensor(ds.actions)
-    errs = multistep_errors(dyn.model, latent, Z, A, ds, np.arange(ds.n_steps), (1, 5))
+    errs = multistep_errors(dyn.model, emb, Z, A, ds, np.arange(ds.n_steps), (1, 5))
     assert errs["mse_1"] < 0.5 * errs["copy_mse_1"]
     # one step of the model equals the first step of an unroll
     z0 = Z[:8]
@@ -84,8 +85,8 @@ def _point_dataset(n_ep=60, T=20, seed=0):
 
 def test_box_actions(runs, tmp_path):
     ds = _point_dataset()
-    s = train_dynamics(ds, runs["emb"], tmp_path / "dyn", DynamicsConfig(hidden=64, steps=300, lr=2e-3, log_every=300),
-                       progress=False)
+    s = train_dynamics(ds, tmp_path / "dyn", DynamicsConfig(embedding=str(runs["emb"]), hidden=64, steps=300, lr=2e-3, log_every=300),
+                       progress=False).read_summary()
     assert s["val_mse_1"] < 0.5 * s["val_copy_mse_1"]
     dyn = load_dynamics(tmp_path / "dyn")
     assert not dyn.action_spec.discrete and len(dyn.action_spec.low) == 2

@@ -8,7 +8,8 @@ from madrep.cli import main
 from madrep.collect.grid_walks import grid_random_walks
 from madrep.envs import make
 from madrep.errors import RunDirError
-from madrep.eval.mad import evaluate_mad, format_table
+from madrep.eval.mad import evaluate_mad
+from madrep.tables import format_table
 from madrep.metrics import asymmetry, mad_metrics
 from madrep.train import EmbeddingConfig, train_embedding
 

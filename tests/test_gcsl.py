@@ -8,9 +8,9 @@ import pytest
 from _goal_helpers import build, random_actor, small_grid
 from madrep.cli import main
 from madrep.data import load_dataset
-from madrep.eval.plan_dist import goal_metrics, run_goal_episodes
-from madrep.models.policy import GCSLConfig
-from madrep.train.gcsl import HindsightSampler, load_gcsl, train_gcsl
+from madrep.eval.episodes import goal_metrics, run_goal_episodes
+from madrep.load import load_gcsl
+from madrep.train.gcsl import GCSLConfig, HindsightSampler, train_gcsl
 from test_dynamics import _point_dataset
 
 
@@ -50,7 +50,7 @@ def test_gcsl_and_tvp_beat_random_on_small_grid(runs):
 def test_box_actions_learn(tmp_path, loss):
     ds = _point_dataset()
     cfg = GCSLConfig(hidden=(64, 64), steps=150, batch_size=256, lr=3e-3, horizon=1, continuous_loss=loss, log_every=10)
-    s = train_gcsl(ds, tmp_path / loss, cfg, progress=False)
+    s = train_gcsl(ds, tmp_path / loss, cfg, progress=False).read_summary()
     rows = [float(r["val_loss"]) for r in __import__("madrep.runs", fromlist=["RunDir"]).RunDir(tmp_path / loss).read_metrics()]
     assert s["val_loss"] < rows[0] - 0.2 * abs(rows[0])
     # with k = 1 the goal determines the action (s' = s + a away from the walls): check it is recovered
@@ -74,7 +74,7 @@ def test_cli_train_and_eval(runs, tmp_path, capsys):
     assert r["method"] == "gcsl-tvp" and r["n_episodes"] == 2 and 0.0 <= r["success_rate"] <= 1.0
     rc = main(["train-gcsl", str(runs["data.hdf5"]), "--out", str(tmp_path / "x"), "--continuous-loss", "huber"])
     err = capsys.readouterr().err.strip()
-    assert rc == 2 and len(err.splitlines()) == 1 and "continuous_loss" in err
+    assert rc == 2 and len(err.splitlines()) == 1 and "--continuous-loss" in err
     rc = main(["eval", "gcsl", str(runs["dyn"]), "--env", "madrep/GridWorld40-v0"])
     err = capsys.readouterr().err.strip()
     assert rc == 2 and len(err.splitlines()) == 1 and "'gcsl' run" in err

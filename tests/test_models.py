@@ -15,7 +15,7 @@ vec = arrays(np.float32, (3, DIM), elements=st.floats(-50, 50, width=32))
 
 def _head(name: str) -> torch.nn.Module:
     torch.manual_seed(0)
-    return make_head(name, DIM)
+    return make_head(name, DIM, groups=8, alpha=0.5)
 
 
 @pytest.mark.parametrize("name", HEAD_NAMES)

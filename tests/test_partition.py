@@ -7,18 +7,9 @@ import numpy as np
 import pytest
 
 import madrep.envs as E
-from madrep.eval.partition import (
-    CentroidPartition,
-    ExactMetric,
-    centroid_partition,
-    doorway_states,
-    mad_centroids,
-    matched_error,
-    nearest_centroid,
-    partition_properties,
-    reference_regions,
-    world_graph,
-)
+from madrep.algorithms.partition import CentroidPartition, ExactMetric, centroid_partition, mad_centroids, nearest_centroid
+from madrep.envs.regions import doorway_states, reference_regions, world_graph
+from madrep.eval.partition import matched_error, partition_properties
 from tests._partition_helpers import four_rooms_dataset, four_rooms_embedding, one_line_error, tmpdir
 
 
@@ -181,4 +172,6 @@ def test_help_explains_every_option(capsys, argv):
 
     assert main([*argv, "--help"]) == 0
     out = capsys.readouterr().out
-    assert "--seed" in out and "default" in out.lower()
+    assert "default" in out.lower()
+    # --seed only where the command draws random numbers (eval partition draws none)
+    assert ("--seed" in out) == (argv != ["eval", "partition"])

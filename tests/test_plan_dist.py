@@ -10,8 +10,9 @@ import torch
 
 from _goal_helpers import build, random_actor, small_grid
 from madrep.cli import main
-from madrep.eval.plan_dist import PlanDistConfig, discretise_actions, goal_metrics, load_planner, run_goal_episodes
-from madrep.train.dynamics import ActionSpec
+from madrep.algorithms.plan_dist import PlanDistConfig, discretise_actions, load_planner
+from madrep.data.actions import ActionSpec
+from madrep.eval.episodes import goal_metrics, run_goal_episodes
 
 
 @pytest.fixture(scope="session")
@@ -20,7 +21,7 @@ def runs(tmp_path_factory):
 
 
 def test_plan_dist_beats_random_on_small_grid(runs):
-    planner = load_planner(runs["emb"], runs["dyn"], PlanDistConfig(n_sequences=256, horizon=6, seed=0))
+    planner = load_planner(runs["emb"], runs["dyn"], PlanDistConfig(n_sequences=256, horizon=6), seed=0)
     plan = goal_metrics(run_goal_episodes(small_grid, planner.act, 24, seed=100))
     rand = goal_metrics(run_goal_episodes(small_grid, random_actor(0), 24, seed=100))
     assert plan["success_rate"] >= 0.9 and plan["success_rate"] >= rand["success_rate"] + 0.4, (plan, rand)
@@ -33,7 +34,7 @@ def test_tree_scores_equal_reference_unroll(runs):
     planner = load_planner(runs["emb"], runs["dyn"], PlanDistConfig(n_sequences=300, horizon=7))
     obs = np.array([[1, 1], [5, 3], [8, 8]], np.float32)
     goal = np.array([[8, 8], [2, 7], [1, 1]], np.float32)
-    z, zg = planner.latent.embed(obs), planner.latent.embed(goal)
+    z, zg = planner.embedding.embed_t(obs), planner.embedding.embed_t(goal)
     idx = torch.randint(4, (3 * 300, 7), generator=torch.Generator().manual_seed(0))
     tree = planner.tree_scores(z, zg, idx)
     ref = planner.reference_scores(z, zg, idx)
@@ -108,17 +109,16 @@ def test_plan_dist_reaches_fetch_reach_goals_from_random_data(tmp_path):
     pytest.importorskip("gymnasium_robotics")
     from madrep.collect import collect
     from madrep.data import load_dataset
-    from madrep.eval.plan_dist import make_goal_env
-    from madrep.models.dynamics import DynamicsConfig
+    from madrep.envs.goal_env import make_goal_env
     from madrep.train import EmbeddingConfig, train_embedding
-    from madrep.train.dynamics import train_dynamics
+    from madrep.train.dynamics import DynamicsConfig, train_dynamics
 
     torch.set_num_threads(1)
     res = collect("madrep/FetchReachXYZGoal-v0", "random", 40, tmp_path / "data.hdf5", seed=0, format="hdf5", progress=False)
     ds = load_dataset(res.path)
     train_embedding(ds, tmp_path / "emb", EmbeddingConfig(steps=800, eval_every=800), progress=False)
-    train_dynamics(ds, tmp_path / "emb", tmp_path / "dyn", DynamicsConfig(steps=1500, log_every=1500), progress=False)
-    planner = load_planner(tmp_path / "emb", tmp_path / "dyn", PlanDistConfig(n_sequences=256, horizon=5, bins=3, seed=0))
+    train_dynamics(ds, tmp_path / "dyn", DynamicsConfig(embedding=str(tmp_path / "emb"), steps=1500, log_every=1500), progress=False)
+    planner = load_planner(tmp_path / "emb", tmp_path / "dyn", PlanDistConfig(n_sequences=256, horizon=5, bins=3), seed=0)
     env_fn = lambda: make_goal_env("madrep/FetchReachXYZGoal-v0")  # noqa: E731
     plan = goal_metrics(run_goal_episodes(env_fn, planner.act, 8, seed=100))
     rng = np.random.default_rng(0)

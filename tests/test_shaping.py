@@ -7,8 +7,8 @@ import pytest
 
 from _goal_helpers import build
 from madrep.cli import main
-from madrep.eval.shaping import _NumpyDistance, curve_on_grid, make_shaping, shaping_reward
-from madrep.train.dynamics import open_embedding
+from madrep.eval.shaping import curve_on_grid, make_shaping, shaping_reward
+from madrep.load import load_embedding
 
 
 @pytest.fixture(scope="session")
@@ -27,7 +27,7 @@ def test_shaping_formula_and_telescoping():
 
 
 def test_learned_shaping_rewards_moving_towards_the_goal(runs):
-    emb = _NumpyDistance(open_embedding(runs["emb"]))
+    emb = load_embedding(runs["emb"])
     goal = np.array([8.0, 8.0], np.float32)
     shaping = make_shaping(emb, goal, gamma=0.99)
     path = np.array([[1, 1], [2, 1], [3, 1], [3, 2], [4, 2], [4, 3], [5, 3], [6, 4]], np.float32)
@@ -76,7 +76,7 @@ def test_shortest_path_row_is_the_ceiling_on_grid_goals():
     """On the open 40x40 grid the MAD is the cell L1 distance; goals farther than the 50-step limit
     cannot be reached by any policy."""
     from madrep.eval.compare import shortest_path_row
-    from madrep.eval.plan_dist import make_goal_env
+    from madrep.envs.goal_env import make_goal_env
 
     row = shortest_path_row("madrep/GridWorld40-v0", 100, 0)
     env = make_goal_env("madrep/GridWorld40-v0")

@@ -1,9 +1,17 @@
 """Option parsing shared by the command modules."""
 from __future__ import annotations
 
+import dataclasses
+import functools
+import inspect
 import json
-from typing import Optional
+import types
+import typing
+from typing import Any, Callable, Optional
 
+import typer
+
+from madrep.config import field_default, field_help
 from madrep.errors import BadInput
 
 
@@ -18,3 +26,79 @@ def json_object(text: Optional[str], option: str) -> dict:
     if not isinstance(value, dict):
         raise BadInput(f"{option}: expected a JSON object like '{{\"random_start\": true}}', got {text!r}")
     return value
+
+
+# --------------------------------------------------------------------------- options from configs
+def _cli_type(tp: Any) -> tuple[Any, Callable[[Any], Any]]:
+    """(the type typer parses, a converter to the config's type) for a config field's annotation."""
+    origin, args = typing.get_origin(tp), typing.get_args(tp)
+    if origin in (typing.Union, types.UnionType) and type(None) in args:
+        inner = next(a for a in args if a is not type(None))
+        t, conv = _cli_type(inner)
+        return Optional[t], (lambda v: None if v is None else conv(v))
+    if origin is tuple:
+        def parse(v: Any) -> tuple:
+            try:
+                return tuple(args[0](x) for x in str(v).split(",") if x.strip())
+            except ValueError:
+                raise BadInput(f"expected comma-separated {args[0].__name__} values, got {v!r}") from None
+        return str, parse
+    if origin is dict or tp is dict:
+        return Optional[str], (lambda v: v)
+    return tp, (lambda v: v)
+
+
+def config_options(cls: type, *, skip: tuple[str, ...] = (), defaults: dict[str, Any] | None = None,
+                   param: str = "config") -> Callable[[Callable], Callable]:
+    """Decorate a command ``fn(..., config)``: typer sees fn's own parameters (less ``config``) and one
+    option per field of the config dataclass ``cls`` (its default and help written once, in the
+    config); the command receives ``config=cls(**options)``. ``skip`` leaves fields out (they keep
+    their default, or the command sets them); ``defaults`` overrides a field's default here only
+    (``...``: a required option); ``param`` names the parameter that receives the config (stack
+    decorators with distinct ``param`` for a command that takes two configs).
+    """
+    hints = typing.get_type_hints(cls)
+    fields = [f for f in dataclasses.fields(cls) if f.metadata.get("cli", True) and f.name not in skip]
+    converters: dict[str, Callable[[Any], Any]] = {}
+    extra: list[inspect.Parameter] = []
+    for f in fields:
+        t, conv = _cli_type(hints[f.name])
+        converters[f.name] = conv
+        default = (defaults or {}).get(f.name, field_default(f))
+        if isinstance(default, tuple):
+            default = ",".join(map(str, default))
+        flag = f.metadata.get("flag") or "--" + f.name.replace("_", "-")  # also madrep.config.flag_of
+        decls = (flag,) if isinstance(flag, str) else tuple(flag)
+        info = typer.Option(default, *decls, help=field_help(f), show_default=default not in (None, "", ...))
+        extra.append(inspect.Parameter(f.name, inspect.Parameter.KEYWORD_ONLY, default=info, annotation=t))
+
+    def deco(fn: Callable) -> Callable:
+        sig = inspect.signature(fn, eval_str=True)
+        own = [p for name, p in sig.parameters.items() if name != param]
+        names = {f.name for f in fields}
+
+        @functools.wraps(fn)
+        def command(**kwargs: Any) -> Any:
+            values = {k: converters[k](kwargs.pop(k)) for k in list(kwargs) if k in names}
+            return fn(**kwargs, **{param: cls(**values)})
+
+        params = [p.replace(kind=inspect.Parameter.KEYWORD_ONLY) for p in own] + extra
+        command.__signature__ = inspect.Signature(params)  # type: ignore[attr-defined]
+        command.__annotations__ = {p.name: p.annotation for p in params}
+        del command.__wrapped__  # typer must read the signature above, not fn's
+        return command
+
+    return deco
+
+
+DATASET_HELP = "Dataset: a Minari id, a Minari dataset directory, a Minari-layout HDF5 file or an OGBench .npz file."
+OUT_HELP = "Run directory to write (config.json, metrics.csv, model.safetensors, summary.json)."
+OVERWRITE_HELP = "Replace an existing run in --out (default: refuse)."
+QUIET_HELP = "No progress bar (also off when stderr is not a terminal)."
+
+
+def progress_bar(quiet: bool) -> bool:
+    """Whether to draw a progress bar: not with --quiet, nor when stderr is not a terminal."""
+    import sys
+
+    return not quiet and sys.stderr.isatty()

@@ -22,7 +22,8 @@ def eval_mad_cmd(
 ) -> None:
     """Pearson, Spearman, ratio CV, MSE, mean/max absolute error, upper-bound violation rate and asymmetry."""
     from madrep.atomic import write_json
-    from madrep.eval.mad import evaluate_mad, format_table, report_rows
+    from madrep.eval.mad import evaluate_mad, report_rows
+    from madrep.tables import format_table
 
     ds = None
     if dataset is not None:

@@ -1,73 +1,40 @@
 """``madrep train-compression``, ``madrep eval partition | bottleneck | compression-curve``."""
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 from typing import Optional
 
 import typer
 
 from madrep.cli import app, eval_app
-from madrep.cli._options import json_object
+from madrep.cli._options import DATASET_HELP, OUT_HELP, OVERWRITE_HELP, QUIET_HELP, config_options, json_object, progress_bar
 from madrep.errors import BadInput
 from madrep.runs import check_obs_shape
-
-_W = {"steps": "Gradient steps (default 3000).", "batch": "Transitions per step, drawn uniformly from the whole dataset (default 32, Table 6.1).",
-      "w_h": "Weight w_H of L_H = -entropy of the mean region distribution (default 2.0: equal-sized regions, NineRooms0; use 0.2, the Table 6.1 value, where regions are unequal, e.g. KeyDoor0's has-key split).",
-      "w_d": "Weight w_D of L_D = mean per-state entropy (default 0.1, Table 6.1).", "lr": "AdamW learning rate (default 1e-3, Table 6.1).",
-      "restarts": "Independent trainings (seeds seed, seed + 1, ...); the one with the lowest loss 6.1 over the whole dataset is kept (default 3; escapes merged-room local optima)."}
-
-
-def _quiet(quiet: bool) -> bool:
-    return quiet or not sys.stderr.isatty()
-
-
-def _config(regions, encoder, steps, batch, w_h, w_d, lr, weight_decay, hidden, layers, bins, seed, threads, batchnorm=True, restarts=3):
-    from madrep.train.compression import CompressionConfig
-
-    return CompressionConfig(n_regions=regions, encoder=encoder, steps=steps, batch=batch, w_h=w_h, w_d=w_d, lr=lr,
-                             weight_decay=weight_decay, hidden=hidden, layers=layers, bins=bins, batchnorm=batchnorm,
-                             restarts=restarts, seed=seed, threads=threads)
-
+from madrep.train.compression import CompressionConfig
 
 @app.command("train-compression")
+@config_options(CompressionConfig, defaults={"n_regions": ...})
 def train_compression_cmd(
-    dataset: str = typer.Argument(..., help="Dataset: a Minari id, a Minari dataset directory, a Minari-layout HDF5 file or an OGBench .npz file."),
-    regions: int = typer.Option(..., "--regions", "-k", help="Number of regions |Z| (>= 2): 9 for NineRooms0, 2 for KeyDoor0, 20 for MountainCar."),
-    out: str = typer.Option(..., "--out", help="Run directory to write (config.json, metrics.csv, model.safetensors, summary.json)."),
-    encoder: str = typer.Option("auto", "--encoder", help="mlp (vector observations, radial-basis inputs) | cnn (image observations, the Table 6.1 network) | auto (default: cnn for (C, H, W) observations, else mlp)."),
-    steps: int = typer.Option(3000, "--steps", help=_W["steps"]),
-    batch: int = typer.Option(32, "--batch", help=_W["batch"]),
-    w_h: float = typer.Option(2.0, "--w-h", help=_W["w_h"]),
-    w_d: float = typer.Option(0.1, "--w-d", help=_W["w_d"]),
-    lr: float = typer.Option(1e-3, "--lr", help=_W["lr"]),
-    weight_decay: float = typer.Option(1e-2, "--weight-decay", help="AdamW weight decay (default 1e-2)."),
-    hidden: int = typer.Option(128, "--hidden", help="MLP width (default 128)."),
-    layers: int = typer.Option(2, "--layers", help="MLP hidden layers (default 2)."),
-    bins: int = typer.Option(-1, "--bins", help="Radial-basis input bins per coordinate for the MLP (-1: 32 for <= 4-D observations, 8 up to 16-D, none above; 0: raw inputs)."),
-    restarts: int = typer.Option(3, "--restarts", help=_W["restarts"]),
-    batchnorm: bool = typer.Option(True, "--batchnorm/--no-batchnorm", help="BatchNorm1d on the MLP's last hidden layer, as in Table 6.1 (default on; the CNN always has it)."),
-    seed: int = typer.Option(0, "--seed", help="Seed of initialisation and transition sampling; same seed, same weights on CPU (default 0)."),
-    threads: int = typer.Option(1, "--threads", help="torch CPU threads (default 1)."),
-    overwrite: bool = typer.Option(False, "--overwrite", help="Replace an existing run in --out (default: refuse)."),
-    quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar (also off when stderr is not a terminal)."),
+    dataset: str = typer.Argument(..., help=DATASET_HELP),
+    out: str = typer.Option(..., "--out", help=OUT_HELP),
+    overwrite: bool = typer.Option(False, "--overwrite", help=OVERWRITE_HELP),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help=QUIET_HELP),
+    config: CompressionConfig = None,
 ) -> None:
     """Learn a compression function f_psi(z|s) with loss 6.1; g(s) = argmax_z f_psi(z|s) partitions the states.
 
     Example: madrep train-compression walks.hdf5 --regions 9 --out runs/comp9, then
     madrep eval partition runs/comp9 --env madrep/NineRooms0-v0
     """
+    from madrep.config import check_config
     from madrep.data import load_dataset
-    from madrep.eval.partition import format_table
+    from madrep.tables import format_table
     from madrep.train.compression import train_compression
 
-    cfg = _config(regions, encoder, steps, batch, w_h, w_d, lr, weight_decay, hidden, layers, bins, seed, threads, batchnorm, restarts)
-    from madrep.train.compression import check_config
-
-    check_config(cfg)
-    run = train_compression(load_dataset(dataset), out, cfg, overwrite=overwrite, progress=not _quiet(quiet))
+    check_config(config)
+    run = train_compression(load_dataset(dataset), out, config, overwrite=overwrite, progress=progress_bar(quiet))
     summary = {k: v for k, v in run.read_summary().items() if k != "weights_sha256"}
-    typer.echo(format_table([("run", str(run.path)), *summary.items()]))
+    typer.echo(format_table([("run", str(run.path)), *summary.items()], align="ll"))
 
 
 @eval_app.command("partition")
@@ -80,12 +47,13 @@ def eval_partition_cmd(
     env_kwargs: Optional[str] = typer.Option(None, "--env-kwargs", help="JSON object of keyword arguments for --env (obs_mode is set from the run's observations). Default: none."),
     report: Optional[str] = typer.Option(None, "--report", help="Also write the figures as flat JSON to this path (default: none)."),
     plots: Optional[str] = typer.Option(None, "--plots", help="Directory for regions.png, the region map: with --env over the grid, one panel per inventory value (Fig. 6.1, 6.2); without, over the 2-D box of --dataset's observations (MountainCar position x velocity, Fig. 6.7). Default: none."),
-    seed: int = typer.Option(0, "--seed", help="Accepted for a uniform interface: the evaluation draws no random numbers (default 0)."),
 ) -> None:
     """Evaluate a state partition: number of regions, max subMDP size M (Def. 2), exit states |E| (Def. 4),
     strong connectivity (Def. 5), candidate equivalent subMDPs (Def. 3), agreement with the known rooms."""
     from madrep.atomic import write_json
-    from madrep.eval.partition import CompressionPartition, centroid_partition, evaluate_partition, format_table
+    from madrep.algorithms.partition import CompressionPartition, centroid_partition
+    from madrep.eval.partition import evaluate_partition
+    from madrep.tables import format_table
 
     ds = _load(dataset)
     if (run_dir is None) == (embedding is None):
@@ -97,7 +65,7 @@ def eval_partition_cmd(
         part = centroid_partition(emb, ds.observations, threshold)
         shape, source = emb.obs_shape, embedding
     else:
-        from madrep.train.compression import load_compression
+        from madrep.load import load_compression
 
         comp = load_compression(run_dir)
         if ds is not None:
@@ -106,7 +74,7 @@ def eval_partition_cmd(
     result = evaluate_partition(part, env_id=env, dataset=ds, obs_shape=shape, env_kwargs=json_object(env_kwargs, "--env-kwargs"),
                                 plot=_in_dir(plots, "regions.png"))
     result = {"source": str(source), **result}
-    typer.echo(format_table(list(result.items())))
+    typer.echo(format_table(list(result.items()), align="ll"))
     if report is not None:
         write_json(report, result)
 
@@ -142,37 +110,28 @@ def eval_bottleneck_cmd(
 
 
 @eval_app.command("compression-curve")
+@config_options(CompressionConfig, skip=("encoder", "weight_decay", "hidden", "layers", "bins", "batchnorm"))
 def eval_compression_curve_cmd(
-    env: str = typer.Option("madrep/NineRooms0-v0", "--env", help="Grid world with known rooms (default madrep/NineRooms0-v0)."),
-    sizes: str = typer.Option("50,100,200,500,1000", "--sizes", help="Replay-memory sizes in trajectories, comma separated (default 50,100,200,500,1000)."),
-    seeds: int = typer.Option(3, "--seeds", help="Seeds per size (default 3)."),
+    env: str = typer.Option("madrep/NineRooms0-v0", "--env", help="Grid world with known rooms."),
+    sizes: str = typer.Option("50,100,200,500,1000", "--sizes", help="Replay-memory sizes in trajectories, comma separated."),
+    seeds: int = typer.Option(3, "--seeds", help="Seeds per size; run s trains with seed + s on walks seeded 1000 * s + size."),
     out: str = typer.Option(..., "--out", help="Directory for curve.json, curve.png and the runs/ trained on the way."),
-    regions: int = typer.Option(9, "--regions", "-k", help="Number of regions |Z| (default 9)."),
-    episode_steps: int = typer.Option(100, "--episode-steps", help="Length of every random trajectory (default 100, §6.2.1)."),
-    steps: int = typer.Option(3000, "--steps", help=_W["steps"]),
-    batch: int = typer.Option(32, "--batch", help=_W["batch"]),
-    w_h: float = typer.Option(2.0, "--w-h", help=_W["w_h"]),
-    w_d: float = typer.Option(0.1, "--w-d", help=_W["w_d"]),
-    lr: float = typer.Option(1e-3, "--lr", help=_W["lr"]),
-    restarts: int = typer.Option(3, "--restarts", help=_W["restarts"]),
+    episode_steps: int = typer.Option(100, "--episode-steps", help="Length of every random trajectory (§6.2.1)."),
     env_kwargs: Optional[str] = typer.Option(None, "--env-kwargs", help="JSON object of keyword arguments for --env. Default: none."),
-    seed: int = typer.Option(0, "--seed", help="Base seed: run s trains with seed + s on walks seeded 1000 * s + size (default 0)."),
-    threads: int = typer.Option(1, "--threads", help="torch CPU threads (default 1)."),
-    quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar (also off when stderr is not a terminal)."),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help=QUIET_HELP),
+    config: CompressionConfig = None,
 ) -> None:
     """Fig. 6.3: error of the compression function against the rooms as the replay memory grows."""
-    from madrep.eval.compression_curve import compression_curve, format_curve
+    from madrep.config import check_config
+    from madrep.experiments.compression_curve import compression_curve, format_curve
 
     try:
         ns = [int(s) for s in sizes.split(",") if s.strip()]
     except ValueError:
         raise BadInput(f"--sizes: expected comma-separated integers, got {sizes!r}") from None
-    cfg = _config(regions, "auto", steps, batch, w_h, w_d, lr, 1e-2, 128, 2, -1, seed, threads, True, restarts)
-    from madrep.train.compression import check_config
-
-    check_config(cfg)
-    result = compression_curve(env, ns, seeds, out, cfg, env_kwargs=json_object(env_kwargs, "--env-kwargs"),
-                               episode_steps=episode_steps, progress=not _quiet(quiet))
+    check_config(config)
+    result = compression_curve(env, ns, seeds, out, config, env_kwargs=json_object(env_kwargs, "--env-kwargs"),
+                               episode_steps=episode_steps, progress=progress_bar(quiet))
     typer.echo(format_curve(result))
 
 

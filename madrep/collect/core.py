@@ -16,6 +16,7 @@ from typing import Any, Callable
 import gymnasium as gym
 import numpy as np
 
+from madrep.tables import format_table
 from madrep.errors import BadInput
 
 POLICIES = ("random", "ddqn", "ddpg")
@@ -262,5 +263,4 @@ def format_summary(summary: dict[str, Any]) -> str:
         ("Fingerprint", summary["fingerprint"][:23] + "…"),
         ("Written to", summary["path"]),
     ]
-    width = max(len(k) for k, _ in rows)
-    return "\n".join(f"{k:<{width}}  {v}" for k, v in rows)
+    return format_table(rows, align="ll")

@@ -289,3 +289,21 @@ class GraphPairSampler:
         k = self.rng.integers(len(g.sources), size=batch)
         v = self.rng.integers(g.n_nodes, size=batch)
         return self._member(g.sources[k]), self._member(v), g.distances[k, v].astype(np.float64)
+
+
+def split_episodes(n_episodes: int, holdout: float, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Episode ids for training and held-out evaluation (at least one of each when there are two episodes)."""
+    perm = rng.permutation(n_episodes)
+    n_hold = int(round(holdout * n_episodes))
+    if holdout > 0 and n_episodes >= 2:
+        n_hold = min(max(n_hold, 1), n_episodes - 1)
+    else:
+        n_hold = 0
+    return np.sort(perm[n_hold:]), np.sort(perm[:n_hold])
+
+
+def episode_steps(dataset: Dataset, episodes: np.ndarray) -> np.ndarray:
+    """Step indices of the given episodes (vectorised)."""
+    mask = np.zeros(dataset.n_episodes, dtype=bool)
+    mask[episodes] = True
+    return np.nonzero(mask[dataset.step_episode()])[0]

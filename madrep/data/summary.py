@@ -3,6 +3,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from madrep.tables import format_table
 from madrep.data.dataset import Dataset
 from madrep.data.spaces import describe, infer_action_space
 
@@ -60,5 +61,4 @@ def format_summary(summary: dict[str, Any]) -> str:
         ("Source", s["dataset"] or "-"),
         ("Fingerprint", s["fingerprint"]),
     ]
-    width = max(len(k) for k, _ in rows)
-    return "\n".join(f"{k:<{width}}  {v}" for k, v in rows)
+    return format_table(rows, align="ll")

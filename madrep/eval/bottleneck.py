@@ -1,24 +1,6 @@
-"""Bottleneck states from the Minimum Action Distance (thesis §7.3, eq. 7.15, Fig. 7.2).
-
-centrality(s) = (sum_{s'} d_MAD(s, s'))^-1 over the states of a world (or the distinct
-observations of a dataset), from a batched matrix of learned distances.
-
-Directed and unreachable distances. d_MAD is directed (a key, once picked up, cannot be put
-back: d_MAD(has-key, no-key) = inf) and a learned estimate is asymmetric too. By default the
-matrix is symmetrised with the minimum, d(s, s') := min(d(s, s'), d(s', s)), "how far apart are
-s and s' in either direction", which is finite whenever one is reachable from the other; pairs
-that stay unreachable (inf) are ignored, and a state that reaches only r of the n - 1 others is
-scaled down by r / (n - 1) (the Wasserman-Faust correction networkx uses):
-
-    centrality(s) = (r / (n - 1)) * r / sum_{s' reachable} d(s, s')
-
-With every pair finite this is (n - 1) times eq. 7.15: the same ranking.
-
-Rankings. ``closeness`` (the default) is eq. 7.15: it needs nothing but the learned distance and
-is what the thesis uses (Fig. 7.2: highest around the key of KeyDoorGridWorld, which joins the
-no-key and has-key halves). ``betweenness`` is the fraction of (sampled) pairs (a, b) with s on a
-shortest path, d(a, s) + d(s, b) <= d(a, b) + tol, computed from the same matrix; it singles out
-doorways in the four-room task, where closeness peaks in the middle of the map instead.
+"""``madrep eval bottleneck``: bottleneck states by MAD centrality (thesis §7.3, eq. 7.15, Fig. 7.2) of a
+learned embedding, compared on grid worlds with exact-MAD centrality and networkx closeness /
+betweenness (Spearman, overlap@k). The scores are ``madrep.algorithms.centrality``.
 """
 from __future__ import annotations
 
@@ -29,55 +11,14 @@ from typing import Any
 import numpy as np
 from scipy.stats import spearmanr
 
+from madrep.algorithms.centrality import RANKINGS, centrality, mad_betweenness, rank_scores, symmetrize
+from madrep.algorithms.partition import distance_matrix
+from madrep.data.samplers import observation_ids
+from madrep.envs.regions import world_graph
 from madrep.errors import BadInput
+from madrep.eval.plots import plot_region_map
 from madrep.runs import check_obs_shape
-from madrep.eval.partition import distance_matrix, format_table, plot_region_map, world_graph
-
-RANKINGS = ("closeness", "betweenness")
-SYMMETRIZE = ("min", "none")
-
-
-def symmetrize(d: np.ndarray, how: str = "min") -> np.ndarray:
-    """min(d(s, s'), d(s', s)) for ``how="min"``; the directed matrix (outgoing) for ``"none"``."""
-    if how == "min":
-        return np.minimum(d, d.T)
-    if how == "none":
-        return d
-    raise BadInput(f"--symmetrize must be one of {', '.join(SYMMETRIZE)}, got {how!r}")
-
-
-def centrality(d: np.ndarray) -> np.ndarray:
-    """Eq. 7.15 per row of D[s, s'] (self and unreachable pairs ignored, Wasserman-Faust scaled)."""
-    d = np.asarray(d, dtype=np.float64)
-    n = len(d)
-    ok = np.isfinite(d) & ~np.eye(n, dtype=bool)
-    total = np.where(ok, d, 0.0).sum(1)
-    r = ok.sum(1)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        c = np.where(total > 0, (r / max(n - 1, 1)) * r / total, 0.0)
-    return c
-
-
-def mad_betweenness(d: np.ndarray, rng: np.random.Generator, n_pairs: int = 20000, tol: float = 0.5, chunk: int = 2048) -> np.ndarray:
-    """Fraction of sampled pairs (a, b), a != b with finite d(a, b), that s lies on a shortest path of.
-
-    s is on a shortest a -> b path iff d(a, s) + d(s, b) <= d(a, b) + tol (a, b themselves excluded);
-    ``tol`` = 0.5 step absorbs the error of a learned distance.
-    """
-    d = np.asarray(d, dtype=np.float64)
-    n = len(d)
-    a, b = rng.integers(n, size=n_pairs), rng.integers(n, size=n_pairs)
-    keep = (a != b) & np.isfinite(d[a, b])
-    a, b = a[keep], b[keep]
-    count = np.zeros(n)
-    for k in range(0, len(a), chunk):
-        aa, bb = a[k : k + chunk], b[k : k + chunk]
-        on = d[aa, :] + d[:, bb].T <= d[aa, bb][:, None] + tol  # (P, n)
-        on[np.arange(len(aa)), aa] = False
-        on[np.arange(len(aa)), bb] = False
-        count += on.sum(0)
-    return count / max(len(a), 1)
-
+from madrep.tables import format_table
 
 def top_k(scores: np.ndarray, k: int) -> np.ndarray:
     """Indices of the k highest scores (ties by index)."""
@@ -87,14 +28,6 @@ def top_k(scores: np.ndarray, k: int) -> np.ndarray:
 def overlap_at_k(a: np.ndarray, b: np.ndarray, k: int) -> float:
     """|top-k(a) ∩ top-k(b)| / k."""
     return len(set(top_k(a, k).tolist()) & set(top_k(b, k).tolist())) / max(k, 1)
-
-
-def rank_scores(d: np.ndarray, ranking: str, rng: np.random.Generator, n_pairs: int) -> np.ndarray:
-    if ranking == "closeness":
-        return centrality(d)
-    if ranking == "betweenness":
-        return mad_betweenness(d, rng, n_pairs)
-    raise BadInput(f"--ranking must be one of {', '.join(RANKINGS)}, got {ranking!r}")
 
 
 def graph_centralities(graph: Any) -> dict[str, np.ndarray]:
@@ -176,9 +109,7 @@ def evaluate_bottlenecks(
     if dataset is None:
         raise BadInput("give --env (a grid world) or --dataset (score its distinct observations)")
     obs = dataset.observations
-    flat = np.ascontiguousarray(obs.reshape(len(obs), -1))
-    _, first = np.unique(flat, axis=0, return_index=True)
-    first = np.sort(first)
+    first = np.sort(observation_ids(obs)[1])
     if len(first) < 2:
         raise BadInput(f"{dataset.source or 'dataset'}: has a single distinct state; centrality needs at least two")
     if len(first) > max_states:
@@ -197,10 +128,9 @@ def evaluate_bottlenecks(
 
 
 def _scatter(states: np.ndarray, scores: np.ndarray, idx: np.ndarray, path: str | os.PathLike, title: str) -> Path:
-    import matplotlib
+    from madrep.eval.plots import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     from madrep.eval.plots import save_png
 
@@ -218,9 +148,5 @@ def _scatter(states: np.ndarray, scores: np.ndarray, idx: np.ndarray, path: str 
 
 def format_bottlenecks(report: dict[str, Any], tops: list[tuple[Any, float]]) -> str:
     """The report as an aligned table, then the top-k states."""
-    rows = [(k, v) for k, v in report.items()]
-    w = max(len(str(s)) for s, _ in tops) if tops else 5
-    lines = [format_table(rows), "", f"{'rank':>4}  {'state'.ljust(w)}  score"]
-    for i, (s, v) in enumerate(tops, 1):
-        lines.append(f"{i:>4}  {str(s).ljust(w)}  {v:.5g}")
-    return "\n".join(lines)
+    ranks = format_table([(i, str(s), f"{v:.5g}") for i, (s, v) in enumerate(tops, 1)], ("rank", "state", "score"), align="rll", rule=False)
+    return format_table(list(report.items()), align="ll") + "\n\n" + ranks

@@ -9,8 +9,10 @@ from typing import Any
 
 import numpy as np
 
+from madrep.algorithms.plan_dist import PlanDistConfig
 from madrep.errors import BadInput
-from madrep.eval.plan_dist import PlanDistConfig, evaluate_plan_dist, format_metrics
+from madrep.eval.episodes import GoalEvalConfig
+from madrep.eval.plan_dist import evaluate_plan_dist
 
 
 def dataset_row(dataset: Any) -> dict[str, Any]:
@@ -28,7 +30,7 @@ def shortest_path_row(env_id: str, episodes: int, seed: int) -> dict[str, Any] |
     so success = exact MAD within the time limit, path = min(MAD, limit). None for other envs (or
     worlds with items, whose goal state is not a cell)."""
     from madrep.envs.mad import grid_state_graph
-    from madrep.eval.plan_dist import is_grid, make_goal_env, max_episode_steps
+    from madrep.envs.goal_env import is_grid, make_goal_env, max_episode_steps
 
     env = make_goal_env(env_id)
     if not is_grid(env) or env.unwrapped.n_items:
@@ -66,25 +68,26 @@ def shaping_rows(report: str | os.PathLike) -> dict[str, dict[str, Any]]:
 
 def evaluate_compare(env_id: str, *, dataset: str | None = None, embedding: str | None = None, dynamics: str | None = None,
                      gcsl: str | None = None, gcsl_tvp: str | None = None, shaping_report: str | None = None,
-                     episodes: int = 20, seed: int = 0, n_sequences: int = 1024, horizon: int = 10, bins: int = 5,
+                     planner: PlanDistConfig | None = None, run: GoalEvalConfig | None = None,
                      plots: str | os.PathLike | None = None, report: str | os.PathLike | None = None,
-                     threads: int | None = 1, progress: bool = False) -> dict[str, dict[str, Any]]:
-    """Evaluate every given method on the same ``episodes`` goal episodes (seeds ``seed + i``); return rows by method."""
+                     progress: bool = False) -> dict[str, dict[str, Any]]:
+    """Evaluate every given method on the same ``run.episodes`` goal episodes (seeds ``run.seed + i``); return rows by method."""
     from madrep.atomic import write_json
     from madrep.eval.gcsl import evaluate_gcsl
 
     if (embedding is None) != (dynamics is None):
         raise BadInput("--embedding and --dynamics go together (Plan-Dist needs both)")
+    run = run or GoalEvalConfig()
+    episodes, seed = run.episodes, run.seed
     rows: dict[str, dict[str, Any]] = {}
     eps: dict[str, list] = {}
     if embedding is not None:
-        m = evaluate_plan_dist(embedding, dynamics, env_id, PlanDistConfig(n_sequences, horizon, bins, episodes, seed),
-                               threads=threads, progress=progress)
+        m = evaluate_plan_dist(embedding, dynamics, env_id, planner, run, progress=progress)
         eps["Plan-Dist"] = m.pop("_episodes")
         rows["Plan-Dist"] = m
-    for name, run in (("GCSL", gcsl), ("GCSL-TVP", gcsl_tvp)):
-        if run is not None:
-            m = evaluate_gcsl(run, env_id, episodes=episodes, seed=seed, threads=threads, progress=progress)
+    for name, policy in (("GCSL", gcsl), ("GCSL-TVP", gcsl_tvp)):
+        if policy is not None:
+            m = evaluate_gcsl(policy, env_id, run, progress=progress)
             eps[name] = m.pop("_episodes")
             rows[name] = m
     if eps:
@@ -108,16 +111,11 @@ def evaluate_compare(env_id: str, *, dataset: str | None = None, embedding: str 
     return rows
 
 
-def format_compare(rows: dict[str, dict[str, Any]]) -> str:
-    return format_metrics(rows)
-
-
 def _plot(eps: dict[str, list], rows: dict[str, dict[str, Any]], out: Path, env_id: str) -> None:
     """Fig. 8.3-style boxes (final distance, path length) and Fig. 8.2-style returns."""
-    import matplotlib
+    from madrep.eval.plots import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     from madrep.eval.plots import save_png
 

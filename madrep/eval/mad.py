@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -59,7 +59,7 @@ def evaluate_mad(
     fresh random-walk rollout of the env seeded with ``seed``; a violation is a prediction above
     d_TD + 1e-3.
     """
-    from madrep.embedding import load_embedding
+    from madrep.load import load_embedding
 
     emb = load_embedding(run_dir)
     env_kwargs = dict(env_kwargs or {})
@@ -92,23 +92,6 @@ def evaluate_mad(
 
         out["plots"] = [str(p) for p in mad_plots(Path(plots), graph, pred, emb.embed(obs), title=f"{Path(run_dir).name} on {env_id}")]
     return out
-
-
-def format_table(rows: Sequence[tuple[str, Any]], header: tuple[str, str] | None = None) -> str:
-    """Two aligned columns: names left, values right-aligned (floats with 4 significant digits)."""
-    def fmt(v: Any) -> str:
-        if isinstance(v, float):
-            return f"{v:.4g}" if np.isfinite(v) else str(v)
-        if isinstance(v, (list, tuple)):
-            return ", ".join(map(str, v))
-        return str(v)
-
-    cells = [(str(k), fmt(v)) for k, v in rows]
-    if header:
-        cells = [header, ("-" * len(header[0]), "-" * len(header[1]))] + cells
-    w0 = max(len(k) for k, _ in cells)
-    w1 = max(len(v) for _, v in cells)
-    return "\n".join(f"{k:<{w0}}  {v:>{w1}}" for k, v in cells)
 
 
 REPORT_ORDER = ("pearson", "spearman", "ratio_cv", "mse", "mean_abs_error", "max_abs_error", "upper_bound_violation_rate",

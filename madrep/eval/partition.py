@@ -1,8 +1,7 @@
-"""State partitions: MAD centroid partitions (thesis §7.2) and partition properties (§4.1-4.2).
+"""``madrep eval partition``: the properties of a state partition (thesis §4.1-4.2).
 
-A partition is anything with ``assign(obs) -> (N,) int`` region ids: a learned compression
-function (g(s) = argmax_z f_psi(z|s), §6.1.2) or a set of MAD centroids with g(s, C) (eq. 7.13).
-Both are evaluated by the same code on a world with a known state graph:
+A partition (``madrep.algorithms.partition``: a compression function or MAD centroids) is
+evaluated on a world with a known state graph:
 
 * number of regions, maximum subMDP size M = max_i |S_i ∪ E_i| (Def. 2),
 * exit states E = ∪_i E_i, E_i = {e ∉ S_i : P(e | s, a) > 0 for some s ∈ S_i} (Defs. 1, 4): the
@@ -19,155 +18,19 @@ Both are evaluated by the same code on a world with a known state graph:
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
-from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 
+from madrep.algorithms.partition import CentroidPartition, Partition
+from madrep.eval.plots import plot_region_map, plot_region_plane
+from madrep.data.samplers import observation_ids
+from madrep.envs.regions import doorway_states, reference_regions, world_graph
 from madrep.errors import BadInput
 from madrep.runs import check_obs_shape
-
-
-class Metric(Protocol):
-    def distance(self, src_obs: np.ndarray, dst_obs: np.ndarray) -> np.ndarray: ...
-
-
-class Partition(Protocol):
-    n_regions: int
-
-    def assign(self, obs: np.ndarray) -> np.ndarray: ...
-
-
-# ---------------------------------------------------------------------- distances
-def distance_matrix(metric: Metric, src: np.ndarray, dst: np.ndarray, rows: int = 256) -> np.ndarray:
-    """D[a, b] = metric.distance(src[a], dst[b]), batched (embeds each observation once when it can)."""
-    src, dst = np.asarray(src), np.asarray(dst)
-    if hasattr(metric, "pairwise"):
-        return np.asarray(metric.pairwise(src, dst), dtype=np.float64)
-    out = np.empty((len(src), len(dst)))
-    for k in range(0, len(src), rows):
-        a = src[k : k + rows]
-        s = np.repeat(a, len(dst), axis=0)
-        d = np.tile(dst, (len(a),) + (1,) * (dst.ndim - 1))
-        out[k : k + len(a)] = np.asarray(metric.distance(s, d), dtype=np.float64).reshape(len(a), len(dst))
-    return out
-
-
-class ExactMetric:
-    """Exact d_MAD over a StateGraph as a ``distance(src_obs, dst_obs)`` metric (ground truth)."""
-
-    def __init__(self, graph: Any) -> None:
-        self.graph = graph
-        self.obs_shape = tuple(graph.observations.shape[1:])
-
-    def distance(self, src_obs: np.ndarray, dst_obs: np.ndarray) -> np.ndarray:
-        i, j = self.graph.nearest_index(np.asarray(src_obs)), self.graph.nearest_index(np.asarray(dst_obs))
-        d = self.graph.distances[np.maximum(i, 0), np.maximum(j, 0)]
-        return np.where((i >= 0) & (j >= 0), d, np.inf)
-
-    def pairwise(self, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
-        i, j = self.graph.nearest_index(np.asarray(src)), self.graph.nearest_index(np.asarray(dst))
-        d = self.graph.distances[np.maximum(i, 0)[:, None], np.maximum(j, 0)[None, :]]
-        return np.where((i >= 0)[:, None] & (j >= 0)[None, :], d, np.inf)
-
-
-# ---------------------------------------------------------------------- MAD centroid partition
-def unique_in_order(observations: np.ndarray) -> np.ndarray:
-    """Indices of the first occurrence of every distinct observation, in dataset (trajectory) order."""
-    flat = np.ascontiguousarray(np.asarray(observations).reshape(len(observations), -1))
-    _, first = np.unique(flat, axis=0, return_index=True)
-    return np.sort(first)
-
-
-def mad_centroids(metric: Metric, observations: np.ndarray, threshold: float, chunk: int = 4096) -> np.ndarray:
-    """Algorithm 7.1: indices of the centroids C chosen among ``observations`` taken in order.
-
-    State s becomes a centroid iff d_MAD(c, s) > d_t for every centroid c chosen before it (the
-    first state always does). Exactly the sequential rule, vectorised: keep the running minimum
-    of d(C, s) over all later states; the next centroid is the first state whose minimum exceeds
-    d_t, and adding it costs one batched distance call over the states after it. (Algorithm 7.1
-    tests s but adds s'; we test and add the same state. The online re-training of d_MAD and the
-    unspecified "Refine C" step are not part of this offline version.)
-    """
-    obs = np.asarray(observations)
-    n = len(obs)
-    if n == 0:
-        raise BadInput("MAD centroid partition: no observations")
-    if not threshold >= 0:
-        raise BadInput(f"--threshold must be >= 0, got {threshold}")
-    latent = hasattr(metric, "embed") and hasattr(metric, "distance_z")
-    z = metric.embed(obs) if latent else None  # embed every state once, then distances in latent space
-
-    def from_state(i: int, lo: int, hi: int) -> np.ndarray:
-        if latent:
-            return np.asarray(metric.distance_z(z[i][None], z[lo:hi]), dtype=np.float64).reshape(-1)
-        return distance_matrix(metric, obs[i : i + 1], obs[lo:hi])[0]
-
-    best = np.full(n, np.inf)
-    centroids: list[int] = []
-    i = 0
-    while i < n:
-        centroids.append(i)
-        if i + 1 >= n:
-            break
-        d = np.concatenate([from_state(i, k, min(k + chunk, n)) for k in range(i + 1, n, chunk)])
-        best[i + 1 :] = np.minimum(best[i + 1 :], d)
-        far = np.nonzero(best[i + 1 :] > threshold)[0]
-        if len(far) == 0:
-            break
-        i = i + 1 + int(far[0])
-    return np.asarray(centroids, dtype=np.int64)
-
-
-def nearest_centroid(d_cs: np.ndarray) -> np.ndarray:
-    """g(s, C) of eq. 7.13 from D[c, s] = d_MAD(c, s): the first centroid of minimum distance."""
-    return np.argmin(d_cs, axis=0).astype(np.int64)
-
-
-@dataclass
-class CentroidPartition:
-    """A MAD centroid partition: centroid observations C and the metric that assigns g(s, C)."""
-
-    metric: Metric
-    centroids: np.ndarray  # (|C|, *obs_shape)
-    threshold: float
-
-    @property
-    def n_regions(self) -> int:
-        return len(self.centroids)
-
-    def assign(self, obs: np.ndarray) -> np.ndarray:
-        return nearest_centroid(distance_matrix(self.metric, self.centroids, np.asarray(obs)))
-
-
-def centroid_partition(metric: Metric, observations: np.ndarray, threshold: float) -> CentroidPartition:
-    """Algorithm 7.1 over the distinct observations of a dataset, in trajectory order.
-
-    Repeats of an observation cannot add a centroid (d_MAD(s, s) = 0 <= d_t), so only first
-    occurrences are scanned.
-    """
-    obs = np.asarray(observations)
-    first = unique_in_order(obs)
-    idx = mad_centroids(metric, obs[first], threshold)
-    return CentroidPartition(metric, obs[first[idx]], float(threshold))
-
-
-@dataclass
-class CompressionPartition:
-    """g(s) = argmax_z f_psi(z|s) of a trained compression function as a partition."""
-
-    compression: Any
-
-    @property
-    def n_regions(self) -> int:
-        return int(self.compression.n_regions)
-
-    def assign(self, obs: np.ndarray) -> np.ndarray:
-        return self.compression.region(obs)
 
 
 # ---------------------------------------------------------------------- properties (§4.2)
@@ -305,85 +168,6 @@ def partition_properties(graph: Any, labels: np.ndarray, reference: np.ndarray |
     return out
 
 
-# ---------------------------------------------------------------------- worlds and plots
-def world_graph(env_id: str, obs_mode: str = "vector", **kwargs: Any) -> tuple[Any, Any]:
-    """(GridWorld, StateGraph) of a madrep grid world, observations in ``obs_mode``."""
-    from madrep.envs import grid_state_graph, is_discrete_world, make
-
-    if not is_discrete_world(env_id):
-        raise BadInput(f"--env {env_id}: partition properties need a grid world with a known state graph")
-    env = make(env_id, obs_mode=obs_mode, **kwargs).unwrapped
-    return env, grid_state_graph(env)
-
-
-def reference_regions(env: Any, graph: Any) -> np.ndarray | None:
-    """Known rooms of the world (has-key flag for inventory worlds), or None when it has none."""
-    if getattr(env.grid_spec, "regions", None) is None:
-        return None
-    return env.room_labels(graph.states)
-
-
-def doorway_states(env: Any, graph: Any) -> np.ndarray:
-    """Doorway cells (walls on both sides along one axis, as in ``madrep.envs.grid.room_map``)."""
-    wall = np.pad(env.wall, 1, constant_values=True)
-    x, y = graph.states[:, 0] + 1, graph.states[:, 1] + 1
-    return (wall[y, x - 1] & wall[y, x + 1]) | (wall[y - 1, x] & wall[y + 1, x])
-
-
-def plot_region_map(env: Any, graph: Any, values: np.ndarray, path: str | os.PathLike, *, title: str = "",
-                    categorical: bool = True, marks: np.ndarray | None = None, cmap: str | None = None) -> Path:
-    """Values per state drawn on the grid, one panel per inventory value (Fig. 6.1, 6.2, 7.2).
-
-    ``marks`` (state indices) are drawn as white crosses (centroids, top-k states).
-    """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from madrep.eval.plots import save_png
-
-    inv = graph.states[:, 2]
-    layers = np.unique(inv)
-    fig, axes = plt.subplots(1, len(layers), figsize=(4.2 * len(layers), 4.2), squeeze=False)
-    n_colors = int(values.max()) + 1 if categorical and len(values) else 0
-    cm = plt.get_cmap(cmap or ("tab20" if n_colors > 10 else "tab10") if categorical else (cmap or "viridis"))
-    for ax, k in zip(axes[0], layers):
-        img = np.full((env.height, env.width), np.nan)
-        sel = inv == k
-        img[graph.states[sel, 1], graph.states[sel, 0]] = np.mod(values[sel], 20) if categorical else values[sel]
-        vmax = (20 if n_colors > 10 else 10) - 0.5 if categorical else np.nanmax(values)
-        im = ax.imshow(np.ma.masked_invalid(img), cmap=cm, vmin=-0.5 if categorical else np.nanmin(values), vmax=vmax,
-                       interpolation="nearest")
-        walls = np.where(env.wall, 1.0, np.nan)
-        ax.imshow(np.ma.masked_invalid(walls), cmap="Greys", vmin=0, vmax=1.5, interpolation="nearest")
-        if marks is not None and len(marks):
-            mk = marks[inv[marks] == k]
-            ax.scatter(graph.states[mk, 0], graph.states[mk, 1], marker="x", c="white", s=40, linewidths=2)
-        for (ix, iy), kind in zip(env.items, env.item_kinds):
-            ax.text(ix, iy, kind, ha="center", va="center", color="black", fontsize=9, weight="bold")
-        if len(layers) > 1:
-            ax.set_title(f"inventory = {int(k)}", fontsize=9)
-        ax.set_xticks([])
-        ax.set_yticks([])
-        if not categorical:
-            fig.colorbar(im, ax=ax, fraction=0.046)
-    fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    path = save_png(fig, path)
-    return path
-
-
-def format_table(rows: list[tuple[str, Any]]) -> str:
-    """Two aligned columns: name, value."""
-    w = max(len(k) for k, _ in rows)
-    out = []
-    for k, v in rows:
-        s = f"{v:.4f}" if isinstance(v, float) else str(v)
-        out.append(f"{k.ljust(w)}  {s}")
-    return "\n".join(out)
-
-
 # ---------------------------------------------------------------------- the `eval partition` command
 def evaluate_partition(
     partition: Partition,
@@ -434,42 +218,12 @@ def evaluate_partition(
     return report
 
 
-def plot_region_plane(partition: Partition, observations: np.ndarray, path: str | os.PathLike, *, title: str = "",
-                      resolution: int = 200, axes: tuple[str, str] = ("position", "velocity")) -> Path:
-    """Regions of 2-D vector observations over the box the data spans, data points on top (Fig. 6.7)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from madrep.eval.plots import save_png
-
-    obs = np.asarray(observations, dtype=np.float32)
-    lo, hi = obs.min(0), obs.max(0)
-    gx, gy = np.meshgrid(np.linspace(lo[0], hi[0], resolution), np.linspace(lo[1], hi[1], resolution))
-    grid = np.stack([gx.ravel(), gy.ravel()], 1).astype(obs.dtype)
-    z = partition.assign(grid).reshape(resolution, resolution)
-    k = max(int(partition.n_regions), int(z.max()) + 1)
-    fig, ax = plt.subplots(figsize=(6, 4.5))
-    ax.imshow(z, origin="lower", extent=(lo[0], hi[0], lo[1], hi[1]), aspect="auto", cmap="tab20" if k > 10 else "tab10",
-              vmin=-0.5, vmax=(20 if k > 10 else 10) - 0.5, interpolation="nearest")
-    sub = obs[np.linspace(0, len(obs) - 1, min(len(obs), 3000)).astype(int)]
-    ax.scatter(sub[:, 0], sub[:, 1], s=1, c="black", alpha=0.3)
-    ax.set_xlabel(axes[0])
-    ax.set_ylabel(axes[1])
-    ax.set_title(title, fontsize=9)
-    fig.tight_layout()
-    path = save_png(fig, path)
-    return path
-
-
 def dataset_region_stats(partition: Partition, dataset: Any) -> dict[str, Any]:
     """Regions over a dataset: regions used, distinct states per region, fraction of region-changing steps."""
     obs = dataset.observations
-    flat = np.ascontiguousarray(obs.reshape(len(obs), -1))
-    _, first, inv = np.unique(flat, axis=0, return_index=True, return_inverse=True)
+    inv, first = observation_ids(obs)
     lab_u = partition.assign(obs[first])
-    z = lab_u[inv.reshape(-1)]
+    z = lab_u[inv]
     i = dataset.step_obs_index()
     counts = np.bincount(lab_u, minlength=partition.n_regions)
     return {

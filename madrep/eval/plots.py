@@ -1,6 +1,10 @@
-"""PNG plots of a MAD embedding against exact MAD (matplotlib, Agg backend)."""
+"""PNG plots (matplotlib, Agg backend): a MAD embedding against exact MAD, region maps of partitions.
+
+Every plot is drawn through :func:`pyplot` and written by :func:`save_png` (beside, then renamed).
+"""
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import Any
 
@@ -9,7 +13,8 @@ import numpy as np
 from madrep.atomic import atomic_path
 
 
-def _plt():
+def pyplot():
+    """matplotlib.pyplot on the Agg backend (files only; never a window): the one plotting preamble."""
     import matplotlib
 
     matplotlib.use("Agg", force=True)
@@ -23,13 +28,13 @@ def save_png(fig: Any, dest: str | Path, dpi: int = 110) -> Path:
     dest = Path(dest)
     with atomic_path(dest) as tmp:
         fig.savefig(tmp, dpi=dpi, bbox_inches="tight", format="png")
-    _plt().close(fig)
+    pyplot().close(fig)
     return dest
 
 
 def scatter_plot(dest: Path, pred: np.ndarray, true: np.ndarray, title: str = "", max_points: int = 20000, seed: int = 0) -> Path:
     """Predicted vs exact MAD over ordered pairs with 0 < true < inf, with the identity line."""
-    plt = _plt()
+    plt = pyplot()
     m = np.isfinite(true) & (true > 0)
     p, t = pred[m], true[m]
     if len(t) > max_points:
@@ -57,7 +62,7 @@ def _grid_image(states: np.ndarray, values: np.ndarray, inv: int) -> np.ndarray:
 
 def heatmap_plot(dest: Path, states: np.ndarray, pred: np.ndarray, true: np.ndarray, ref: int, title: str = "") -> Path:
     """Exact and predicted distance from state ``ref`` to every state, drawn on the grid (one row per inventory)."""
-    plt = _plt()
+    plt = pyplot()
     invs = np.unique(states[:, 2]) if states.shape[1] > 2 else np.array([0])
     fig, axes = plt.subplots(len(invs), 2, figsize=(8, 3.6 * len(invs)), squeeze=False)
     t = np.where(np.isfinite(true[ref]), true[ref], np.nan)
@@ -79,7 +84,7 @@ def projection_plot(dest: Path, states: np.ndarray, z: np.ndarray, true: np.ndar
     """2-D PCA projection of phi over every state (thesis Fig. 7.1), coloured by exact MAD from ``ref``."""
     from sklearn.decomposition import PCA
 
-    plt = _plt()
+    plt = pyplot()
     xy = PCA(n_components=2, random_state=0).fit_transform(z.astype(np.float64)) if z.shape[1] >= 2 else np.c_[z, np.zeros(len(z))]
     fig, ax = plt.subplots(figsize=(5.5, 5))
     color = np.where(np.isfinite(true[ref]), true[ref], np.nan)
@@ -113,3 +118,68 @@ def mad_plots(out_dir: Path, graph: Any, pred: np.ndarray, z: np.ndarray, title:
         heatmap_plot(out_dir / "heatmap.png", states, pred, true, ref, title),
         projection_plot(out_dir / "projection.png", states, z.reshape(len(states), -1), true, ref, title),
     ]
+
+
+def plot_region_map(env: Any, graph: Any, values: np.ndarray, path: str | os.PathLike, *, title: str = "",
+                    categorical: bool = True, marks: np.ndarray | None = None, cmap: str | None = None) -> Path:
+    """Values per state drawn on the grid, one panel per inventory value (Fig. 6.1, 6.2, 7.2).
+
+    ``marks`` (state indices) are drawn as white crosses (centroids, top-k states).
+    """
+    plt = pyplot()
+
+
+    inv = graph.states[:, 2]
+    layers = np.unique(inv)
+    fig, axes = plt.subplots(1, len(layers), figsize=(4.2 * len(layers), 4.2), squeeze=False)
+    n_colors = int(values.max()) + 1 if categorical and len(values) else 0
+    cm = plt.get_cmap(cmap or ("tab20" if n_colors > 10 else "tab10") if categorical else (cmap or "viridis"))
+    for ax, k in zip(axes[0], layers):
+        img = np.full((env.height, env.width), np.nan)
+        sel = inv == k
+        img[graph.states[sel, 1], graph.states[sel, 0]] = np.mod(values[sel], 20) if categorical else values[sel]
+        vmax = (20 if n_colors > 10 else 10) - 0.5 if categorical else np.nanmax(values)
+        im = ax.imshow(np.ma.masked_invalid(img), cmap=cm, vmin=-0.5 if categorical else np.nanmin(values), vmax=vmax,
+                       interpolation="nearest")
+        walls = np.where(env.wall, 1.0, np.nan)
+        ax.imshow(np.ma.masked_invalid(walls), cmap="Greys", vmin=0, vmax=1.5, interpolation="nearest")
+        if marks is not None and len(marks):
+            mk = marks[inv[marks] == k]
+            ax.scatter(graph.states[mk, 0], graph.states[mk, 1], marker="x", c="white", s=40, linewidths=2)
+        for (ix, iy), kind in zip(env.items, env.item_kinds):
+            ax.text(ix, iy, kind, ha="center", va="center", color="black", fontsize=9, weight="bold")
+        if len(layers) > 1:
+            ax.set_title(f"inventory = {int(k)}", fontsize=9)
+        ax.set_xticks([])
+        ax.set_yticks([])
+        if not categorical:
+            fig.colorbar(im, ax=ax, fraction=0.046)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    path = save_png(fig, path)
+    return path
+
+
+def plot_region_plane(partition: Any, observations: np.ndarray, path: str | os.PathLike, *, title: str = "",
+                      resolution: int = 200, axes: tuple[str, str] = ("position", "velocity")) -> Path:
+    """Regions of 2-D vector observations over the box the data spans, data points on top (Fig. 6.7)."""
+    plt = pyplot()
+
+
+    obs = np.asarray(observations, dtype=np.float32)
+    lo, hi = obs.min(0), obs.max(0)
+    gx, gy = np.meshgrid(np.linspace(lo[0], hi[0], resolution), np.linspace(lo[1], hi[1], resolution))
+    grid = np.stack([gx.ravel(), gy.ravel()], 1).astype(obs.dtype)
+    z = partition.assign(grid).reshape(resolution, resolution)
+    k = max(int(partition.n_regions), int(z.max()) + 1)
+    fig, ax = plt.subplots(figsize=(6, 4.5))
+    ax.imshow(z, origin="lower", extent=(lo[0], hi[0], lo[1], hi[1]), aspect="auto", cmap="tab20" if k > 10 else "tab10",
+              vmin=-0.5, vmax=(20 if k > 10 else 10) - 0.5, interpolation="nearest")
+    sub = obs[np.linspace(0, len(obs) - 1, min(len(obs), 3000)).astype(int)]
+    ax.scatter(sub[:, 0], sub[:, 1], s=1, c="black", alpha=0.3)
+    ax.set_xlabel(axes[0])
+    ax.set_ylabel(axes[1])
+    ax.set_title(title, fontsize=9)
+    fig.tight_layout()
+    path = save_png(fig, path)
+    return path

@@ -8,14 +8,16 @@ from __future__ import annotations
 
 import os
 import warnings
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
 import gymnasium as gym
 import numpy as np
 
+from madrep.config import check_config, option
 from madrep.errors import BadInput
+from madrep.tables import format_table
 
 
 @dataclass
@@ -27,14 +29,12 @@ class ShapingConfig:
     with γ the agent's discount, for ``seeds`` seeds of ``steps`` environment steps each.
     """
 
-    seeds: int = 3
-    steps: int = 20_000
-    seed: int = 0  # first seed; runs use seed, seed + 1, ...
-    scale: float = 1.0  # multiplies F (1 = eq. 8.6)
-    window: int = 10  # episodes in the moving average of the plotted curves
-
-    def to_dict(self) -> dict:
-        return asdict(self)
+    seeds: int = option(3, "Seeds per method.", minimum=1)
+    steps: int = option(20_000, "Environment steps per run (the thesis uses 200000).", minimum=1)
+    seed: int = option(0, "First seed; runs use SEED .. SEED + seeds - 1.")
+    scale: float = option(1.0, "Multiplier of F (1 = eq. 8.6).")
+    window: int = option(10, "Episodes in the moving average of the curves.", minimum=1)
+    threads: int = option(1, "torch CPU threads (1: fastest for small MLPs).", minimum=1)
 
 
 def shaping_reward(d_s: np.ndarray, d_next: np.ndarray, gamma: float) -> np.ndarray:
@@ -59,7 +59,7 @@ def _learn(env_id: str, shaped: bool, seed: int, steps: int, embedding: Any, sca
     """One agent's learning curve: (env steps at the end of each episode, episode return with the env reward)."""
     from madrep.agents.loop import learn_episodes
     from madrep.agents.presets import agent_config
-    from madrep.eval.plan_dist import make_goal_env
+    from madrep.envs.goal_env import make_goal_env
 
     env = make_goal_env(env_id)
     _, info = env.reset(seed=seed)
@@ -100,28 +100,23 @@ def curve_on_grid(ends: np.ndarray, returns: np.ndarray, grid: np.ndarray, windo
 
 def evaluate_shaping(embedding_run: str | os.PathLike, env_id: str, config: ShapingConfig | None = None, *,
                      plots: str | os.PathLike | None = None, report: str | os.PathLike | None = None,
-                     threads: int | None = 1, progress: bool = False) -> dict[str, Any]:
+                     progress: bool = False) -> dict[str, Any]:
     """DDQN(-PR) or DDPG(-PR) on ``env_id`` for every seed; curves, final returns and a summary table."""
     from tqdm import tqdm
 
     from madrep.atomic import write_json
-    from madrep.eval.plan_dist import make_goal_env
-    from madrep.runs import check_obs_shape
-    from madrep.runs import RunDir, set_threads
-    from madrep.train.dynamics import open_embedding
+    from madrep.envs.goal_env import make_goal_env
+    from madrep.load import load_embedding
+    from madrep.runs import check_obs_shape, set_threads
 
     cfg = config or ShapingConfig()
-    if cfg.seeds < 1 or cfg.steps < 1:
-        raise BadInput(f"--seeds and --steps must be >= 1 (got {cfg.seeds}, {cfg.steps})")
-    set_threads(threads)
-    latent = open_embedding(embedding_run)
-    emb_cfg = RunDir(embedding_run).read_config()
+    check_config(cfg)
+    set_threads(cfg.threads)
+    embedding = load_embedding(embedding_run)
     probe = make_goal_env(env_id)
-    check_obs_shape(probe.observation_space.shape, (emb_cfg.get("dataset") or {}).get("obs_shape") or probe.observation_space.shape,
-                    f"--env {env_id}", str(embedding_run))
+    check_obs_shape(probe.observation_space.shape, embedding.obs_shape, f"--env {env_id}", str(embedding_run))
     discrete = isinstance(probe.action_space, gym.spaces.Discrete)
     probe.close()
-    embedding = _NumpyDistance(latent)
     base = "DDQN" if discrete else "DDPG"
     methods = {base: False, f"{base}-PR": True}
     grid = np.linspace(0, cfg.steps, 101)[1:]
@@ -157,35 +152,20 @@ def evaluate_shaping(embedding_run: str | os.PathLike, env_id: str, config: Shap
     return metrics
 
 
-class _NumpyDistance:
-    """``distance(src_obs, dst_obs)`` over a :class:`Latent` (numpy in, numpy out)."""
-
-    def __init__(self, latent: Any) -> None:
-        self.latent = latent
-
-    def distance(self, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
-        import torch
-
-        with torch.no_grad():
-            return self.latent.distance(self.latent.embed(src), self.latent.embed(np.ascontiguousarray(dst))).numpy()
-
-
 def format_shaping(metrics: dict[str, Any]) -> str:
     """Aligned table: method, final return mean ± std over seeds, mean return over the run."""
-    rows = [("method", "final_return", "std", "mean_over_run")]
+    rows = []
     for name in metrics.get("_finals", {}):
         key = name.lower().replace("-", "_")
         rows.append((name, f"{metrics[f'{key}_final_return_mean']:.2f}", f"{metrics[f'{key}_final_return_std']:.2f}",
                      f"{metrics[f'{key}_auc_return']:.2f}"))
-    w = [max(len(r[c]) for r in rows) for c in range(4)]
-    return "\n".join("  ".join(v.ljust(w[c]) if c == 0 else v.rjust(w[c]) for c, v in enumerate(r)) for r in rows)
+    return format_table(rows, ("method", "final_return", "std", "mean_over_run"), rule=False)
 
 
 def _plot(curves: dict[str, np.ndarray], grid: np.ndarray, out: Path, env_id: str, cfg: ShapingConfig) -> None:
-    import matplotlib
+    from madrep.eval.plots import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     from madrep.eval.plots import save_png
 

@@ -1,5 +1,5 @@
 """Neural building blocks: encoders, distance heads, the MAD embedding network (no data, no envs)."""
-from .embedding import MADNet, build_mad_net
+from .madnet import MADNet, build_mad_net
 from .encoders import CNNEncoder, InputFeatures, MLPEncoder, default_bins
 from .heads import HEADS, LpHead, MaxMeanHead, WideNormHead, make_head, maxmean
 

@@ -6,37 +6,11 @@ weights). ``enc`` is one-hot for discrete actions and the action rescaled to [�
 """
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
-
 import torch
 import torch.nn.functional as F
 from torch import nn
 
 ACTIVATIONS = {"relu": F.relu, "silu": F.silu}
-
-
-@dataclass
-class DynamicsConfig:
-    """Latent transition model, φ_θ frozen (eqs. 8.4, 8.7). Loss over a batch B of (s, a, s'):
-
-        L(B) = 1/|B| Σ_{(s,a,s')∈B} ||ρ_ζ(φ_θ(s), a) − φ_θ(s')||²₂        (eq. 8.7)
-
-    AdamW, batch 512, lr 5e-4, 10k steps as in the thesis (§8.2.3).
-    """
-
-    hidden: int = 64  # width of the residual MLP (64: Plan-Dist 1.8x faster than 128, same success on GridWorld40)
-    layers: int = 2  # hidden layers
-    activation: str = "relu"  # "relu" or "silu" (relu: 4x cheaper per planning step on CPU)
-    batch_size: int = 512
-    lr: float = 5e-4
-    weight_decay: float = 1e-2  # AdamW decoupled weight decay
-    steps: int = 10_000
-    holdout: float = 0.1  # fraction of episodes held out for the multi-step error
-    eval_horizons: tuple[int, ...] = (1, 5, 10)  # multi-step prediction errors reported
-    log_every: int = 250
-
-    def to_dict(self) -> dict:
-        return asdict(self)
 
 
 class TransitionModel(nn.Module):

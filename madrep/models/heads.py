@@ -6,6 +6,8 @@ construction, so a learned embedding only has to get the *values* right (thesis 
 """
 from __future__ import annotations
 
+from typing import Callable
+
 import torch
 import torch.nn.functional as F
 from torch import nn
@@ -85,22 +87,23 @@ class MaxMeanHead(nn.Module):
         return maxmean(r, self.alpha).sum(-1)
 
 
-HEADS = ("maxmean", "l1", "l2", "widenorm", "widenorm-sym")
+# name -> factory(dim, groups, alpha). A new head is one entry here (and a module above).
+HEAD_FACTORIES: dict[str, Callable[[int, int, float], nn.Module]] = {
+    "maxmean": lambda dim, groups, alpha: MaxMeanHead(dim, alpha=alpha, groups=groups if dim % groups == 0 else 1),
+    "l1": lambda dim, groups, alpha: LpHead(dim, 1.0),
+    "l2": lambda dim, groups, alpha: LpHead(dim, 2.0),
+    "widenorm": lambda dim, groups, alpha: WideNormHead(dim, asymmetric=True, alpha=alpha),
+    "widenorm-sym": lambda dim, groups, alpha: WideNormHead(dim, asymmetric=False, alpha=alpha),
+}
+HEADS = tuple(HEAD_FACTORIES)
 
 
-def make_head(name: str, dim: int, groups: int = 8, alpha: float = 0.5) -> nn.Module:
+def make_head(name: str, dim: int, *, groups: int, alpha: float) -> nn.Module:
     """Build a head by name: maxmean | l1 | l2 | widenorm (asymmetric) | widenorm-sym.
 
-    ``groups`` / ``alpha`` configure the max-mean quasimetric (and alpha the Wide Norm reduction).
+    ``groups`` / ``alpha`` configure the max-mean quasimetric (and alpha the Wide Norm reduction);
+    their defaults are ``EmbeddingConfig``'s.
     """
-    if name == "l1":
-        return LpHead(dim, 1.0)
-    if name == "l2":
-        return LpHead(dim, 2.0)
-    if name == "widenorm":
-        return WideNormHead(dim, asymmetric=True, alpha=alpha)
-    if name == "widenorm-sym":
-        return WideNormHead(dim, asymmetric=False, alpha=alpha)
-    if name == "maxmean":
-        return MaxMeanHead(dim, alpha=alpha, groups=groups if dim % groups == 0 else 1)
-    raise ValueError(f"unknown head {name!r} (choose from {', '.join(HEADS)})")
+    if name not in HEAD_FACTORIES:
+        raise ValueError(f"unknown head {name!r} (choose from {', '.join(HEADS)})")
+    return HEAD_FACTORIES[name](dim, groups, alpha)

@@ -2,39 +2,11 @@
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
-
 import torch
 import torch.nn.functional as F
 from torch import nn
 
 CONTINUOUS_LOSSES = ("mse", "gaussian")
-
-
-@dataclass
-class GCSLConfig:
-    """Offline GCSL (Ghosh et al. 2020) with hindsight relabelling of sub-trajectories (eq. 2.39):
-
-        max_θ  E_{e, t, k} [ log π_θ(a_t | s_t, g = s_{t+k} [, h = k]) ],   1 <= k <= min(H, T_e − t)
-
-    with (e, t) uniform over the dataset's steps and k uniform, all inside episode e. Discrete actions:
-    cross-entropy. Box actions: Gaussian NLL (``continuous_loss="gaussian"``) or its fixed-variance form,
-    the squared error ||μ_θ(s, g[, h]) − a_t||² (``"mse"``). GCSL-TVP (``tvp``) also feeds h / H.
-    """
-
-    hidden: tuple[int, ...] = (256, 256)
-    batch_size: int = 512
-    lr: float = 5e-4
-    weight_decay: float = 0.0
-    steps: int = 10_000
-    horizon: int | None = None  # largest relabelling offset H (None: the longest episode)
-    tvp: bool = False  # time-varying policy π(a | s, g, h)
-    continuous_loss: str = "mse"
-    holdout: float = 0.1  # fraction of episodes held out for the validation loss
-    log_every: int = 250
-
-    def to_dict(self) -> dict:
-        return asdict(self)
 
 
 class GCSLPolicy(nn.Module):

@@ -6,7 +6,7 @@ loss 6.1. Of ``restarts`` independent runs the one with the lowest loss 6.1 over
 is kept. The deterministic compression g(s) = argmax_z f_psi(z|s) (§6.1.2) partitions the states.
 
     run = train_compression(load_dataset("walks.hdf5"), "runs/comp", CompressionConfig(n_regions=9))
-    comp = load_compression("runs/comp")
+    comp = madrep.load_compression("runs/comp")
     comp.probs(obs)    # (N, |Z|) f_psi(.|s)
     comp.region(obs)   # (N,) g(s)
 """
@@ -19,11 +19,15 @@ from typing import Any
 import numpy as np
 import torch
 
+from madrep.config import check_config, option
 from madrep.data.dataset import Dataset
-from madrep.errors import BadInput, RunDirError
+from madrep.errors import BadInput
+from madrep.load import Compression
 from madrep.models.compression import build_compression_net
 from madrep.models.encoders import default_bins
 from madrep.runs import WEIGHTS, RunDir, seed_everything, set_threads
+
+from ._common import check_loss
 
 KIND = "compression"
 ENCODERS = ("auto", "mlp", "cnn")
@@ -58,22 +62,23 @@ class CompressionConfig:
     is kept (no labels involved).
     """
 
-    n_regions: int = 9  # |Z|
-    encoder: str = "auto"  # mlp (vectors) | cnn (images, Table 6.1) | auto: by observation rank
-    steps: int = 3000  # iterations
-    batch: int = 32  # transitions per iteration, m = |D|
-    lr: float = 1e-3  # AdamW learning rate
-    weight_decay: float = 1e-2  # AdamW weight decay
-    w_h: float = 2.0  # weight of L_H (uniform use of regions)
-    w_d: float = 0.1  # weight of L_D (deterministic f)
-    hidden: int = 128  # MLP width
-    layers: int = 2  # MLP hidden layers
-    bins: int = -1  # radial-basis bins per input coordinate for the MLP (-1: by observation size)
-    batchnorm: bool = True  # BatchNorm1d on the MLP's last hidden layer (Table 6.1; the CNN always has it)
-    restarts: int = 3  # independent trainings (seeds seed, seed + 1, ...); the lowest loss 6.1 on the whole memory is kept
-    seed: int = 0
-    threads: int = 1
-    log_every: int = 100
+    n_regions: int = option(9, "Number of regions |Z| (9 for NineRooms0, 2 for KeyDoor0 as in §6.2.1).", flag=("--regions", "-k"), minimum=2)
+    encoder: str = option("auto", "mlp (vector observations) | cnn (images, Table 6.1) | auto: by observation rank.", choices=ENCODERS)
+    steps: int = option(3000, "Iterations per restart.", minimum=1)
+    batch: int = option(32, "Transitions per iteration, m = |D|, drawn uniformly from the whole dataset (Table 6.1).", minimum=1)
+    lr: float = option(1e-3, "AdamW learning rate.", minimum=1e-12)
+    weight_decay: float = option(1e-2, "AdamW weight decay.", minimum=0.0)
+    w_h: float = option(2.0, "Weight w_H of L_H = -entropy of the mean region distribution (2.0: equal-sized regions, NineRooms0; "
+                        "use 0.2, the Table 6.1 value, where regions are unequal, e.g. KeyDoor0's has-key split).", minimum=0.0)
+    w_d: float = option(0.1, "Weight w_D of L_D = mean per-state entropy (Table 6.1).", minimum=0.0)
+    hidden: int = option(128, "MLP width.", minimum=1)
+    layers: int = option(2, "MLP hidden layers.", minimum=1)
+    bins: int = option(-1, "Radial-basis bins per input coordinate for the MLP (-1: by observation size; 0: raw inputs).", minimum=-1)
+    batchnorm: bool = option(True, "BatchNorm1d on the MLP's last hidden layer (Table 6.1; the CNN always has it).", flag="--batchnorm/--no-batchnorm")
+    restarts: int = option(3, "Independent trainings (seeds seed, seed + 1, ...); the one with the lowest loss 6.1 over the whole dataset is kept (escapes merged-room local optima).", minimum=1)
+    seed: int = option(0, "Seed: same seed, same result on CPU.")
+    threads: int = option(1, "torch CPU threads (1: fastest for small MLPs).", minimum=1)
+    log_every: int = option(100, "Iterations between metric rows.", cli=False, minimum=1)
 
 
 def compression_loss(logits_t: torch.Tensor, logits_t1: torch.Tensor, w_h: float, w_d: float) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
@@ -86,19 +91,6 @@ def compression_loss(logits_t: torch.Tensor, logits_t1: torch.Tensor, w_h: float
     l_d = -(p_t * logp_t).sum(-1).mean()
     loss = l_z + w_h * l_h + w_d * l_d
     return loss, {"loss": loss.detach(), "l_z": l_z.detach(), "l_h": l_h.detach(), "l_d": l_d.detach()}
-
-
-def check_config(cfg: CompressionConfig) -> None:
-    """Refuse options that cannot train (one line naming the option)."""
-    if cfg.n_regions < 2:
-        raise BadInput(f"--regions must be >= 2, got {cfg.n_regions}")
-    if cfg.encoder not in ENCODERS:
-        raise BadInput(f"--encoder must be one of {', '.join(ENCODERS)}, got {cfg.encoder!r}")
-    for name in ("steps", "batch", "hidden", "layers", "restarts"):
-        if getattr(cfg, name) < 1:
-            raise BadInput(f"--{name} must be >= 1, got {getattr(cfg, name)}")
-    if not cfg.lr > 0:
-        raise BadInput(f"--lr must be > 0, got {cfg.lr}")
 
 
 def check_dataset(dataset: Dataset) -> None:
@@ -162,8 +154,7 @@ def train_compression(
             best = (full["loss"], r, net)
     bar.close()
     _, chosen, net = best
-    comp = Compression(net.eval(), arch)
-    used = np.bincount(comp.region(dataset.observations), minlength=cfg.n_regions)
+    used = np.bincount(Compression(net.eval(), arch).region(dataset.observations), minlength=cfg.n_regions)
     sha = run.save_weights(net.state_dict())
     run.write_summary(
         {**{f"final_{k}": v for k, v in losses[chosen].items()}, "restart_chosen": chosen,
@@ -185,6 +176,7 @@ def _train_one(cfg: CompressionConfig, arch: dict[str, Any], stats: dict[str, to
         idx = first[torch.as_tensor(rng.integers(len(first), size=m))]
         logits = net(torch.cat([obs[idx], obs[idx + 1]]))
         loss, terms = compression_loss(logits[:m], logits[m:], cfg.w_h, cfg.w_d)
+        check_loss(loss, step)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
@@ -204,45 +196,3 @@ def replay_loss(net: torch.nn.Module, obs: torch.Tensor, first: torch.Tensor, cf
     lt1 = torch.cat([net(obs[first[k : k + chunk] + 1]) for k in range(0, len(first), chunk)])
     _, terms = compression_loss(lt, lt1, cfg.w_h, cfg.w_d)
     return {k: float(v) for k, v in terms.items()}
-
-
-class Compression:
-    """A trained compression function: ``probs(obs)`` = f_psi(.|s), ``region(obs)`` = g(s) = argmax."""
-
-    def __init__(self, net: torch.nn.Module, arch: dict[str, Any], source: str = "") -> None:
-        self.net, self.arch, self.source = net.eval(), dict(arch), source
-        self.obs_shape = tuple(int(k) for k in arch["obs_shape"])
-        self.n_regions = int(arch["n_regions"])
-
-    def _check(self, obs: np.ndarray) -> np.ndarray:
-        obs = np.asarray(obs)
-        if tuple(obs.shape[1:]) != self.obs_shape:
-            raise BadInput(f"{self.source or 'compression run'}: trained on observations of shape {self.obs_shape}, got {tuple(obs.shape[1:])}")
-        return obs
-
-    @torch.no_grad()
-    def logits(self, obs: np.ndarray, batch: int = 4096) -> np.ndarray:
-        obs = self._check(obs)
-        out = [self.net(torch.as_tensor(obs[i : i + batch])).numpy() for i in range(0, len(obs), batch)]
-        return np.concatenate(out) if out else np.zeros((0, self.n_regions), np.float32)
-
-    def probs(self, obs: np.ndarray) -> np.ndarray:
-        """f_psi(z|s) of each observation, (N, |Z|)."""
-        return torch.softmax(torch.as_tensor(self.logits(obs)), dim=-1).numpy()
-
-    def region(self, obs: np.ndarray) -> np.ndarray:
-        """The deterministic compression g(s) = argmax_z f_psi(z|s) (§6.1.2), (N,) int64."""
-        return self.logits(obs).argmax(-1).astype(np.int64)
-
-
-def load_compression(run_dir: str | os.PathLike) -> Compression:
-    """Load a finished ``compression`` run (weights checked against summary.json's sha256)."""
-    run = RunDir.open(run_dir, kind=KIND)
-    cfg = run.read_config()
-    arch = cfg.get("arch")
-    if not isinstance(arch, dict):
-        raise RunDirError(f"{run.path / 'config.json'}: no 'arch' record")
-    net = build_compression_net(arch)
-    run.load_into(net)
-    return Compression(net, arch, source=str(run.path))
-

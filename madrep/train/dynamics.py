@@ -9,187 +9,54 @@ that was trained on another embedding.
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
-from pathlib import Path
-from typing import Any, Callable
+from dataclasses import asdict, dataclass
+from typing import Any
 
-import gymnasium as gym
 import numpy as np
 import torch
 
+from madrep.config import check_config, option
+from madrep.data.actions import action_array, action_spec
 from madrep.data.dataset import Dataset
-from madrep.errors import BadInput, RunDirError
-from madrep.models.dynamics import DynamicsConfig, TransitionModel, transition_loss
-from madrep.runs import RunDir, seed_everything, set_threads
+from madrep.data.samplers import episode_steps, split_episodes
+from madrep.errors import BadInput
+from madrep.load import Embedding, load_embedding
+from madrep.models.dynamics import ACTIVATIONS, TransitionModel, transition_loss
+from madrep.runs import RunDir, check_obs_shape, seed_everything, set_threads
+from madrep.tables import format_table
+
+from ._common import check_loss
 
 KIND = "dynamics"
 
 
-# ---------------------------------------------------------------------------- the frozen embedding
-class Latent:
-    """Torch-level access to a MAD embedding run: φ on observations and the head's d on latents.
-
-    Wraps the object of ``madrep.load_embedding``: uses its torch encoder and distance head when it
-    exposes them (``net.encoder`` / ``net.head`` of a :class:`madrep.models.MADNet`), otherwise its
-    numpy ``embed`` and the L1 distance of eq. 8.1.
-    """
-
-    def __init__(self, run_dir: str | os.PathLike, embedding: Any) -> None:
-        self.run_dir = Path(run_dir)
-        self.embedding = embedding
-        net = _find_net(embedding)
-        self.encoder = getattr(net, "encoder", None) if net is not None else None
-        self.head = getattr(net, "head", None) if net is not None else None
-        for m in (self.encoder, self.head):
-            if isinstance(m, torch.nn.Module):
-                m.eval().requires_grad_(False)
-        summary = RunDir(self.run_dir).read_summary()
-        self.weights_sha256: dict[str, str] = dict(summary.get("weights_sha256") or {})
-        self.config = RunDir(self.run_dir).read_config()
-
-    @property
-    def identity(self) -> dict[str, Any]:
-        """What a dynamics run records about its embedding: path and weights sha256."""
-        return {"path": str(self.run_dir.resolve()), "weights_sha256": self.weights_sha256}
-
-    @torch.no_grad()
-    def embed(self, obs: np.ndarray | torch.Tensor, chunk: int = 16384) -> torch.Tensor:
-        """φ_θ(s) of a batch of observations as a float32 tensor (N, D), in chunks."""
-        n = len(obs)
-        out = []
-        for i in range(0, max(n, 1), chunk):
-            part = obs[i : i + chunk]
-            if self.encoder is not None:
-                z = self.encoder(torch.as_tensor(np.asarray(part)) if not torch.is_tensor(part) else part)
-            else:
-                z = torch.as_tensor(np.asarray(self.embedding.embed(np.asarray(part))), dtype=torch.float32)
-            out.append(z.float())
-        return torch.cat(out) if out else torch.zeros(0)
-
-    def distance(self, zs: torch.Tensor, zg: torch.Tensor) -> torch.Tensor:
-        """d(z_s, z_g): the embedding head's directed distance (L1 when the run exposes no head)."""
-        if self.head is not None:
-            return self.head(zs, zg)
-        return (zg - zs).abs().sum(-1)
-
-
-def _find_net(embedding: Any) -> Any:
-    for name in ("net", "model", "module", "mad_net"):
-        net = getattr(embedding, name, None)
-        if net is not None and hasattr(net, "encoder") and hasattr(net, "head"):
-            return net
-    if hasattr(embedding, "encoder") and hasattr(embedding, "head"):
-        return embedding
-    return None
-
-
-def open_embedding(run_dir: str | os.PathLike) -> Latent:
-    """Load a MAD embedding run with torch access for training and planning.
-
-    Uses ``madrep.load_embedding`` and its torch network when it exposes one; otherwise rebuilds the
-    :class:`madrep.models.MADNet` from the run's recorded ``arch`` and its sha256-checked weights.
-    """
-    run = RunDir.open(run_dir, "embedding")
-    try:
-        import madrep
-
-        embedding = madrep.load_embedding(run_dir)
-    except (ImportError, AttributeError):
-        embedding = None
-    if embedding is None or _find_net(embedding) is None:
-        from madrep.models.embedding import build_mad_net
-
-        arch = run.read_config().get("arch")
-        if not isinstance(arch, dict):
-            raise RunDirError(f"{run.path / 'config.json'}: no 'arch' to rebuild the embedding network from")
-        net = build_mad_net(arch)
-        run.load_into(net)
-        embedding = embedding if embedding is not None else net
-        if _find_net(embedding) is None:
-            embedding.net = net
-    return Latent(run_dir, embedding)
-
-
-# ---------------------------------------------------------------------------- actions
 @dataclass
-class ActionSpec:
-    """The action space a model was trained for: ``n`` discrete actions, or a box [low, high]."""
+class DynamicsConfig:
+    """Latent transition model, phi_theta frozen (eqs. 8.4, 8.7). Loss over a batch B of (s, a, s'):
 
-    discrete: bool
-    n: int = 0
-    low: list[float] | None = None
-    high: list[float] | None = None
+        L(B) = 1/|B| sum_{(s,a,s') in B} ||rho_zeta(phi_theta(s), a) - phi_theta(s')||^2        (eq. 8.7)
 
-    @property
-    def dim(self) -> int:
-        """Width of the encoded action (one-hot size, or the box dimension)."""
-        return self.n if self.discrete else len(self.low or [])
+    AdamW, batch 512, lr 5e-4, 10k steps as in the thesis (§8.2.3).
+    """
 
-    def to_dict(self) -> dict[str, Any]:
-        return {"discrete": self.discrete, "n": self.n, "low": self.low, "high": self.high}
-
-    @staticmethod
-    def from_dict(d: dict[str, Any]) -> "ActionSpec":
-        return ActionSpec(bool(d["discrete"]), int(d.get("n") or 0), d.get("low"), d.get("high"))
-
-    def check_env(self, space: gym.Space, where: str) -> None:
-        """BadInput unless ``space`` is the action space this spec describes."""
-        if self.discrete:
-            if not isinstance(space, gym.spaces.Discrete) or int(space.n) < self.n:
-                raise BadInput(f"{where}: trained for Discrete({self.n}) actions, the env has {space}")
-        elif not isinstance(space, gym.spaces.Box) or int(np.prod(space.shape)) != len(self.low or []):
-            raise BadInput(f"{where}: trained for {len(self.low or [])}-d box actions, the env has {space}")
-
-
-def action_spec(dataset: Dataset) -> ActionSpec:
-    """The dataset's action space: from its metadata when recorded, else inferred from the actions."""
-    from madrep.data.spaces import deserialize
-
-    try:
-        space = deserialize(dataset.metadata.get("action_space"))
-    except Exception:  # unreadable metadata: fall back on the arrays
-        space = None
-    if dataset.discrete_actions:
-        if dataset.actions.ndim != 1:
-            raise BadInput(f"{dataset.source or 'dataset'}: actions: multi-discrete actions are not supported")
-        n = int(space.n) if isinstance(space, gym.spaces.Discrete) else int(dataset.actions.max()) + 1
-        return ActionSpec(True, n=max(n, int(dataset.actions.max()) + 1))
-    a = dataset.actions.reshape(len(dataset.actions), -1).astype(np.float64)
-    lo, hi = a.min(axis=0), a.max(axis=0)
-    if isinstance(space, gym.spaces.Box) and np.isfinite(space.low).all() and np.isfinite(space.high).all():
-        lo, hi = np.asarray(space.low, np.float64).ravel(), np.asarray(space.high, np.float64).ravel()
-    hi = np.where(hi > lo, hi, lo + 1.0)
-    return ActionSpec(False, low=lo.tolist(), high=hi.tolist())
-
-
-def action_tensor(dataset: Dataset) -> torch.Tensor:
-    """All actions as a tensor: int64 (N,) for discrete, float32 (N, d) for boxes."""
-    if dataset.discrete_actions:
-        return torch.as_tensor(dataset.actions.astype(np.int64))
-    return torch.as_tensor(dataset.actions.reshape(len(dataset.actions), -1).astype(np.float32))
-
-
-def split_episodes(n_episodes: int, holdout: float, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """Episode ids for training and held-out evaluation (at least one of each when there are two episodes)."""
-    perm = rng.permutation(n_episodes)
-    n_hold = int(round(holdout * n_episodes))
-    if holdout > 0 and n_episodes >= 2:
-        n_hold = min(max(n_hold, 1), n_episodes - 1)
-    else:
-        n_hold = 0
-    return np.sort(perm[n_hold:]), np.sort(perm[:n_hold])
-
-
-def episode_steps(dataset: Dataset, episodes: np.ndarray) -> np.ndarray:
-    """Step indices of the given episodes (vectorised)."""
-    mask = np.zeros(dataset.n_episodes, dtype=bool)
-    mask[episodes] = True
-    return np.nonzero(mask[dataset.step_episode()])[0]
+    embedding: str = option("", "MAD embedding run directory (train-embedding); phi stays frozen.", flag="--embedding")
+    hidden: int = option(64, "Width of the residual MLP (64: Plan-Dist 1.8x faster than 128, same success on GridWorld40).", minimum=1)
+    layers: int = option(2, "Hidden layers of the residual MLP.", minimum=1)
+    activation: str = option("relu", "Hidden activation, relu or silu (relu: 4x cheaper per planning step on CPU).", choices=tuple(ACTIVATIONS))
+    batch_size: int = option(512, "Transitions per step.", minimum=1)
+    lr: float = option(5e-4, "AdamW learning rate.", minimum=0.0)
+    weight_decay: float = option(1e-2, "AdamW decoupled weight decay.", minimum=0.0)
+    steps: int = option(10_000, "Gradient steps (thesis §8.2.3).", minimum=1)
+    holdout: float = option(0.1, "Fraction of episodes held out for the multi-step prediction errors.", minimum=0.0)
+    eval_horizons: tuple[int, ...] = option((1, 5, 10), "Multi-step prediction errors reported.", cli=False)
+    log_every: int = option(250, "Steps between metric rows.", cli=False, minimum=1)
+    seed: int = option(0, "Seed: same seed, same result on CPU.")
+    threads: int = option(1, "torch CPU threads (1: fastest for small MLPs).", minimum=1)
 
 
 # ---------------------------------------------------------------------------- errors
 @torch.no_grad()
-def multistep_errors(model: TransitionModel, latent: Latent, Z: torch.Tensor, A: torch.Tensor, dataset: Dataset,
+def multistep_errors(model: TransitionModel, embedding: Embedding, Z: torch.Tensor, A: torch.Tensor, dataset: Dataset,
                      steps: np.ndarray, horizons: tuple[int, ...]) -> dict[str, float]:
     """k-step latent prediction errors along held-out trajectories, for every k in ``horizons``.
 
@@ -215,30 +82,28 @@ def multistep_errors(model: TransitionModel, latent: Latent, Z: torch.Tensor, A:
             z = model(z, A[s_i + j])
         target = Z[o_i + k]
         out[f"mse_{k}"] = float((z - target).square().sum(-1).mean())
-        out[f"dist_{k}"] = float(latent.distance(z, target).mean())
+        out[f"dist_{k}"] = float(embedding.distance_t(z, target).mean())
         out[f"copy_mse_{k}"] = float((Z[o_i] - target).square().sum(-1).mean())
     return out
 
 
 # ---------------------------------------------------------------------------- training
-def train_dynamics(dataset: Dataset, embedding_run: str | os.PathLike, out: str | os.PathLike,
-                   config: DynamicsConfig | None = None, *, seed: int = 0, threads: int | None = 1,
-                   overwrite: bool = False, progress: bool = True,
-                   log: Callable[[str], None] | None = None) -> dict[str, Any]:
-    """Fit ρ_ζ on a dataset over a frozen embedding (eq. 8.7); write the run directory; return its summary."""
-    cfg = config or DynamicsConfig()
-    if cfg.steps < 1 or cfg.batch_size < 1:
-        raise BadInput(f"steps and batch_size must be >= 1 (got {cfg.steps}, {cfg.batch_size})")
+def train_dynamics(dataset: Dataset, out: str | os.PathLike, config: DynamicsConfig, *, overwrite: bool = False,
+                   progress: bool = True) -> RunDir:
+    """Fit rho_zeta on a dataset over the frozen embedding ``config.embedding`` (eq. 8.7); write the run directory."""
+    cfg = config
+    check_config(cfg)
+    if not cfg.embedding:
+        raise BadInput("embedding: a train-embedding run directory is required (--embedding RUN)")
     if dataset.n_steps == 0:
         raise BadInput(f"{dataset.source or 'dataset'}: has no transitions")
-    set_threads(threads)
-    latent = open_embedding(embedding_run)
+    set_threads(cfg.threads)
+    embedding = load_embedding(cfg.embedding)
     spec = action_spec(dataset)
-    rng = seed_everything(seed)
-    Z = latent.embed(dataset.observations)
-    A = action_tensor(dataset)
-    if Z.dim() != 2 or len(Z) != len(dataset.observations):
-        raise RunDirError(f"{embedding_run}: embedding returned shape {tuple(Z.shape)} for {len(dataset.observations)} observations")
+    rng = seed_everything(cfg.seed)
+    check_obs_shape(dataset.obs_shape, embedding.obs_shape, dataset.source or "dataset", f"embedding {cfg.embedding}")
+    Z = embedding.embed_t(dataset.observations)
+    A = torch.as_tensor(action_array(dataset))
     train_eps, hold_eps = split_episodes(dataset.n_episodes, cfg.holdout, rng)
     train_steps, hold_steps = episode_steps(dataset, train_eps), episode_steps(dataset, hold_eps)
     obs_idx = torch.as_tensor(dataset.step_obs_index())
@@ -248,14 +113,14 @@ def train_dynamics(dataset: Dataset, embedding_run: str | os.PathLike, out: str 
         z_mean=z_train.mean(0), z_std=z_train.std(0).clamp_min(1e-3),
         a_low=None if spec.discrete else torch.tensor(spec.low), a_high=None if spec.discrete else torch.tensor(spec.high),
     )
-    run = RunDir.create(out, kind=KIND, config={**cfg.to_dict(), "threads": threads}, dataset=dataset, seed=seed,
-                        overwrite=overwrite, extra={"embedding": latent.identity, "action_spec": spec.to_dict(),
+    run = RunDir.create(out, kind=KIND, config=asdict(cfg), dataset=dataset, seed=cfg.seed,
+                        overwrite=overwrite, extra={"embedding": embedding.identity, "action_spec": spec.to_dict(),
                                                     "latent_dim": int(Z.shape[1]), "obs_shape": list(dataset.obs_shape),
                                                     "arch": {"hidden": cfg.hidden, "layers": cfg.layers,
                                                              "activation": cfg.activation}})
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     train_steps_t = torch.as_tensor(train_steps)
-    gen = torch.Generator().manual_seed(int(seed))
+    gen = torch.Generator().manual_seed(int(cfg.seed))
     from tqdm import tqdm
 
     bar = tqdm(range(1, cfg.steps + 1), desc="train-dynamics", disable=not progress, leave=False)
@@ -263,17 +128,18 @@ def train_dynamics(dataset: Dataset, embedding_run: str | os.PathLike, out: str 
         i = train_steps_t[torch.randint(len(train_steps_t), (cfg.batch_size,), generator=gen)]
         o = obs_idx[i]
         loss = transition_loss(model(Z[o], A[i]), Z[o + 1])
+        check_loss(loss, step)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
         if step % cfg.log_every == 0 or step == cfg.steps:
             model.eval()
-            val = multistep_errors(model, latent, Z, A, dataset, hold_steps, (1,))
+            val = multistep_errors(model, embedding, Z, A, dataset, hold_steps, (1,))
             model.train()
             run.log_metrics({"step": step, "loss": loss.item(), "val_mse_1": val.get("mse_1", float("nan"))})
             bar.set_postfix(loss=f"{loss.item():.4g}")
     model.eval()
-    errors = multistep_errors(model, latent, Z, A, dataset, hold_steps if len(hold_steps) else train_steps, tuple(cfg.eval_horizons))
+    errors = multistep_errors(model, embedding, Z, A, dataset, hold_steps if len(hold_steps) else train_steps, tuple(cfg.eval_horizons))
     sha = run.save_weights(model.state_dict())
     summary = {
         "train_loss": loss.item(),
@@ -284,58 +150,12 @@ def train_dynamics(dataset: Dataset, embedding_run: str | os.PathLike, out: str 
         "latent_dim": int(Z.shape[1]),
     }
     run.write_summary(summary, weights={"model.safetensors": sha})
-    if log is not None:
-        log(format_dynamics_summary(summary, cfg.eval_horizons))
-    return summary
+    return run
 
 
 def format_dynamics_summary(summary: dict[str, Any], horizons: tuple[int, ...]) -> str:
     """Aligned table of the k-step latent prediction errors."""
-    rows = [("k", "mse", "copy_mse", "dist")]
-    for k in horizons:
-        if f"val_mse_{k}" in summary:
-            rows.append((str(k), f"{summary[f'val_mse_{k}']:.4g}", f"{summary[f'val_copy_mse_{k}']:.4g}", f"{summary[f'val_dist_{k}']:.4g}"))
-    w = [max(len(r[c]) for r in rows) for c in range(4)]
-    lines = ["  ".join(v.rjust(w[c]) for c, v in enumerate(r)) for r in rows]
+    rows = [(k, summary[f"val_mse_{k}"], summary[f"val_copy_mse_{k}"], summary[f"val_dist_{k}"]) for k in horizons if f"val_mse_{k}" in summary]
+    table = format_table(rows, ("k", "mse", "copy_mse", "dist"), align="rrrr", rule=False)
     where = "train transitions (no held-out episodes)" if summary.get("heldout_is_train") else f"{summary['n_heldout_transitions']} held-out transitions"
-    return f"latent prediction error on {where} (train loss {summary['train_loss']:.4g}):\n" + "\n".join(lines)
-
-
-# ---------------------------------------------------------------------------- loading
-@dataclass
-class DynamicsRun:
-    """A loaded dynamics run: the model ρ_ζ, its action space and the embedding it was trained on."""
-
-    path: Path
-    model: TransitionModel
-    action_spec: ActionSpec
-    embedding: dict[str, Any]
-    obs_shape: tuple[int, ...]
-    config: dict[str, Any]
-
-    def check_embedding(self, latent: Latent) -> None:
-        """RunDirError unless ``latent`` is the embedding this model was trained on (weights sha256)."""
-        if self.embedding.get("weights_sha256") != latent.weights_sha256:
-            raise RunDirError(f"{self.path / 'config.json'}: dynamics was trained on embedding {self.embedding.get('path')}"
-                              f" (weights sha256 differs from {latent.run_dir})")
-
-    @torch.no_grad()
-    def predict(self, z: torch.Tensor, a: torch.Tensor) -> torch.Tensor:
-        """ρ_ζ(z, a)."""
-        return self.model(z, a)
-
-
-def load_dynamics(run_dir: str | os.PathLike) -> DynamicsRun:
-    """Load a finished ``train-dynamics`` run (weights checked against their sha256; no code executed)."""
-    run = RunDir.open(run_dir, KIND)
-    cfg = run.read_config()
-    try:
-        spec = ActionSpec.from_dict(cfg["action_spec"])
-        arch = cfg["arch"]
-        model = TransitionModel(int(cfg["latent_dim"]), spec.dim, spec.discrete, int(arch["hidden"]), int(arch["layers"]),
-                                str(arch.get("activation", "silu")))  # runs before the option were SiLU
-    except (KeyError, TypeError, ValueError) as e:
-        raise RunDirError(f"{run.path / 'config.json'}: malformed dynamics config ({e})") from None
-    run.load_into(model)
-    model.eval().requires_grad_(False)
-    return DynamicsRun(run.path, model, spec, dict(cfg.get("embedding") or {}), tuple(cfg.get("obs_shape") or ()), cfg)
+    return f"latent prediction error on {where} (train loss {summary['train_loss']:.4g}):\n" + table

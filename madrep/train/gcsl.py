@@ -7,20 +7,47 @@ policy π_θ(a | s, g) (GCSL) or π_θ(a | s, g, h) (GCSL-TVP) is fitted by maxi
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
-from pathlib import Path
-from typing import Any, Callable
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 import torch
 
+from madrep.config import check_config, option
+from madrep.data.actions import action_array, action_spec
 from madrep.data.dataset import Dataset
-from madrep.errors import BadInput, RunDirError
-from madrep.models.policy import CONTINUOUS_LOSSES, GCSLConfig, GCSLPolicy, gcsl_loss
+from madrep.data.samplers import episode_steps, split_episodes
+from madrep.errors import BadInput
+from madrep.models.policy import CONTINUOUS_LOSSES, GCSLPolicy, gcsl_loss
 from madrep.runs import RunDir, seed_everything, set_threads
-from madrep.train.dynamics import ActionSpec, action_spec, action_tensor, episode_steps, split_episodes
+
+from ._common import check_loss
 
 KIND = "gcsl"
+
+
+@dataclass
+class GCSLConfig:
+    """Offline GCSL (Ghosh et al. 2020) with hindsight relabelling of sub-trajectories (eq. 2.39):
+
+        max_theta  E_{e, t, k} [ log pi_theta(a_t | s_t, g = s_{t+k} [, h = k]) ],   1 <= k <= min(H, T_e - t)
+
+    with (e, t) uniform over the dataset's steps and k uniform, all inside episode e. Discrete actions:
+    cross-entropy. Box actions: Gaussian NLL (``continuous_loss="gaussian"``) or its fixed-variance form,
+    the squared error ||mu_theta(s, g[, h]) - a_t||^2 (``"mse"``). GCSL-TVP (``tvp``) also feeds h / H.
+    """
+
+    horizon: int | None = option(None, "Largest relabelling offset k (and TVP horizon H). Default: the longest episode.", minimum=1)
+    tvp: bool = option(False, "GCSL-TVP: condition on the remaining horizon h (default: plain GCSL).")
+    hidden: tuple[int, ...] = option((256, 256), "Hidden layer widths, comma-separated.")
+    batch_size: int = option(512, "Relabelled samples per step.", minimum=1)
+    lr: float = option(5e-4, "AdamW learning rate.", minimum=0.0)
+    weight_decay: float = option(0.0, "AdamW weight decay.", minimum=0.0)
+    steps: int = option(10_000, "Gradient steps.", minimum=1)
+    continuous_loss: str = option("mse", "Box actions: mse or gaussian (NLL with learned sigma).", choices=CONTINUOUS_LOSSES)
+    holdout: float = option(0.1, "Fraction of episodes held out for the validation loss.", minimum=0.0)
+    log_every: int = option(250, "Steps between metric rows.", cli=False, minimum=1)
+    seed: int = option(0, "Seed: same seed, same result on CPU.")
+    threads: int = option(1, "torch CPU threads (1: fastest for small MLPs).", minimum=1)
 
 
 class HindsightSampler:
@@ -43,39 +70,33 @@ class HindsightSampler:
         return self.obs[j], self.steps[j], self.obs[j] + k, k
 
 
-def train_gcsl(dataset: Dataset, out: str | os.PathLike, config: GCSLConfig | None = None, *, seed: int = 0,
-               threads: int | None = 1, overwrite: bool = False, progress: bool = True,
-               log: Callable[[str], None] | None = None) -> dict[str, Any]:
-    """Fit a GCSL (or, with ``config.tvp``, GCSL-TVP) policy offline; write the run; return its summary."""
+def train_gcsl(dataset: Dataset, out: str | os.PathLike, config: GCSLConfig | None = None, *, overwrite: bool = False,
+               progress: bool = True) -> RunDir:
+    """Fit a GCSL (or, with ``config.tvp``, GCSL-TVP) policy offline; write the run directory."""
     cfg = config or GCSLConfig()
-    if cfg.steps < 1 or cfg.batch_size < 1:
-        raise BadInput(f"steps and batch_size must be >= 1 (got {cfg.steps}, {cfg.batch_size})")
-    if cfg.continuous_loss not in CONTINUOUS_LOSSES:
-        raise BadInput(f"continuous_loss must be one of {', '.join(CONTINUOUS_LOSSES)}, got {cfg.continuous_loss!r}")
+    check_config(cfg)
     if dataset.n_steps == 0:
         raise BadInput(f"{dataset.source or 'dataset'}: has no transitions")
     horizon = int(cfg.horizon) if cfg.horizon else int(dataset.episode_lengths.max())
-    if horizon < 1:
-        raise BadInput(f"--horizon must be >= 1, got {cfg.horizon}")
-    set_threads(threads)
-    rng = seed_everything(seed)
+    set_threads(cfg.threads)
+    rng = seed_everything(cfg.seed)
     spec = action_spec(dataset)
     train_eps, hold_eps = split_episodes(dataset.n_episodes, cfg.holdout, rng)
     train_steps, hold_steps = episode_steps(dataset, train_eps), episode_steps(dataset, hold_eps)
     obs = torch.as_tensor(dataset.observations.reshape(len(dataset.observations), -1).astype(np.float32))
-    A = action_tensor(dataset)
+    A = torch.as_tensor(action_array(dataset))
     train_obs = obs[torch.as_tensor(train_steps + dataset.step_episode()[train_steps])]
     policy = GCSLPolicy(
         obs.shape[1], spec.dim, spec.discrete, tuple(cfg.hidden), cfg.tvp, horizon,
         obs_mean=train_obs.mean(0), obs_std=train_obs.std(0).clamp_min(1e-3),
         a_low=None if spec.discrete else torch.tensor(spec.low), a_high=None if spec.discrete else torch.tensor(spec.high),
     )
-    run = RunDir.create(out, kind=KIND, config={**cfg.to_dict(), "horizon": horizon, "threads": threads}, dataset=dataset,
-                        seed=seed, overwrite=overwrite,
+    run = RunDir.create(out, kind=KIND, config=asdict(replace(cfg, horizon=horizon)), dataset=dataset,
+                        seed=cfg.seed, overwrite=overwrite,
                         extra={"action_spec": spec.to_dict(), "obs_shape": list(dataset.obs_shape), "tvp": bool(cfg.tvp),
                                "arch": {"hidden": list(cfg.hidden), "obs_dim": int(obs.shape[1]), "horizon": horizon}})
     sampler = HindsightSampler(dataset, train_steps, horizon, rng)
-    val_sampler = HindsightSampler(dataset, hold_steps, horizon, np.random.default_rng([seed, 7])) if len(hold_steps) else None
+    val_sampler = HindsightSampler(dataset, hold_steps, horizon, np.random.default_rng([cfg.seed, 7])) if len(hold_steps) else None
     val_batch = val_sampler.sample(4096) if val_sampler is not None else None
     opt = torch.optim.AdamW(policy.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     from tqdm import tqdm
@@ -98,6 +119,7 @@ def train_gcsl(dataset: Dataset, out: str | os.PathLike, config: GCSLConfig | No
     bar = tqdm(range(1, cfg.steps + 1), desc="train-gcsl-tvp" if cfg.tvp else "train-gcsl", disable=not progress, leave=False)
     for step in bar:
         loss, _ = batch_loss(sampler.sample(cfg.batch_size))
+        check_loss(loss, step)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
@@ -108,47 +130,11 @@ def train_gcsl(dataset: Dataset, out: str | os.PathLike, config: GCSLConfig | No
     summary = {"train_loss": loss.item(), **validate(), "horizon": horizon, "tvp": bool(cfg.tvp),
                "n_train_transitions": int(len(train_steps)), "n_heldout_transitions": int(len(hold_steps))}
     run.write_summary(summary, weights={"model.safetensors": sha})
-    if log is not None:
-        extra = f", held-out loss {summary['val_loss']:.4g}" if "val_loss" in summary else ""
-        acc = f", held-out accuracy {summary['val_accuracy']:.3f}" if "val_accuracy" in summary else ""
-        log(f"{'GCSL-TVP' if cfg.tvp else 'GCSL'}: train loss {summary['train_loss']:.4g}{extra}{acc} (H = {horizon})")
-    return summary
+    return run
 
 
-@dataclass
-class GCSLRun:
-    """A loaded GCSL / GCSL-TVP policy with its action space."""
-
-    path: Path
-    policy: GCSLPolicy
-    action_spec: ActionSpec
-    obs_shape: tuple[int, ...]
-    tvp: bool
-    horizon: int
-    config: dict[str, Any]
-
-    @torch.no_grad()
-    def act(self, obs: np.ndarray, goal: np.ndarray, h: np.ndarray | None = None) -> np.ndarray:
-        """Greedy actions for batches of observations, goals and (TVP) remaining horizons."""
-        s = torch.as_tensor(np.asarray(obs, dtype=np.float32).reshape(len(obs), -1))
-        g = torch.as_tensor(np.asarray(goal, dtype=np.float32).reshape(len(goal), -1))
-        ht = None
-        if self.tvp:
-            hh = np.ones(len(obs)) * self.horizon if h is None else np.asarray(h, dtype=np.float64)
-            ht = torch.as_tensor(np.clip(hh, 1, self.horizon).astype(np.float32))
-        return self.policy.act(s, g, ht).numpy()
-
-
-def load_gcsl(run_dir: str | os.PathLike) -> GCSLRun:
-    """Load a finished ``train-gcsl`` run (weights checked against their sha256; no code executed)."""
-    run = RunDir.open(run_dir, KIND)
-    cfg = run.read_config()
-    try:
-        spec = ActionSpec.from_dict(cfg["action_spec"])
-        arch = cfg["arch"]
-        policy = GCSLPolicy(int(arch["obs_dim"]), spec.dim, spec.discrete, tuple(arch["hidden"]), bool(cfg["tvp"]), int(arch["horizon"]))
-    except (KeyError, TypeError, ValueError) as e:
-        raise RunDirError(f"{run.path / 'config.json'}: malformed gcsl config ({e})") from None
-    run.load_into(policy)
-    policy.eval().requires_grad_(False)
-    return GCSLRun(run.path, policy, spec, tuple(cfg.get("obs_shape") or ()), bool(cfg["tvp"]), int(arch["horizon"]), cfg)
+def format_gcsl_summary(summary: dict) -> str:
+    """One line: train and held-out loss (and accuracy) of a GCSL run."""
+    extra = f", held-out loss {summary['val_loss']:.4g}" if "val_loss" in summary else ""
+    acc = f", held-out accuracy {summary['val_accuracy']:.3f}" if "val_accuracy" in summary else ""
+    return f"{'GCSL-TVP' if summary['tvp'] else 'GCSL'}: train loss {summary['train_loss']:.4g}{extra}{acc} (H = {summary['horizon']})"

@@ -15,11 +15,15 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from madrep.algorithms.partition import CompressionPartition
 from madrep.atomic import write_json
-from madrep.eval.plots import save_png
+from madrep.envs.regions import doorway_states, reference_regions, world_graph
 from madrep.errors import BadInput
-from madrep.eval.partition import CompressionPartition, doorway_states, partition_properties, reference_regions, world_graph
-from madrep.train.compression import CompressionConfig, load_compression, train_compression
+from madrep.eval.partition import partition_properties
+from madrep.eval.plots import save_png
+from madrep.load import load_compression
+from madrep.tables import format_table
+from madrep.train.compression import CompressionConfig, train_compression
 
 
 def compression_curve(
@@ -80,10 +84,9 @@ def compression_curve(
 
 def plot_curve(curve: list[dict[str, Any]], path: str | os.PathLike, title: str = "") -> Path:
     """Mean error ± std against the number of trajectories in the replay memory (Fig. 6.3)."""
-    import matplotlib
+    from madrep.eval.plots import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     n = [c["n_trajectories"] for c in curve]
     m = np.array([c["mean_error"] for c in curve])
@@ -105,7 +108,5 @@ def plot_curve(curve: list[dict[str, Any]], path: str | os.PathLike, title: str 
 
 def format_curve(result: dict[str, Any]) -> str:
     """Aligned table of the curve."""
-    lines = [f"{'trajectories':>12}  {'mean_error':>10}  {'std_error':>9}  {'max_error':>9}  {'1-ARI':>7}"]
-    for c in result["curve"]:
-        lines.append(f"{c['n_trajectories']:>12}  {c['mean_error']:>10.4f}  {c['std_error']:>9.4f}  {c['max_error']:>9.4f}  {c['mean_one_minus_ari']:>7.4f}")
-    return "\n".join(lines)
+    rows = [(c["n_trajectories"], *(f"{c[k]:.4f}" for k in ("mean_error", "std_error", "max_error", "mean_one_minus_ari"))) for c in result["curve"]]
+    return format_table(rows, ("trajectories", "mean_error", "std_error", "max_error", "1-ARI"), align="rrrrr", rule=False)

@@ -15,6 +15,10 @@ from .encoders import CNNEncoder, InputFeatures, MLPEncoder
 from .heads import make_head
 
 
+# The head options of runs made before config.json recorded them (their code's defaults then).
+LEGACY_HEAD = {"head_groups": 8, "head_alpha": 0.5}
+
+
 class MADNet(nn.Module):
     """phi_theta followed by a distance head."""
 
@@ -48,4 +52,6 @@ def build_mad_net(arch: dict[str, Any], stats: dict[str, torch.Tensor] | None = 
             stats = {"low": torch.zeros(n), "high": live.float(), "mean": torch.zeros(n), "std": torch.ones(n)}
         feats = InputFeatures(stats["low"], stats["high"], stats["mean"], stats["std"], bins=int(arch["bins"]))
         enc = MLPEncoder(feats, dim=dim, hidden=int(arch["hidden"]), layers=int(arch["layers"]))
-    return MADNet(enc, make_head(arch["head"], dim, groups=int(arch.get("head_groups", 8)), alpha=float(arch.get("head_alpha", 0.5))))
+    legacy = LEGACY_HEAD  # runs written before head_groups / head_alpha were recorded
+    return MADNet(enc, make_head(arch["head"], dim, groups=int(arch.get("head_groups", legacy["head_groups"])),
+                                 alpha=float(arch.get("head_alpha", legacy["head_alpha"]))))

@@ -1,0 +1,145 @@
+"""Plan-Dist (thesis Algorithm 8.1): model-predictive control in the latent space of a MAD embedding.
+
+At every step N action sequences of length H are sampled, all N rollouts are unrolled at once in
+latent space with rho_zeta from z_0 = phi(s), scored by -sum_t d(z_t, z_goal), and the first action of
+the best is applied. Box actions are discretised into K bins per dimension.
+"""
+from __future__ import annotations
+
+import itertools
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from madrep.config import option
+from madrep.data.actions import ActionSpec
+from madrep.errors import BadInput
+from madrep.load import Dynamics, Embedding, load_dynamics, load_embedding
+from madrep.models.dynamics import FusedActionStep, Scratch, unroll
+
+
+@dataclass
+class PlanDistConfig:
+    """Plan-Dist (Algorithm 8.1). For sampled sequences a_{0:H-1} ~ U(A^H), n = 1..N:
+
+        z_0 = phi_theta(s),  z_{t+1} = rho_zeta(z_t, a_t),  r(a_{0:H-1}) = -sum_{t=0}^{H} d(z_t, z_goal)
+        act a*_0 of argmax_n r,  replan at every step.
+    """
+
+    n_sequences: int = option(1024, "N, sampled action sequences per step.", minimum=1)
+    horizon: int = option(10, "H, length of each sequence.", minimum=1)
+    bins: int = option(5, "Box actions: K bins per dimension.", minimum=2)
+
+
+def discretise_actions(spec: ActionSpec, bins: int) -> np.ndarray:
+    """The planner's action set: every discrete action, or the K^d grid of bin centres of a box."""
+    if spec.discrete:
+        return np.arange(spec.n)
+    if bins < 2:
+        raise BadInput(f"--bins must be >= 2, got {bins}")
+    axes = [np.linspace(lo, hi, bins) for lo, hi in zip(spec.low, spec.high)]
+    grid = np.array(list(itertools.product(*axes)), dtype=np.float32)
+    if len(grid) > 1 << 16:
+        raise BadInput(f"--bins {bins}: {len(grid)} discrete actions for a {len(spec.low)}-d box; use fewer bins")
+    return grid
+
+
+def plan_scores(embedding: Embedding, zs: torch.Tensor, z_goal: torch.Tensor) -> torch.Tensor:
+    """r = −Σ_{t=0}^{H} d(z_t, z_goal) of every rollout (Algorithm 8.1, lines 10–14); zs (..., H+1, D)."""
+    return -embedding.distance_t(zs, z_goal.unsqueeze(-2)).sum(-1)
+
+
+@dataclass
+class PlanDist:
+    """Algorithm 8.1 over a frozen embedding φ_θ and transition model ρ_ζ, batched over episodes."""
+
+    embedding: Embedding
+    dynamics: Dynamics
+    config: PlanDistConfig = field(default_factory=PlanDistConfig)
+    seed: int = 0  # of the action-sequence sampler
+    rows_per_pass: int = 2048  # sequences scored per prefix-tree pass (a speed knob, not part of the algorithm)
+
+    def __post_init__(self) -> None:
+        self.actions = discretise_actions(self.dynamics.action_spec, self.config.bins)
+        a = torch.as_tensor(self.actions)
+        self.action_feats = self.dynamics.model.encode_action(a)  # (M, action_dim), encoded once
+        self.step = FusedActionStep(self.dynamics.model, self.action_feats)
+        self.gen = torch.Generator().manual_seed(int(self.seed))
+        self._scratch = Scratch()  # the latents of every tree node
+
+    @torch.no_grad()
+    def plan(self, z: torch.Tensor, z_goal: torch.Tensor) -> np.ndarray:
+        """First action of the best of N sampled sequences, for each of B states: z, z_goal (B, D)."""
+        B = len(z)
+        N, H = self.config.n_sequences, self.config.horizon
+        idx = torch.randint(len(self.actions), (B * N, H), generator=self.gen)
+        per = max(1, self.rows_per_pass // N)  # episodes per tree pass: small passes stay in cache
+        scores = torch.cat([self.tree_scores(z[b:b + per], z_goal[b:b + per], idx[b * N:(b + per) * N])
+                            for b in range(0, B, per)])
+        best = scores.reshape(B, N).argmax(dim=1)
+        return self.actions[idx.reshape(B, N, H)[torch.arange(B), best, 0].numpy()]
+
+    @torch.no_grad()
+    def tree_scores(self, z: torch.Tensor, z_goal: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
+        """r of every sequence ``idx`` (B·N, H) (action-set indices; rows b·N..(b+1)·N−1 start at z[b]).
+
+        The sequences form a prefix tree: rollouts that share a prefix share its latents (ρ_ζ is
+        deterministic). Sorted lexicographically once, equal prefixes are adjacent rows, so the tree's
+        nodes, parents and each row's node at every depth are found up front with a few vectorised
+        ops; depth t then unrolls only its distinct prefixes in one batched pass, and the distances of
+        all nodes to the goal are taken together at the end. Equal to :meth:`reference_scores`.
+        """
+        B, M = len(z), len(self.actions)
+        n, H = idx.shape
+        ep = torch.arange(B).repeat_interleave(n // B)
+        code, k, cap = ep.clone(), 0, (1 << 62) // max(B, 1)
+        while k < H and M ** (k + 1) <= cap:  # sort key: (episode, a_0..a_{k-1}) for the deepest k fitting int64
+            code, k = code * M + idx[:, k], k + 1
+        order = torch.argsort(code)
+        seq, ep = idx.index_select(0, order), ep.index_select(0, order)
+        # new[i, t]: row i starts a new depth-t node (its prefix a_0..a_{t-1} differs from row i-1's)
+        new = torch.ones(n, H + 1, dtype=torch.bool)
+        new[1:, 0] = ep[1:] != ep[:-1]
+        new[1:, 1:] = seq[1:] != seq[:-1]
+        new = new.cumsum(1, dtype=torch.int32) > 0
+        node_of = new.cumsum(0) - 1  # (n, H+1): each row's node at every depth (depth 0: its episode's z)
+        counts = new.sum(0).tolist()
+        offsets = [0, *itertools.accumulate(counts)]
+        node_of += torch.tensor(offsets[:-1])  # ... as an index into all nodes, depth after depth
+        t_of, row = new[:, 1:].t().nonzero().unbind(1)  # the nodes below the roots, depth-major
+        act = seq[row, t_of].split(counts[1:])
+        parent = node_of[row, t_of].split(counts[1:])
+        goal_of = torch.cat([torch.arange(B), ep[row]]) if B > 1 else None
+        nodes = self._scratch("nodes", offsets[-1], z.shape[1])
+        nodes[:B] = z
+        for t in range(H):  # depth t+1 from depth t, one batched ρ_ζ pass
+            # one child per node (as deep in the tree) means parent[t] is the previous depth, in order
+            prev = nodes[offsets[t]:offsets[t + 1]] if counts[t + 1] == counts[t] else nodes.index_select(0, parent[t])
+            self.step(prev, act[t], out=nodes[offsets[t + 1]:offsets[t + 2]])
+        d = torch.cat([self.embedding.distance_t(nodes[a:a + 1024], z_goal if goal_of is None else z_goal.index_select(0, goal_of[a:a + 1024]))
+                       for a in range(0, offsets[-1], 1024)])  # in chunks: megabyte temporaries cost page faults
+        scores = -d[node_of].sum(1)
+        out = torch.empty(n)
+        out[order] = scores
+        return out
+
+    @torch.no_grad()
+    def reference_scores(self, z: torch.Tensor, z_goal: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
+        """The same scores by unrolling every sequence separately (Algorithm 8.1 as written)."""
+        N = len(idx) // len(z)
+        zs = unroll(self.dynamics.model, z.repeat_interleave(N, dim=0), self.action_feats[idx])
+        return plan_scores(self.embedding, zs, z_goal.repeat_interleave(N, dim=0))
+
+    def act(self, obs: np.ndarray, goal: np.ndarray, remaining: np.ndarray | None = None) -> np.ndarray:
+        return self.plan(self.embedding.embed_t(obs), self.embedding.embed_t(goal))
+
+
+def load_planner(embedding_run: str | os.PathLike, dynamics_run: str | os.PathLike,
+                 config: PlanDistConfig | None = None, seed: int = 0) -> PlanDist:
+    """Plan-Dist from run directories; refuses a dynamics run trained on another embedding."""
+    embedding = load_embedding(embedding_run)
+    dyn = load_dynamics(dynamics_run)
+    dyn.check_embedding(embedding)
+    return PlanDist(embedding, dyn, config or PlanDistConfig(), seed)

@@ -1,0 +1,58 @@
+"""Goal-reaching episodes' environment side: which env an id names, its time limit, its own distance
+to the goal and its success rule (shared by ``eval plan-dist``, ``eval gcsl`` and ``eval compare``)."""
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from .goal_tasks import BASE_TASKS
+
+# Plain gymnasium ids map to the goal tasks of §8.2.1 (same dynamics and reward, plus the goal state).
+GOAL_ALIASES = {base: goal for goal, base in BASE_TASKS.items()} | {
+    "CartPole-v1": "CartPoleGoal-v0", "Pendulum-v0": "PendulumGoal-v0",
+    "FetchReach": "FetchReachGoal-v0", "FetchReach-v4": "FetchReachGoal-v0",
+}
+SUCCESS_RADIUS = 0.1  # success on goal tasks whose termination is not the goal (Euclidean, obs space)
+
+
+def make_goal_env(env_id: str, **kwargs: Any) -> gym.Env:
+    """A goal-reaching env: a madrep id (grid worlds, goal tasks) or a classic-control / FetchReach alias."""
+    import madrep.envs as menvs
+
+    name = env_id.split("/", 1)[1] if env_id.startswith("madrep/") else env_id
+    return menvs.make(GOAL_ALIASES.get(name, name), **kwargs)
+
+
+def max_episode_steps(env: gym.Env) -> int:
+    steps = getattr(env.spec, "max_episode_steps", None) if env.spec is not None else None
+    return int(steps or getattr(env.unwrapped, "max_steps", 0) or 1000)
+
+
+def is_grid(env: gym.Env) -> bool:
+    from madrep.envs.grid import GridWorld
+
+    return isinstance(env.unwrapped, GridWorld)
+
+
+def true_distance(env: gym.Env, obs: np.ndarray, info: dict[str, Any], goal: np.ndarray) -> float:
+    """The env's own distance to the goal: cell L1 on grids (the MAD of open grids), else Euclidean."""
+    if is_grid(env):
+        g = env.unwrapped.goal
+        return float(abs(int(info["state"][0]) - g[0]) + abs(int(info["state"][1]) - g[1]))
+    if "goal_distance" in info:
+        return float(info["goal_distance"])
+    return float(np.linalg.norm(np.asarray(obs, np.float64).ravel() - np.asarray(goal, np.float64).ravel()))
+
+
+def reached(env: gym.Env, terminated: bool, info: dict[str, Any], distance: float) -> bool:
+    """Goal reached: ``info["is_success"]``; termination on grids, MountainCar and Acrobot (their goal
+    ends the episode); else final distance <= SUCCESS_RADIUS."""
+    from gymnasium.envs.classic_control import AcrobotEnv, MountainCarEnv
+
+    if "is_success" in info:
+        return bool(info["is_success"])
+    if is_grid(env) or isinstance(env.unwrapped, (MountainCarEnv, AcrobotEnv)):
+        return bool(terminated)
+    return distance <= SUCCESS_RADIUS

@@ -1,0 +1,252 @@
+"""Every run kind, loaded: the one place that reads a finished run directory back.
+
+``load_embedding``, ``load_dynamics``, ``load_gcsl`` and ``load_compression`` rebuild the network
+from config.json's ``arch`` and load sha256-checked safetensors weights: no code from the run
+directory is ever executed. Each returns one runtime object with a numpy face (what scripts and
+evaluators use) and, where a planner needs it, a torch face. A missing, unfinished, tampered or
+malformed run raises :class:`~madrep.errors.RunDirError` (one line, exit status 2 in the CLI).
+"""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from madrep.data.actions import ActionSpec
+from madrep.errors import BadInput, RunDirError
+from madrep.runs import RunDir
+
+
+def _as_input(a: np.ndarray | torch.Tensor) -> torch.Tensor:
+    """Observations as the encoders take them: uint8 stays (images), everything else float32."""
+    t = a if torch.is_tensor(a) else torch.as_tensor(np.asarray(a))
+    return t if t.dtype == torch.uint8 else t.float()
+
+
+# --------------------------------------------------------------------------- embedding
+class Embedding:
+    """A loaded MAD embedding phi and its distance head d.
+
+    numpy face: ``embed(obs)`` maps observations (..., *obs_shape) -> (..., dim);
+    ``distance(src, dst)`` is the directed estimate of d_MAD(src -> dst) for broadcastable batches;
+    ``pairwise(A, B)`` the matrix. A single observation (shape ``obs_shape``) is accepted wherever
+    a batch is. torch face (no gradients; for planners and shaping): ``embed_t(obs)`` -> (N, dim)
+    float32 tensor, ``distance_t(zs, zg)`` the head on latent tensors.
+    """
+
+    def __init__(self, net: Any, config: dict[str, Any], path: Path, weights_sha256: dict[str, str]) -> None:
+        self.net = net.eval().requires_grad_(False)
+        self.config = config
+        self.path = path
+        self.weights_sha256 = dict(weights_sha256)
+        self.arch = config["arch"]
+        self.obs_shape: tuple[int, ...] = tuple(self.arch["obs_shape"])
+        self.dim = int(self.arch["dim"])
+        self.head = str(self.arch["head"])
+        self.symmetric = bool(getattr(net.head, "symmetric", False))
+
+    def __repr__(self) -> str:
+        return f"Embedding({str(self.path)!r}, obs_shape={self.obs_shape}, dim={self.dim}, head={self.head!r})"
+
+    @property
+    def identity(self) -> dict[str, Any]:
+        """What a run trained on this embedding records about it: path and weights sha256."""
+        return {"path": str(self.path.resolve()), "weights_sha256": self.weights_sha256}
+
+    def _batch(self, obs: Any, what: str) -> tuple[np.ndarray, tuple[int, ...]]:
+        a = np.asarray(obs)
+        k = len(self.obs_shape)
+        if a.shape[a.ndim - k :] != self.obs_shape or a.ndim < k:
+            raise RunDirError(f"{self.path}: {what} has shape {a.shape}, but the embedding takes observations of shape {self.obs_shape}")
+        return a.reshape((-1, *self.obs_shape)), a.shape[: a.ndim - k]
+
+    # torch face
+    @torch.no_grad()
+    def embed_t(self, obs: np.ndarray | torch.Tensor, chunk: int = 16384) -> torch.Tensor:
+        """phi(obs) of a batch (N, *obs_shape) as a float32 tensor (N, dim), in chunks."""
+        out = [self.net.embed(_as_input(obs[i : i + chunk])) for i in range(0, len(obs), chunk)]
+        return torch.cat(out).float() if out else torch.zeros(0, self.dim)
+
+    def distance_t(self, zs: torch.Tensor, zg: torch.Tensor) -> torch.Tensor:
+        """d(z_s, z_g) on latent tensors (broadcast over leading dimensions)."""
+        return self.net.head(zs, zg)
+
+    # numpy face
+    def embed(self, obs: Any, chunk: int = 8192) -> np.ndarray:
+        """phi(obs): (..., *obs_shape) -> (..., dim) float32."""
+        flat, lead = self._batch(obs, "obs")
+        return self.embed_t(flat, chunk).numpy().reshape(*lead, self.dim)
+
+    def distance_z(self, zs: np.ndarray, zg: np.ndarray) -> np.ndarray:
+        """d(z_s, z_g) on embeddings (broadcast over leading dimensions)."""
+        with torch.no_grad():
+            return self.distance_t(torch.as_tensor(zs, dtype=torch.float32), torch.as_tensor(zg, dtype=torch.float32)).double().numpy()
+
+    def distance(self, src_obs: Any, dst_obs: Any) -> np.ndarray:
+        """Estimated MAD from each ``src_obs`` to the matching ``dst_obs`` (batched, broadcast)."""
+        return self.distance_z(self.embed(src_obs), self.embed(dst_obs))
+
+    def pairwise(self, src_obs: Any, dst_obs: Any | None = None, rows: int = 256) -> np.ndarray:
+        """Matrix D[a, b] = distance(src_obs[a], dst_obs[b]) (dst defaults to src)."""
+        zs = self.embed(src_obs).reshape(-1, self.dim)
+        zg = zs if dst_obs is None else self.embed(dst_obs).reshape(-1, self.dim)
+        out = np.empty((len(zs), len(zg)))
+        for k in range(0, len(zs), rows):
+            out[k : k + rows] = self.distance_z(zs[k : k + rows, None, :], zg[None, :, :])
+        return out
+
+
+def _open(run_dir: str | os.PathLike, kind: str) -> tuple[RunDir, dict[str, Any]]:
+    run = RunDir.open(run_dir, kind=kind)
+    return run, run.read_config()
+
+
+def _malformed(run: RunDir, kind: str, e: Exception) -> RunDirError:
+    return RunDirError(f"{run.path / 'config.json'}: malformed {kind} config ({type(e).__name__}: {e})")
+
+
+def load_embedding(run_dir: str | os.PathLike) -> Embedding:
+    """Load a finished ``train-embedding`` run."""
+    from madrep.models import build_mad_net
+
+    run, cfg = _open(run_dir, "embedding")
+    if "arch" not in cfg:
+        raise RunDirError(f"{run.path / 'config.json'}: no 'arch' entry; not a train-embedding run")
+    try:
+        net = build_mad_net(cfg["arch"])
+    except (KeyError, TypeError, ValueError) as e:
+        raise _malformed(run, "embedding", e) from None
+    run.load_into(net)
+    return Embedding(net, cfg, run.path, run.read_summary().get("weights_sha256") or {})
+
+
+# --------------------------------------------------------------------------- dynamics
+@dataclass
+class Dynamics:
+    """A loaded latent transition model rho_zeta, its action space and the embedding it was trained on."""
+
+    path: Path
+    model: Any  # madrep.models.dynamics.TransitionModel
+    action_spec: ActionSpec
+    embedding: dict[str, Any]
+    obs_shape: tuple[int, ...]
+    config: dict[str, Any]
+
+    def check_embedding(self, embedding: Embedding) -> None:
+        """RunDirError unless ``embedding`` is the one this model was trained on (weights sha256)."""
+        if self.embedding.get("weights_sha256") != embedding.weights_sha256:
+            raise RunDirError(f"{self.path / 'config.json'}: dynamics was trained on embedding {self.embedding.get('path')}"
+                              f" (weights sha256 differs from {embedding.path})")
+
+    @torch.no_grad()
+    def predict(self, z: torch.Tensor, a: torch.Tensor) -> torch.Tensor:
+        """rho_zeta(z, a)."""
+        return self.model(z, a)
+
+
+def load_dynamics(run_dir: str | os.PathLike) -> Dynamics:
+    """Load a finished ``train-dynamics`` run."""
+    from madrep.models.dynamics import TransitionModel
+
+    run, cfg = _open(run_dir, "dynamics")
+    try:
+        spec = ActionSpec.from_dict(cfg["action_spec"])
+        arch = cfg["arch"]
+        model = TransitionModel(int(cfg["latent_dim"]), spec.dim, spec.discrete, int(arch["hidden"]), int(arch["layers"]),
+                                str(arch.get("activation", "silu")))  # runs before the option were SiLU
+    except (KeyError, TypeError, ValueError) as e:
+        raise _malformed(run, "dynamics", e) from None
+    run.load_into(model)
+    model.eval().requires_grad_(False)
+    return Dynamics(run.path, model, spec, dict(cfg.get("embedding") or {}), tuple(cfg.get("obs_shape") or ()), cfg)
+
+
+# --------------------------------------------------------------------------- GCSL
+@dataclass
+class GCSL:
+    """A loaded GCSL / GCSL-TVP policy with its action space."""
+
+    path: Path
+    policy: Any  # madrep.models.policy.GCSLPolicy
+    action_spec: ActionSpec
+    obs_shape: tuple[int, ...]
+    tvp: bool
+    horizon: int
+    config: dict[str, Any]
+
+    @torch.no_grad()
+    def act(self, obs: np.ndarray, goal: np.ndarray, h: np.ndarray | None = None) -> np.ndarray:
+        """Greedy actions for batches of observations, goals and (TVP) remaining horizons."""
+        s = torch.as_tensor(np.asarray(obs, dtype=np.float32).reshape(len(obs), -1))
+        g = torch.as_tensor(np.asarray(goal, dtype=np.float32).reshape(len(goal), -1))
+        ht = None
+        if self.tvp:
+            hh = np.ones(len(obs)) * self.horizon if h is None else np.asarray(h, dtype=np.float64)
+            ht = torch.as_tensor(np.clip(hh, 1, self.horizon).astype(np.float32))
+        return self.policy.act(s, g, ht).numpy()
+
+
+def load_gcsl(run_dir: str | os.PathLike) -> GCSL:
+    """Load a finished ``train-gcsl`` run."""
+    from madrep.models.policy import GCSLPolicy
+
+    run, cfg = _open(run_dir, "gcsl")
+    try:
+        spec = ActionSpec.from_dict(cfg["action_spec"])
+        arch = cfg["arch"]
+        policy = GCSLPolicy(int(arch["obs_dim"]), spec.dim, spec.discrete, tuple(arch["hidden"]), bool(cfg["tvp"]), int(arch["horizon"]))
+    except (KeyError, TypeError, ValueError) as e:
+        raise _malformed(run, "gcsl", e) from None
+    run.load_into(policy)
+    policy.eval().requires_grad_(False)
+    return GCSL(run.path, policy, spec, tuple(cfg.get("obs_shape") or ()), bool(cfg["tvp"]), int(arch["horizon"]), cfg)
+
+
+# --------------------------------------------------------------------------- compression
+class Compression:
+    """A trained compression function: ``probs(obs)`` = f_psi(.|s), ``region(obs)`` = g(s) = argmax (§6.1.2)."""
+
+    def __init__(self, net: torch.nn.Module, arch: dict[str, Any], source: str = "") -> None:
+        self.net, self.arch, self.source = net.eval(), dict(arch), source
+        self.obs_shape = tuple(int(k) for k in arch["obs_shape"])
+        self.n_regions = int(arch["n_regions"])
+
+    def _check(self, obs: np.ndarray) -> np.ndarray:
+        obs = np.asarray(obs)
+        if tuple(obs.shape[1:]) != self.obs_shape:
+            raise BadInput(f"{self.source or 'compression run'}: trained on observations of shape {self.obs_shape}, got {tuple(obs.shape[1:])}")
+        return obs
+
+    @torch.no_grad()
+    def logits(self, obs: np.ndarray, batch: int = 4096) -> np.ndarray:
+        obs = self._check(obs)
+        out = [self.net(torch.as_tensor(obs[i : i + batch])).numpy() for i in range(0, len(obs), batch)]
+        return np.concatenate(out) if out else np.zeros((0, self.n_regions), np.float32)
+
+    def probs(self, obs: np.ndarray) -> np.ndarray:
+        """f_psi(z|s) of each observation, (N, |Z|)."""
+        return torch.softmax(torch.as_tensor(self.logits(obs)), dim=-1).numpy()
+
+    def region(self, obs: np.ndarray) -> np.ndarray:
+        """The deterministic compression g(s) = argmax_z f_psi(z|s) (§6.1.2), (N,) int64."""
+        return self.logits(obs).argmax(-1).astype(np.int64)
+
+
+def load_compression(run_dir: str | os.PathLike) -> Compression:
+    """Load a finished ``train-compression`` run."""
+    from madrep.models.compression import build_compression_net
+
+    run, cfg = _open(run_dir, "compression")
+    arch = cfg.get("arch")
+    if not isinstance(arch, dict):
+        raise RunDirError(f"{run.path / 'config.json'}: no 'arch' record")
+    try:
+        net = build_compression_net(arch)
+    except (KeyError, TypeError, ValueError) as e:
+        raise _malformed(run, "compression", e) from None
+    run.load_into(net)
+    return Compression(net, arch, source=str(run.path))
