@@ -15,7 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from madrep.collect import collect, make_env
+from madrep.collect import collect
+from madrep.envs import make_env
 
 GRID = ("madrep/NineRooms0-v0", {"random_start": True, "max_steps": 100, "goal": None})
 

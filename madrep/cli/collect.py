@@ -41,7 +41,7 @@ def collect_cmd(
 
     Example (thesis Table 8.1): madrep collect --env MountainCar-v0 --policy ddqn --episodes 100 --out madrep/mountaincar-ddqn-v0
     """
-    from madrep.collect import collect, format_summary
+    from madrep.collect import collect, format_collect_summary
 
     options = {"lr": lr, "gamma": gamma, "batch_size": batch_size, "buffer_size": buffer_size,
                "learning_starts": learning_starts, "hidden": hidden, "tau": tau, "eps_decay_steps": eps_decay_steps,
@@ -49,4 +49,4 @@ def collect_cmd(
     result = collect(env, policy, episodes, out, seed=seed, format=format, env_kwargs=json_object(env_kwargs, "--env-kwargs"),
                      max_steps=max_steps, overwrite=overwrite, progress=not quiet, n_envs=n_envs, agent_options=options, threads=threads,
                      warmup_episodes=warmup_episodes)
-    typer.echo(format_summary(result.summary))
+    typer.echo(format_collect_summary(result.summary))

@@ -7,26 +7,20 @@ from typing import Optional
 import typer
 
 from madrep.cli import datasets_app
-
-DATASET_HELP = (
-    "Dataset: a Minari id (looked up under $MINARI_DATASETS_PATH), a Minari dataset directory, "
-    "an HDF5 file in Minari's episode layout, or an OGBench .npz file."
-)
-SEED_HELP = "Accepted on every command for uniformity; reading and writing datasets is deterministic. Default: 0."
+from madrep.cli._options import DATASET_HELP, progress_bar
 
 
 @datasets_app.command("show")
 def show(
     dataset: str = typer.Argument(..., help=DATASET_HELP),
     report: Optional[Path] = typer.Option(None, "--report", help="Also write the figures as flat JSON to this path. Default: none."),
-    seed: int = typer.Option(0, "--seed", help=SEED_HELP),
 ) -> None:
     """Summarise a dataset like thesis Table 8.1: trajectories, steps, collecting policy, avg/max return."""
     from madrep.atomic import write_json
-    from madrep.data import dataset_summary, format_summary, load_dataset
+    from madrep.data import dataset_summary, format_dataset_summary, load_dataset
 
     summary = dataset_summary(load_dataset(dataset))
-    typer.echo(format_summary(summary))
+    typer.echo(format_dataset_summary(summary))
     if report is not None:
         write_json(report, summary)
 
@@ -34,7 +28,6 @@ def show(
 @datasets_app.command("validate")
 def validate(
     dataset: str = typer.Argument(..., help=DATASET_HELP),
-    seed: int = typer.Option(0, "--seed", help=SEED_HELP),
 ) -> None:
     """Check a dataset; print "ok" (exit 0) or one line naming the file, field and problem (exit 2)."""
     from madrep.data import load_dataset
@@ -51,14 +44,10 @@ def convert(
     dataset_id: Optional[str] = typer.Option(None, "--dataset-id", help="Minari dataset id to record (needs a -vN suffix). Default: DEST if it is an id, else madrep/<name>-v0."),
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace an existing dataset at DEST. Default: refuse."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar (also off when stderr is not a terminal). Default: off."),
-    seed: int = typer.Option(0, "--seed", help=SEED_HELP),
 ) -> None:
     """Copy a dataset into another format; arrays and metadata are preserved bit for bit."""
-    import sys
-
     from madrep.data import load_dataset, write_dataset
 
     ds = load_dataset(src)
-    progress = not quiet and sys.stderr.isatty()
-    path = write_dataset(ds, dest, format=format, dataset_id=dataset_id, overwrite=overwrite, progress=progress)
+    path = write_dataset(ds, dest, format=format, dataset_id=dataset_id, overwrite=overwrite, progress=progress_bar(quiet))
     typer.echo(f"wrote {path} ({ds.n_episodes} episodes, {ds.n_steps} steps, {ds.fingerprint()})")

@@ -16,8 +16,9 @@ from typing import Any, Callable
 import gymnasium as gym
 import numpy as np
 
-from madrep.tables import format_table
+from madrep.envs import is_madrep_env, make_env
 from madrep.errors import BadInput
+from madrep.tables import format_table
 
 POLICIES = ("random", "ddqn", "ddpg")
 
@@ -29,37 +30,6 @@ class CollectResult:
 
 
 # --------------------------------------------------------------------------- environments
-def is_madrep_env(env_id: str) -> bool:
-    import madrep.envs as menvs
-
-    return env_id.startswith(menvs.NAMESPACE + "/") or env_id in menvs.env_ids()
-
-
-def make_env(env_id: str, env_kwargs: dict | None = None, max_steps: int | None = None) -> gym.Env:
-    """A madrep env (``madrep/...``) or any registered gymnasium env; BadInput when unknown.
-
-    ``max_steps`` is the grid worlds' own ``max_steps`` argument, and the ``TimeLimit`` of others.
-    """
-    kwargs = dict(env_kwargs or {})
-    if is_madrep_env(env_id):
-        import madrep.envs as menvs
-
-        if max_steps is not None:
-            if menvs.is_discrete_world(env_id):
-                kwargs["max_steps"] = max_steps
-            else:
-                kwargs["max_episode_steps"] = max_steps
-        return menvs.make(env_id, **kwargs)
-    try:
-        spec = gym.spec(env_id)
-    except gym.error.Error as e:
-        raise BadInput(f"--env: unknown environment {env_id!r} ({str(e).splitlines()[0]})") from None
-    try:
-        return gym.make(spec, max_episode_steps=max_steps, **kwargs)
-    except TypeError as e:
-        raise BadInput(f"--env-kwargs: bad keyword argument for env {env_id!r}: {e}") from None
-
-
 def _grid_world(env: gym.Env):
     from madrep.envs.grid import GridWorld
 
@@ -249,7 +219,7 @@ def _grid_world_id(env_id: str) -> bool:
     return menvs.is_discrete_world(env_id)
 
 
-def format_summary(summary: dict[str, Any]) -> str:
+def format_collect_summary(summary: dict[str, Any]) -> str:
     """Aligned two-column table of a collect summary."""
     rows = [
         ("Environment", summary["env_id"]),

@@ -42,7 +42,7 @@ def dataset_summary(ds: Dataset) -> dict[str, Any]:
     }
 
 
-def format_summary(summary: dict[str, Any]) -> str:
+def format_dataset_summary(summary: dict[str, Any]) -> str:
     """Aligned two-column table of :func:`dataset_summary` (Table 8.1 rows first)."""
     s = summary
     rows = [

@@ -27,7 +27,7 @@ NAMESPACE = "madrep"
 
 __all__ = [
     "GridSpec", "GridWorld", "StateGraph", "all_pairs_mad", "grid_state_graph", "make", "list_envs",
-    "exact_mad", "describe_env", "is_discrete_world", "register_envs", "env_ids", "full_id",
+    "exact_mad", "describe_env", "is_discrete_world", "register_envs", "env_ids", "full_id", "make_env", "is_madrep_env",
 ]
 
 
@@ -83,6 +83,31 @@ def make(env_id: str, **kwargs: Any) -> gym.Env:
         if "keyword argument" not in str(e):
             raise
         raise BadInput(f"bad keyword argument for env {env_id!r}: {e}") from None
+
+
+def is_madrep_env(env_id: str) -> bool:
+    """Whether ``env_id`` names a madrep env (with or without the ``madrep/`` namespace)."""
+    return env_id.startswith(NAMESPACE + "/") or env_id in env_ids()
+
+
+def make_env(env_id: str, env_kwargs: dict | None = None, max_steps: int | None = None) -> gym.Env:
+    """A madrep env (``madrep/...``) or any registered gymnasium env; BadInput when unknown.
+
+    ``max_steps`` is the grid worlds' own ``max_steps`` argument, and the ``TimeLimit`` of others.
+    """
+    kwargs = dict(env_kwargs or {})
+    if is_madrep_env(env_id):
+        if max_steps is not None:
+            kwargs["max_steps" if is_discrete_world(env_id) else "max_episode_steps"] = max_steps
+        return make(env_id, **kwargs)
+    try:
+        spec = gym.spec(env_id)
+    except gym.error.Error as e:
+        raise BadInput(f"--env: unknown environment {env_id!r} ({str(e).splitlines()[0]})") from None
+    try:
+        return gym.make(spec, max_episode_steps=max_steps, **kwargs)
+    except TypeError as e:
+        raise BadInput(f"--env-kwargs: bad keyword argument for env {env_id!r}: {e}") from None
 
 
 def describe_env(env_id: str, **kwargs: Any) -> list[tuple[str, str]]:

@@ -19,10 +19,10 @@ SUCCESS_RADIUS = 0.1  # success on goal tasks whose termination is not the goal 
 
 def make_goal_env(env_id: str, **kwargs: Any) -> gym.Env:
     """A goal-reaching env: a madrep id (grid worlds, goal tasks) or a classic-control / FetchReach alias."""
-    import madrep.envs as menvs
+    from madrep.envs import make_env
 
     name = env_id.split("/", 1)[1] if env_id.startswith("madrep/") else env_id
-    return menvs.make(GOAL_ALIASES.get(name, name), **kwargs)
+    return make_env(GOAL_ALIASES.get(name, env_id), kwargs)
 
 
 def max_episode_steps(env: gym.Env) -> int:

@@ -81,13 +81,6 @@ class StateGraph:
         d = self.distances[np.maximum(i, 0), np.maximum(j, 0)]
         return np.where((i >= 0) & (j >= 0), d, np.inf)
 
-    def reachable_pairs(self, include_self: bool = False) -> tuple[np.ndarray, np.ndarray]:
-        """(i, j) index arrays of all ordered pairs with finite MAD."""
-        mask = np.isfinite(self.distances)
-        if not include_self:
-            np.fill_diagonal(mask, False)
-        return np.nonzero(mask)
-
 
 def states_from_images(images: np.ndarray, n_items: int) -> np.ndarray:
     """(x, y, inventory) of image observations (…, 3, H, W): agent cell, items no longer shown."""
