@@ -10,8 +10,10 @@ after 300 episodes and −155 after 500 (seed 0).
 from __future__ import annotations
 
 import dataclasses
-from typing import Any
+from dataclasses import dataclass
+from typing import Any, Optional
 
+from madrep.config import option
 from madrep.errors import BadInput
 
 PRESETS: dict[tuple[str, str], dict[str, Any]] = {
@@ -30,6 +32,23 @@ def preset(policy: str, env_id: str) -> dict[str, Any]:
 
     name = env_id.split("/", 1)[-1]
     return dict(PRESETS.get((policy, BASE_TASKS.get(name, name)), {}))
+
+
+@dataclass
+class AgentOptions:
+    """Command-line overrides of the DDQN / DDPG configs (None: the default, or the env's preset)."""
+
+    lr: Optional[float] = option(None, "Learning rate (DDQN: 1e-3; DDPG: actor and critic, 1e-3).")
+    gamma: Optional[float] = option(None, "Discount factor (default 0.99).")
+    batch_size: Optional[int] = option(None, "Replay batch size (DDQN 64, DDPG 128).")
+    buffer_size: Optional[int] = option(None, "Replay capacity in transitions (DDQN 50000, DDPG 100000).")
+    learning_starts: Optional[int] = option(None, "Env steps before the first update (DDQN 500, DDPG 1000 uniform-random steps).")
+    hidden: Optional[str] = option(None, "Hidden layer sizes, comma separated (default 128,128; DDPG: actor and critic).")
+    tau: Optional[float] = option(None, "Target network rate: DDQN 1.0 = hard copy every 250 updates, < 1 Polyak; DDPG Polyak 0.005.")
+    eps_decay_steps: Optional[int] = option(None, "DDQN: steps over which epsilon decays linearly from 1.0 to 0.05 (default 5000).")
+    per: Optional[bool] = option(None, "DDQN: prioritized experience replay (default on) or uniform replay.", flag="--per/--no-per")
+    noise: Optional[str] = option(None, "DDPG exploration noise: gaussian (default) or ou (Ornstein-Uhlenbeck).")
+    noise_sigma: Optional[float] = option(None, "DDPG noise scale as a fraction of the action half-range (default 0.1).")
 
 
 def agent_config(policy: str, overrides: dict[str, Any] | None = None, env_id: str | None = None):

@@ -7,7 +7,7 @@ import inspect
 import json
 import types
 import typing
-from typing import Any, Callable, Optional
+from typing import Annotated, Any, Callable, Optional
 
 import typer
 
@@ -96,6 +96,36 @@ DATASET_HELP = ("Dataset: a Minari id (looked up under $MINARI_DATASETS_PATH), a
 OUT_HELP = "Run directory to write (config.json, metrics.csv, model.safetensors, summary.json)."
 OVERWRITE_HELP = "Replace an existing run in --out (default: refuse)."
 QUIET_HELP = "No progress bar (also off when stderr is not a terminal)."
+
+# Options that several commands take, declared once: `out: Out`, `quiet: Quiet = False`, ...
+DatasetArg = Annotated[str, typer.Argument(help=DATASET_HELP, show_default=False)]
+Out = Annotated[str, typer.Option("--out", help=OUT_HELP, show_default=False)]
+Overwrite = Annotated[bool, typer.Option("--overwrite", help=OVERWRITE_HELP)]
+Quiet = Annotated[bool, typer.Option("--quiet", "-q", help=QUIET_HELP)]
+EnvKwargs = Annotated[Optional[str], typer.Option("--env-kwargs", help="JSON object of keyword arguments for the env, e.g. '{\"random_start\": true}'. Default: none.")]
+Report = Annotated[Optional[str], typer.Option("--report", help="Also write the figures as flat JSON to this path. Default: none.")]
+
+
+def trainer_command(app: typer.Typer, name: str, cls: type, train: str, describe: str, doc: str,
+                    defaults: dict[str, Any] | None = None) -> None:
+    """Register ``madrep NAME DATASET --out RUN [options of cls]``: load the dataset, call ``train``
+    (``"module:function"``, imported when the command runs), print ``describe(summary)``."""
+    import importlib
+
+    def resolve(target: str) -> Callable:
+        module, fn = target.split(":")
+        return getattr(importlib.import_module(module), fn)
+
+    def command(dataset: DatasetArg, out: Out, overwrite: Overwrite = False, quiet: Quiet = False, config: Any = None) -> None:
+        from madrep.data import load_dataset
+
+        run = resolve(train)(load_dataset(dataset), out, config, overwrite=overwrite, progress=progress_bar(quiet))
+        typer.echo(resolve(describe)(run.read_summary()))
+        typer.echo(f"wrote {out}")
+
+    command.__doc__ = doc
+    command.__name__ = command.__qualname__ = name.replace("-", "_") + "_cmd"
+    app.command(name)(config_options(cls, defaults=defaults)(command))
 
 
 def progress_bar(quiet: bool) -> bool:

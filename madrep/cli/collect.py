@@ -6,10 +6,12 @@ from typing import Optional
 import typer
 
 from madrep.cli import app
-from madrep.cli._options import json_object
+from madrep.agents.presets import AgentOptions
+from madrep.cli._options import EnvKwargs, Quiet, config_options, json_object
 
 
 @app.command("collect")
+@config_options(AgentOptions, param="agent")
 def collect_cmd(
     env: str = typer.Option(..., "--env", help="Environment id: a madrep env (madrep/NineRooms0-v0, madrep/MountainCarGoal-v0, ...; see `madrep envs`) or any gymnasium id (CartPole-v0, Pendulum-v1, ...)."),
     policy: str = typer.Option("random", "--policy", help="random: uniform actions; ddqn: Double DQN + prioritized replay (discrete actions); ddpg: DDPG (continuous actions). ddqn/ddpg record every episode they play while learning."),
@@ -17,25 +19,15 @@ def collect_cmd(
     out: str = typer.Option(..., "--out", help="Destination: a Minari dataset id (madrep/cartpole-ddqn-v0, stored under $MINARI_DATASETS_PATH), a directory (minari) or a file path (hdf5)."),
     seed: int = typer.Option(0, "--seed", help="Seed of the env resets, the actions and the agent's networks; same seed, same dataset."),
     format: str = typer.Option("minari", "--format", help="Dataset format: minari | hdf5 (Minari episode layout in one file) | npz (OGBench layout)."),
-    env_kwargs: Optional[str] = typer.Option(None, "--env-kwargs", help="JSON object of keyword arguments for the env, e.g. '{\"random_start\": true, \"goal\": null}'. Default: none."),
+    env_kwargs: EnvKwargs = None,
     max_steps: Optional[int] = typer.Option(None, "--max-steps", help="Episode length limit (grid worlds' max_steps, the TimeLimit of other envs). Default: the env's own."),
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace an existing dataset at --out (default: refuse)."),
-    quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar (also off when stderr is not a terminal)."),
+    quiet: Quiet = False,
     n_envs: int = typer.Option(16, "--n-envs", help="Random policy on non-grid envs: env copies stepped together as a vector env (part of what --seed reproduces)."),
-    lr: Optional[float] = typer.Option(None, "--lr", help="Learning rate (DDQN: 1e-3; DDPG: actor and critic, 1e-3)."),
-    gamma: Optional[float] = typer.Option(None, "--gamma", help="Discount factor (default 0.99)."),
-    batch_size: Optional[int] = typer.Option(None, "--batch-size", help="Replay batch size (DDQN 64, DDPG 128)."),
-    buffer_size: Optional[int] = typer.Option(None, "--buffer-size", help="Replay capacity in transitions (DDQN 50000, DDPG 100000)."),
-    learning_starts: Optional[int] = typer.Option(None, "--learning-starts", help="Env steps before the first update (DDQN 500, DDPG 1000 uniform-random steps)."),
-    hidden: Optional[str] = typer.Option(None, "--hidden", help="Hidden layer sizes, comma separated (default 128,128; DDPG: actor and critic)."),
-    tau: Optional[float] = typer.Option(None, "--tau", help="Target network rate: DDQN 1.0 = hard copy every 250 updates, < 1 Polyak; DDPG Polyak 0.005."),
-    eps_decay_steps: Optional[int] = typer.Option(None, "--eps-decay-steps", help="DDQN: steps over which ε decays linearly from 1.0 to 0.05 (default 5000)."),
-    per: Optional[bool] = typer.Option(None, "--per/--no-per", help="DDQN: prioritized experience replay (default on) or uniform replay."),
-    noise: Optional[str] = typer.Option(None, "--noise", help="DDPG exploration noise: gaussian (default) or ou (Ornstein-Uhlenbeck)."),
-    noise_sigma: Optional[float] = typer.Option(None, "--noise-sigma", help="DDPG noise scale as a fraction of the action half-range (default 0.1)."),
     agent_config: Optional[str] = typer.Option(None, "--agent-config", help="JSON object of any other agent config fields (see DDQNConfig / DDPGConfig), e.g. '{\"target_update_interval\": 500}'."),
     threads: int = typer.Option(1, "--threads", help="torch CPU threads for DDQN/DDPG (default 1)."),
     warmup_episodes: int = typer.Option(0, "--warmup-episodes", help="DDQN/DDPG: learn for this many episodes before recording starts; the recorded episodes are still played while learning (default 0: record from the first episode)."),
+    agent: AgentOptions = None,
 ) -> None:
     """Collect a trajectory dataset by running a policy on an environment.
 
@@ -43,9 +35,9 @@ def collect_cmd(
     """
     from madrep.collect import collect, format_collect_summary
 
-    options = {"lr": lr, "gamma": gamma, "batch_size": batch_size, "buffer_size": buffer_size,
-               "learning_starts": learning_starts, "hidden": hidden, "tau": tau, "eps_decay_steps": eps_decay_steps,
-               "per": per, "noise": noise, "noise_sigma": noise_sigma, **json_object(agent_config, "--agent-config")}
+    from dataclasses import asdict
+
+    options = {**asdict(agent), **json_object(agent_config, "--agent-config")}
     result = collect(env, policy, episodes, out, seed=seed, format=format, env_kwargs=json_object(env_kwargs, "--env-kwargs"),
                      max_steps=max_steps, overwrite=overwrite, progress=not quiet, n_envs=n_envs, agent_options=options, threads=threads,
                      warmup_episodes=warmup_episodes)

@@ -7,12 +7,12 @@ from typing import Optional
 import typer
 
 from madrep.cli import datasets_app
-from madrep.cli._options import DATASET_HELP, progress_bar
+from madrep.cli._options import DatasetArg, Quiet, progress_bar
 
 
 @datasets_app.command("show")
 def show(
-    dataset: str = typer.Argument(..., help=DATASET_HELP),
+    dataset: DatasetArg,
     report: Optional[Path] = typer.Option(None, "--report", help="Also write the figures as flat JSON to this path. Default: none."),
 ) -> None:
     """Summarise a dataset like thesis Table 8.1: trajectories, steps, collecting policy, avg/max return."""
@@ -27,7 +27,7 @@ def show(
 
 @datasets_app.command("validate")
 def validate(
-    dataset: str = typer.Argument(..., help=DATASET_HELP),
+    dataset: DatasetArg,
 ) -> None:
     """Check a dataset; print "ok" (exit 0) or one line naming the file, field and problem (exit 2)."""
     from madrep.data import load_dataset
@@ -38,12 +38,12 @@ def validate(
 
 @datasets_app.command("convert")
 def convert(
-    src: str = typer.Argument(..., help=DATASET_HELP),
+    src: DatasetArg,
     dest: str = typer.Argument(..., help="Destination: a Minari id or directory (--format minari), or a file path (hdf5, npz)."),
     format: str = typer.Option("minari", "--format", help="Output format: minari, hdf5 (Minari episode layout in one file) or npz (OGBench layout). Default: minari."),
     dataset_id: Optional[str] = typer.Option(None, "--dataset-id", help="Minari dataset id to record (needs a -vN suffix). Default: DEST if it is an id, else madrep/<name>-v0."),
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace an existing dataset at DEST. Default: refuse."),
-    quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar (also off when stderr is not a terminal). Default: off."),
+    quiet: Quiet = False,
 ) -> None:
     """Copy a dataset into another format; arrays and metadata are preserved bit for bit."""
     from madrep.data import load_dataset, write_dataset

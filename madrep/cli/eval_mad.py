@@ -6,15 +6,15 @@ from typing import Optional
 import typer
 
 from madrep.cli import eval_app
-from madrep.cli._options import json_object
+from madrep.cli._options import EnvKwargs, Report, json_object
 
 
 @eval_app.command("mad")
 def eval_mad_cmd(
     run_dir: str = typer.Argument(..., help="A finished train-embedding run directory."),
     env: str = typer.Option(..., "--env", help="Discrete world with exact MAD, e.g. madrep/NineRooms0-v0 (see `madrep envs`)."),
-    env_kwargs: Optional[str] = typer.Option(None, "--env-kwargs", help="JSON object of keyword arguments for the env, e.g. '{\"random_start\": true}'. Default: none."),
-    report: Optional[str] = typer.Option(None, "--report", help="Also write the metrics as flat JSON to this path (default: none)."),
+    env_kwargs: EnvKwargs = None,
+    report: Report = None,
     plots: Optional[str] = typer.Option(None, "--plots", help="Directory for PNG plots: scatter.png (predicted vs exact), heatmap.png (distance from a state), projection.png (2-D PCA of the embedding). Default: none."),
     dataset: Optional[str] = typer.Option(None, "--dataset", help="Held-out dataset whose trajectory pairs are checked against the upper bound d_MAD <= d_TD. Default: a fresh 100-episode random-walk rollout of --env."),
     pairs: int = typer.Option(20000, "--pairs", help="Held-out trajectory pairs to check (default 20000)."),

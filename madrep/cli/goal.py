@@ -1,13 +1,13 @@
 """Goal reaching (thesis ch. 8): ``train-dynamics``, ``train-gcsl``, ``eval plan-dist | gcsl | shaping | compare``."""
 from __future__ import annotations
 
-from typing import Optional
+from typing import Annotated, Optional
 
 import typer
 
 from madrep.algorithms.plan_dist import PlanDistConfig
 from madrep.cli import app, eval_app
-from madrep.cli._options import DATASET_HELP, OUT_HELP, OVERWRITE_HELP, QUIET_HELP, config_options, json_object, progress_bar
+from madrep.cli._options import EnvKwargs, Quiet, Report, config_options, json_object, progress_bar, trainer_command
 from madrep.eval.episodes import GoalEvalConfig
 from madrep.eval.shaping import ShapingConfig
 from madrep.train.dynamics import DynamicsConfig
@@ -15,62 +15,33 @@ from madrep.train.gcsl import GCSLConfig
 
 ENV_HELP = ("Goal-reaching env id: madrep/GridWorld40-v0 (a goal per episode), MountainCarGoal-v0, CartPoleGoal-v0, "
             "AcrobotGoal-v0, PendulumGoal-v0 (fixed goal states of §8.2.1; MountainCar-v0 etc. are aliases), FetchReachXYZGoal-v0 (gripper position) and FetchReachGoal-v0 (full observation), a goal per episode.")
-ENV_KWARGS_HELP = "JSON object of env keyword arguments. Default: none."
+GoalEnv = Annotated[str, typer.Option("--env", help=ENV_HELP, show_default=False)]
+EpisodePlots = Annotated[Optional[str], typer.Option("--plots", help="Directory for trajectories.npz, episodes.json and trajectories.png. Default: none.")]
 
 
-@app.command("train-dynamics")
-@config_options(DynamicsConfig, defaults={"embedding": ...})
-def train_dynamics_cmd(
-    dataset: str = typer.Argument(..., help=DATASET_HELP),
-    out: str = typer.Option(..., "--out", help=OUT_HELP),
-    overwrite: bool = typer.Option(False, "--overwrite", help=OVERWRITE_HELP),
-    quiet: bool = typer.Option(False, "--quiet", "-q", help=QUIET_HELP),
-    config: DynamicsConfig = None,
-) -> None:
-    """Learn rho(phi(s), a) ~ phi(s') (eqs. 8.4, 8.7); print 1-, 5- and 10-step latent prediction errors.
+trainer_command(app, "train-dynamics", DynamicsConfig, "madrep.train.dynamics:train_dynamics", "madrep.train.dynamics:format_dynamics_summary",
+                """Learn rho(phi(s), a) ~ phi(s') (eqs. 8.4, 8.7); print 1-, 5- and 10-step latent prediction errors.
 
     Example: madrep train-dynamics data/grid40.hdf5 --embedding runs/emb --out runs/dyn
-    """
-    from madrep.data import load_dataset
-    from madrep.train.dynamics import format_dynamics_summary, train_dynamics
-
-    run = train_dynamics(load_dataset(dataset), out, config, overwrite=overwrite, progress=progress_bar(quiet))
-    typer.echo(format_dynamics_summary(run.read_summary(), config.eval_horizons))
-    typer.echo(f"wrote {out}")
-
-
-@app.command("train-gcsl")
-@config_options(GCSLConfig)
-def train_gcsl_cmd(
-    dataset: str = typer.Argument(..., help=DATASET_HELP),
-    out: str = typer.Option(..., "--out", help=OUT_HELP),
-    overwrite: bool = typer.Option(False, "--overwrite", help=OVERWRITE_HELP),
-    quiet: bool = typer.Option(False, "--quiet", "-q", help=QUIET_HELP),
-    config: GCSLConfig = None,
-) -> None:
-    """Offline GCSL with hindsight relabelling (eq. 2.39): maximise log pi(a_t | s_t, g = s_{t+k} [, h = k]).
+    """, defaults={"embedding": ...})
+trainer_command(app, "train-gcsl", GCSLConfig, "madrep.train.gcsl:train_gcsl", "madrep.train.gcsl:format_gcsl_summary",
+                """Offline GCSL with hindsight relabelling (eq. 2.39): maximise log pi(a_t | s_t, g = s_{t+k} [, h = k]).
 
     Example: madrep train-gcsl data/grid40.hdf5 --out runs/gcsl-tvp --tvp
-    """
-    from madrep.data import load_dataset
-    from madrep.train.gcsl import format_gcsl_summary, train_gcsl
-
-    run = train_gcsl(load_dataset(dataset), out, config, overwrite=overwrite, progress=progress_bar(quiet))
-    typer.echo(format_gcsl_summary(run.read_summary()))
-    typer.echo(f"wrote {out}")
+    """)
 
 
 @eval_app.command("plan-dist")
 @config_options(PlanDistConfig, param="planner")
 @config_options(GoalEvalConfig)
 def plan_dist_cmd(
-    embedding: str = typer.Option(..., "--embedding", help="MAD embedding run directory."),
-    dynamics: str = typer.Option(..., "--dynamics", help="train-dynamics run trained on that embedding."),
-    env: str = typer.Option(..., "--env", help=ENV_HELP),
-    env_kwargs: Optional[str] = typer.Option(None, "--env-kwargs", help=ENV_KWARGS_HELP),
-    report: Optional[str] = typer.Option(None, "--report", help="Write the metrics (and per-episode figures) as JSON here. Default: none."),
-    plots: Optional[str] = typer.Option(None, "--plots", help="Directory for trajectories.npz, episodes.json and trajectories.png. Default: none."),
-    quiet: bool = typer.Option(False, "--quiet", "-q", help=QUIET_HELP),
+    embedding: Annotated[str, typer.Option("--embedding", help="MAD embedding run directory.", show_default=False)],
+    dynamics: Annotated[str, typer.Option("--dynamics", help="train-dynamics run trained on that embedding.", show_default=False)],
+    env: GoalEnv,
+    env_kwargs: EnvKwargs = None,
+    report: Report = None,
+    plots: EpisodePlots = None,
+    quiet: Quiet = False,
     planner: PlanDistConfig = None,
     config: GoalEvalConfig = None,
 ) -> None:
@@ -90,12 +61,12 @@ def plan_dist_cmd(
 @eval_app.command("gcsl")
 @config_options(GoalEvalConfig)
 def gcsl_cmd(
-    run: str = typer.Argument(..., help="train-gcsl run directory (GCSL or GCSL-TVP)."),
-    env: str = typer.Option(..., "--env", help=ENV_HELP),
-    env_kwargs: Optional[str] = typer.Option(None, "--env-kwargs", help=ENV_KWARGS_HELP),
-    report: Optional[str] = typer.Option(None, "--report", help="Write the metrics as JSON here. Default: none."),
-    plots: Optional[str] = typer.Option(None, "--plots", help="Directory for trajectories and plots. Default: none."),
-    quiet: bool = typer.Option(False, "--quiet", "-q", help=QUIET_HELP),
+    run: Annotated[str, typer.Argument(help="train-gcsl run directory (GCSL or GCSL-TVP).", show_default=False)],
+    env: GoalEnv,
+    env_kwargs: EnvKwargs = None,
+    report: Report = None,
+    plots: EpisodePlots = None,
+    quiet: Quiet = False,
     config: GoalEvalConfig = None,
 ) -> None:
     """Roll out a GCSL / GCSL-TVP policy greedily on goal episodes (same metrics as plan-dist)."""
@@ -113,9 +84,9 @@ def gcsl_cmd(
 def shaping_cmd(
     embedding: str = typer.Option(..., "--embedding", help="MAD embedding run directory giving d(phi(s), phi(g))."),
     env: str = typer.Option(..., "--env", help="Goal task with a fixed goal state (MountainCarGoal-v0, CartPoleGoal-v0, AcrobotGoal-v0, PendulumGoal-v0)."),
-    report: Optional[str] = typer.Option(None, "--report", help="Write final returns and curves as JSON here. Default: none."),
+    report: Report = None,
     plots: Optional[str] = typer.Option(None, "--plots", help="Directory for shaping_curves.png (mean ± std). Default: none."),
-    quiet: bool = typer.Option(False, "--quiet", "-q", help=QUIET_HELP),
+    quiet: Quiet = False,
     config: ShapingConfig = None,
 ) -> None:
     """DDQN-PR / DDPG-PR with F = -gamma d(phi(s'), phi(g)) + d(phi(s), phi(g)) (eq. 8.6) against DDQN / DDPG."""
@@ -129,16 +100,16 @@ def shaping_cmd(
 @config_options(PlanDistConfig, param="planner")
 @config_options(GoalEvalConfig)
 def compare_cmd(
-    env: str = typer.Option(..., "--env", help=ENV_HELP),
+    env: GoalEnv,
     dataset: Optional[str] = typer.Option(None, "--dataset", help="The training dataset (its mean return is a row). Default: none."),
     embedding: Optional[str] = typer.Option(None, "--embedding", help="Embedding run for Plan-Dist (with --dynamics). Default: none."),
     dynamics: Optional[str] = typer.Option(None, "--dynamics", help="Dynamics run for Plan-Dist. Default: none."),
     gcsl: Optional[str] = typer.Option(None, "--gcsl", help="GCSL run. Default: none."),
     gcsl_tvp: Optional[str] = typer.Option(None, "--gcsl-tvp", help="GCSL-TVP run. Default: none."),
     shaping: Optional[str] = typer.Option(None, "--shaping", help="JSON written by 'eval shaping --report' (DDQN(-PR)/DDPG(-PR) rows). Default: none."),
-    report: Optional[str] = typer.Option(None, "--report", help="Write the table as flat JSON here. Default: none."),
+    report: Report = None,
     plots: Optional[str] = typer.Option(None, "--plots", help="Directory for compare.png (Figs. 8.2/8.3 style). Default: none."),
-    quiet: bool = typer.Option(False, "--quiet", "-q", help=QUIET_HELP),
+    quiet: Quiet = False,
     planner: PlanDistConfig = None,
     config: GoalEvalConfig = None,
 ) -> None:

@@ -7,34 +7,18 @@ from typing import Optional
 import typer
 
 from madrep.cli import app, eval_app
-from madrep.cli._options import DATASET_HELP, OUT_HELP, OVERWRITE_HELP, QUIET_HELP, config_options, json_object, progress_bar
+from madrep.cli._options import EnvKwargs, Quiet, Report, config_options, json_object, progress_bar, trainer_command
 from madrep.errors import BadInput
 from madrep.runs import check_obs_shape
 from madrep.train.compression import CompressionConfig
 
-@app.command("train-compression")
-@config_options(CompressionConfig, defaults={"n_regions": ...})
-def train_compression_cmd(
-    dataset: str = typer.Argument(..., help=DATASET_HELP),
-    out: str = typer.Option(..., "--out", help=OUT_HELP),
-    overwrite: bool = typer.Option(False, "--overwrite", help=OVERWRITE_HELP),
-    quiet: bool = typer.Option(False, "--quiet", "-q", help=QUIET_HELP),
-    config: CompressionConfig = None,
-) -> None:
-    """Learn a compression function f_psi(z|s) with loss 6.1; g(s) = argmax_z f_psi(z|s) partitions the states.
+trainer_command(app, "train-compression", CompressionConfig, "madrep.train.compression:train_compression",
+                "madrep.train.compression:format_compression_summary",
+                """Learn a compression function f_psi(z|s) with loss 6.1; g(s) = argmax_z f_psi(z|s) partitions the states.
 
     Example: madrep train-compression walks.hdf5 --regions 9 --out runs/comp9, then
     madrep eval partition runs/comp9 --env madrep/NineRooms0-v0
-    """
-    from madrep.config import check_config
-    from madrep.data import load_dataset
-    from madrep.tables import format_table
-    from madrep.train.compression import train_compression
-
-    check_config(config)
-    run = train_compression(load_dataset(dataset), out, config, overwrite=overwrite, progress=progress_bar(quiet))
-    summary = {k: v for k, v in run.read_summary().items() if k != "weights_sha256"}
-    typer.echo(format_table([("run", str(run.path)), *summary.items()], align="ll"))
+    """, defaults={"n_regions": ...})
 
 
 @eval_app.command("partition")
@@ -44,8 +28,8 @@ def eval_partition_cmd(
     dataset: Optional[str] = typer.Option(None, "--dataset", help="Dataset whose states, in trajectory order, propose the centroids (needed with --embedding); with a compression run: also report regions over it."),
     threshold: Optional[float] = typer.Option(None, "--threshold", "-t", help="Distance threshold d_t of Algorithm 7.1: a state farther than d_t from every centroid becomes a centroid (needed with --embedding)."),
     env: Optional[str] = typer.Option(None, "--env", help="Grid world with a known state graph (e.g. madrep/NineRooms0-v0): report M, |E|, strong connectivity, equivalent subMDPs, ARI/NMI against its rooms."),
-    env_kwargs: Optional[str] = typer.Option(None, "--env-kwargs", help="JSON object of keyword arguments for --env (obs_mode is set from the run's observations). Default: none."),
-    report: Optional[str] = typer.Option(None, "--report", help="Also write the figures as flat JSON to this path (default: none)."),
+    env_kwargs: EnvKwargs = None,
+    report: Report = None,
     plots: Optional[str] = typer.Option(None, "--plots", help="Directory for regions.png, the region map: with --env over the grid, one panel per inventory value (Fig. 6.1, 6.2); without, over the 2-D box of --dataset's observations (MountainCar position x velocity, Fig. 6.7). Default: none."),
 ) -> None:
     """Evaluate a state partition: number of regions, max subMDP size M (Def. 2), exit states |E| (Def. 4),
@@ -89,9 +73,9 @@ def eval_bottleneck_cmd(
     symmetrize: str = typer.Option("min", "--symmetrize", help="min (default): d(s, s') := min(d(s, s'), d(s', s)), finite when either direction is reachable; none: outgoing distances as in eq. 7.15. Unreachable (inf) pairs are ignored with the Wasserman-Faust scaling."),
     pairs: int = typer.Option(20000, "--pairs", help="Sampled (a, b) pairs for betweenness (default 20000)."),
     max_states: int = typer.Option(2000, "--max-states", help="Without --env: at most this many distinct dataset states (a seeded random subset) (default 2000)."),
-    env_kwargs: Optional[str] = typer.Option(None, "--env-kwargs", help="JSON object of keyword arguments for --env. Default: none."),
+    env_kwargs: EnvKwargs = None,
     seed: int = typer.Option(0, "--seed", help="Seed of the pair sample and the state subset (default 0)."),
-    report: Optional[str] = typer.Option(None, "--report", help="Also write the figures as flat JSON to this path (default: none)."),
+    report: Report = None,
     plots: Optional[str] = typer.Option(None, "--plots", help="Directory for bottleneck.png, the heat map of the score with the top-k marked (Fig. 7.2). Default: none."),
 ) -> None:
     """Bottleneck states by MAD centrality (eq. 7.15) of a learned embedding; with --env, compared with
@@ -117,8 +101,8 @@ def eval_compression_curve_cmd(
     seeds: int = typer.Option(3, "--seeds", help="Seeds per size; run s trains with seed + s on walks seeded 1000 * s + size."),
     out: str = typer.Option(..., "--out", help="Directory for curve.json, curve.png and the runs/ trained on the way."),
     episode_steps: int = typer.Option(100, "--episode-steps", help="Length of every random trajectory (§6.2.1)."),
-    env_kwargs: Optional[str] = typer.Option(None, "--env-kwargs", help="JSON object of keyword arguments for --env. Default: none."),
-    quiet: bool = typer.Option(False, "--quiet", "-q", help=QUIET_HELP),
+    env_kwargs: EnvKwargs = None,
+    quiet: Quiet = False,
     config: CompressionConfig = None,
 ) -> None:
     """Fig. 6.3: error of the compression function against the rooms as the replay memory grows."""

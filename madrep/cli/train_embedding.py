@@ -6,20 +6,20 @@ from typing import Optional
 import typer
 
 from madrep.cli import app
-from madrep.cli._options import DATASET_HELP, OUT_HELP, OVERWRITE_HELP, QUIET_HELP, config_options, json_object, progress_bar
+from madrep.cli._options import DatasetArg, Out, Overwrite, Quiet, config_options, json_object, progress_bar
 from madrep.train.mad_embedding import EmbeddingConfig
 
 
 @app.command("train-embedding")
 @config_options(EmbeddingConfig)
 def train_embedding_cmd(
-    dataset: str = typer.Argument(..., help=DATASET_HELP),
-    out: str = typer.Option(..., "--out", help=OUT_HELP),
+    dataset: DatasetArg,
+    out: Out,
     eval_env: Optional[str] = typer.Option(None, "--eval-env", help="Env id with exact MAD (e.g. madrep/NineRooms0-v0): log pearson, spearman, ratio_cv, mse to metrics.csv during training. Default: none."),
     eval_env_kwargs: Optional[str] = typer.Option(None, "--eval-env-kwargs", help="JSON object of keyword arguments for --eval-env, e.g. '{\"random_start\": true}'. Default: the dataset's env_kwargs when --eval-env is its env, else none."),
     resume: bool = typer.Option(False, "--resume", help="Continue an unfinished run in --out from its checkpoint (same options required)."),
-    overwrite: bool = typer.Option(False, "--overwrite", help=OVERWRITE_HELP),
-    quiet: bool = typer.Option(False, "--quiet", "-q", help=QUIET_HELP),
+    overwrite: Overwrite = False,
+    quiet: Quiet = False,
     config: EmbeddingConfig = None,
 ) -> None:
     """Learn phi so that d(phi(s), phi(g)) approximates the Minimum Action Distance from s to g.

@@ -42,6 +42,10 @@ class _GoalMixin:
     GOAL_ID: str
     goal_observation: np.ndarray
 
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(**kwargs)
+        self.goal_observation = np.asarray(GOAL_STATES[self.GOAL_ID], dtype=np.float32)
+
     def _goal_info(self, obs: np.ndarray, info: dict[str, Any]) -> dict[str, Any]:
         info = dict(info)
         info["goal"] = self.goal_observation.copy()
@@ -63,19 +67,11 @@ class MountainCarGoal(_GoalMixin, MountainCarEnv):
 
     GOAL_ID = "MountainCarGoal-v0"
 
-    def __init__(self, **kwargs) -> None:
-        super().__init__(**kwargs)
-        self.goal_observation = np.asarray(GOAL_STATES[self.GOAL_ID], dtype=np.float32)
-
 
 class CartPoleGoal(_GoalMixin, CartPoleEnv):
     """CartPole-v0 with goal state [0, 0, 0, 0]."""
 
     GOAL_ID = "CartPoleGoal-v0"
-
-    def __init__(self, **kwargs) -> None:
-        super().__init__(**kwargs)
-        self.goal_observation = np.asarray(GOAL_STATES[self.GOAL_ID], dtype=np.float32)
 
 
 class AcrobotGoal(_GoalMixin, AcrobotEnv):
@@ -83,19 +79,11 @@ class AcrobotGoal(_GoalMixin, AcrobotEnv):
 
     GOAL_ID = "AcrobotGoal-v0"
 
-    def __init__(self, **kwargs) -> None:
-        super().__init__(**kwargs)
-        self.goal_observation = np.asarray(GOAL_STATES[self.GOAL_ID], dtype=np.float32)
-
 
 class PendulumGoal(_GoalMixin, PendulumEnv):
     """Pendulum-v1 with goal state [1, 0, 0] (upright, at rest)."""
 
     GOAL_ID = "PendulumGoal-v0"
-
-    def __init__(self, **kwargs) -> None:
-        super().__init__(**kwargs)
-        self.goal_observation = np.asarray(GOAL_STATES[self.GOAL_ID], dtype=np.float32)
 
 
 class FetchReachGoal(gym.Env):

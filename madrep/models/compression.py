@@ -18,7 +18,7 @@ from typing import Any
 import torch
 from torch import nn
 
-from .encoders import InputFeatures
+from .encoders import InputFeatures, mlp
 
 
 class MLPCompression(nn.Module):
@@ -27,16 +27,8 @@ class MLPCompression(nn.Module):
     def __init__(self, features: InputFeatures, n_regions: int, hidden: int = 128, layers: int = 2, batchnorm: bool = True) -> None:
         super().__init__()
         self.features = features
-        mods: list[nn.Module] = []
-        n = features.out_dim
-        for i in range(layers):
-            mods.append(nn.Linear(n, hidden))
-            if batchnorm and i == layers - 1:  # as FC1(64) + BatchNorm1D in Table 6.1
-                mods.append(nn.BatchNorm1d(hidden))
-            mods.append(nn.SELU())
-            n = hidden
-        mods.append(nn.Linear(n, n_regions))
-        self.net = nn.Sequential(*mods)
+        # BatchNorm1d on the last hidden layer, as FC1(64) + BatchNorm1D in Table 6.1
+        self.net = mlp(features.out_dim, hidden, layers, n_regions, act=nn.SELU, batchnorm_last=batchnorm)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.net(self.features(x.flatten(1) if x.dim() > 2 else x))

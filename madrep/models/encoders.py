@@ -47,19 +47,27 @@ class InputFeatures(nn.Module):
         return torch.cat(feats, dim=-1)
 
 
+def mlp(n_in: int, hidden: int, layers: int, n_out: int, act: type[nn.Module] = nn.ReLU, batchnorm_last: bool = False) -> nn.Sequential:
+    """``layers`` x (Linear(hidden) [BatchNorm1d on the last] act), then Linear(n_out)."""
+    mods: list[nn.Module] = []
+    n = n_in
+    for i in range(layers):
+        mods.append(nn.Linear(n, hidden))
+        if batchnorm_last and i == layers - 1:
+            mods.append(nn.BatchNorm1d(hidden))
+        mods.append(act())
+        n = hidden
+    mods.append(nn.Linear(n, n_out))
+    return nn.Sequential(*mods)
+
+
 class MLPEncoder(nn.Module):
     """phi(x) = MLP(InputFeatures(x)) for flat vector observations."""
 
     def __init__(self, features: InputFeatures, dim: int = 64, hidden: int = 256, layers: int = 2) -> None:
         super().__init__()
         self.features = features
-        mods: list[nn.Module] = []
-        n = features.out_dim
-        for _ in range(layers):
-            mods += [nn.Linear(n, hidden), nn.ReLU()]
-            n = hidden
-        mods.append(nn.Linear(n, dim))
-        self.net = nn.Sequential(*mods)
+        self.net = mlp(features.out_dim, hidden, layers, dim)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.net(self.features(x.flatten(1) if x.dim() > 2 else x))

@@ -26,6 +26,7 @@ from madrep.load import Compression
 from madrep.models.compression import build_compression_net
 from madrep.models.encoders import default_bins
 from madrep.runs import WEIGHTS, RunDir, seed_everything, set_threads
+from madrep.tables import format_table
 
 from ._common import check_loss
 
@@ -162,6 +163,11 @@ def train_compression(
         weights={WEIGHTS: sha},
     )
     return run
+
+
+def format_compression_summary(summary: dict[str, Any]) -> str:
+    """The summary of a compression run as a two-column table."""
+    return format_table([(k, v) for k, v in summary.items() if k != "weights_sha256"], align="ll")
 
 
 def _train_one(cfg: CompressionConfig, arch: dict[str, Any], stats: dict[str, torch.Tensor] | None, obs: torch.Tensor,

@@ -153,9 +153,10 @@ def train_dynamics(dataset: Dataset, out: str | os.PathLike, config: DynamicsCon
     return run
 
 
-def format_dynamics_summary(summary: dict[str, Any], horizons: tuple[int, ...]) -> str:
-    """Aligned table of the k-step latent prediction errors."""
-    rows = [(k, summary[f"val_mse_{k}"], summary[f"val_copy_mse_{k}"], summary[f"val_dist_{k}"]) for k in horizons if f"val_mse_{k}" in summary]
+def format_dynamics_summary(summary: dict[str, Any]) -> str:
+    """Aligned table of the k-step latent prediction errors (every k the summary holds)."""
+    horizons = sorted(int(key[len("val_mse_"):]) for key in summary if key.startswith("val_mse_"))
+    rows = [(k, summary[f"val_mse_{k}"], summary[f"val_copy_mse_{k}"], summary[f"val_dist_{k}"]) for k in horizons]
     table = format_table(rows, ("k", "mse", "copy_mse", "dist"), align="rrrr", rule=False)
     where = "train transitions (no held-out episodes)" if summary.get("heldout_is_train") else f"{summary['n_heldout_transitions']} held-out transitions"
     return f"latent prediction error on {where} (train loss {summary['train_loss']:.4g}):\n" + table
