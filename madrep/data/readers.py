@@ -1,4 +1,4 @@
-"""Read Minari datasets (id or directory), Minari-layout HDF5 files and OGBench ``.npz`` files.
+"""Read Minari datasets (id or directory), Minari-layout HDF5 files and (``ogbench.py``) OGBench ``.npz`` files.
 
 Everything lands in one flat :class:`Dataset` in a single pass: episode lengths come from HDF5
 metadata, the flat arrays are preallocated, and each episode group is copied straight into its
@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from madrep.data.dataset import Dataset
+from madrep.data.ogbench import READ_ERRORS, first_line, read_npz
 from madrep.data.validate import check_dtype, validate_dataset
 from madrep.errors import DatasetError
 
@@ -24,7 +25,6 @@ EPISODE_FIELDS = ("observations", "actions", "rewards", "terminations", "truncat
 GOAL_KEYS = ("observation", "achieved_goal", "desired_goal")
 FLAT_FILE = "madrep_flat.hdf5"  # flat companion of main_data.hdf5 that madrep writes beside it
 FLAT_FIELDS = ("observations", "actions", "rewards", "terminations", "truncations", "step_offsets")
-_READ_ERRORS = (OSError, KeyError, ValueError, RuntimeError, TypeError, EOFError)
 
 
 def minari_root() -> Path:
@@ -76,7 +76,7 @@ def load_dataset(source: str | Path, *, validate: bool = True) -> Dataset:
     elif kind == "hdf5":
         ds = _read_hdf5_file(path)
     else:
-        ds = _read_npz(path)
+        ds = read_npz(path)
     ds.source = str(source)
     if validate:
         validate_dataset(ds, ds.metadata.get("_file", source))
@@ -103,7 +103,7 @@ def _read_flat(data_dir: Path) -> dict[str, np.ndarray] | None:
             if list(f.attrs.get("main_stamp", [])) != main_file_stamp(data_dir / "main_data.hdf5"):
                 return None
             return {k: f[k][()] for k in FLAT_FIELDS}
-    except _READ_ERRORS:
+    except READ_ERRORS:
         return None  # a damaged companion is only a lost shortcut: read the episodes instead
 
 
@@ -112,7 +112,7 @@ def _read_minari(data_dir: Path, *, use_flat: bool = True) -> Dataset:
     try:
         raw = json.loads(meta_file.read_text())
     except (OSError, ValueError) as e:
-        raise DatasetError(f"{meta_file}: unreadable JSON ({_first_line(e)})") from None
+        raise DatasetError(f"{meta_file}: unreadable JSON ({first_line(e)})") from None
     fmt = raw.get("data_format", "hdf5")
     if fmt != "hdf5":
         raise DatasetError(f"{meta_file}: data_format {fmt!r} is not supported (madrep reads Minari's hdf5 storage)")
@@ -150,8 +150,8 @@ def _read_hdf5_file(path: Path) -> Dataset:
 
         with h5py.File(path, "r") as f:
             text = f.attrs.get("madrep_metadata")
-    except _READ_ERRORS as e:
-        raise DatasetError(f"{path}: unreadable HDF5 file ({_first_line(e)})") from None
+    except READ_ERRORS as e:
+        raise DatasetError(f"{path}: unreadable HDF5 file ({first_line(e)})") from None
     extra: dict[str, Any] = {}
     if text is not None:
         try:
@@ -331,97 +331,7 @@ def _read_episodes(path: Path, meta: dict[str, Any], *, jpeg: bool) -> Dataset:
             del handles
     except DatasetError:
         raise
-    except _READ_ERRORS as e:
-        raise DatasetError(f"{name}: unreadable HDF5 file ({_first_line(e)})") from None
+    except READ_ERRORS as e:
+        raise DatasetError(f"{name}: unreadable HDF5 file ({first_line(e)})") from None
     meta["_file"] = name
     return Dataset(observations, actions, rewards, terminations, truncations, offsets, metadata=meta)
-
-
-# --------------------------------------------------------------------------- OGBench npz
-def _read_npz(path: Path) -> Dataset:
-    """OGBench layout: per-row ``observations``/``actions``/``terminals`` (1 on each trajectory's last row).
-
-    A trajectory of L rows gives T = L-1 steps (its last action has no next state and is dropped).
-    Also reads the "regular" layout with ``next_observations`` (every row is a transition) and the
-    compact one with ``valids``. Rewards default to 0 and episodes end truncated (OGBench ends
-    episodes by time limit) unless ``rewards`` / ``terminations`` / ``truncations`` are present.
-    """
-    import zipfile
-
-    name = str(path)
-    try:
-        with np.load(path, allow_pickle=False) as f:
-            arrays = {k: f[k] for k in f.files}
-    except (zipfile.BadZipFile, *_READ_ERRORS) as e:
-        raise DatasetError(f"{name}: unreadable npz file ({_first_line(e)})") from None
-    for field in ("observations", "actions", "terminals"):
-        if field not in arrays:
-            raise DatasetError(f"{name}: {field}: missing (OGBench npz needs observations, actions, terminals)")
-    obs, act, terminals = arrays["observations"], arrays["actions"], arrays["terminals"]
-    rows = len(obs)
-    if rows == 0:
-        raise DatasetError(f"{name}: empty dataset (0 rows)")
-    for field in ("actions", "terminals", *[k for k in ("rewards", "terminations", "truncations", "timeouts", "valids", "next_observations") if k in arrays]):
-        if arrays[field].ndim == 0 or len(arrays[field]) != rows:
-            raise DatasetError(f"{name}: {field}: {arrays[field].shape[:1]} rows, expected {rows} (one per observation row)")
-    check_dtype(name, "observations", obs)
-    check_dtype(name, "actions", act)
-    check_dtype(name, "terminals", terminals, allow_bool=True)
-    meta: dict[str, Any] = {"env_id": None, "env_kwargs": {}, "policy": None, "dataset_id": None}
-    if "madrep_metadata" in arrays:
-        try:
-            meta.update(json.loads(str(arrays["madrep_metadata"])))
-        except ValueError:
-            raise DatasetError(f"{name}: madrep_metadata: not valid JSON") from None
-    meta["format"] = "npz"
-    meta["_file"] = name
-    if "next_observations" in arrays:  # regular layout: every row is (s, a, s'); terminals ends a trajectory
-        ends = np.flatnonzero(terminals > 0)
-        if len(ends) == 0 or ends[-1] != rows - 1:
-            ends = np.append(ends, rows - 1)
-        lengths = np.diff(np.concatenate([[-1], ends]))
-        offsets = np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64)
-        n_ep = len(lengths)
-        ep = np.repeat(np.arange(n_ep), lengths)
-        observations = np.empty((rows + n_ep, *obs.shape[1:]), dtype=obs.dtype)
-        observations[np.arange(rows) + ep] = obs
-        observations[ends + np.arange(n_ep) + 1] = arrays["next_observations"][ends]
-        step_rows = np.arange(rows)
-    else:
-        if "valids" in arrays:  # compact layout: valids == 0 on each trajectory's last row
-            ends = np.flatnonzero(arrays["valids"] == 0)
-        else:
-            ends = np.flatnonzero(terminals > 0)
-        if len(ends) == 0 or ends[-1] != rows - 1:
-            ends = np.append(ends, rows - 1)
-        lengths = np.diff(np.concatenate([[-1], ends])) - 1  # L observations -> L-1 steps
-        if (lengths < 1).any():
-            e = int(np.flatnonzero(lengths < 1)[0])
-            raise DatasetError(f"{name}: terminals: trajectory {e} has a single observation (needs at least 2 for one step)")
-        offsets = np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64)
-        mask = np.ones(rows, dtype=bool)
-        mask[ends] = False
-        observations = obs
-        step_rows = np.flatnonzero(mask)
-    n = int(offsets[-1])
-    last = offsets[1:] - 1
-    rewards = arrays["rewards"][step_rows].astype(np.float64) if "rewards" in arrays else np.zeros(n)
-    if "terminations" in arrays:
-        terminations = arrays["terminations"][step_rows].astype(bool)
-    else:
-        terminations = np.zeros(n, dtype=bool)
-    if "truncations" in arrays:
-        truncations = arrays["truncations"][step_rows].astype(bool)
-    elif "timeouts" in arrays:
-        truncations = arrays["timeouts"][step_rows].astype(bool)
-    else:
-        truncations = np.zeros(n, dtype=bool)
-        truncations[last] = ~terminations[last]
-    if "rewards" not in arrays:
-        meta.setdefault("rewards_missing", True)
-    return Dataset(observations, act[step_rows], rewards, terminations, truncations, offsets, metadata=meta)
-
-
-def _first_line(e: BaseException) -> str:
-    text = str(e).strip().splitlines()
-    return text[0] if text else type(e).__name__
