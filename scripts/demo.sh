@@ -23,10 +23,10 @@ run madrep train-embedding "./$OUT/ninerooms-random-v0" --out "$OUT/mad-run" --o
     --eval-env "$ENV" --seed "$SEED" --quiet
 run madrep eval mad "$OUT/mad-run" --env "$ENV" --report "$OUT/mad-report.json" --plots "$OUT/plots" --seed "$SEED"
 run madrep eval partition --embedding "$OUT/mad-run" --dataset "./$OUT/ninerooms-random-v0" --threshold 5 --env "$ENV" \
-    --report "$OUT/centroid-partition-report.json" --plots "$OUT/plots/centroids" --seed "$SEED"
+    --report "$OUT/centroid-partition-report.json" --plots "$OUT/plots/centroids"
 run madrep train-compression "./$OUT/ninerooms-random-v0" --regions 9 --out "$OUT/compression-run" --overwrite --seed "$SEED" --quiet
 run madrep eval partition "$OUT/compression-run" --env "$ENV" \
-    --report "$OUT/compression-partition-report.json" --plots "$OUT/plots/compression" --seed "$SEED"
+    --report "$OUT/compression-partition-report.json" --plots "$OUT/plots/compression"
 run madrep eval bottleneck --embedding "$OUT/mad-run" --env "$ENV" \
     --report "$OUT/bottleneck-report.json" --plots "$OUT/plots" --seed "$SEED"
 echo

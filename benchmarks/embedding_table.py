@@ -1,0 +1,52 @@
+"""The README's MAD embedding table: Pearson / Spearman / ratio CV against exact MAD on the six grid worlds.
+
+300 random walks of 100 steps from uniform random starts (seed 1, reward-free), train-embedding
+defaults (3000 steps, seed 0), with and without jitter 0.3, and the thesis ch. 8 objective
+(td-regression). Exact MAD over all ordered state pairs, queried at the noise-free cell observations.
+
+    python benchmarks/embedding_table.py [--worlds EmptyGridWorld-v0 ...] [--columns default jitter td-regression]
+"""
+from __future__ import annotations
+
+import argparse
+import tempfile
+from pathlib import Path
+
+import torch
+
+WORLDS = ("EmptyGridWorld-v0", "NineRooms0-v0", "CorridorMaze-v0", "CliffWalking-v0", "OneWayMaze-v0", "KeyDoorGridWorld-v0")
+COLUMNS = {"default": ({}, 0.0), "jitter": ({}, 0.3), "td-regression": ({"objective": "td-regression"}, 0.0)}
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--worlds", nargs="+", default=list(WORLDS))
+    p.add_argument("--columns", nargs="+", default=list(COLUMNS), choices=list(COLUMNS))
+    p.add_argument("--steps", type=int, default=3000)
+    args = p.parse_args()
+    torch.set_num_threads(1)
+    import madrep.envs as envs
+    from madrep.collect.grid_walks import grid_random_walks
+    from madrep.tables import format_table
+    from madrep.train import EmbeddingConfig, train_embedding
+
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for world in args.worlds:
+            graph = envs.exact_mad(world, random_start=True, goal=None)
+            row = [world.removesuffix("-v0")]
+            for col in args.columns:
+                options, jitter = COLUMNS[col]
+                env = envs.make(world, random_start=True, goal=None, max_steps=100, jitter=jitter).unwrapped
+                ds = grid_random_walks(env, 300, seed=1)
+                run = train_embedding(ds, Path(tmp) / f"{world}-{col}", EmbeddingConfig(steps=args.steps, eval_every=args.steps, **options),
+                                      eval_graph=graph, progress=False)
+                s = run.read_summary()
+                row.append(f"{s['eval_pearson']:.4f} / {s['eval_spearman']:.4f} / {s['eval_ratio_cv']:.3f} ({s['objective']})")
+                print(world, col, row[-1], flush=True)
+            rows.append(row)
+    print(format_table(rows, ("world", *args.columns), align="l" * (1 + len(args.columns))))
+
+
+if __name__ == "__main__":
+    main()
