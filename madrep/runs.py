@@ -29,8 +29,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from madrep.atomic import atomic_path, write_json
-from madrep.errors import RunDirError
+from madrep.atomic import atomic_path, exclusive, write_json
+from madrep.errors import BadInput, RunDirError
 
 CONFIG, METRICS, SUMMARY, WEIGHTS, CHECKPOINT = "config.json", "metrics.csv", "summary.json", "model.safetensors", "checkpoint.pt"
 _PACKAGES = ("madrep", "torch", "numpy", "gymnasium", "minari", "h5py", "scipy", "scikit-learn", "safetensors")
@@ -88,6 +88,17 @@ class RunDir:
         self.path = Path(path)
         self._metric_fields: list[str] | None = None
 
+    def lock(self) -> None:
+        """Hold the run's exclusive writer lock until this process exits (a second writer: exit 2)."""
+        if getattr(self, "_lock", None) is None:
+            self._lock = exclusive(self.path)
+            self._lock.__enter__()
+
+    def unlock(self) -> None:
+        if getattr(self, "_lock", None) is not None:
+            self._lock.__exit__(None, None, None)
+            self._lock = None
+
     # a RunDir stands for its path wherever one is taken: open(run / "summary.json"), Path(run)
     def __fspath__(self) -> str:
         return str(self.path)
@@ -121,6 +132,9 @@ class RunDir:
         An existing finished run is refused unless ``overwrite``.
         """
         run = cls(path)
+        if run.path.exists() and not run.path.is_dir():
+            raise RunDirError(f"{run.path}: is an existing file, expected a run directory")
+        run.lock()
         record: dict[str, Any] = {
             "kind": kind,
             "config": dict(config),
@@ -139,6 +153,9 @@ class RunDir:
                 return run
             if not overwrite:
                 raise RunDirError(f"{run.path}: already exists (use --overwrite to replace it or --resume to continue it)")
+            if old is None or "kind" not in old:
+                raise RunDirError(f"{run.path}: is not a madrep run directory (no {CONFIG} with a 'kind'); "
+                                  "--overwrite replaces only madrep runs, choose another --out")
             for name in (CONFIG, METRICS, SUMMARY, WEIGHTS, CHECKPOINT):
                 (run.path / name).unlink(missing_ok=True)
         run.path.mkdir(parents=True, exist_ok=True)
@@ -181,6 +198,9 @@ class RunDir:
         """Write tensors as safetensors atomically; return the file's sha256."""
         from safetensors.torch import save_file
 
+        bad = [k for k, v in tensors.items() if v.is_floating_point() and not bool(v.isfinite().all())]
+        if bad:
+            raise BadInput(f"training diverged: weights {bad[0]!r} hold NaN or inf; the run is not saved (try a smaller --lr)")
         dest = self.path / name
         with atomic_path(dest) as tmp:
             save_file({k: v.detach().contiguous().cpu() for k, v in tensors.items()}, str(tmp), metadata=dict(metadata or {}))
@@ -194,11 +214,12 @@ class RunDir:
             torch.save(dict(state), tmp)
 
     def write_summary(self, summary: Mapping[str, Any], weights: Mapping[str, str] | None = None) -> None:
-        """Write summary.json last: final metrics plus ``{"weights_sha256": {file: sha}}``."""
+        """Write summary.json last: final metrics plus ``{"weights_sha256": {file: sha}}``; release the lock."""
         out = dict(summary)
         if weights is not None:
             out["weights_sha256"] = dict(weights)
         write_json(self.path / SUMMARY, out)
+        self.unlock()
 
     # ----------------------------------------------------------------- reading
     @classmethod
@@ -292,11 +313,16 @@ def dataset_record(dataset: Any) -> dict[str, Any]:
 
 def _read_json(p: Path) -> dict[str, Any]:
     try:
-        return json.loads(p.read_text())
+        value = json.loads(p.read_text())
     except FileNotFoundError:
         raise RunDirError(f"{p}: missing") from None
+    except IsADirectoryError:
+        raise RunDirError(f"{p}: is a directory, expected a JSON file") from None
     except (json.JSONDecodeError, UnicodeDecodeError) as e:
         raise RunDirError(f"{p}: not valid JSON ({e.__class__.__name__} at line {getattr(e, 'lineno', '?')})") from None
+    if not isinstance(value, dict):
+        raise RunDirError(f"{p}: expected a JSON object, got {type(value).__name__}")
+    return value
 
 
 def _jsonable(obj: Any) -> Any:

@@ -48,6 +48,11 @@ def main(argv: list[str] | None = None) -> int:
     except BadInput as e:
         print(f"madrep: error: {e}", file=sys.stderr)
         return 2
+    except OSError as e:  # a destination or input the file system refuses (permission, name too long, ...)
+        if e.filename is None:
+            raise
+        print(f"madrep: error: {e.filename}: {e.strerror or type(e).__name__}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print("madrep: interrupted", file=sys.stderr)
         return 130
@@ -61,7 +66,10 @@ def main(argv: list[str] | None = None) -> int:
 
             Abort = ()  # type: ignore[assignment]
         if isinstance(e, ClickException):
-            e.show()
+            msg = " ".join(e.format_message().split())
+            cmd = " ".join(getattr(getattr(e, "ctx", None), "command_path", "madrep").split()[1:]) or ""
+            hint = f" (see madrep {cmd} --help)".replace("  ", " ") if cmd else " (see madrep --help)"
+            print(f"madrep: error: {msg}{hint}", file=sys.stderr)
             return 2
         if isinstance(e, Abort):
             return 130

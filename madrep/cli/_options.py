@@ -97,13 +97,50 @@ OUT_HELP = "Run directory to write (config.json, metrics.csv, model.safetensors,
 OVERWRITE_HELP = "Replace an existing run in --out (default: refuse)."
 QUIET_HELP = "No progress bar (also off when stderr is not a terminal)."
 
+def check_destination(path: Optional[str], option: str = "--out", *, directory: bool = True) -> Optional[str]:
+    """BadInput for a destination that cannot be written: a file where a folder is wanted (or the
+    reverse), a name longer than the file system allows, a parent that is a file."""
+    if path is None:
+        return None
+    import os
+    from pathlib import Path
+
+    p = Path(path).expanduser()
+    for part in p.parts:
+        if len(os.fsencode(part)) > 255:
+            raise BadInput(f"{option} {path}: a path component is longer than 255 bytes")
+    if directory and p.exists() and not p.is_dir():
+        raise BadInput(f"{option} {path}: is an existing file, expected a directory")
+    for parent in p.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise BadInput(f"{option} {path}: {parent} is a file, not a directory")
+            break
+    return path
+
+
+def _report_callback(value: Optional[str]) -> Optional[str]:
+    if value is not None:
+        from madrep.atomic import check_report_path
+
+        check_destination(value, "--report", directory=False)
+        check_report_path(value)
+    return value
+
+
 # Options that several commands take, declared once: `out: Out`, `quiet: Quiet = False`, ...
 DatasetArg = Annotated[str, typer.Argument(help=DATASET_HELP, show_default=False)]
-Out = Annotated[str, typer.Option("--out", help=OUT_HELP, show_default=False)]
+Out = Annotated[str, typer.Option("--out", help=OUT_HELP, show_default=False, callback=lambda v: check_destination(v))]
 Overwrite = Annotated[bool, typer.Option("--overwrite", help=OVERWRITE_HELP)]
 Quiet = Annotated[bool, typer.Option("--quiet", "-q", help=QUIET_HELP)]
 EnvKwargs = Annotated[Optional[str], typer.Option("--env-kwargs", help="JSON object of keyword arguments for the env, e.g. '{\"random_start\": true}'. Default: none.")]
-Report = Annotated[Optional[str], typer.Option("--report", help="Also write the figures as flat JSON to this path. Default: none.")]
+Report = Annotated[Optional[str], typer.Option("--report", help="Also write the figures as flat JSON to this path. Default: none.",
+                                               callback=_report_callback)]
+
+
+def check_plots(value: Optional[str]) -> Optional[str]:
+    """typer callback of every ``--plots DIR``: a directory, not a file."""
+    return check_destination(value, "--plots")
 
 
 def trainer_command(app: typer.Typer, name: str, cls: type, train: str, describe: str, doc: str,

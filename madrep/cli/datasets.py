@@ -1,28 +1,27 @@
 """``madrep datasets show | validate | convert``: inspect, check and convert trajectory datasets."""
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Optional
 
 import typer
 
 from madrep.cli import datasets_app
-from madrep.cli._options import DatasetArg, Quiet, progress_bar
+from madrep.cli._options import DatasetArg, Quiet, Report, progress_bar
 
 
 @datasets_app.command("show")
 def show(
     dataset: DatasetArg,
-    report: Optional[Path] = typer.Option(None, "--report", help="Also write the figures as flat JSON to this path. Default: none."),
+    report: Report = None,
 ) -> None:
     """Summarise a dataset like thesis Table 8.1: trajectories, steps, collecting policy, avg/max return."""
-    from madrep.atomic import write_json
+    from madrep.atomic import write_report
     from madrep.data import dataset_summary, format_dataset_summary, load_dataset
 
     summary = dataset_summary(load_dataset(dataset))
     typer.echo(format_dataset_summary(summary))
     if report is not None:
-        write_json(report, summary)
+        write_report(report, summary)
 
 
 @datasets_app.command("validate")

@@ -7,7 +7,7 @@ import typer
 
 from madrep.algorithms.plan_dist import PlanDistConfig
 from madrep.cli import app, eval_app
-from madrep.cli._options import EnvKwargs, Quiet, Report, config_options, json_object, progress_bar, trainer_command
+from madrep.cli._options import EnvKwargs, Quiet, Report, config_options, json_object, progress_bar, trainer_command, check_plots
 from madrep.eval.episodes import GoalEvalConfig
 from madrep.eval.shaping import ShapingConfig
 from madrep.train.dynamics import DynamicsConfig
@@ -16,7 +16,7 @@ from madrep.train.gcsl import GCSLConfig
 ENV_HELP = ("Goal-reaching env id: madrep/GridWorld40-v0 (a goal per episode), MountainCarGoal-v0, CartPoleGoal-v0, "
             "AcrobotGoal-v0, PendulumGoal-v0 (fixed goal states of §8.2.1; MountainCar-v0 etc. are aliases), FetchReachXYZGoal-v0 (gripper position) and FetchReachGoal-v0 (full observation), a goal per episode.")
 GoalEnv = Annotated[str, typer.Option("--env", help=ENV_HELP, show_default=False)]
-EpisodePlots = Annotated[Optional[str], typer.Option("--plots", help="Directory for trajectories.npz, episodes.json and trajectories.png. Default: none.")]
+EpisodePlots = Annotated[Optional[str], typer.Option("--plots", callback=check_plots, help="Directory for trajectories.npz, episodes.json and trajectories.png. Default: none.")]
 
 
 trainer_command(app, "train-dynamics", DynamicsConfig, "madrep.train.dynamics:train_dynamics", "madrep.train.dynamics:format_dynamics_summary",
@@ -85,7 +85,7 @@ def shaping_cmd(
     embedding: str = typer.Option(..., "--embedding", help="MAD embedding run directory giving d(phi(s), phi(g))."),
     env: str = typer.Option(..., "--env", help="Goal task with a fixed goal state (MountainCarGoal-v0, CartPoleGoal-v0, AcrobotGoal-v0, PendulumGoal-v0)."),
     report: Report = None,
-    plots: Optional[str] = typer.Option(None, "--plots", help="Directory for shaping_curves.png (mean ± std). Default: none."),
+    plots: Optional[str] = typer.Option(None, "--plots", callback=check_plots, help="Directory for shaping_curves.png (mean ± std). Default: none."),
     quiet: Quiet = False,
     config: ShapingConfig = None,
 ) -> None:
@@ -108,7 +108,7 @@ def compare_cmd(
     gcsl_tvp: Optional[str] = typer.Option(None, "--gcsl-tvp", help="GCSL-TVP run. Default: none."),
     shaping: Optional[str] = typer.Option(None, "--shaping", help="JSON written by 'eval shaping --report' (DDQN(-PR)/DDPG(-PR) rows). Default: none."),
     report: Report = None,
-    plots: Optional[str] = typer.Option(None, "--plots", help="Directory for compare.png (Figs. 8.2/8.3 style). Default: none."),
+    plots: Optional[str] = typer.Option(None, "--plots", callback=check_plots, help="Directory for compare.png (Figs. 8.2/8.3 style). Default: none."),
     quiet: Quiet = False,
     planner: PlanDistConfig = None,
     config: GoalEvalConfig = None,

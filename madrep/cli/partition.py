@@ -7,7 +7,7 @@ from typing import Optional
 import typer
 
 from madrep.cli import app, eval_app
-from madrep.cli._options import EnvKwargs, Quiet, Report, config_options, json_object, progress_bar, trainer_command
+from madrep.cli._options import EnvKwargs, Quiet, Report, config_options, json_object, progress_bar, trainer_command, check_plots
 from madrep.errors import BadInput
 from madrep.runs import check_obs_shape
 from madrep.train.compression import CompressionConfig
@@ -30,11 +30,11 @@ def eval_partition_cmd(
     env: Optional[str] = typer.Option(None, "--env", help="Grid world with a known state graph (e.g. madrep/NineRooms0-v0): report M, |E|, strong connectivity, equivalent subMDPs, ARI/NMI against its rooms."),
     env_kwargs: EnvKwargs = None,
     report: Report = None,
-    plots: Optional[str] = typer.Option(None, "--plots", help="Directory for regions.png, the region map: with --env over the grid, one panel per inventory value (Fig. 6.1, 6.2); without, over the 2-D box of --dataset's observations (MountainCar position x velocity, Fig. 6.7). Default: none."),
+    plots: Optional[str] = typer.Option(None, "--plots", callback=check_plots, help="Directory for regions.png, the region map: with --env over the grid, one panel per inventory value (Fig. 6.1, 6.2); without, over the 2-D box of --dataset's observations (MountainCar position x velocity, Fig. 6.7). Default: none."),
 ) -> None:
     """Evaluate a state partition: number of regions, max subMDP size M (Def. 2), exit states |E| (Def. 4),
     strong connectivity (Def. 5), candidate equivalent subMDPs (Def. 3), agreement with the known rooms."""
-    from madrep.atomic import write_json
+    from madrep.atomic import write_report
     from madrep.algorithms.partition import CompressionPartition, centroid_partition
     from madrep.eval.partition import evaluate_partition
     from madrep.tables import format_table
@@ -60,7 +60,7 @@ def eval_partition_cmd(
     result = {"source": str(source), **result}
     typer.echo(format_table(list(result.items()), align="ll"))
     if report is not None:
-        write_json(report, result)
+        write_report(report, result)
 
 
 @eval_app.command("bottleneck")
@@ -76,11 +76,11 @@ def eval_bottleneck_cmd(
     env_kwargs: EnvKwargs = None,
     seed: int = typer.Option(0, "--seed", help="Seed of the pair sample and the state subset (default 0)."),
     report: Report = None,
-    plots: Optional[str] = typer.Option(None, "--plots", help="Directory for bottleneck.png, the heat map of the score with the top-k marked (Fig. 7.2). Default: none."),
+    plots: Optional[str] = typer.Option(None, "--plots", callback=check_plots, help="Directory for bottleneck.png, the heat map of the score with the top-k marked (Fig. 7.2). Default: none."),
 ) -> None:
     """Bottleneck states by MAD centrality (eq. 7.15) of a learned embedding; with --env, compared with
     exact-MAD centrality and networkx closeness and betweenness (Spearman, overlap@k)."""
-    from madrep.atomic import write_json
+    from madrep.atomic import write_report
     from madrep.eval.bottleneck import evaluate_bottlenecks, format_bottlenecks
 
     ds = _load(dataset)
@@ -89,7 +89,7 @@ def eval_bottleneck_cmd(
                                      top=top, ranking=ranking, how=symmetrize, n_pairs=pairs, max_states=max_states, seed=seed, plot=_in_dir(plots, "bottleneck.png"))
     typer.echo(format_bottlenecks({"embedding": embedding, **rep}, tops))
     if report is not None:
-        write_json(report, {"embedding": embedding, **rep, "top_states": [list(s) if isinstance(s, tuple) else s for s, _ in tops],
+        write_report(report, {"embedding": embedding, **rep, "top_states": [list(s) if isinstance(s, tuple) else s for s, _ in tops],
                             "top_scores": [v for _, v in tops]})
 
 

@@ -72,7 +72,7 @@ def evaluate_compare(env_id: str, *, dataset: str | None = None, embedding: str 
                      plots: str | os.PathLike | None = None, report: str | os.PathLike | None = None,
                      progress: bool = False) -> dict[str, dict[str, Any]]:
     """Evaluate every given method on the same ``run.episodes`` goal episodes (seeds ``run.seed + i``); return rows by method."""
-    from madrep.atomic import write_json
+    from madrep.atomic import write_report
     from madrep.eval.gcsl import evaluate_gcsl
 
     if (embedding is None) != (dynamics is None):
@@ -105,7 +105,7 @@ def evaluate_compare(env_id: str, *, dataset: str | None = None, embedding: str 
     if plots is not None and eps:
         _plot(eps, rows, Path(plots), env_id)
     if report is not None:
-        write_json(report, {"env_id": env_id, "episodes": episodes, "seed": seed,
+        write_report(report, {"env_id": env_id, "episodes": episodes, "seed": seed,
                             **{f"{k.lower().replace('-', '_')}_{m}": v for k, r in rows.items() for m, v in r.items()
                                if m not in ("method", "env_id") and isinstance(v, (int, float)) and v is not None}})
     return rows

@@ -186,7 +186,7 @@ def evaluate_policy(act: Actor, env_id: str, run_dir: str | os.PathLike, obs_sha
 
     The env must fit the run ``run_dir`` (its observation shape and action space), else BadInput.
     """
-    from madrep.atomic import write_json
+    from madrep.atomic import write_report
 
     env_fn = lambda: make_goal_env(env_id, **(env_kwargs or {}))  # noqa: E731
     probe = env_fn()
@@ -198,7 +198,7 @@ def evaluate_policy(act: Actor, env_id: str, run_dir: str | os.PathLike, obs_sha
         save_episodes(episodes, metrics, plots, method.upper() if method.startswith("gcsl") else "Plan-Dist", probe)
     probe.close()
     if report is not None:
-        write_json(report, {**metrics, "episodes": per_episode(episodes)})
+        write_report(report, {**metrics, "episodes": per_episode(episodes)})
     return {**metrics, "_episodes": episodes}
 
 

@@ -104,7 +104,7 @@ def evaluate_shaping(embedding_run: str | os.PathLike, env_id: str, config: Shap
     """DDQN(-PR) or DDPG(-PR) on ``env_id`` for every seed; curves, final returns and a summary table."""
     from tqdm import tqdm
 
-    from madrep.atomic import write_json
+    from madrep.atomic import write_report
     from madrep.envs.goal_env import make_goal_env
     from madrep.load import load_embedding
     from madrep.runs import check_obs_shape, set_threads
@@ -145,7 +145,7 @@ def evaluate_shaping(embedding_run: str | os.PathLike, env_id: str, config: Shap
     if plots is not None:
         _plot(curves, grid, Path(plots), env_id, cfg)
     if report is not None:
-        write_json(report, {**metrics, "curve_steps": grid.tolist(),
+        write_report(report, {**metrics, "curve_steps": grid.tolist(),
                             "curves": {k: [[None if np.isnan(x) else float(x) for x in row] for row in v]
                                        for k, v in curves.items()}})
     metrics["_finals"] = finals
