@@ -200,5 +200,5 @@ def test_help_lists_options_and_defaults(capsys, monkeypatch):
     assert main(["collect", "--help"]) == 0
     out = capsys.readouterr().out
     for opt in ("--env", "--policy", "--episodes", "--out", "--seed", "--format", "--env-kwargs", "--max-steps",
-                "--overwrite", "--quiet", "--lr", "--gamma", "default: random", "default: minari"):
+                "--overwrite", "--quiet", "--lr", "--gamma", "default: random", "else minari"):
         assert opt in out, opt

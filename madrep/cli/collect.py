@@ -18,7 +18,7 @@ def collect_cmd(
     episodes: int = typer.Option(..., "--episodes", help="Number of episodes to record (>= 1)."),
     out: str = typer.Option(..., "--out", help="Destination: a Minari dataset id (madrep/cartpole-ddqn-v0, stored under $MINARI_DATASETS_PATH), a directory (minari) or a file path (hdf5)."),
     seed: int = typer.Option(0, "--seed", help="Seed of the env resets, the actions and the agent's networks; same seed, same dataset."),
-    format: str = typer.Option("minari", "--format", help="Dataset format: minari | hdf5 (Minari episode layout in one file) | npz (OGBench layout)."),
+    format: Optional[str] = typer.Option(None, "--format", help="Dataset format: minari | hdf5 (Minari episode layout in one file) | npz (OGBench layout). Default: from --out's suffix (.hdf5 / .h5: hdf5, .npz: npz), else minari."),
     env_kwargs: EnvKwargs = None,
     max_steps: Optional[int] = typer.Option(None, "--max-steps", help="Episode length limit (grid worlds' max_steps, the TimeLimit of other envs). Default: the env's own."),
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace an existing dataset at --out (default: refuse)."),

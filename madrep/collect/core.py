@@ -82,7 +82,7 @@ def collect(
     out: str | Path = "dataset",
     *,
     seed: int = 0,
-    format: str = "minari",
+    format: str | None = None,
     env_kwargs: dict | None = None,
     max_steps: int | None = None,
     overwrite: bool = False,
@@ -107,6 +107,9 @@ def collect(
     if max_steps is not None and max_steps < 1:
         raise BadInput(f"--max-steps: must be >= 1, got {max_steps}")
     env = make_env(env_id, env_kwargs, max_steps)
+    from madrep.data.writers import infer_format
+
+    format = infer_format(out, format)
     _check_inputs(env, env_id, policy, episodes, format, n_envs)
     if warmup_episodes < 0 or (warmup_episodes and policy == "random"):
         raise BadInput(f"--warmup-episodes: must be >= 0 and applies only to --policy ddqn or ddpg, got {warmup_episodes}")
@@ -115,9 +118,10 @@ def collect(
     from madrep.agents.presets import agent_config
 
     cfg = agent_config(policy, agent_options, env_id) if policy != "random" else None
+    from madrep.data.writers import check_replace
+
     dest = _destination(out, format)
-    if dest.exists() and not overwrite:
-        raise BadInput(f"{dest}: already exists (pass --overwrite to replace it)")
+    check_replace(dest, overwrite)
 
     from tqdm.auto import tqdm
 

@@ -17,7 +17,7 @@ import numpy as np
 
 from madrep.data.dataset import Dataset
 from madrep.data.ogbench import READ_ERRORS, first_line, read_npz
-from madrep.data.validate import check_dtype, validate_dataset
+from madrep.data.validate import check_dtype, json_object, validate_dataset
 from madrep.errors import DatasetError
 
 MINARI_ID = re.compile(r"^[\w.-]+(/[\w.-]+)*-v\d+$")
@@ -34,12 +34,30 @@ def minari_root() -> Path:
 
 
 def looks_like_id(source: str | Path) -> bool:
-    """A string such as ``madrep/grid-random-v0`` (not a Path, not ``./`` ``/`` ``~`` prefixed)."""
-    return (
-        isinstance(source, str)
-        and not source.startswith(("/", ".", "~"))
-        and MINARI_ID.match(source) is not None
-    )
+    """A string such as ``madrep/grid-random-v0`` (not a Path, not ``./`` ``/`` ``~`` prefixed).
+
+    An id with a ``.`` or ``..`` component (``madrep/../../escape-v0``) would name a folder outside
+    the Minari root: DatasetError.
+    """
+    if not (isinstance(source, str) and not source.startswith(("/", ".", "~")) and MINARI_ID.match(source)):
+        return False
+    if any(part in (".", "..") for part in source.split("/")):
+        raise DatasetError(f"{source}: a Minari dataset id may not contain '.' or '..' components")
+    return True
+
+
+def is_dataset_path(path: Path) -> bool:
+    """Whether ``path`` holds a dataset madrep would read (a Minari folder, an HDF5 or npz file):
+    what ``--overwrite`` may replace."""
+    if path.is_dir():
+        return any((d / "main_data.hdf5").is_file() and (d / "metadata.json").is_file() for d in (path / "data", path))
+    if path.suffix == ".npz":
+        import zipfile
+
+        return zipfile.is_zipfile(path)
+    import h5py
+
+    return h5py.is_hdf5(path)
 
 
 def resolve_source(source: str | Path) -> tuple[str, Path]:
@@ -110,9 +128,10 @@ def _read_flat(data_dir: Path) -> dict[str, np.ndarray] | None:
 def _read_minari(data_dir: Path, *, use_flat: bool = True) -> Dataset:
     meta_file = data_dir / "metadata.json"
     try:
-        raw = json.loads(meta_file.read_text())
+        text = meta_file.read_text()
     except (OSError, ValueError) as e:
-        raise DatasetError(f"{meta_file}: unreadable JSON ({first_line(e)})") from None
+        raise DatasetError(f"{meta_file}: unreadable ({first_line(e)})") from None
+    raw = json_object(text, str(meta_file))
     fmt = raw.get("data_format", "hdf5")
     if fmt != "hdf5":
         raise DatasetError(f"{meta_file}: data_format {fmt!r} is not supported (madrep reads Minari's hdf5 storage)")
@@ -121,9 +140,13 @@ def _read_minari(data_dir: Path, *, use_flat: bool = True) -> Dataset:
         try:
             spec = json.loads(raw["env_spec"])
             env_id, env_kwargs = spec.get("id"), spec.get("kwargs") or {}
-        except (ValueError, AttributeError):
+        except (ValueError, AttributeError, TypeError):
             pass
-    extra = dict(raw.get("madrep_metadata") or {})
+        if not isinstance(env_kwargs, dict):
+            env_kwargs = {}
+    extra = raw.get("madrep_metadata") or {}
+    if not isinstance(extra, dict):
+        raise DatasetError(f"{meta_file}: madrep_metadata: expected a JSON object, got {type(extra).__name__}")
     meta: dict[str, Any] = {
         "env_id": env_id,
         "env_kwargs": env_kwargs,
@@ -154,10 +177,7 @@ def _read_hdf5_file(path: Path) -> Dataset:
         raise DatasetError(f"{path}: unreadable HDF5 file ({first_line(e)})") from None
     extra: dict[str, Any] = {}
     if text is not None:
-        try:
-            extra = json.loads(text.decode() if isinstance(text, bytes) else str(text))
-        except ValueError:
-            raise DatasetError(f"{path}: madrep_metadata attribute is not valid JSON") from None
+        extra = json_object(text, f"{path}: madrep_metadata attribute")
     meta = {"env_id": None, "env_kwargs": {}, "policy": None, "dataset_id": None, **extra, "format": "hdf5"}
     return _read_episodes(path, meta, jpeg=bool(extra.get("jpeg_encoding", False)))
 

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -77,6 +78,7 @@ def validate_dataset(ds: Dataset, source: str | Path | None = None) -> Dataset:
                 raise DatasetError(
                     f"{name}: episode_{ep}/{field}: {what} at {unit} {i - int(offsets[ep])} ({int(bad.sum())} non-finite rows in all)"
                 )
+    check_actions(ds, name)
     term, trunc = ds.terminations.astype(bool), ds.truncations.astype(bool)
     both = term & trunc
     if both.any():
@@ -94,3 +96,41 @@ def validate_dataset(ds: Dataset, source: str | Path | None = None) -> Dataset:
                 f"{name}: episode_{ep}/{field}: set at step {i - int(off[ep])} of {int(off[ep + 1] - off[ep])} (only the last step may end an episode)"
             )
     return ds
+
+
+def check_actions(ds: Dataset, name: str) -> None:
+    """Actions must fit the dataset's recorded action space: a Discrete(n) space takes 1-d integer
+    actions in [start, start + n); a Box its shape."""
+    import gymnasium as gym
+
+    from madrep.data.spaces import deserialize
+
+    text = (ds.metadata or {}).get("action_space")
+    try:
+        space = deserialize(text)
+    except Exception:  # an unreadable recorded space is no check at all; readers report it elsewhere
+        return
+    a = ds.actions
+    if isinstance(space, gym.spaces.Discrete):
+        if a.ndim != 1 or a.dtype.kind not in "iu":
+            raise DatasetError(f"{name}: actions: {a.dtype} of shape {a.shape[1:]} per step, but the action space is {space} (1-d integers)")
+        lo, hi = int(space.start), int(space.start + space.n)
+        bad = (a < lo) | (a >= hi)
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise DatasetError(f"{name}: actions: {int(a[i])} at step {i} is outside {space} ({int(bad.sum())} such steps)")
+    elif isinstance(space, gym.spaces.Box) and tuple(a.shape[1:]) != tuple(space.shape):
+        raise DatasetError(f"{name}: actions: shape {a.shape[1:]} per step, but the action space is {space}")
+
+
+def json_object(text: Any, where: str) -> dict[str, Any]:
+    """A JSON text (str / bytes) that must hold an object: DatasetError naming ``where`` otherwise."""
+    import json
+
+    try:
+        value = json.loads(text.decode() if isinstance(text, bytes) else str(text))
+    except ValueError as e:
+        raise DatasetError(f"{where}: not valid JSON ({str(e).splitlines()[0]})") from None
+    if not isinstance(value, dict):
+        raise DatasetError(f"{where}: expected a JSON object, got {type(value).__name__}")
+    return value

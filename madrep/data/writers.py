@@ -13,9 +13,9 @@ from typing import Any, Iterator
 
 import numpy as np
 
-from madrep.atomic import _json_default, atomic_path
+from madrep.atomic import _json_default, atomic_path, clean_stale, exclusive
 from madrep.data.dataset import Dataset
-from madrep.data.readers import FLAT_FIELDS, FLAT_FILE, looks_like_id, main_file_stamp, minari_root
+from madrep.data.readers import FLAT_FIELDS, FLAT_FILE, is_dataset_path, looks_like_id, main_file_stamp, minari_root
 from madrep.data.spaces import deserialize, fits_space, infer_action_space, infer_observation_space, serialize
 from madrep.data.validate import validate_dataset
 from madrep.errors import BadInput
@@ -31,11 +31,28 @@ _FILE_KEYS = {
 }
 
 
+SUFFIX_FORMATS = {".hdf5": "hdf5", ".h5": "hdf5", ".npz": "npz"}
+
+
+def infer_format(dest: str | Path, format: str | None) -> str:
+    """The dataset format for ``dest``: ``format`` when given, else from the suffix (``.hdf5`` /
+    ``.h5`` -> hdf5, ``.npz`` -> npz, anything else -> minari). A format that contradicts the
+    suffix (``--format npz --out x.hdf5``) is BadInput."""
+    by_suffix = SUFFIX_FORMATS.get(Path(str(dest)).suffix.lower())
+    if format is None:
+        return by_suffix or "minari"
+    if format not in FORMATS:
+        raise BadInput(f"--format: unknown dataset format {format!r} (choose from {', '.join(FORMATS)})")
+    if by_suffix is not None and by_suffix != format:
+        raise BadInput(f"--format {format} with {dest}: the suffix says {by_suffix}; drop --format or change the file name")
+    return format
+
+
 def write_dataset(
     dataset: Dataset,
     dest: str | Path,
     *,
-    format: str = "minari",
+    format: str | None = None,
     dataset_id: str | None = None,
     env_id: str | None = None,
     env_kwargs: dict | None = None,
@@ -49,7 +66,7 @@ def write_dataset(
 ) -> Path:
     """Validate ``dataset`` and write it to ``dest``; return the path written.
 
-    ``format="minari"``: ``dest`` is a Minari id (a string like ``madrep/grid-random-v0``, written
+    ``format`` None: from ``dest``'s suffix (:func:`infer_format`). ``"minari"``: ``dest`` is a Minari id (a string like ``madrep/grid-random-v0``, written
     under ``MINARI_DATASETS_PATH``) or a directory (a Path, an existing path, or a string starting
     with ``/``, ``.`` or ``~``), holding ``data/main_data.hdf5`` + ``metadata.json``. ``"hdf5"``: one file in Minari's
     episode layout with a JSON ``madrep_metadata`` attribute. ``"npz"``: OGBench's per-row layout.
@@ -59,8 +76,7 @@ def write_dataset(
     the arrays total at most 1 GiB) also stores them contiguously in ``data/madrep_flat.hdf5``,
     which :func:`load_dataset` reads instead of the episode groups while main_data.hdf5 is unchanged.
     """
-    if format not in FORMATS:
-        raise BadInput(f"format: unknown dataset format {format!r} (choose from {', '.join(FORMATS)})")
+    format = infer_format(dest, format)
     validate_dataset(dataset, dataset.source or "dataset to write")
     base = dict(dataset.metadata)
     env_id = env_id if env_id is not None else base.get("env_id")
@@ -94,12 +110,11 @@ def write_dataset(
     dest = Path(dest)
     if dest.is_dir():
         raise BadInput(f"{dest}: is a directory, expected a file path for format {format}")
-    if dest.exists() and not overwrite:
-        raise BadInput(f"{dest}: already exists (pass overwrite=True / --overwrite to replace it)")
+    check_replace(dest, overwrite)
     madrep_meta.update(
         dataset_id=dataset_id, observation_space=serialize(obs_space), action_space=serialize(act_space), **info
     )
-    with atomic_path(dest) as tmp:
+    with exclusive(dest), atomic_path(dest) as tmp:
         if format == "hdf5":
             _write_hdf5(dataset, tmp, madrep_meta, progress)
         else:
@@ -203,10 +218,25 @@ def _write_minari(ds, dest, dataset_id, env_spec, policy, info, madrep_meta, obs
         root = None
     if dataset_id is not None and not looks_like_id(dataset_id):
         raise BadInput(f"dataset_id: {dataset_id!r} is not a Minari id like 'madrep/grid-random-v0' (needs a -vN suffix)")
-    if final.exists() and not overwrite:
-        raise BadInput(f"{final}: a dataset already exists there (pass overwrite=True / --overwrite to replace it)")
+    check_replace(final, overwrite)
     final.parent.mkdir(parents=True, exist_ok=True)
-    tmp_root = Path(tempfile.mkdtemp(prefix=f".{final.name}.tmp-", dir=final.parent))
+    with exclusive(final):
+        return _build_minari(ds, final, root, dataset_id, env_spec, policy, info, madrep_meta, obs_space, act_space, progress, flat)
+
+
+def check_replace(dest: Path, overwrite: bool) -> None:
+    """An existing ``dest`` is replaced only with ``overwrite`` and only when it is a dataset."""
+    if not dest.exists():
+        return
+    if not overwrite:
+        raise BadInput(f"{dest}: a dataset already exists there (pass overwrite=True / --overwrite to replace it)")
+    if not is_dataset_path(dest):
+        raise BadInput(f"{dest}: exists and is not a dataset; --overwrite replaces only datasets, choose another destination")
+
+
+def _build_minari(ds, final, root, dataset_id, env_spec, policy, info, madrep_meta, obs_space, act_space, progress, flat) -> Path:
+    clean_stale(final)
+    tmp_root = Path(tempfile.mkdtemp(prefix=f".{final.name}.tmp-{os.getpid()}-", dir=final.parent))
     try:
         import minari
         from minari.data_collector import EpisodeBuffer
