@@ -19,14 +19,15 @@ from madrep.errors import BadInput
 
 
 def option(default: Any, help: str, *, flag: str | None = None, cli: bool = True, minimum: float | None = None,
-           choices: Any = None) -> Any:
+           below: float | None = None, choices: Any = None) -> Any:
     """A config field: its default, its help (the field's docstring) and how the CLI shows it.
 
     ``flag``: the option's name on the command line (default ``--field-name``); ``cli=False``:
-    not a command-line option; ``minimum``: smallest valid value (checked by :func:`check_config`);
+    not a command-line option; ``minimum``: smallest valid value, ``below``: values must be smaller
+    (both checked by :func:`check_config`);
     ``choices``: valid values (a sequence, or a zero-argument callable returning one).
     """
-    meta = {"help": help, "flag": flag, "cli": cli, "minimum": minimum, "choices": choices}
+    meta = {"help": help, "flag": flag, "cli": cli, "minimum": minimum, "below": below, "choices": choices}
     if isinstance(default, (list, dict)):
         return field(default_factory=lambda d=default: type(d)(d), metadata=meta)
     return field(default=default, metadata=meta)
@@ -62,8 +63,12 @@ def check_config(config: Any) -> None:
         if isinstance(v, float) and not math.isfinite(v):
             raise BadInput(f"{name}: must be a finite number, got {v}")
         lo = f.metadata.get("minimum")
-        if lo is not None and isinstance(v, (int, float)) and not isinstance(v, bool) and v < lo:
+        number = isinstance(v, (int, float)) and not isinstance(v, bool)
+        if lo is not None and number and v < lo:
             raise BadInput(f"{name}: must be at least {lo:g}, got {v}")
+        hi = f.metadata.get("below")
+        if hi is not None and number and v >= hi:
+            raise BadInput(f"{name}: must be below {hi:g}, got {v}")
         choices = f.metadata.get("choices")
         if choices is not None:
             allowed = list(choices() if callable(choices) else choices)

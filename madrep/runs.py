@@ -277,9 +277,12 @@ class RunDir:
         if not p.exists():
             return None
         try:
-            return torch.load(p, map_location="cpu", weights_only=True)
+            state = torch.load(p, map_location="cpu", weights_only=True)
         except Exception as e:
             raise RunDirError(f"{p}: unreadable checkpoint ({type(e).__name__}: {str(e).splitlines()[0][:120]})") from None
+        if not isinstance(state, dict):
+            raise RunDirError(f"{p}: not a checkpoint (holds a {type(state).__name__}, expected a dict of states)")
+        return state
 
     def read_metrics(self) -> list[dict[str, str]]:
         p = self.path / METRICS

@@ -155,7 +155,7 @@ def test_sigint_to_cli_leaves_no_dataset(tmp_path):
     (["--env", "CartPole-v1", "--episodes", "2", "--env-kwargs", '{"nope": 1}'], "--env-kwargs"),
     (["--env", "CartPole-v1", "--episodes", "2", "--format", "csv"], "--format"),
     (["--env", "CartPole-v1", "--episodes", "2", "--lr", "0.1"], "agent options"),
-    (["--env", "CartPole-v1", "--policy", "ddqn", "--episodes", "2", "--lr", "-1"], "'lr'"),
+    (["--env", "CartPole-v1", "--policy", "ddqn", "--episodes", "2", "--lr", "-1"], "--lr"),
     (["--env", "CartPole-v1", "--policy", "ddqn", "--episodes", "2", "--noise", "ou"], "'noise'"),
     (["--env", "Pendulum-v1", "--policy", "ddpg", "--episodes", "2", "--noise", "pink"], "--noise"),
     (["--env", "CartPole-v1", "--policy", "ddqn", "--episodes", "2", "--agent-config", '{"nope": 1}'], "'nope'"),

@@ -10,6 +10,7 @@ after 300 episodes and −155 after 500 (seed 0).
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 from typing import Any, Optional
 
@@ -38,17 +39,17 @@ def preset(policy: str, env_id: str) -> dict[str, Any]:
 class AgentOptions:
     """Command-line overrides of the DDQN / DDPG configs (None: the default, or the env's preset)."""
 
-    lr: Optional[float] = option(None, "Learning rate (DDQN: 1e-3; DDPG: actor and critic, 1e-3).")
-    gamma: Optional[float] = option(None, "Discount factor (default 0.99).")
-    batch_size: Optional[int] = option(None, "Replay batch size (DDQN 64, DDPG 128).")
-    buffer_size: Optional[int] = option(None, "Replay capacity in transitions (DDQN 50000, DDPG 100000).")
-    learning_starts: Optional[int] = option(None, "Env steps before the first update (DDQN 500, DDPG 1000 uniform-random steps).")
+    lr: Optional[float] = option(None, "Learning rate (DDQN: 1e-3; DDPG: actor and critic, 1e-3).", minimum=1e-12)
+    gamma: Optional[float] = option(None, "Discount factor (default 0.99).", minimum=0.0, below=1.0 + 1e-9)
+    batch_size: Optional[int] = option(None, "Replay batch size (DDQN 64, DDPG 128).", minimum=1)
+    buffer_size: Optional[int] = option(None, "Replay capacity in transitions (DDQN 50000, DDPG 100000).", minimum=1)
+    learning_starts: Optional[int] = option(None, "Env steps before the first update (DDQN 500, DDPG 1000 uniform-random steps).", minimum=0)
     hidden: Optional[str] = option(None, "Hidden layer sizes, comma separated (default 128,128; DDPG: actor and critic).")
-    tau: Optional[float] = option(None, "Target network rate: DDQN 1.0 = hard copy every 250 updates, < 1 Polyak; DDPG Polyak 0.005.")
-    eps_decay_steps: Optional[int] = option(None, "DDQN: steps over which epsilon decays linearly from 1.0 to 0.05 (default 5000).")
+    tau: Optional[float] = option(None, "Target network rate: DDQN 1.0 = hard copy every 250 updates, < 1 Polyak; DDPG Polyak 0.005.", minimum=1e-12, below=1.0 + 1e-9)
+    eps_decay_steps: Optional[int] = option(None, "DDQN: steps over which epsilon decays linearly from 1.0 to 0.05 (default 5000).", minimum=1)
     per: Optional[bool] = option(None, "DDQN: prioritized experience replay (default on) or uniform replay.", flag="--per/--no-per")
     noise: Optional[str] = option(None, "DDPG exploration noise: gaussian (default) or ou (Ornstein-Uhlenbeck).")
-    noise_sigma: Optional[float] = option(None, "DDPG noise scale as a fraction of the action half-range (default 0.1).")
+    noise_sigma: Optional[float] = option(None, "DDPG noise scale as a fraction of the action half-range (default 0.1).", minimum=0.0)
 
 
 def agent_config(policy: str, overrides: dict[str, Any] | None = None, env_id: str | None = None):
@@ -94,6 +95,6 @@ def _coerce(key: str, value: Any, default: Any) -> Any:
             return str(value)
     except (TypeError, ValueError):
         raise BadInput(f"agent option {key!r}: bad value {value!r} (expected like {default!r})") from None
-    if out < 0 or (key in ("lr", "actor_lr", "critic_lr", "batch_size", "buffer_size", "train_freq") and out <= 0):
+    if not math.isfinite(out) or out < 0 or (key in ("lr", "actor_lr", "critic_lr", "batch_size", "buffer_size", "train_freq") and out <= 0):
         raise BadInput(f"agent option {key!r}: must be positive, got {value!r}")
     return out

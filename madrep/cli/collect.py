@@ -37,6 +37,9 @@ def collect_cmd(
 
     from dataclasses import asdict
 
+    from madrep.config import check_config
+
+    check_config(agent)
     options = {**asdict(agent), **json_object(agent_config, "--agent-config")}
     result = collect(env, policy, episodes, out, seed=seed, format=format, env_kwargs=json_object(env_kwargs, "--env-kwargs"),
                      max_steps=max_steps, overwrite=overwrite, progress=not quiet, n_envs=n_envs, agent_options=options, threads=threads,

@@ -17,6 +17,16 @@ GOAL_ALIASES = {base: goal for goal, base in BASE_TASKS.items()} | {
 SUCCESS_RADIUS = 0.1  # success on goal tasks whose termination is not the goal (Euclidean, obs space)
 
 
+def base_task(env_id: str | None) -> str | None:
+    """The gymnasium task an id names, namespace and goal wrapper stripped: ``madrep/MountainCarGoal-v0``,
+    ``MountainCarGoal-v0`` and ``MountainCar-v0`` all give ``MountainCar-v0``."""
+    if not env_id:
+        return None
+    name = env_id.split("/", 1)[1] if env_id.startswith("madrep/") else env_id
+    name = GOAL_ALIASES.get(name, name)
+    return BASE_TASKS.get(name, name)
+
+
 def make_goal_env(env_id: str, **kwargs: Any) -> gym.Env:
     """A goal-reaching env: a madrep id (grid worlds, goal tasks) or a classic-control / FetchReach alias."""
     from madrep.envs import make_env

@@ -65,6 +65,7 @@ class GridWorld(gym.Env):
         render_mode: str | None = None,
     ) -> None:
         self.grid_spec = spec
+        _check_kwargs(random_start=random_start, max_steps=max_steps, jitter=jitter, obs_mode=obs_mode)
         info = parse_layout(spec.layout)
         self.height, self.width = info["shape"]
         self.wall = info["wall"]
@@ -102,8 +103,6 @@ class GridWorld(gym.Env):
         self.jitter = float(jitter)
         if not 0.0 <= self.jitter < 0.5:
             raise BadInput(f"jitter must be in [0, 0.5), got {jitter}")
-        if obs_mode not in OBS_MODES:
-            raise BadInput(f"obs_mode must be one of {', '.join(OBS_MODES)}, got {obs_mode!r}")
         self.obs_mode = obs_mode
         self.render_mode = render_mode
         self.action_space = spaces.Discrete(4)
@@ -344,6 +343,18 @@ class GridWorld(gym.Env):
         if self.render_mode == "rgb_array":
             return render_rgb(self, self._state)
         return None
+
+
+def _check_kwargs(*, random_start: Any, max_steps: Any, jitter: Any, obs_mode: Any) -> None:
+    """BadInput for env keyword arguments of the wrong type (e.g. ``{"random_start": "yes please"}``)."""
+    if random_start is not None and not isinstance(random_start, (bool, np.bool_)):
+        raise BadInput(f"env_kwargs: random_start must be true, false or null, got {random_start!r}")
+    if max_steps is not None and (isinstance(max_steps, bool) or not isinstance(max_steps, (int, np.integer))):
+        raise BadInput(f"env_kwargs: max_steps must be an integer, got {max_steps!r}")
+    if isinstance(jitter, bool) or not isinstance(jitter, (int, float, np.number)) or not 0 <= float(jitter) < 1e6:
+        raise BadInput(f"env_kwargs: jitter must be a number >= 0, got {jitter!r}")
+    if obs_mode not in OBS_MODES:
+        raise BadInput(f"env_kwargs: obs_mode must be one of {', '.join(OBS_MODES)}, got {obs_mode!r}")
 
 
 def render_rgb(env: GridWorld, state: np.ndarray, cell: int = 8) -> np.ndarray:

@@ -35,6 +35,7 @@ class ShapingConfig:
     scale: float = option(1.0, "Multiplier of F (1 = eq. 8.6).")
     window: int = option(10, "Episodes in the moving average of the curves.", minimum=1)
     threads: int = option(1, "torch CPU threads (1: fastest for small MLPs).", minimum=1)
+    force: bool = option(False, "Shape with an embedding whose dataset came from another environment than --env.")
 
 
 def shaping_reward(d_s: np.ndarray, d_next: np.ndarray, gamma: float) -> np.ndarray:
@@ -105,7 +106,7 @@ def evaluate_shaping(embedding_run: str | os.PathLike, env_id: str, config: Shap
     from tqdm import tqdm
 
     from madrep.atomic import write_report
-    from madrep.envs.goal_env import make_goal_env
+    from madrep.envs.goal_env import base_task, make_goal_env
     from madrep.load import load_embedding
     from madrep.runs import check_obs_shape, set_threads
 
@@ -115,6 +116,9 @@ def evaluate_shaping(embedding_run: str | os.PathLike, env_id: str, config: Shap
     embedding = load_embedding(embedding_run)
     probe = make_goal_env(env_id)
     check_obs_shape(probe.observation_space.shape, embedding.obs_shape, f"--env {env_id}", str(embedding_run))
+    trained_on = (embedding.config.get("dataset") or {}).get("env_id")
+    if trained_on and base_task(trained_on) != base_task(env_id) and not cfg.force:
+        raise BadInput(f"{embedding_run}: learned on {trained_on}, not on --env {env_id}; pass --force to shape with it anyway")
     discrete = isinstance(probe.action_space, gym.spaces.Discrete)
     probe.close()
     base = "DDQN" if discrete else "DDPG"

@@ -47,7 +47,7 @@ class DynamicsConfig:
     lr: float = option(5e-4, "AdamW learning rate.", minimum=0.0)
     weight_decay: float = option(1e-2, "AdamW decoupled weight decay.", minimum=0.0)
     steps: int = option(10_000, "Gradient steps (thesis §8.2.3).", minimum=1)
-    holdout: float = option(0.1, "Fraction of episodes held out for the multi-step prediction errors.", minimum=0.0)
+    holdout: float = option(0.1, "Fraction of episodes held out for the multi-step prediction errors.", minimum=0.0, below=1.0)
     eval_horizons: tuple[int, ...] = option((1, 5, 10), "Multi-step prediction errors reported.", cli=False)
     log_every: int = option(250, "Steps between metric rows.", cli=False, minimum=1)
     seed: int = option(0, "Seed: same seed, same result on CPU.")

@@ -44,7 +44,7 @@ class GCSLConfig:
     weight_decay: float = option(0.0, "AdamW weight decay.", minimum=0.0)
     steps: int = option(10_000, "Gradient steps.", minimum=1)
     continuous_loss: str = option("mse", "Box actions: mse or gaussian (NLL with learned sigma).", choices=CONTINUOUS_LOSSES)
-    holdout: float = option(0.1, "Fraction of episodes held out for the validation loss.", minimum=0.0)
+    holdout: float = option(0.1, "Fraction of episodes held out for the validation loss.", minimum=0.0, below=1.0)
     log_every: int = option(250, "Steps between metric rows.", cli=False, minimum=1)
     seed: int = option(0, "Seed: same seed, same result on CPU.")
     threads: int = option(1, "torch CPU threads (1: fastest for small MLPs).", minimum=1)

@@ -228,13 +228,18 @@ def train_embedding(
             raise RunDirError(f"{run.path}: run already finished (summary.json exists); nothing to resume")
         ck = run.load_checkpoint()
         if ck is not None:
-            net.load_state_dict(ck["net"])
-            opt.load_state_dict(ck["opt"])
-            sched.load_state_dict(ck["sched"])
-            objective.load_state_dict(ck["objective"])
-            rng.bit_generator.state = json.loads(ck["rng"])
-            torch.set_rng_state(ck["torch_rng"])
-            start_step, elapsed = int(ck["step"]), float(ck["elapsed"])
+            try:
+                net.load_state_dict(ck["net"])
+                opt.load_state_dict(ck["opt"])
+                sched.load_state_dict(ck["sched"])
+                objective.load_state_dict(ck["objective"])
+                rng.bit_generator.state = json.loads(ck["rng"])
+                torch.set_rng_state(ck["torch_rng"])
+                start_step, elapsed = int(ck["step"]), float(ck["elapsed"])
+            except (KeyError, TypeError, ValueError, RuntimeError, AttributeError, IndexError) as e:
+                what = f"missing {e}" if isinstance(e, KeyError) else str(e).splitlines()[0][:120]
+                raise RunDirError(f"{run.path / 'checkpoint.pt'}: not a checkpoint of this run ({type(e).__name__}: {what}); "
+                                  "rerun with --overwrite") from None
             run.truncate_metrics(start_step)
 
     def save_checkpoint(step: int) -> None:
