@@ -66,6 +66,8 @@ def check_config(config: Any) -> None:
         number = isinstance(v, (int, float)) and not isinstance(v, bool)
         if lo is not None and number and v < lo:
             raise BadInput(f"{name}: must be at least {lo:g}, got {v}")
+        if lo is not None and isinstance(v, tuple) and (not v or min(v) < lo):
+            raise BadInput(f"{name}: every value must be at least {lo:g}, got {','.join(map(str, v)) or 'none'}")
         hi = f.metadata.get("below")
         if hi is not None and number and v >= hi:
             raise BadInput(f"{name}: must be below {hi:g}, got {v}")

@@ -112,3 +112,75 @@ def test_report_never_overwrites_a_run_and_overwrite_never_deletes_foreign_folde
     assert "existing file" in capsys.readouterr().err
     assert main(["train-embedding", str(src), "--out", str(tmp_path / ("n" * 300)), "--steps", "5", "-q"]) == 2
     assert "255 bytes" in capsys.readouterr().err
+
+
+@pytest.fixture(scope="module")
+def small(tmp_path_factory):
+    from madrep.collect.grid_walks import grid_random_walks
+    from madrep.data import write_dataset
+    import madrep.envs as E
+    from madrep.train import EmbeddingConfig, train_embedding
+
+    root = tmp_path_factory.mktemp("opts")
+    ds = grid_random_walks(E.make("madrep/FourRooms-v0", random_start=True, goal=None, max_steps=12).unwrapped, 8, seed=0)
+    src = write_dataset(ds, root / "d.hdf5", env_id="madrep/FourRooms-v0")
+    from madrep.data import load_dataset
+
+    train_embedding(load_dataset(src), root / "emb", EmbeddingConfig(steps=10, eval_every=10, dim=8, hidden=16), progress=False)
+    return root, str(src), str(root / "emb")
+
+
+BAD_OPTIONS = [
+    (["train-dynamics", "{src}", "--embedding", "{emb}", "--out", "{out}", "--lr", "nan"], "--lr"),
+    (["train-dynamics", "{src}", "--embedding", "{emb}", "--out", "{out}", "--lr", "-1"], "--lr"),
+    (["train-dynamics", "{src}", "--embedding", "{emb}", "--out", "{out}", "--weight-decay", "nan"], "--weight-decay"),
+    (["train-dynamics", "{src}", "--embedding", "{emb}", "--out", "{out}", "--holdout", "1.0"], "--holdout"),
+    (["train-dynamics", "{src}", "--embedding", "{emb}", "--out", "{out}", "--layers", "-1"], "--layers"),
+    (["train-dynamics", "{src}", "--embedding", "{emb}", "--out", "{out}", "--steps", "20", "--lr", "1e6", "-q"], "diverged"),
+    (["train-gcsl", "{src}", "--out", "{out}", "--lr", "nan"], "--lr"),
+    (["train-gcsl", "{src}", "--out", "{out}", "--holdout", "-0.5"], "--holdout"),
+    (["train-gcsl", "{src}", "--out", "{out}", "--horizon", "0"], "--horizon"),
+    (["train-gcsl", "{src}", "--out", "{out}", "--hidden", "0"], "--hidden"),
+    (["train-gcsl", "{src}", "--out", "{out}", "--hidden", "a,b"], "comma-separated"),
+    (["train-compression", "{src}", "--regions", "2", "--out", "{out}", "--w-h", "nan"], "--w-h"),
+    (["train-compression", "{src}", "--regions", "2", "--out", "{out}", "--w-d", "nan"], "--w-d"),
+    (["train-compression", "{src}", "--regions", "2", "--out", "{out}", "--lr", "1e6", "--steps", "50", "--restarts", "1", "-q"], "diverged"),
+    (["train-compression", "{src}", "--regions", "2", "--out", "{out}", "--bins", "-7"], "--bins"),
+    (["train-embedding", "{src}", "--out", "{out}", "--lr", "-1"], "--lr"),
+    (["train-embedding", "{src}", "--out", "{out}", "--weight-decay", "nan"], "--weight-decay"),
+    (["train-embedding", "{src}", "--out", "{out}", "--steps", "abc"], "--steps"),
+    (["train-embedding", "{src}", "--out", "{out}", "--objective", "nope"], "--objective"),
+    (["eval", "bottleneck", "--embedding", "{emb}", "--dataset", "{src}", "--max-states", "0"], "--max-states"),
+    (["eval", "plan-dist", "--embedding", "{emb}", "--dynamics", "{emb}", "--env", "madrep/GridWorld40-v0", "--horizon", "0"], "--horizon"),
+    (["eval", "shaping", "--embedding", "{emb}", "--env", "MountainCarGoal-v0", "--scale", "nan"], "--scale"),
+    (["eval", "shaping", "--embedding", "{emb}", "--env", "MountainCarGoal-v0", "--steps", "10", "--seeds", "1"], "--force"),
+    (["collect", "--env", "CartPole-v1", "--policy", "ddqn", "--episodes", "2", "--out", "{out}.hdf5", "--lr", "nan"], "--lr"),
+    (["collect", "--env", "madrep/GridWorld40-v0", "--episodes", "2", "--out", "{out}.hdf5", "--format", "npz"], "suffix"),
+    (["collect", "--env", "madrep/GridWorld40-v0", "--episodes", "2", "--out", "{out}", "--env-kwargs", '{"random_start": "yes please"}'], "random_start"),
+    (["collect", "--env", "madrep/GridWorld40-v0", "--episodes", "2", "--out", "madrep/../../escape-v0"], "'..'"),
+]
+
+
+@pytest.mark.parametrize("argv,needle", BAD_OPTIONS)
+def test_bad_option_values_exit_2_naming_them(small, tmp_path, capsys, argv, needle):
+    root, src, emb = small
+    argv = [a.replace("{src}", src).replace("{emb}", emb).replace("{out}", str(tmp_path / "out")) for a in argv]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and needle in err, err
+    assert not (tmp_path / "out" / "summary.json").exists()
+
+
+@pytest.mark.parametrize("state", ["{}", "tensor", "wrong-shape"])
+def test_resume_refuses_a_checkpoint_that_is_not_this_runs(small, tmp_path, capsys, state):
+    import torch
+
+    root, src, emb = small
+    out = tmp_path / "run"
+    assert main(["train-embedding", src, "--out", str(out), "--steps", "40", "--checkpoint-every", "20", "-q"]) == 0
+    (out / "summary.json").unlink()
+    bad = {"{}": {}, "tensor": torch.zeros(3), "wrong-shape": {"net": {"encoder.net.0.weight": torch.zeros(2, 2)}}}[state]
+    torch.save(bad, out / "checkpoint.pt")
+    assert main(["train-embedding", src, "--out", str(out), "--steps", "40", "--checkpoint-every", "20", "-q", "--resume"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "checkpoint.pt" in err, err

@@ -38,7 +38,7 @@ class GCSLConfig:
 
     horizon: int | None = option(None, "Largest relabelling offset k (and TVP horizon H). Default: the longest episode.", minimum=1)
     tvp: bool = option(False, "GCSL-TVP: condition on the remaining horizon h (default: plain GCSL).")
-    hidden: tuple[int, ...] = option((256, 256), "Hidden layer widths, comma-separated.")
+    hidden: tuple[int, ...] = option((256, 256), "Hidden layer widths, comma-separated.", minimum=1)
     batch_size: int = option(512, "Relabelled samples per step.", minimum=1)
     lr: float = option(5e-4, "AdamW learning rate.", minimum=0.0)
     weight_decay: float = option(0.0, "AdamW weight decay.", minimum=0.0)
