@@ -4,7 +4,7 @@
 defaults (3000 steps, seed 0), with and without jitter 0.3, and the thesis ch. 8 objective
 (td-regression). Exact MAD over all ordered state pairs, queried at the noise-free cell observations.
 
-    python benchmarks/embedding_table.py [--worlds EmptyGridWorld-v0 ...] [--columns default jitter td-regression]
+    python benchmarks/embedding_table.py [--worlds EmptyGridWorld-v0 ...] [--columns default jitter td-regression] [--set head_groups=4]
 """
 from __future__ import annotations
 
@@ -23,6 +23,8 @@ def main() -> None:
     p.add_argument("--worlds", nargs="+", default=list(WORLDS))
     p.add_argument("--columns", nargs="+", default=list(COLUMNS), choices=list(COLUMNS))
     p.add_argument("--steps", type=int, default=3000)
+    p.add_argument("--set", nargs="*", default=[], metavar="FIELD=VALUE",
+                   help="EmbeddingConfig overrides for every column, e.g. head_groups=4 (JSON values)")
     args = p.parse_args()
     torch.set_num_threads(1)
     import madrep.envs as envs
@@ -30,6 +32,9 @@ def main() -> None:
     from madrep.tables import format_table
     from madrep.train import EmbeddingConfig, train_embedding
 
+    import json
+
+    overrides = {k: json.loads(v) for k, v in (item.split("=", 1) for item in args.set)}
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for world in args.worlds:
@@ -39,7 +44,7 @@ def main() -> None:
                 options, jitter = COLUMNS[col]
                 env = envs.make(world, random_start=True, goal=None, max_steps=100, jitter=jitter).unwrapped
                 ds = grid_random_walks(env, 300, seed=1)
-                run = train_embedding(ds, Path(tmp) / f"{world}-{col}", EmbeddingConfig(steps=args.steps, eval_every=args.steps, **options),
+                run = train_embedding(ds, Path(tmp) / f"{world}-{col}", EmbeddingConfig(steps=args.steps, eval_every=args.steps, **{**overrides, **options}),
                                       eval_graph=graph, progress=False)
                 s = run.read_summary()
                 row.append(f"{s['eval_pearson']:.4f} / {s['eval_spearman']:.4f} / {s['eval_ratio_cv']:.3f} ({s['objective']})")
