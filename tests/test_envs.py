@@ -117,6 +117,17 @@ def test_fetch_reach_xyz_observes_the_gripper_position():
     assert info2["goal_distance"] == pytest.approx(float(np.linalg.norm(o2 - info["goal"])), abs=1e-5)
 
 
+@pytest.mark.skipif(not HAS_ROBOTICS, reason="gymnasium_robotics not installed")
+def test_fetch_reach_creation_prints_no_adroit_notice():
+    # A fresh interpreter: gymnasium-robotics prints its notice only on its first import.
+    code = ("import madrep.envs as E; o, _ = E.make('madrep/FetchReachXYZGoal-v0').reset(seed=0); "
+            "print(o.shape, round(float(o[0]), 3))")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.split() == ["(3,)", "1.342"]  # the env really was made and reset
+    assert "Adroit" not in res.stderr and "reward functions were updated" not in res.stderr, res.stderr
+
+
 def test_fetch_reach_without_robotics_is_bad_input(monkeypatch):
     for mod in [m for m in sys.modules if m.startswith("gymnasium_robotics")]:
         monkeypatch.delitem(sys.modules, mod)

@@ -9,6 +9,9 @@ madrep[robotics]``), imported lazily so that ``import madrep`` never imports muj
 """
 from __future__ import annotations
 
+import contextlib
+import io
+import sys
 from typing import Any
 
 import gymnasium as gym
@@ -86,6 +89,24 @@ class PendulumGoal(_GoalMixin, PendulumEnv):
     GOAL_ID = "PendulumGoal-v0"
 
 
+# gymnasium-robotics prints this notice (through farama_notifications, with print(file=sys.stderr), not
+# a warning) on its first import; it concerns the Adroit hand tasks, which madrep does not use.
+_ADROIT_NOTICE = "environment's reward functions were updated"
+
+
+def _import_fetch_reach():
+    """Import gymnasium-robotics' FetchReach, dropping only its unrelated Adroit-hand notice from stderr."""
+    buf = io.StringIO()
+    try:
+        with contextlib.redirect_stderr(buf):
+            from gymnasium_robotics.envs.fetch.reach import MujocoFetchReachEnv
+    finally:
+        rest = "".join(line for line in buf.getvalue().splitlines(keepends=True) if _ADROIT_NOTICE not in line)
+        if rest:
+            sys.stderr.write(rest)
+    return MujocoFetchReachEnv
+
+
 class FetchReachGoal(gym.Env):
     """FetchReach with a flat Box observation (gripper position first) and a goal per episode.
 
@@ -100,7 +121,7 @@ class FetchReachGoal(gym.Env):
 
     def __init__(self, render_mode: str | None = None, **kwargs) -> None:
         try:
-            from gymnasium_robotics.envs.fetch.reach import MujocoFetchReachEnv
+            MujocoFetchReachEnv = _import_fetch_reach()
         except ImportError as e:
             raise BadInput(f"FetchReachGoal-v0 needs gymnasium-robotics: pip install madrep[robotics] (import failed: {e})") from None
         self._env = MujocoFetchReachEnv(reward_type="sparse", render_mode=render_mode, **kwargs)
