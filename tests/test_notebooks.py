@@ -1,0 +1,75 @@
+"""The notebooks are part of the interface: each runs end to end in quick mode and prints real numbers.
+
+Every notebook is executed with nbclient (a fresh kernel) from an empty temporary working directory, with
+``MADREP_QUICK=1`` (the tiny budgets documented in each notebook's first cells) and ``MADREP_RUNS`` pointing at a
+temporary folder. A cell error fails the test; so does a printed number outside its range.
+"""
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import nbformat
+import pytest
+from nbclient import NotebookClient
+
+NOTEBOOKS = Path(__file__).resolve().parents[1] / "notebooks"
+NUM = r"(-?\d+(?:\.\d+)?)"
+
+
+def _execute(name: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> str:
+    """Run notebooks/NAME.ipynb in quick mode; return everything its cells printed to stdout."""
+    cwd, runs = tmp_path / "cwd", tmp_path / "runs"
+    cwd.mkdir()
+    monkeypatch.setenv("MADREP_QUICK", "1")
+    monkeypatch.setenv("MADREP_RUNS", str(runs))
+    monkeypatch.delenv("MADREP_FULL", raising=False)
+    monkeypatch.setenv("MPLBACKEND", "Agg")
+    nb = nbformat.read(NOTEBOOKS / f"{name}.ipynb", as_version=4)
+    NotebookClient(nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(cwd)}}).execute()
+    # The one run-folder rule: everything under $MADREP_RUNS/<notebook>/quick, nothing in the working directory.
+    assert list(cwd.iterdir()) == []
+    assert [p.name for p in runs.iterdir()] == [name] and [p.name for p in (runs / name).iterdir()] == ["quick"]
+    assert any((runs / name / "quick").iterdir())
+    return "".join(o.get("text", "") for c in nb.cells if c.cell_type == "code" for o in c.outputs
+                   if o.output_type == "stream" and o.name == "stdout")
+
+
+def test_goal_reaching_notebook(tmp_path, monkeypatch):
+    out = _execute("goal_reaching", tmp_path, monkeypatch)
+    assert out.startswith("quick {'emb': 300,")
+    # Fig. 8.3: GridWorld40 (distance in cells) then FetchReach (in metres), Plan-Dist / GCSL / GCSL-TVP each.
+    rows = re.findall(rf"^(Plan-Dist|GCSL|GCSL-TVP)\s+success {NUM}\s+final distance {NUM}( m)?", out, re.M)
+    assert [r[0] for r in rows] == ["Plan-Dist", "GCSL", "GCSL-TVP"] * 2 and [r[3] for r in rows] == [""] * 3 + [" m"] * 3
+    for _, success, dist, _ in rows:
+        assert 0.0 <= float(success) <= 1.0 and float(dist) >= 0.0
+    # Fig. 8.2: MountainCar returns of all five methods (shaping ran), each within an episode's range.
+    rets = re.findall(rf"^(\S+)\s+mean return\s+{NUM}\s+\(dataset {NUM}\)", out, re.M)
+    assert [r[0] for r in rets] == ["Plan-Dist", "GCSL", "GCSL-TVP", "DDQN", "DDQN-PR"]
+    for _, ret, data in rets:
+        assert -200.0 <= float(ret) <= 0.0 and -200.0 <= float(data) <= 0.0
+
+
+def test_mad_embeddings_notebook(tmp_path, monkeypatch):
+    out = _execute("mad_embeddings", tmp_path, monkeypatch)
+    assert out.startswith("quick {'steps': 200, 'walks': 100}")
+    fig71 = dict(re.findall(rf"^(keydoor-l1-2d|keydoor-default) \{{'eval_pearson': {NUM}", out, re.M))
+    assert set(fig71) == {"keydoor-l1-2d", "keydoor-default"}
+    assert float(fig71["keydoor-default"]) > 0.9  # the default embedding learns KeyDoorGridWorld's MAD even in 200 steps
+    fig73 = re.findall(rf"final MSE {NUM}\s+Pearson {NUM}", out)
+    assert len(fig73) == 2 and all(float(mse) >= 0.0 and -1.0 <= float(r) <= 1.0 for mse, r in fig73)
+    assert float(fig73[1][0]) < float(fig73[0][0])  # default objective: lower MSE than the thesis Wide Norm objective
+
+
+def test_partitions_notebook(tmp_path, monkeypatch):
+    out = _execute("partitions", tmp_path, monkeypatch)
+    assert out.startswith("quick {'steps': 200,")
+    regions = [int(n) for n in re.findall(r"^n_regions\s+(\d+)", out, re.M)]
+    assert regions == [9, 2, 9]  # NineRooms0 compression, KeyDoor0 compression, four-room centroid partition
+    aris = [float(a) for a in re.findall(rf"^ari\s+{NUM}", out, re.M)]
+    assert len(aris) == 3 and all(-1.0 <= a <= 1.0 for a in aris)
+    curve = re.findall(rf"^\s+(50|200)\s+{NUM}\s+{NUM}", out, re.M)
+    assert [c[0] for c in curve] == ["50", "200"] and all(0.0 <= float(c[1]) <= 1.0 for c in curve)
+    # Fig. 7.2: learned-MAD centrality ranks KeyDoorGridWorld's states like the exact MAD does.
+    rho = re.findall(rf"^spearman_vs_exact_closeness\s+{NUM}", out, re.M)
+    assert len(rho) == 1 and float(rho[0]) > 0.9
