@@ -73,3 +73,18 @@ def test_partitions_notebook(tmp_path, monkeypatch):
     # Fig. 7.2: learned-MAD centrality ranks KeyDoorGridWorld's states like the exact MAD does.
     rho = re.findall(rf"^spearman_vs_exact_closeness\s+{NUM}", out, re.M)
     assert len(rho) == 1 and float(rho[0]) > 0.9
+
+
+@pytest.mark.parametrize("name", ["goal_reaching", "mad_embeddings", "partitions"])
+def test_notebook_run_folder_default_ignores_the_working_directory(name, tmp_path, monkeypatch):
+    """Without MADREP_RUNS, runs go to <repo root>/runs/notebooks/<notebook>/<mode>, from any working directory."""
+    monkeypatch.delenv("MADREP_RUNS", raising=False)
+    monkeypatch.delenv("MADREP_FULL", raising=False)
+    monkeypatch.setenv("MADREP_QUICK", "1")
+    nb = nbformat.read(NOTEBOOKS / f"{name}.ipynb", as_version=4)
+    first = next(i for i, c in enumerate(nb.cells) if c.cell_type == "code")
+    nb.cells = nb.cells[: first + 1] + [nbformat.v4.new_code_cell("print(globals().get('ROOT') or RUNS)")]
+    NotebookClient(nb, timeout=120, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}).execute()
+    printed = nb.cells[-1].outputs[0]["text"].strip()
+    want = NOTEBOOKS.parent / "runs" / "notebooks" / name / "quick"
+    assert Path(printed) == want and want.is_dir() and list(tmp_path.iterdir()) == []
