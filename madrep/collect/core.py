@@ -119,7 +119,7 @@ def collect(
     if dest.exists() and not overwrite:
         raise BadInput(f"{dest}: already exists (pass --overwrite to replace it)")
 
-    from tqdm.auto import tqdm
+    from tqdm import tqdm  # not tqdm.auto: it warns in a notebook kernel without ipywidgets
 
     bar = tqdm(total=episodes + warmup_episodes, unit="ep", desc=f"collect {policy}", disable=not progress or not sys.stderr.isatty(),
                dynamic_ncols=True, leave=False)

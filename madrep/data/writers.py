@@ -186,7 +186,7 @@ def _default_id(path: Path) -> str:
 
 
 def _episodes(ds: Dataset, progress: bool, what: str) -> Any:
-    from tqdm.auto import tqdm
+    from tqdm import tqdm  # not tqdm.auto (warns in notebook kernels without ipywidgets)
 
     return tqdm(range(ds.n_episodes), desc=what, unit="ep", disable=not progress, leave=False)
 
