@@ -123,7 +123,7 @@ def collect(
     dest = _destination(out, format)
     check_replace(dest, overwrite)
 
-    from tqdm.auto import tqdm
+    from tqdm import tqdm  # not tqdm.auto: it warns in a notebook kernel without ipywidgets
 
     bar = tqdm(total=episodes + warmup_episodes, unit="ep", desc=f"collect {policy}", disable=not progress or not sys.stderr.isatty(),
                dynamic_ncols=True, leave=False)
