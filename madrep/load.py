@@ -9,6 +9,7 @@ malformed run raises :class:`~madrep.errors.RunDirError` (one line, exit status 
 from __future__ import annotations
 
 import os
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -22,9 +23,17 @@ from madrep.runs import RunDir
 
 
 def _as_input(a: np.ndarray | torch.Tensor) -> torch.Tensor:
-    """Observations as the encoders take them: uint8 stays (images), everything else float32."""
-    t = a if torch.is_tensor(a) else torch.as_tensor(np.asarray(a))
-    return t if t.dtype == torch.uint8 else t.float()
+    """Observations as the encoders take them: uint8 stays (images), everything else float32.
+
+    Read-only arrays (a memory-mapped or loaded dataset) are wrapped without a copy: the encoders
+    never write to their input, so torch's warning about non-writable arrays does not apply.
+    """
+    if not torch.is_tensor(a):
+        a = np.asarray(a)
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message="The given NumPy array is not writable")
+            a = torch.as_tensor(a)
+    return a if a.dtype == torch.uint8 else a.float()
 
 
 # --------------------------------------------------------------------------- embedding

@@ -226,3 +226,15 @@ def test_auto_on_continuous_states_uses_thesis_ch8(tmp_path):
     x, y = ds.observations[i], ds.observations[j]
     d = np.asarray(emb.distance(x, y))
     assert np.corrcoef(d, np.abs(x - y).max(1))[0, 1] >= 0.9
+
+
+def test_rooms_in_a_one_way_cycle(tmp_path):
+    """Going back means going all the way round: the default (graph, two max-mean groups) keeps it."""
+    import madrep.envs as E
+
+    graph = E.exact_mad("OneWayRooms-v0", random_start=True, goal=None)
+    ds = grid_random_walks(E.make("OneWayRooms-v0", random_start=True, goal=None, max_steps=100).unwrapped, 300, seed=1)
+    run = train_embedding(ds, tmp_path / "r", EmbeddingConfig(steps=2000, eval_every=2000), eval_graph=graph, progress=False)
+    s = run.read_summary()
+    assert s["objective"] == "graph" and run.read_config()["arch"]["head_groups"] == 2
+    assert s["eval_pearson"] >= 0.99 and s["eval_ratio_cv"] <= 0.06, s

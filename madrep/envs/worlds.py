@@ -57,6 +57,22 @@ def rooms_layout(heights: Sequence[int], band_widths: Sequence[Sequence[int]]) -
 
 
 # ---------------------------------------------------------------------- layouts
+ONE_WAY_ROOMS = (  # four rooms joined in a cycle by one-way doors: top-left -> top-right -> bottom-right -> bottom-left -> top-left
+    "#############",
+    "#.....#.....#",
+    "#.....#.....#",
+    "#.....>.....#",
+    "#.....#.....#",
+    "#.....#.....#",
+    "##^#######v##",
+    "#.....#.....#",
+    "#.....#.....#",
+    "#.....<.....#",
+    "#.....#.....#",
+    "#.....#.....#",
+    "#############",
+)
+
 FOUR_ROOMS = (  # Sutton, Precup & Singh (1999); thesis §3.2
     "#############",
     "#S....#.....#",
@@ -270,6 +286,13 @@ class SlipperyGrid(_World):
                     description="10x10, 20% random actions, one-way gates, random starts, reward-free")
 
 
+class OneWayRooms(_World):
+    """Four 5x5 rooms joined in a cycle by one-way doors (going back means going all the way round), random starts, reward-free."""
+
+    SPEC = GridSpec(ONE_WAY_ROOMS, random_start=True, max_steps=100,
+                    description="four rooms in a one-way cycle of doors, random starts, reward-free")
+
+
 class CorridorMaze(_World):
     """15×15 perfect maze of dead-end corridors (Euclidean distance misleads), random starts, reward-free."""
 
@@ -282,6 +305,6 @@ WORLDS: dict[str, type[GridWorld]] = {
     for cls in (
         EmptyGridWorld, KeyDoorGridWorld, KeyDoor0, KeyDoor, NineRooms0, NineRooms1, NineRooms2, NineRooms3,
         NineRoomsImbalanced, NineRoomsGeometric, FourRooms, KeyDoorTreasure1, KeyDoorTreasure2, GridWorld40,
-        CliffWalking, OneWayMaze, SlipperyGrid, CorridorMaze,
+        CliffWalking, OneWayMaze, SlipperyGrid, CorridorMaze, OneWayRooms,
     )
 }

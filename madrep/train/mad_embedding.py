@@ -51,7 +51,8 @@ class EmbeddingConfig:
                        "(asymmetric Wide Norm) | widenorm-sym. '': the objective's own (maxmean; l1 for td-regression and "
                        "td-discounted; thesis-ch7-wide always uses widenorm).", choices=("", *HEADS))
     dim: int = option(64, "Embedding dimension (thesis §8.2.2).", minimum=1)
-    head_groups: int = option(1, "maxmean head: the embedding is split into this many max-mean groups, summed.", minimum=1)
+    head_groups: int = option(0, "maxmean head: the embedding is split into this many max-mean groups, summed (0: the "
+                              "objective's own, 2 for graph, 1 otherwise).", minimum=0)
     head_alpha: float = option(0.75, "maxmean / Wide Norm heads: alpha of the max-mean reduction.", minimum=0.0)
     hidden: int = option(128, "Width of the MLP's hidden layers.", minimum=1)
     layers: int = option(2, "Number of hidden layers of the MLP.", minimum=1)
@@ -110,7 +111,7 @@ def architecture(config: EmbeddingConfig, dataset: Dataset, objective: str, forc
         "layers": config.layers,
         "bins": 0 if image else bins,
         "head": head,
-        "head_groups": config.head_groups,
+        "head_groups": config.head_groups or cls.default_head_groups,
         "head_alpha": config.head_alpha,
         "live": [] if image else [bool(x) for x in (stats["high"] - stats["low"] > 1e-6)],
         "scale": 1.0 / 255.0 if dataset.observations.dtype == np.uint8 else 1.0,

@@ -110,6 +110,7 @@ class Objective:
     aliases: ClassVar[dict[str, dict[str, Any]]] = {}  # alias -> options it forces, e.g. {"head": "widenorm"}
     default_lr: ClassVar[float] = 3e-3
     default_head: ClassVar[str] = "maxmean"
+    default_head_groups: ClassVar[int] = 1  # max-mean groups when --head-groups is 0
     auto_bins: ClassVar[int | None] = None  # radial-basis bins when `auto` picks it (None: by observation size)
     pairs_per_step: ClassVar[int] = 1  # pairs seen per step, in units of the batch (for pairs/s)
 
@@ -246,6 +247,9 @@ class ObservedGraph(Objective):
     """
 
     name = "graph"
+    # two max-mean groups: rooms joined in a cycle by one-way doors 0.998 / ratio CV 0.037 (one group
+    # 0.984 / 0.061); the six thesis grids stay >= 0.998 (benchmarks/embedding_table.py --set head_groups=2)
+    default_head_groups = 2
 
     def __init__(self, config: "EmbeddingConfig", dataset: Dataset, rng: np.random.Generator, facts: DataFacts) -> None:
         super().__init__(config, dataset, rng, facts)
