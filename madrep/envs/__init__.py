@@ -18,6 +18,7 @@ import numpy as np
 
 from madrep.errors import BadInput
 
+from .continuous import CONTINUOUS_WORLDS
 from .goal_tasks import GOAL_TASKS
 from .grid import GridSpec, GridWorld
 from .mad import StateGraph, all_pairs_mad, grid_state_graph
@@ -34,6 +35,7 @@ __all__ = [
 def _descriptions() -> dict[str, str]:
     out = {name: cls.SPEC.description for name, cls in WORLDS.items()}
     out.update({name: desc for name, (_, _, desc) in GOAL_TASKS.items()})
+    out.update({name: cls.DESCRIPTION for name, cls in CONTINUOUS_WORLDS.items()})
     return out
 
 
@@ -47,17 +49,21 @@ def register_envs() -> None:
         env_id = f"{NAMESPACE}/{name}"
         if env_id not in gym.registry:
             gym.register(id=env_id, entry_point=entry, max_episode_steps=steps)
+    for name, cls in CONTINUOUS_WORLDS.items():
+        env_id = f"{NAMESPACE}/{name}"
+        if env_id not in gym.registry:
+            gym.register(id=env_id, entry_point=f"{cls.__module__}:{cls.__name__}")
 
 
 def env_ids() -> list[str]:
     """Every registered madrep env id, without the namespace."""
-    return list(WORLDS) + list(GOAL_TASKS)
+    return list(WORLDS) + list(GOAL_TASKS) + list(CONTINUOUS_WORLDS)
 
 
 def full_id(env_id: str) -> str:
     """``madrep/<name>`` for a madrep env name (with or without the namespace); BadInput if unknown."""
     name = env_id.split("/", 1)[1] if env_id.startswith(NAMESPACE + "/") else env_id
-    if name not in WORLDS and name not in GOAL_TASKS:
+    if name not in WORLDS and name not in GOAL_TASKS and name not in CONTINUOUS_WORLDS:
         raise BadInput(f"unknown env {env_id!r}; known: {', '.join(env_ids())}")
     return f"{NAMESPACE}/{name}"
 

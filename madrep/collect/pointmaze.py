@@ -1,0 +1,88 @@
+"""Navigate-style and random-action datasets of gymnasium-robotics point mazes.
+
+``navigate``: a noisy waypoint controller (what OGBench's and D4RL's maze generators do): each
+episode starts where the env resets it, draws a random goal cell, follows the BFS route over cells
+by PD steering to the centre of the next cell on the route, a = clip(kp (c - x) - kd v + N(0, sigma^2)),
+and draws a new goal cell whenever it reaches the goal. ``random``: uniform actions in [-1, 1]^2.
+The recorded observation is the ball's (x, y) (``obs['observation'][:2]``).
+
+The controller is vectorised over a batch of env copies stepped together (MuJoCo steps each copy;
+everything else is array code).
+"""
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from madrep.envs.pointmaze import as_maze_map, bfs_next_cell, cell_maze
+from madrep.errors import BadInput
+
+POLICIES = ("navigate", "random")
+
+
+def make_point_maze(maze: Any, seed: int | None = None, **kwargs: Any):
+    """A gymnasium-robotics PointMazeEnv on ``maze`` (name, gymnasium id or maze_map), continuing, no time limit."""
+    import gymnasium as gym
+    import gymnasium_robotics  # noqa: F401  (registers the envs)
+    from gymnasium_robotics.envs.maze.point_maze import PointMazeEnv
+
+    del gym
+    return PointMazeEnv(maze_map=as_maze_map(maze), continuing_task=True, reset_target=False, **kwargs)
+
+
+def collect_point_maze(maze: Any, policy: str, episodes: int, steps: int, *, seed: int = 0, noise: float = 0.5,
+                       kp: float = 10.0, kd: float = 1.0, n_envs: int = 16, metadata: dict | None = None):
+    """Roll out ``episodes`` episodes of ``steps`` steps of ``policy`` (navigate | random) on a point maze.
+
+    Returns a :class:`madrep.data.Dataset` of (x, y) observations, float32 actions, zero rewards, every
+    episode truncated.
+    """
+    from madrep.data import Dataset
+
+    if policy not in POLICIES:
+        raise BadInput(f"--policy: unknown point-maze policy {policy!r} (choose from {', '.join(POLICIES)})")
+    if episodes <= 0 or steps <= 0:
+        raise BadInput("episodes and steps must be positive")
+    truth = cell_maze(maze)
+    nxt = bfs_next_cell(truth) if policy == "navigate" else None
+    rng = np.random.default_rng(seed)
+    n_envs = max(1, min(n_envs, episodes))
+    envs = [make_point_maze(maze) for _ in range(n_envs)]
+    obs_all = np.zeros((episodes, steps + 1, 2), np.float32)
+    act_all = np.zeros((episodes, steps, 2), np.float32)
+    for e0 in range(0, episodes, n_envs):
+        batch = list(range(e0, min(e0 + n_envs, episodes)))
+        state = np.zeros((len(batch), 4))
+        for k, e in enumerate(batch):
+            o, _ = envs[k].reset(seed=int(rng.integers(2**31 - 1)))
+            state[k] = o["observation"]
+        goal = rng.integers(truth.n_states, size=len(batch))
+        last = np.maximum(truth.cell_of(state[:, :2]), 0)
+        obs_all[batch, 0] = state[:, :2]
+        for t in range(steps):
+            if policy == "navigate":
+                cur = truth.cell_of(state[:, :2])
+                cur = np.where(cur >= 0, cur, last)
+                last = cur
+                reached = cur == goal
+                goal = np.where(reached, rng.integers(truth.n_states, size=len(batch)), goal)
+                target = truth.observations[nxt[cur, goal]].astype(np.float64)
+                a = kp * (target - state[:, :2]) - kd * state[:, 2:4] + rng.normal(0.0, noise, size=(len(batch), 2))
+            else:
+                a = rng.uniform(-1.0, 1.0, size=(len(batch), 2))
+            a = np.clip(a, -1.0, 1.0).astype(np.float32)
+            for k in range(len(batch)):
+                o, *_ = envs[k].step(a[k])
+                state[k] = o["observation"]
+            obs_all[batch, t + 1] = state[:, :2]
+            act_all[batch, t] = a
+    for env in envs:
+        env.close()
+    n = episodes * steps
+    return Dataset(
+        observations=obs_all.reshape(-1, 2), actions=act_all.reshape(-1, 2), rewards=np.zeros(n, np.float32),
+        terminations=np.zeros(n, bool), truncations=np.tile(np.arange(steps) == steps - 1, episodes),
+        step_offsets=np.arange(episodes + 1, dtype=np.int64) * steps,
+        metadata={"policy": f"pointmaze-{policy}", "maze_map": as_maze_map(maze), "noise": noise, "seed": seed, **(metadata or {})},
+    )

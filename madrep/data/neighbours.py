@@ -1,0 +1,234 @@
+"""A directed stitching graph over continuous observations, and shortest paths on it (no models here).
+
+Where no observation repeats, the dataset's own transition graph is a set of disjoint chains: the
+trajectories never meet. This module links them:
+
+1. **Nodes.** Observations are scaled by the per-coordinate one-step displacement (one unit = one
+   typical action) and binned into voxels of ``voxel`` units (a fraction of a step): observations of
+   one voxel are one node. This also bounds the graph: its size is the covered volume, not the
+   number of transitions (the voxel grows when there are more than ``max_nodes`` nodes).
+2. **Trajectory edges** u -> v for every observed step s_j -> s_{j+1} that changes node, cost 1.
+3. **Stitching edges** u' -> v for every trajectory edge u -> v and every node u' whose centre is
+   within ``stitch`` x |c_v - c_u| of c_u: an observation near s_j reaches s_j's successor in about
+   one step. The radius is *relative to the step itself*, so the stitched move s_i -> s_{j+1} always
+   points the way the observed one did (its component along c_v - c_u is at least
+   (1 - stitch) |c_v - c_u| > 0): edges stay directed, and one-way dynamics stay one-way (a
+   symmetric neighbourhood graph would let a path walk back through a one-way gate).
+
+Shortest paths are BFS (unit costs) from K sampled source nodes, forwards (d(source -> v)) and
+backwards on the reversed graph (d(v -> source)), with K x V <= ``max_entries`` so memory stays
+O(transitions + max_entries).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.sparse import coo_matrix, csr_matrix
+from scipy.sparse.csgraph import shortest_path
+
+from madrep.data.dataset import Dataset
+
+
+def step_scale(dataset: Dataset) -> np.ndarray:
+    """Per-coordinate RMS displacement of one transition (coordinates that never move: 1)."""
+    o = dataset.observations.reshape(len(dataset.observations), -1)
+    so = dataset.step_obs_index()
+    delta = o[so + 1].astype(np.float64) - o[so].astype(np.float64)
+    s = np.sqrt(np.mean(delta**2, axis=0)) if len(so) else np.ones(o.shape[1])
+    return np.where(s > 1e-12, s, 1.0)
+
+
+def voxel_nodes(x: np.ndarray, voxel: float) -> tuple[np.ndarray, np.ndarray]:
+    """Node id of every (scaled) observation: its voxel floor(x / voxel); returns (node_of_obs, node centres)."""
+    keys = np.floor(x / voxel).astype(np.int64)
+    keys -= keys.min(0)
+    _, node = np.unique(keys, axis=0, return_inverse=True)
+    node = node.ravel().astype(np.int64)
+    v = int(node.max()) + 1
+    counts = np.bincount(node, minlength=v).astype(np.float64)
+    centres = np.stack([np.bincount(node, weights=x[:, c], minlength=v) for c in range(x.shape[1])], 1) / counts[:, None]
+    return node, centres
+
+
+def stitched_edges(src: np.ndarray, dst: np.ndarray, centres: np.ndarray, stitch: float, neighbours: int = 16,
+                   chunk: int = 1 << 21) -> tuple[np.ndarray, np.ndarray]:
+    """Stitching edges u' -> v for each trajectory edge u -> v and each u' with |c_u' - c_u| <= stitch |c_v - c_u|.
+
+    Candidates u' are the ``neighbours`` nearest node centres of u (a k-d tree), so the edge count is
+    at most (neighbours + 1) x the trajectory edges. Returns the new (src, dst), self-loops dropped.
+    """
+    from scipy.spatial import cKDTree
+
+    if stitch <= 0 or len(src) == 0:
+        return src[:0], dst[:0]
+    k = min(neighbours + 1, len(centres))
+    nd, nb = cKDTree(centres).query(centres, k=k)
+    nd, nb = nd.reshape(len(centres), k)[:, 1:], nb.reshape(len(centres), k)[:, 1:]
+    length = np.linalg.norm(centres[dst] - centres[src], axis=1)
+    out_s, out_d = [], []
+    step = max(1, chunk // max(k - 1, 1))
+    for lo in range(0, len(src), step):  # chunks bound the (edges x neighbours) candidate array
+        s, d, L = src[lo : lo + step], dst[lo : lo + step], length[lo : lo + step]
+        ok = nd[s] <= stitch * L[:, None]
+        cs, cd = nb[s][ok], np.broadcast_to(d[:, None], ok.shape)[ok]
+        keep = cs != cd
+        out_s.append(cs[keep])
+        out_d.append(cd[keep])
+    return np.concatenate(out_s).astype(np.int64), np.concatenate(out_d).astype(np.int64)
+
+
+@dataclass
+class StitchGraph:
+    """Directed stitching graph over the observations of a dataset and BFS distances from/to K sources.
+
+    ``dist_from[k, v]`` = shortest path from node ``sources[k]`` to v, ``dist_to[k, v]`` from v to
+    ``sources[k]`` (inf: no path). Node v's observations are ``members[member_start[v]:member_start[v+1]]``.
+    """
+
+    node_of_obs: np.ndarray
+    centres: np.ndarray  # (V, D) scaled node centres
+    scale: np.ndarray  # (D,) per-coordinate step used to scale observations
+    voxel: float
+    adjacency: csr_matrix
+    sources: np.ndarray
+    dist_from: np.ndarray  # (K, V) float32
+    dist_to: np.ndarray  # (K, V) float32
+    members: np.ndarray
+    member_start: np.ndarray
+    info: dict
+    core: np.ndarray | None = None  # (V,) bool: nodes of the largest strongly connected component
+    unweighted: bool = True  # unit edge costs (hops) or move lengths
+
+    @property
+    def n_nodes(self) -> int:
+        return len(self.centres)
+
+    def nearest_node(self, obs: np.ndarray) -> np.ndarray:
+        """Node nearest to each observation (scaled units) among the largest strongly connected
+        component's nodes (fringe nodes, e.g. visited once along a wall, have no way in or out)."""
+        from scipy.spatial import cKDTree
+
+        x = np.asarray(obs, np.float64).reshape(len(obs), -1) / self.scale
+        pool = np.arange(self.n_nodes) if self.core is None else np.nonzero(self.core)[0]
+        return pool[cKDTree(self.centres[pool]).query(x, k=1)[1]].astype(np.int64)
+
+    def distances_between(self, src_obs: np.ndarray, dst_obs: np.ndarray) -> np.ndarray:
+        """Graph distance matrix D[a, b] from the node of src_obs[a] to that of dst_obs[b] (BFS from the
+        distinct source nodes; the non-parametric reference of ``madrep eval mad --reference graph``)."""
+        a, b = self.nearest_node(src_obs), self.nearest_node(dst_obs)
+        ua, inv = np.unique(a, return_inverse=True)
+        d = shortest_path(self.adjacency, method="D", directed=True, unweighted=self.unweighted, indices=ua)
+        return d[inv.ravel()][:, b]
+
+    def pair_distances(self, src_obs: np.ndarray, dst_obs: np.ndarray) -> np.ndarray:
+        """Graph distance of each pair (src_obs[i], dst_obs[i]) (BFS from the distinct source nodes, in chunks)."""
+        a, b = self.nearest_node(src_obs), self.nearest_node(dst_obs)
+        ua, inv = np.unique(a, return_inverse=True)
+        inv = inv.ravel()
+        out = np.empty(len(a))
+        rows = max(1, (1 << 24) // max(self.n_nodes, 1))
+        for lo in range(0, len(ua), rows):
+            d = shortest_path(self.adjacency, method="D", directed=True, unweighted=self.unweighted, indices=ua[lo : lo + rows])
+            sel = (inv >= lo) & (inv < lo + rows)
+            out[sel] = d[inv[sel] - lo, b[sel]]
+        return out
+
+
+def stitch_graph(dataset: Dataset, rng: np.random.Generator, *, voxel: float = 0.5, stitch: float = 0.5, neighbours: int = 16,
+                 max_nodes: int = 400_000, max_entries: int = 1 << 24, scale: np.ndarray | None = None,
+                 cost: str = "hops") -> StitchGraph:
+    """Build the directed stitching graph of ``dataset`` (module docstring) and BFS from/to sampled sources.
+
+    ``voxel`` and ``stitch`` are in units of one step (per-coordinate RMS displacement); the voxel
+    is multiplied by 1.25 until there are at most ``max_nodes`` nodes. K = max_entries // (2 V)
+    source nodes are drawn uniformly (without replacement) with ``rng``.
+    """
+    x = dataset.observations.reshape(len(dataset.observations), -1).astype(np.float64)
+    scale = step_scale(dataset) if scale is None else np.asarray(scale, np.float64)
+    x = x / scale
+    while True:
+        node, centres = voxel_nodes(x, voxel)
+        if len(centres) <= max_nodes:
+            break
+        voxel *= 1.25
+    v = len(centres)
+    so = dataset.step_obs_index()
+    s, d = node[so], node[so + 1]
+    keep = s != d
+    s, d = s[keep], d[keep]
+    key = np.unique(s * v + d)
+    s, d = key // v, key % v
+    ss, sd = stitched_edges(s, d, centres, stitch, neighbours)
+    key = np.unique(np.concatenate([s, ss]) * v + np.concatenate([d, sd]))
+    all_s, all_d = key // v, key % v
+    if cost == "length":  # edge cost = length of the move in steps (a geodesic through the data)
+        w = np.maximum(np.linalg.norm(centres[all_d] - centres[all_s], axis=1), 1e-3)
+    else:
+        w = np.ones(len(all_s))
+    adj = coo_matrix((w, (all_s, all_d)), shape=(v, v)).tocsr()
+    if cost != "length":
+        adj.data[:] = 1.0
+    k = int(min(v, max(1, max_entries // max(2 * v, 1))))
+    counts = np.bincount(node, minlength=v).astype(np.float64)
+    # sources drawn in proportion to their observations (sparse fringe nodes near walls rarely)
+    sources = np.sort(rng.choice(v, size=k, replace=False, p=counts / counts.sum())) if k < v else np.arange(v)
+    # (the pair sampler then draws each source in proportion to its observations)
+    dist_from = shortest_path(adj, method="D", directed=True, unweighted=cost != "length", indices=sources).astype(np.float32)
+    dist_to = shortest_path(adj.T.tocsr(), method="D", directed=True, unweighted=cost != "length", indices=sources).astype(np.float32)
+    members = np.argsort(node, kind="stable")
+    member_start = np.concatenate([[0], np.cumsum(np.bincount(node, minlength=v))]).astype(np.int64)
+    from scipy.sparse.csgraph import connected_components
+
+    n_scc, label = connected_components(adj, directed=True, connection="strong")
+    core = label == np.argmax(np.bincount(label, weights=counts))
+    finite = np.isfinite(dist_from)
+    info = {"core_fraction_obs": float(counts[core].sum() / counts.sum()), "n_nodes": v, "voxel": float(voxel), "stitch": float(stitch), "n_trajectory_edges": int(len(s)),
+            "n_edges": int(adj.nnz), "n_sources": int(k), "reachable_fraction": float(finite.mean()),
+            "max_distance": float(dist_from[finite].max()) if finite.any() else 0.0}
+    return StitchGraph(node_of_obs=node, centres=centres, scale=scale, voxel=float(voxel), adjacency=adj, sources=sources,
+                       dist_from=dist_from, dist_to=dist_to, members=members, member_start=member_start, info=info, core=core,
+                       unweighted=cost != "length")
+
+
+class StitchPairSampler:
+    """Pairs of observations with their graph distance: one end in a source node, so that the
+    distance is a row of ``dist_from`` (source first) or ``dist_to`` (source second), half each.
+
+    A fraction ``local`` of the pairs take the other end on the source observation's own trajectory,
+    Delta steps later (forwards) or earlier (backwards) with Delta log-uniform in [1, episode
+    length]: uniform pairs are mostly far apart, and the ratio of prediction to truth is judged at
+    every scale, so short pairs are drawn as often as long ones. The other pairs take a uniformly
+    drawn observation (nodes count by how often the data visit them: rarely visited fringe nodes,
+    e.g. along walls, do not dominate). Sources are drawn in proportion to their observations.
+    """
+
+    def __init__(self, graph: StitchGraph, rng: np.random.Generator, obs_episode: np.ndarray | None = None,
+                 obs_offsets: np.ndarray | None = None, local: float = 0.5) -> None:
+        self.graph, self.rng, self.local = graph, rng, float(local if obs_episode is not None else 0.0)
+        size = np.diff(graph.member_start)[graph.sources].astype(np.float64)
+        self.cum = np.cumsum(size / size.sum())
+        if obs_episode is not None:
+            self.ep_lo, self.ep_hi = obs_offsets[:-1][obs_episode], obs_offsets[1:][obs_episode] - 1  # per observation
+            self.log_max = np.log(max(float(np.max(np.diff(obs_offsets))), 2.0))
+
+    def _member(self, nodes: np.ndarray) -> np.ndarray:
+        g = self.graph
+        lo, hi = g.member_start[nodes], g.member_start[nodes + 1]
+        return g.members[lo + (self.rng.random(len(nodes)) * (hi - lo)).astype(np.int64)]
+
+    def sample(self, batch: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Observation indices (i, j) and the graph distance from i to j (inf: no path)."""
+        g = self.graph
+        k = np.minimum(np.searchsorted(self.cum, self.rng.random(batch), side="right"), len(g.sources) - 1)
+        u = self._member(g.sources[k])
+        fwd = self.rng.random(batch) < 0.5
+        o = self.rng.integers(len(g.node_of_obs), size=batch)
+        if self.local > 0:
+            near = self.rng.random(batch) < self.local
+            delta = np.exp(self.rng.random(batch) * self.log_max).astype(np.int64)
+            along = np.where(fwd, np.minimum(u + delta, self.ep_hi[u]), np.maximum(u - delta, self.ep_lo[u]))
+            o = np.where(near, along, o)
+        v = g.node_of_obs[o]
+        t = np.where(fwd, g.dist_from[k, v], g.dist_to[k, v])
+        return np.where(fwd, u, o), np.where(fwd, o, u), t.astype(np.float64)

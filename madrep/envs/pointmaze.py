@@ -1,0 +1,185 @@
+"""Point mazes (gymnasium-robotics ``PointMaze_*``, custom ``maze_map``) and their cell-level MAD.
+
+A maze map is a list of rows of 0 (free; also ``"r"``, ``"g"``, ``"c"``) and 1 (wall) cells, as in
+gymnasium-robotics. Cell (row i, column j) has its centre at
+x = (j + 0.5) s - W s / 2, y = H s / 2 - (i + 0.5) s (s = ``maze_size_scaling``, W x H the map),
+gymnasium-robotics' own convention. The truth is the cell-level BFS distance between the cells of
+two observations over the 4-connected free cells (the protocol of Steccanella et al. 2025: evaluate
+at every pair of free-cell centres, and also at dataset observations). No torch and no MuJoCo here.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Sequence
+
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import shortest_path
+
+from madrep.errors import BadInput
+
+# gymnasium-robotics' maps (copied so that no MuJoCo import is needed to score); 1 wall, 0 free
+MEDIUM_MAZE = [
+    [1, 1, 1, 1, 1, 1, 1, 1],
+    [1, 0, 0, 1, 1, 0, 0, 1],
+    [1, 0, 0, 1, 0, 0, 0, 1],
+    [1, 1, 0, 0, 0, 1, 1, 1],
+    [1, 0, 0, 1, 0, 0, 0, 1],
+    [1, 0, 1, 0, 0, 1, 0, 1],
+    [1, 0, 0, 0, 1, 0, 0, 1],
+    [1, 1, 1, 1, 1, 1, 1, 1],
+]
+LARGE_MAZE = [
+    [1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1],
+    [1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 0, 1],
+    [1, 0, 1, 1, 0, 1, 0, 1, 0, 1, 0, 1],
+    [1, 0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 1],
+    [1, 0, 1, 1, 1, 1, 0, 1, 1, 1, 0, 1],
+    [1, 0, 0, 1, 0, 1, 0, 0, 0, 0, 0, 1],
+    [1, 1, 0, 1, 0, 1, 0, 1, 0, 1, 1, 1],
+    [1, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0, 1],
+    [1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1],
+]
+U_MAZE = [[1, 1, 1, 1, 1], [1, 0, 0, 0, 1], [1, 1, 1, 0, 1], [1, 0, 0, 0, 1], [1, 1, 1, 1, 1]]
+# a maze of dead-end corridors (madrep's CorridorMaze layout: 15 x 15 interior, one-cell corridors)
+DEAD_END_MAZE = [
+    "#################",
+    "#.#...#.........#",
+    "#.#.#.#.#######.#",
+    "#.#.#.#...#.#...#",
+    "#.#.#####.#.#.###",
+    "#.#.#.....#.#...#",
+    "#.#.#.#####.###.#",
+    "#.#...#.....#...#",
+    "#.#.#######.#.###",
+    "#.#.#...#...#...#",
+    "#.#.#.#.#.#####.#",
+    "#.#.#.#...#...#.#",
+    "#.#.#.#.###.#.#.#",
+    "#.#...#...#.#.#.#",
+    "#.#########.#.#.#",
+    "#...........#...#",
+    "#################",
+]
+# a small maze of dead ends (tests, quick checks)
+SMALL_DEAD_END_MAZE = [
+    "#######",
+    "#.#...#",
+    "#.#.#.#",
+    "#...#.#",
+    "###.#.#",
+    "#.....#",
+    "#######",
+]
+
+MAZES: dict[str, Any] = {"medium": MEDIUM_MAZE, "large": LARGE_MAZE, "umaze": U_MAZE, "dead-ends": DEAD_END_MAZE,
+                         "small-dead-ends": SMALL_DEAD_END_MAZE}
+GYMNASIUM_IDS = {"PointMaze_Medium": "medium", "PointMaze_Large": "large", "PointMaze_UMaze": "umaze"}
+
+
+def wall_array(maze_map: Sequence[Sequence[Any]] | Sequence[str]) -> np.ndarray:
+    """Boolean (H, W) wall mask of a maze map (rows of 0/1/'r'/'g'/'c', or strings of '#' and '.')."""
+    rows = [list(r) for r in maze_map]
+    if not rows or len({len(r) for r in rows}) != 1:
+        raise BadInput("maze_map: must be a non-empty list of rows of equal length")
+    def is_wall(c: Any) -> bool:
+        if c in (1, "1", "#"):
+            return True
+        if c in (0, "0", ".", "r", "g", "c", "R", "G", "C", "S", " "):
+            return False
+        raise BadInput(f"maze_map: unknown cell {c!r} (use 1/'#' for walls, 0/'.'/'r'/'g'/'c' for free cells)")
+    return np.array([[is_wall(c) for c in r] for r in rows], dtype=bool)
+
+
+def as_maze_map(maze: Any) -> list[list[int]]:
+    """A maze map of 0/1 from a name in ``MAZES``, a gymnasium id (``PointMaze_Medium-v3``) or a map."""
+    if isinstance(maze, str):
+        name = maze.split("-v")[0]
+        name = GYMNASIUM_IDS.get(name.replace("_Diverse_GR", "").replace("_Diverse_G", "").replace("Dense", ""), name)
+        if name not in MAZES:
+            raise BadInput(f"unknown maze {maze!r}; known: {', '.join(list(MAZES) + list(GYMNASIUM_IDS))} or a maze_map list")
+        maze = MAZES[name]
+    return wall_array(maze).astype(int).tolist()
+
+
+@dataclass
+class CellMaze:
+    """Free cells of a point maze, their centres and exact cell-level MAD (4-connected BFS).
+
+    ``observations`` are the free-cell centres (x, y), ``distances[a, b]`` the BFS distance in cells
+    from cell a to cell b: the ``StateGraph`` interface that ``madrep eval mad`` and the trainer's
+    evaluator read (``observations``, ``distances``, ``n_states``).
+    """
+
+    wall: np.ndarray  # (H, W) bool
+    scale: float
+    cells: np.ndarray  # (S, 2) int (row, col) of every free cell
+    observations: np.ndarray  # (S, 2) float32 cell centres
+    distances: np.ndarray  # (S, S) float64 BFS distance in cells
+    cell_index: np.ndarray  # (H * W,) row of each cell in ``cells``, -1 for walls
+
+    @property
+    def n_states(self) -> int:
+        return len(self.cells)
+
+    def centre(self, rowcol: np.ndarray) -> np.ndarray:
+        """(x, y) of cell centres (..., 2) given (row, col) (gymnasium-robotics ``cell_rowcol_to_xy``)."""
+        h, w = self.wall.shape
+        rc = np.asarray(rowcol, dtype=np.float64)
+        return np.stack([(rc[..., 1] + 0.5) * self.scale - w * self.scale / 2, h * self.scale / 2 - (rc[..., 0] + 0.5) * self.scale], -1)
+
+    def cell_of(self, xy: np.ndarray) -> np.ndarray:
+        """Row of ``cells`` of the cell containing each (x, y) (..., >=2): -1 in walls or outside."""
+        xy = np.asarray(xy, dtype=np.float64)[..., :2]
+        h, w = self.wall.shape
+        col = np.floor((xy[..., 0] + w * self.scale / 2) / self.scale).astype(np.int64)
+        row = np.floor((h * self.scale / 2 - xy[..., 1]) / self.scale).astype(np.int64)
+        ok = (0 <= row) & (row < h) & (0 <= col) & (col < w)
+        return np.where(ok, self.cell_index[np.where(ok, row * w + col, 0)], -1)
+
+    def mad(self, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
+        """Cell-level MAD from each src observation to each dst (broadcast); inf where either is in a wall."""
+        a, b = self.cell_of(src), self.cell_of(dst)
+        ok = (a >= 0) & (b >= 0)
+        return np.where(ok, self.distances[np.maximum(a, 0), np.maximum(b, 0)], np.inf)
+
+
+def cell_maze(maze: Any, scale: float = 1.0) -> CellMaze:
+    """Cell-level ground truth of a point maze: BFS over 4-connected free cells (exact, symmetric)."""
+    wall = wall_array(as_maze_map(maze))
+    h, w = wall.shape
+    free = np.argwhere(~wall)
+    index = np.full(h * w, -1, dtype=np.int64)
+    index[free[:, 0] * w + free[:, 1]] = np.arange(len(free))
+    src, dst = [], []
+    for dr, dc in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+        r, c = free[:, 0] + dr, free[:, 1] + dc
+        ok = (0 <= r) & (r < h) & (0 <= c) & (c < w)
+        nb = np.where(ok, index[np.where(ok, r * w + c, 0)], -1)
+        keep = nb >= 0
+        src.append(np.nonzero(keep)[0])
+        dst.append(nb[keep])
+    s, d = np.concatenate(src), np.concatenate(dst)
+    adj = csr_matrix((np.ones(len(s)), (s, d)), shape=(len(free), len(free)))
+    dist = shortest_path(adj, method="D", directed=True, unweighted=True)
+    out = CellMaze(wall=wall, scale=float(scale), cells=free, observations=np.zeros((len(free), 2), np.float32), distances=dist, cell_index=index)
+    out.observations = out.centre(free).astype(np.float32)
+    return out
+
+
+def bfs_next_cell(maze: CellMaze) -> np.ndarray:
+    """``nxt[a, b]``: the neighbouring free cell to move to from cell a on a shortest route to b (a if a == b)."""
+    n = maze.n_states
+    h, w = maze.wall.shape
+    nbrs = np.full((n, 4), -1, dtype=np.int64)
+    for k, (dr, dc) in enumerate(((1, 0), (-1, 0), (0, 1), (0, -1))):
+        r, c = maze.cells[:, 0] + dr, maze.cells[:, 1] + dc
+        ok = (0 <= r) & (r < h) & (0 <= c) & (c < w)
+        nbrs[:, k] = np.where(ok, maze.cell_index[np.where(ok, r * w + c, 0)], -1)
+    d = maze.distances
+    # for each (a, b): the neighbour n of a with d[n, b] == d[a, b] - 1
+    cand = np.where(nbrs[:, :, None] >= 0, d[np.maximum(nbrs, 0)], np.inf)  # (n, 4, n)
+    best = np.argmin(cand, axis=1)
+    nxt = nbrs[np.arange(n)[:, None], best]
+    nxt[np.arange(n), np.arange(n)] = np.arange(n)
+    return nxt
