@@ -52,6 +52,8 @@ def evaluate_mad(
     n_holdout_episodes: int = 100,
     plots: str | os.PathLike | None = None,
     seed: int = 12345,
+    at: str = "auto",
+    reference: str = "none",
 ) -> dict[str, Any]:
     """Metrics of the embedding in ``run_dir`` against exact MAD of ``env_id`` (flat dict).
 
@@ -63,6 +65,25 @@ def evaluate_mad(
 
     emb = load_embedding(run_dir)
     env_kwargs = dict(env_kwargs or {})
+    from .mad_continuous import evaluate_continuous, is_continuous_env
+
+    if is_continuous_env(env_id, env_kwargs):  # point mazes, MountainCar, continuous one-way world
+        out = evaluate_continuous(emb, env_id, env_kwargs, dataset=dataset, at=at, reference=reference, seed=seed)
+        out["run_dir"] = str(run_dir)
+        if dataset is not None:
+            check_obs_shape(dataset.obs_shape, emb.obs_shape, "--dataset", f"the embedding {run_dir}")
+            src, dst, d_td = holdout_pairs(dataset, n_holdout_pairs, seed)
+            p = emb.distance(src, dst)
+            out["upper_bound_violation_rate"] = float(np.mean(p > d_td + 1e-3))
+            out["n_holdout_pairs"] = int(len(d_td))
+            out["holdout"] = str(getattr(dataset, "source", "") or "dataset")
+        out["objective"] = emb.config.get("objective_resolved")
+        out["head"] = emb.head
+        return out
+    if reference != "none":
+        from madrep.errors import BadInput
+
+        raise BadInput(f"--reference {reference}: the graph reference is for continuous worlds; {env_id} has exact MAD already")
     graph = exact_graph(env_id, env_kwargs)
     obs = np.asarray(graph.observations)
     check_obs_shape(obs.shape[1:], emb.obs_shape, f"--env {env_id}", f"the embedding {run_dir}")
@@ -111,7 +132,7 @@ def format_table(rows: Sequence[tuple[str, Any]], header: tuple[str, str] | None
     return "\n".join(f"{k:<{w0}}  {v:>{w1}}" for k, v in cells)
 
 
-REPORT_ORDER = ("pearson", "spearman", "ratio_cv", "mse", "mean_abs_error", "max_abs_error", "upper_bound_violation_rate",
+REPORT_ORDER = ("pearson", "spearman", "ratio_cv", "euclidean_pearson", "euclidean_ratio_cv", "reference_pearson", "reference_ratio_cv", "mse", "mean_abs_error", "max_abs_error", "upper_bound_violation_rate",
                 "mean_upper_bound_excess", "asymmetry_pred", "asymmetry_true", "n_pairs", "n_states", "n_holdout_pairs",
                 "objective", "head", "env_id", "holdout")
 

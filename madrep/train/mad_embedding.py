@@ -43,7 +43,9 @@ class EmbeddingConfig:
 
     objective: str = option("auto", "auto: 'graph' when observations repeat (or noisy ones form separable groups) and cover "
                             "at least --graph-min-coverage of the (state, action) pairs, else 'td-regression' with raw inputs. "
-                            "graph: regression to shortest paths over the dataset's observed transitions; qrl: quasimetric RL "
+                            "On continuous states that a stitching graph links (<= 8 coordinates), 'stitch'. "
+                            "graph: regression to shortest paths over the dataset's observed transitions; stitch: the same "
+                            "over a directed graph that links trajectories of continuous states; qrl: quasimetric RL "
                             "(Lagrangian); td-regression (alias thesis-ch8): eqs. 8.2, 8.3 + PER; td-discounted (alias "
                             "thesis-ch7): eqs. 7.9, 7.10; thesis-ch7-wide: td-discounted with the asymmetric Wide Norm "
                             "(eqs. 7.11, 7.12).", choices=lambda: objective_names())
@@ -74,6 +76,13 @@ class EmbeddingConfig:
     qrl_beta: float = option(0.1, "qrl: softplus sharpness beta.", cli=False)
     qrl_lagrange_lr: float = option(1e-2, "qrl: learning rate of the Lagrange multiplier.", cli=False)
     qrl_tie: float = option(0.0, "qrl: std of a local tie perturbation, in per-coordinate steps (0: off; 0.25 measured no gain).", cli=False)
+    stitch_voxel: float = option(2.0, "stitch: voxel size of the graph's nodes, in steps (per-coordinate RMS displacement of one transition).", minimum=0.0)
+    stitch_radius: float = option(0.5, "stitch: an observation within this fraction of a move's length of its start also reaches its end.", minimum=0.0)
+    stitch_cost: str = option("length", "stitch: edge cost, length (the move's length in steps) or hops (1 per edge).", choices=("length", "hops"))
+    stitch_local: float = option(0.5, "stitch: fraction of pairs taken along the source observation's own trajectory.", minimum=0.0)
+    stitch_max_nodes: int = option(400_000, "stitch: most graph nodes (the voxel grows beyond).", minimum=1, cli=False)
+    stitch_max_dim: int = option(8, "auto: stitch only for observations of at most this many coordinates.", minimum=1, cli=False)
+    stitch_min_core: float = option(0.5, "auto: stitch only when the graph's largest strongly connected component holds this fraction of the observations.", minimum=0.0, cli=False)
     eval_env: str | None = option(None, "Env id with exact MAD (e.g. madrep/NineRooms0-v0): log pearson, spearman, ratio_cv, "
                                   "mse to metrics.csv during training. Default: none.", cli=False)
     eval_env_kwargs: dict | None = option(None, "Keyword arguments of --eval-env.", cli=False)
@@ -93,12 +102,13 @@ def observation_stats(obs: np.ndarray) -> dict[str, np.ndarray]:
 
 
 def architecture(config: EmbeddingConfig, dataset: Dataset, objective: str, forced: dict[str, Any], by_auto: bool,
-                 stats: dict[str, np.ndarray]) -> dict[str, Any]:
+                 stats: dict[str, np.ndarray], facts: DataFacts | None = None) -> dict[str, Any]:
     """The network's rebuildable description (config.json ``arch``)."""
     cls = OBJECTIVES[objective]
     obs_shape = list(dataset.obs_shape)
     image = len(obs_shape) == 3
-    head = forced.get("head") or config.head or cls.default_head
+    default_head = cls.head_for(config, facts) if facts is not None and hasattr(cls, "head_for") else cls.default_head
+    head = forced.get("head") or config.head or default_head
     n = int(np.prod(obs_shape))
     bins = config.bins if config.bins >= 0 else (cls.auto_bins if by_auto and cls.auto_bins is not None else default_bins(n))
     return {
@@ -189,7 +199,7 @@ def train_embedding(
     by_auto = name is None
     objective_name = resolve_auto(config, facts) if by_auto else name
     stats = observation_stats(dataset.observations)
-    arch = architecture(config, dataset, objective_name, forced, by_auto, stats)
+    arch = architecture(config, dataset, objective_name, forced, by_auto, stats, facts)
 
     if eval_graph is None and config.eval_env is not None:
         import madrep.envs as envs
@@ -295,6 +305,8 @@ def train_embedding(
             return run
     bar.close()
     elapsed += time.perf_counter() - t0 - eval_time
+    if hasattr(objective, "finalize"):  # e.g. stitch: back from scaled training targets to steps
+        objective.finalize(net)
     sha = run.save_weights(net.state_dict())
     summary: dict[str, Any] = {
         "steps": config.steps,

@@ -1,0 +1,151 @@
+"""``madrep eval mad`` on continuous worlds: ground truths, the Euclidean floor and the graph reference.
+
+Ground truths (``continuous_truth``):
+
+- point mazes (gymnasium-robotics ``PointMaze_Medium-v3`` / ``PointMaze_Large-v3`` / ``PointMaze_UMaze-v3``,
+  or any ``--env-kwargs '{"maze_map": [[1, 1, ...], ...]}'``; madrep's own layouts by name with
+  ``'{"maze": "dead-ends"}'``): cell-level BFS distance between the cells of two (x, y) observations
+  (``madrep.envs.pointmaze``);
+- ``madrep/ContinuousOneWayMaze-v0``: the exact, asymmetric cell-level MAD of its grid layout;
+- ``MountainCar-v0``: minimum-time MAD from a fine-grid dynamic programme over (position,
+  velocity), on two grids (151 and 201 points a side by default) whose relative change is reported
+  as the convergence check (``madrep.envs.mountaincar_truth``).
+
+Protocols (``at``): ``centres``, every ordered pair of free-cell centres (Steccanella et al. 2025;
+point mazes and the one-way world), or ``dataset``, a grid of ``n_src`` x ``n_dst`` observations of
+``--dataset`` (the only protocol for MountainCar, whose states have no cells).
+
+Rows beside the learned embedding: ``euclidean_*``, the Euclidean distance between observations
+scaled by the dataset's per-coordinate step (the floor: what ignoring walls and dynamics gives),
+and ``reference_*``, the stitching graph's own shortest paths read directly with no network
+(``madrep.data.neighbours.stitch_graph`` on ``--dataset`` with the run's stitch options).
+"""
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from madrep.errors import BadInput
+from madrep.metrics import asymmetry, mad_metrics
+
+POINT_MAZE_PREFIX = "PointMaze_"
+
+
+class MountainCarTruth:
+    """Minimum-time MAD of MountainCar-v0 for (src, goal) grids of states (no cell centres)."""
+
+    observations = None
+
+    def __init__(self, grids: tuple[int, ...] = (151, 201), tol: float = 0.02) -> None:
+        self.grids, self.tol = tuple(grids), float(tol)
+        self.info: dict[str, Any] = {}
+
+    def matrix(self, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
+        from madrep.envs.mountaincar_truth import converged_truth
+
+        d, self.info = converged_truth(src, dst, grids=self.grids, tol=self.tol)
+        return d
+
+
+def is_continuous_env(env_id: str, env_kwargs: dict[str, Any] | None = None) -> bool:
+    kw = env_kwargs or {}
+    return (env_id.startswith(POINT_MAZE_PREFIX) or "maze_map" in kw or "maze" in kw or env_id.startswith("MountainCar")
+            or env_id.split("/", 1)[-1] in _continuous_worlds())
+
+
+def _continuous_worlds() -> tuple[str, ...]:
+    from madrep.envs.continuous import CONTINUOUS_WORLDS
+
+    return tuple(CONTINUOUS_WORLDS)
+
+
+def continuous_truth(env_id: str, env_kwargs: dict[str, Any] | None = None) -> Any:
+    """The ground truth of a continuous world (module docstring); BadInput for an unknown one."""
+    kw = dict(env_kwargs or {})
+    if env_id.startswith(POINT_MAZE_PREFIX) or "maze_map" in kw or "maze" in kw:
+        from madrep.envs.pointmaze import cell_maze
+
+        return cell_maze(kw.get("maze_map") or kw.get("maze") or env_id, scale=float(kw.get("maze_size_scaling", 1.0)))
+    if env_id.startswith("MountainCar"):
+        grids = tuple(int(g) for g in kw.get("dp_grids", (151, 201)))
+        return MountainCarTruth(grids=grids, tol=float(kw.get("dp_tol", 0.02)))
+    name = env_id.split("/", 1)[-1]
+    if name in _continuous_worlds():
+        from madrep.envs.continuous import continuous_truth as world_truth
+
+        return world_truth(name, **kw)
+    raise BadInput(f"--env: {env_id!r} has no ground truth (discrete madrep worlds, PointMaze_*, a maze_map, "
+                   f"MountainCar-v0 or {', '.join(_continuous_worlds())})")
+
+
+def stitch_reference(dataset: Any, run_config: dict[str, Any], seed: int) -> Any:
+    """The stitching graph of ``dataset`` with the run's stitch options (defaults where the run has none)."""
+    from madrep.data.neighbours import stitch_graph
+
+    c = run_config.get("config", run_config)
+    return stitch_graph(dataset, np.random.default_rng(seed), voxel=float(c.get("stitch_voxel", 2.0)),
+                        stitch=float(c.get("stitch_radius", 0.5)), cost=str(c.get("stitch_cost", "length")),
+                        max_nodes=int(c.get("stitch_max_nodes", 400_000)), max_entries=1 << 20)
+
+
+def _dataset_grid(dataset: Any, n_src: int, n_dst: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    obs = dataset.observations.reshape(len(dataset.observations), -1)
+    return obs[rng.choice(len(obs), n_src, replace=False)], obs[rng.choice(len(obs), n_dst, replace=False)]
+
+
+def evaluate_continuous(emb: Any, env_id: str, env_kwargs: dict[str, Any] | None, *, dataset: Any | None = None,
+                        at: str = "auto", reference: str = "none", n_src: int = 400, n_dst: int = 50, seed: int = 12345) -> dict[str, Any]:
+    """Learned / Euclidean / reference metrics of ``emb`` against a continuous world's truth (flat dict)."""
+    truth = continuous_truth(env_id, env_kwargs)
+    if at == "auto":
+        at = "dataset" if truth.observations is None else "centres"
+    if at not in ("centres", "dataset"):
+        raise BadInput(f"--at: unknown protocol {at!r} (choose from auto, centres, dataset)")
+    if at == "centres" and truth.observations is None:
+        raise BadInput(f"--at centres: {env_id} has no cells; use --at dataset with --dataset")
+    if (at == "dataset" or reference == "graph") and dataset is None:
+        raise BadInput(f"--dataset: needed for {'--at dataset' if at == 'dataset' else '--reference graph'} on {env_id}")
+    if reference not in ("none", "graph"):
+        raise BadInput(f"--reference: unknown {reference!r} (choose from none, graph)")
+    if at == "centres":
+        src = dst = np.asarray(truth.observations, np.float32)
+        true = truth.distances
+    else:
+        src, dst = _dataset_grid(dataset, n_src, n_dst, seed)
+        true = truth.matrix(src, dst) if isinstance(truth, MountainCarTruth) else truth.mad(src[:, None], dst[None])
+    out: dict[str, Any] = {"env_id": env_id, "protocol": at, "n_src": int(len(src)), "n_dst": int(len(dst))}
+    if isinstance(truth, MountainCarTruth):
+        out.update({f"dp_{k}": v for k, v in truth.info.items()})
+    pred = emb.distance(src[:, None], dst[None])
+    out.update(mad_metrics(pred, true))
+    square = at == "centres"
+    finite = np.isfinite(true)
+    if square:
+        out["asymmetry_pred"] = asymmetry(pred, finite)
+        out["asymmetry_true"] = asymmetry(true, finite)
+    if dataset is not None:
+        from madrep.data.neighbours import step_scale
+
+        scale = step_scale(dataset)
+    else:
+        scale = np.ones(src.shape[-1])
+    eu = np.linalg.norm((src[:, None] - dst[None]) / scale, axis=-1)
+    out.update({f"euclidean_{k}": v for k, v in mad_metrics(eu, true).items() if k in ("pearson", "spearman", "ratio_cv")})
+    if reference == "graph":
+        g = stitch_reference(dataset, emb.config, seed)
+        ref = g.distances_between(src, dst)
+        out.update({f"reference_{k}": v for k, v in mad_metrics(ref, true).items() if k in ("pearson", "spearman", "ratio_cv")})
+        out["reference_unreachable_fraction"] = float(np.mean(~np.isfinite(ref[finite & (true > 0)])))
+        if square:
+            out["asymmetry_reference"] = asymmetry(np.where(np.isfinite(ref), ref, np.nan), finite & np.isfinite(ref))
+    return out
+
+
+def comparison_rows(metrics: dict[str, Any]) -> list[tuple[str, str, str, str]]:
+    """(metric, euclidean, reference, learned) rows for pearson / spearman / ratio CV."""
+    def f(k: str) -> str:
+        v = metrics.get(k)
+        return "-" if v is None else f"{v:.4f}"
+    return [(m, f(f"euclidean_{m}"), f(f"reference_{m}"), f(m)) for m in ("pearson", "spearman", "ratio_cv")]
