@@ -106,7 +106,8 @@ class StitchGraph:
 
     def nearest_node(self, obs: np.ndarray) -> np.ndarray:
         """Node nearest to each observation (scaled units) among the largest strongly connected
-        component's nodes (fringe nodes, e.g. visited once along a wall, have no way in or out)."""
+        component's nodes when it holds most observations (fringe nodes, e.g. visited once along a
+        wall, have no way in or out), else among all nodes."""
         from scipy.spatial import cKDTree
 
         x = np.asarray(obs, np.float64).reshape(len(obs), -1) / self.scale
@@ -187,7 +188,8 @@ def stitch_graph(dataset: Dataset, rng: np.random.Generator, *, voxel: float = 0
             "n_edges": int(adj.nnz), "n_sources": int(k), "reachable_fraction": float(finite.mean()),
             "max_distance": float(dist_from[finite].max()) if finite.any() else 0.0}
     return StitchGraph(node_of_obs=node, centres=centres, scale=scale, voxel=float(voxel), adjacency=adj, sources=sources,
-                       dist_from=dist_from, dist_to=dist_to, members=members, member_start=member_start, info=info, core=core,
+                       dist_from=dist_from, dist_to=dist_to, members=members, member_start=member_start, info=info,
+                       core=core if info["core_fraction_obs"] >= 0.5 else None,
                        unweighted=cost != "length")
 
 

@@ -1,0 +1,166 @@
+"""Continuous states: stitching graph, point-maze / one-way / MountainCar truths, the stitch objective."""
+from __future__ import annotations
+
+import json
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+import madrep
+from madrep.data import Dataset
+from madrep.data.neighbours import StitchPairSampler, stitch_graph, stitched_edges, voxel_nodes
+from madrep.envs.continuous import ContinuousOneWayMaze
+from madrep.envs.mountaincar_truth import min_time_mad, mountaincar_step
+from madrep.envs.pointmaze import U_MAZE, bfs_next_cell, cell_maze
+from madrep.metrics import asymmetry, mad_metrics
+from madrep.train.mad_embedding import EmbeddingConfig, train_embedding
+
+
+def _episodes(trajs: list[np.ndarray]) -> Dataset:
+    eps = []
+    for x in trajs:
+        t = len(x) - 1
+        eps.append({"observations": np.asarray(x, np.float32), "actions": np.zeros((t, 1), np.float32), "rewards": np.zeros(t),
+                    "terminations": np.zeros(t, bool), "truncations": np.r_[np.zeros(t - 1, bool), True]})
+    return Dataset.from_episodes(eps)
+
+
+# ----------------------------------------------------------------------------- graph
+def test_voxel_nodes_and_relative_stitching_radius():
+    x = np.array([[0.1, 0.1], [0.2, 0.3], [1.5, 0.2], [0.4, 1.6]])
+    node, centres = voxel_nodes(x, 1.0)
+    assert node[0] == node[1] and len(set(node)) == 3
+    np.testing.assert_allclose(centres[node[0]], [0.15, 0.2])
+    # one edge 0 -> 1 of length 4 from (0, 0); node 2 at distance 1.5 is within 0.5 * 4, node 3 at 3 is not
+    c = np.array([[0.0, 0.0], [4.0, 0.0], [0.0, 1.5], [0.0, -3.0]])
+    s, d = stitched_edges(np.array([0]), np.array([1]), c, stitch=0.5)
+    assert sorted(zip(s.tolist(), d.tolist())) == [(2, 1)]
+
+
+def test_stitching_links_trajectories_and_stays_directed():
+    """Two rightward runs on parallel lines 0.2 steps apart: the graph links them forwards only."""
+    a = np.stack([np.arange(10.0), np.zeros(10)], 1)
+    b = np.stack([np.arange(10.0) + 0.3, np.full(10, 0.2)], 1)
+    ds = _episodes([a, b])
+    g = stitch_graph(ds, np.random.default_rng(0), voxel=0.25, stitch=0.5, scale=np.ones(2))
+    d = g.distances_between(np.array([[0.0, 0.0], [9.3, 0.2]]), np.array([[9.3, 0.2], [0.0, 0.0]]))
+    assert np.isfinite(d[0, 0]) and 8.5 <= d[0, 0] <= 10.5  # a -> end of b through stitches, ~ its length
+    assert np.isinf(d[1, 1])  # end of b -> start of a: nothing moves left
+    i, j, t = StitchPairSampler(g, np.random.default_rng(1), ds.obs_episode(), ds.obs_offsets).sample(4000)
+    fin = np.isfinite(t)
+    assert fin.mean() > 0.4 and (t[fin] >= 0).all()
+    dx = ds.observations[j, 0] - ds.observations[i, 0]
+    assert (dx[fin & (t > 1.5)] > 0).all()  # finite targets always point right
+
+
+# ----------------------------------------------------------------------------- truths
+def test_point_maze_cell_truth_matches_gymnasium_robotics_layout():
+    m = cell_maze(U_MAZE)
+    assert m.n_states == 7 and m.distances.max() == 6
+    # gymnasium-robotics: cell (1, 1) of the U maze is at (-1, 1)
+    np.testing.assert_allclose(m.centre(np.array([1, 1])), [-1.0, 1.0])
+    assert m.cell_of(np.array([[-1.2, 0.9], [0.0, 0.0], [9.0, 9.0]])).tolist()[1:] == [-1, -1]
+    assert m.mad(m.centre(np.array([1, 1])), m.centre(np.array([3, 1]))) == 6
+    nxt = bfs_next_cell(m)
+    a, b = m.cell_of(m.centre(np.array([1, 1]))), m.cell_of(m.centre(np.array([3, 1])))
+    assert m.distances[nxt[a, b], b] == 5
+
+
+def test_continuous_one_way_gates_hold():
+    env = ContinuousOneWayMaze(noise=0.0)
+    rng = np.random.default_rng(0)
+    gate = np.array([[5.0, 1.0]])  # the '>' cell
+    assert np.allclose(env.move(gate, np.array([2]), rng), gate)  # left is refused inside the gate
+    assert env.move(gate, np.array([3]), rng)[0, 0] == 5.25
+    assert np.allclose(env.move(np.array([[5.6, 1.0]]), np.array([2]), rng), [[5.6, 1.0]])  # no way back in
+    t = env.truth()
+    assert asymmetry(t.distances, np.isfinite(t.distances)) > 0.3 and np.isfinite(t.distances).all()
+
+
+def test_mountaincar_dynamics_and_dp_truth():
+    env = gym.make("MountainCar-v0").unwrapped
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        s = np.array(env.state, dtype=float)
+        a = int(rng.integers(3))
+        env.step(a)
+        p, v = mountaincar_step(s[:1], s[1:], np.array([a]))
+        np.testing.assert_allclose([p[0], v[0]], env.state, atol=1e-12)
+    src = np.array([[-0.5, 0.0], [-0.5, 0.0], [-0.9, 0.0]])
+    goals = np.array([[-0.5, 0.0], [-0.3, 0.03]])
+    d = min_time_mad(src, goals, n=81)
+    assert d[0, 0] == 0 and 10 < d[0, 1] < 200 and d[2, 1] > 0
+    d2 = min_time_mad(src, goals, n=121)
+    assert abs(d2[0, 1] - d[0, 1]) / d2[0, 1] < 0.15  # the grid is converging
+
+
+# ----------------------------------------------------------------------------- learning
+def test_stitch_learns_a_continuous_one_way_world(tmp_path):
+    env = ContinuousOneWayMaze()
+    ds = env.batch_random_walks(400, seed=0, max_steps=60)
+    truth = env.truth()
+    run = train_embedding(ds, tmp_path / "ow", EmbeddingConfig(steps=700, eval_every=700), eval_graph=truth, progress=False)
+    s = json.loads((run.path / "summary.json").read_text())
+    assert s["objective"] == "stitch" and s["head"] == "maxmean" and s["stitch_asymmetry"] > 0.1
+    emb = madrep.load_embedding(run.path)
+    pred = emb.pairwise(truth.observations)
+    m = mad_metrics(pred, truth.distances)
+    assert m["pearson"] >= 0.9 and m["ratio_cv"] <= 0.2, m
+    assert asymmetry(pred, np.isfinite(truth.distances)) > 0.2  # no symmetric shortcut
+    # distances come out in steps (moves of 1/4 cell: about 4 or more steps per cell)
+    assert 3.0 < np.median(pred[truth.distances > 0] / truth.distances[truth.distances > 0]) < 8.0
+
+
+def test_stitch_on_a_dead_end_point_maze(tmp_path):
+    pytest.importorskip("gymnasium_robotics")
+    from madrep.collect.pointmaze import collect_point_maze
+
+    ds = collect_point_maze("small-dead-ends", "navigate", 60, 150, seed=0)
+    truth = cell_maze("small-dead-ends")
+    run = train_embedding(ds, tmp_path / "pm", EmbeddingConfig(steps=800, eval_every=800), eval_graph=truth, progress=False)
+    s = json.loads((run.path / "summary.json").read_text())
+    assert s["objective"] == "stitch" and s["head"] == "l1"
+    assert s["eval_pearson"] >= 0.97 and s["eval_ratio_cv"] <= 0.15, s
+    from madrep.eval.mad_continuous import evaluate_continuous
+
+    out = evaluate_continuous(madrep.load_embedding(run.path), "x", {"maze": "small-dead-ends"}, dataset=ds, reference="graph")
+    assert out["reference_pearson"] >= 0.97 and out["euclidean_pearson"] < out["pearson"]
+
+
+def test_auto_keeps_td_regression_on_wide_continuous_states(tmp_path):
+    """12-D observations: no stitching graph (too many coordinates to link by neighbourhoods)."""
+    rng = np.random.default_rng(0)
+    trajs = [np.cumsum(rng.normal(size=(21, 12)), 0) for _ in range(30)]
+    run = train_embedding(_episodes(trajs), tmp_path / "wide", EmbeddingConfig(steps=50, eval_every=50), progress=False)
+    assert json.loads((run.path / "summary.json").read_text())["objective"] == "td-regression"
+
+
+def test_stitch_finalize_rescales_to_steps():
+    from madrep.models import build_mad_net
+    from madrep.train.objectives import Stitch
+
+    arch = {"obs_shape": [2], "encoder": "mlp", "dim": 8, "hidden": 16, "layers": 1, "bins": 0, "head": "l1",
+            "head_groups": 1, "head_alpha": 0.75, "live": [True, True], "scale": 1.0}
+    net = build_mad_net(arch)
+    x = torch.randn(5, 2)
+    before = net(x, x.flip(0)).detach()
+    obj = Stitch.__new__(Stitch)
+    obj.target_scale = 7.0
+    obj.finalize(net)
+    torch.testing.assert_close(net(x, x.flip(0)).detach(), 7.0 * before, rtol=1e-5, atol=1e-5)
+
+
+def test_eval_mad_continuous_bad_input(tmp_path, capsys):
+    from madrep.cli import main
+    from madrep.errors import BadInput
+    from madrep.eval.mad_continuous import continuous_truth, evaluate_continuous
+
+    with pytest.raises(BadInput):
+        evaluate_continuous(None, "PointMaze_Medium-v3", {}, at="sideways")
+    with pytest.raises(BadInput):
+        continuous_truth("PointMaze_Nowhere-v3")
+    assert main(["eval", "mad", str(tmp_path / "nope"), "--env", "PointMaze_Medium-v3"]) == 2
+    assert capsys.readouterr().err.count("\n") == 1
