@@ -12,7 +12,7 @@ from madrep.cli._options import json_object
 @app.command("collect")
 def collect_cmd(
     env: str = typer.Option(..., "--env", help="Environment id: a madrep env (madrep/NineRooms0-v0, madrep/MountainCarGoal-v0, ...; see `madrep envs`) or any gymnasium id (CartPole-v0, Pendulum-v1, ...)."),
-    policy: str = typer.Option("random", "--policy", help="random: uniform actions; ddqn: Double DQN + prioritized replay (discrete actions); ddpg: DDPG (continuous actions). ddqn/ddpg record every episode they play while learning."),
+    policy: str = typer.Option("random", "--policy", help="random: uniform actions; ddqn: Double DQN + prioritized replay (discrete actions); ddpg: DDPG (continuous actions). ddqn/ddpg record every episode they play while learning. navigate: point mazes (PointMaze_Medium-v3, PointMaze_Large-v3, or --env-kwargs '{\"maze_map\": [[1,1,...],...]}'): a noisy waypoint controller (random goal cell, BFS route over cells, PD steering to the next cell centre, Gaussian action noise 0.5), observations (x, y), --max-steps steps per episode (default 200); random on a point maze: uniform actions, same layout. random-start: MountainCar-v0 from uniform (position, velocity) starts with random actions."),
     episodes: int = typer.Option(..., "--episodes", help="Number of episodes to record (>= 1)."),
     out: str = typer.Option(..., "--out", help="Destination: a Minari dataset id (madrep/cartpole-ddqn-v0, stored under $MINARI_DATASETS_PATH), a directory (minari) or a file path (hdf5)."),
     seed: int = typer.Option(0, "--seed", help="Seed of the env resets, the actions and the agent's networks; same seed, same dataset."),

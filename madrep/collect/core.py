@@ -18,7 +18,7 @@ import numpy as np
 
 from madrep.errors import BadInput
 
-POLICIES = ("random", "ddqn", "ddpg")
+POLICIES = ("random", "ddqn", "ddpg", "navigate", "random-start")
 
 
 @dataclass
@@ -135,6 +135,11 @@ def collect(
     env_kwargs = dict(env_kwargs or {})
     if max_steps is not None and max_steps < 1:
         raise BadInput(f"--max-steps: must be >= 1, got {max_steps}")
+    if policy in ("navigate", "random-start") or env_id.startswith("PointMaze_") or "maze_map" in env_kwargs:
+        from madrep.collect.pointmaze import collect_special  # continuous-state generators (point mazes, MountainCar)
+
+        return collect_special(env_id, policy, episodes, out, seed=seed, format=format, env_kwargs=env_kwargs,
+                               max_steps=max_steps, overwrite=overwrite, n_envs=n_envs)
     env = make_env(env_id, env_kwargs, max_steps)
     _check_inputs(env, env_id, policy, episodes, format, n_envs)
     if warmup_episodes < 0 or (warmup_episodes and policy == "random"):

@@ -80,7 +80,7 @@ class EmbeddingConfig:
     stitch_radius: float = option(0.5, "stitch: an observation within this fraction of a move's length of its start also reaches its end.", minimum=0.0)
     stitch_cost: str = option("length", "stitch: edge cost, length (the move's length in steps) or hops (1 per edge).", choices=("length", "hops"))
     stitch_local: float = option(0.5, "stitch: fraction of pairs taken along the source observation's own trajectory.", minimum=0.0)
-    stitch_max_nodes: int = option(400_000, "stitch: most graph nodes (the voxel grows beyond).", minimum=1, cli=False)
+    stitch_max_nodes: int = option(4000, "stitch: most graph nodes: the voxel grows by 1.25x until there are no more (measured: 4000 beats 8000 and 400k on random-action point-maze data, ties on navigate data).", minimum=1)
     stitch_max_dim: int = option(8, "auto: stitch only for observations of at most this many coordinates.", minimum=1, cli=False)
     stitch_min_core: float = option(0.5, "auto: stitch only when the graph's largest strongly connected component holds this fraction of the observations.", minimum=0.0, cli=False)
     eval_env: str | None = option(None, "Env id with exact MAD (e.g. madrep/NineRooms0-v0): log pearson, spearman, ratio_cv, "
@@ -204,7 +204,15 @@ def train_embedding(
     if eval_graph is None and config.eval_env is not None:
         import madrep.envs as envs
 
-        eval_graph = envs.exact_mad(config.eval_env, **dict(config.eval_env_kwargs or {}))
+        from madrep.eval.mad_continuous import continuous_truth, is_continuous_env
+
+        kw = dict(config.eval_env_kwargs or {})
+        if is_continuous_env(config.eval_env, kw):  # point mazes, continuous one-way world: truth at cell centres
+            eval_graph = continuous_truth(config.eval_env, kw)
+            if eval_graph.observations is None:
+                raise BadInput(f"--eval-env {config.eval_env}: no cell centres to evaluate at during training; use madrep eval mad --at dataset")
+        else:
+            eval_graph = envs.exact_mad(config.eval_env, **kw)
     evaluator = None
     if eval_graph is not None:
         check_obs_shape(np.asarray(eval_graph.observations).shape[1:], arch["obs_shape"], "eval env", "the embedding being trained")
