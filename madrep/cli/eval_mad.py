@@ -6,15 +6,15 @@ from typing import Optional
 import typer
 
 from madrep.cli import eval_app
-from madrep.cli._options import json_object
+from madrep.cli._options import EnvKwargs, Report, json_object
 
 
 @eval_app.command("mad")
 def eval_mad_cmd(
     run_dir: str = typer.Argument(..., help="A finished train-embedding run directory."),
     env: str = typer.Option(..., "--env", help="World with a ground truth: a discrete madrep world (exact MAD, e.g. madrep/NineRooms0-v0; see `madrep envs`); a point maze, PointMaze_Medium-v3 / PointMaze_Large-v3 / PointMaze_UMaze-v3 or any id with --env-kwargs '{\"maze_map\": [[1,1,...],...]}' or '{\"maze\": \"dead-ends\"}' (cell-level BFS between the cells of two (x, y) observations); madrep/ContinuousOneWayMaze-v0 (exact asymmetric cell-level MAD); MountainCar-v0 (minimum-time MAD by a dynamic programme on 151- and 201-point grids over (position, velocity); the relative change between them is reported as dp_rel_change; --env-kwargs '{\"dp_grids\": [201, 301]}' to refine)."),
-    env_kwargs: Optional[str] = typer.Option(None, "--env-kwargs", help="JSON object of keyword arguments for the env, e.g. '{\"random_start\": true}'. Default: none."),
-    report: Optional[str] = typer.Option(None, "--report", help="Also write the metrics as flat JSON to this path (default: none)."),
+    env_kwargs: EnvKwargs = None,
+    report: Report = None,
     plots: Optional[str] = typer.Option(None, "--plots", help="Directory for PNG plots: scatter.png (predicted vs exact), heatmap.png (distance from a state), projection.png (2-D PCA of the embedding). Default: none."),
     dataset: Optional[str] = typer.Option(None, "--dataset", help="Held-out dataset whose trajectory pairs are checked against the upper bound d_MAD <= d_TD. Default: a fresh 100-episode random-walk rollout of --env."),
     pairs: int = typer.Option(20000, "--pairs", help="Held-out trajectory pairs to check (default 20000)."),
@@ -27,7 +27,8 @@ def eval_mad_cmd(
     On continuous worlds also the Euclidean floor and (--reference graph) the stitching-graph reference, side by side.
     """
     from madrep.atomic import write_json
-    from madrep.eval.mad import evaluate_mad, format_table, report_rows
+    from madrep.eval.mad import evaluate_mad, report_rows
+    from madrep.tables import format_table
 
     ds = None
     if dataset is not None:
