@@ -19,7 +19,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from .grid import ARROWS, MOVES, GridSpec, GridWorld
+from .grid import MOVES, GridSpec, GridWorld
+from .layout import ARROWS
 from .mad import grid_state_graph
 
 
