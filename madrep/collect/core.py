@@ -149,6 +149,9 @@ def collect(
 
             ds = grid_random_walks(grid, episodes, seed, max_steps)
             bar.update(episodes)
+        elif policy == "random" and hasattr(env.unwrapped, "batch_random_walks"):  # continuous grid worlds, in numpy
+            ds = env.unwrapped.batch_random_walks(episodes, seed, max_steps)
+            bar.update(episodes)
         elif policy == "random":
             from madrep.collect.random_walks import vector_random_episodes
 

@@ -234,3 +234,27 @@ class StitchPairSampler:
         v = g.node_of_obs[o]
         t = np.where(fwd, g.dist_from[k, v], g.dist_to[k, v])
         return np.where(fwd, u, o), np.where(fwd, o, u), t.astype(np.float64)
+
+
+def drift_fraction(dataset: Dataset, neighbours: int = 8, n: int = 20000, seed: int = 0) -> float:
+    """How much of the one-step move the observation alone predicts: R^2 of Delta s against the mean
+    Delta s of the ``neighbours`` nearest observations (scaled by the step), on ``n`` sampled steps.
+
+    Stitching assumes the move out of s_j is mostly chosen by the action, so that an observation
+    near s_j can make it too. Where the observation is the full state of smooth dynamics and the
+    move is mostly drift (MountainCar: position += velocity; 0.84 on the DDQN dataset, 0.95 on
+    random starts) a stitch of a fraction of a move teleports further than one action can go;
+    point mazes (velocity hidden) measure 0.07-0.50, the continuous one-way world about 0.
+    """
+    from scipy.spatial import cKDTree
+
+    x = dataset.observations.reshape(len(dataset.observations), -1).astype(np.float64) / step_scale(dataset)
+    so = dataset.step_obs_index()
+    if len(so) < neighbours + 2:
+        return 0.0
+    dx, xs = x[so + 1] - x[so], x[so]
+    q = np.random.default_rng(seed).choice(len(so), min(n, len(so)), replace=False)
+    _, nb = cKDTree(xs).query(xs[q], k=neighbours + 1)
+    res = dx[q] - dx[nb[:, 1:]].mean(1)
+    tot = ((dx[q] - dx[q].mean(0)) ** 2).sum()
+    return float(1.0 - (res**2).sum() / tot) if tot > 0 else 0.0

@@ -27,7 +27,7 @@ from .worlds import WORLDS
 NAMESPACE = "madrep"
 
 __all__ = [
-    "GridSpec", "GridWorld", "StateGraph", "all_pairs_mad", "grid_state_graph", "make", "list_envs",
+    "CONTINUOUS_WORLDS", "GridSpec", "GridWorld", "StateGraph", "all_pairs_mad", "grid_state_graph", "make", "list_envs",
     "exact_mad", "describe_env", "is_discrete_world", "register_envs", "env_ids", "full_id", "make_env", "is_madrep_env",
 ]
 

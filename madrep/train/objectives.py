@@ -43,7 +43,7 @@ from madrep.data.samplers import (
     transition_graph,
     transition_scale,
 )
-from madrep.data.neighbours import StitchPairSampler, stitch_graph
+from madrep.data.neighbours import StitchPairSampler, drift_fraction, stitch_graph
 from madrep.errors import BadInput
 
 from .losses import loss_graph, loss_thesis_ch7, loss_thesis_ch8, qrl_objective
@@ -169,15 +169,18 @@ def resolve_auto(config: "EmbeddingConfig", facts: DataFacts) -> str:
                    ``stitch_max_dim`` coordinates whose stitching graph links the trajectories: its
                    largest strongly connected component holds at least ``stitch_min_core`` of the
                    observations (point mazes 0.97-0.99, continuous OneWayMaze 1.0; see
-                   README_API.md for the measurements);
+                   README_API.md for the measurements), and the observation predicts less than
+                   ``stitch_max_drift`` of the one-step move (``drift_fraction``: point mazes
+                   0.07-0.50; MountainCar 0.84-0.95, where td-regression measured better: Pearson
+                   0.79 against 0.54 for stitch on the DDQN dataset);
     td-regression  otherwise, with raw inputs: sparse data (100 walks of 50 steps on the 40x40
                    GridWorld: Pearson 0.998 against 0.46 for graph) and continuous states the
                    stitching graph cannot link (100 random FetchReach episodes, 10-D: 0.98 against
                    the gripper distance, qrl 0.79).
     """
     if not facts.repeats and facts.groups is None:
-        if facts.dataset.observations[0].size <= config.stitch_max_dim and \
-                stitch_facts(facts, config).info["core_fraction_obs"] >= config.stitch_min_core:
+        if facts.dataset.observations[0].size <= config.stitch_max_dim and drift_fraction(facts.dataset) < config.stitch_max_drift \
+                and stitch_facts(facts, config).info["core_fraction_obs"] >= config.stitch_min_core:
             return "stitch"
         return "td-regression"
     if facts.coverage is not None and facts.coverage < config.graph_min_coverage:
