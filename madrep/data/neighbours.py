@@ -7,7 +7,7 @@ trajectories never meet. This module links them:
    typical action) and binned into voxels of ``voxel`` units (a fraction of a step): observations of
    one voxel are one node. This also bounds the graph: its size is the covered volume, not the
    number of transitions (the voxel grows when there are more than ``max_nodes`` nodes).
-2. **Trajectory edges** u -> v for every observed step s_j -> s_{j+1} that changes node, cost 1.
+2. **Trajectory edges** u -> v for every observed step s_j -> s_{j+1} that changes node.
 3. **Stitching edges** u' -> v for every trajectory edge u -> v and every node u' whose centre is
    within ``stitch`` x |c_v - c_u| of c_u: an observation near s_j reaches s_j's successor in about
    one step. The radius is *relative to the step itself*, so the stitched move s_i -> s_{j+1} always
@@ -15,8 +15,11 @@ trajectories never meet. This module links them:
    (1 - stitch) |c_v - c_u| > 0): edges stay directed, and one-way dynamics stay one-way (a
    symmetric neighbourhood graph would let a path walk back through a one-way gate).
 
-Shortest paths are BFS (unit costs) from K sampled source nodes, forwards (d(source -> v)) and
-backwards on the reversed graph (d(v -> source)), with K x V <= ``max_entries`` so memory stays
+Edge costs are 1 (``cost="hops"``) or the move's length divided by the 90th percentile of the
+observed one-step move lengths (``cost="length"``: a geodesic through the data in units of a fast
+step, so that a path along a trajectory rarely costs more than its number of steps, the upper bound
+d_MAD <= d_TD). Shortest paths are BFS (unit costs) or Dijkstra from K sampled source nodes,
+forwards (d(source -> v)) and backwards on the reversed graph (d(v -> source)), with K x V <= ``max_entries`` so memory stays
 O(transitions + max_entries).
 """
 from __future__ import annotations
@@ -163,8 +166,9 @@ def stitch_graph(dataset: Dataset, rng: np.random.Generator, *, voxel: float = 0
     ss, sd = stitched_edges(s, d, centres, stitch, neighbours)
     key = np.unique(np.concatenate([s, ss]) * v + np.concatenate([d, sd]))
     all_s, all_d = key // v, key % v
-    if cost == "length":  # edge cost = length of the move in steps (a geodesic through the data)
-        w = np.maximum(np.linalg.norm(centres[all_d] - centres[all_s], axis=1), 1e-3)
+    if cost == "length":  # edge cost = length of the move, in units of a fast observed step (a geodesic through the data)
+        fast = float(np.percentile(np.linalg.norm(x[so + 1] - x[so], axis=1), 90)) if len(so) else 1.0
+        w = np.maximum(np.linalg.norm(centres[all_d] - centres[all_s], axis=1), 1e-3) / max(fast, 1e-9)
     else:
         w = np.ones(len(all_s))
     adj = coo_matrix((w, (all_s, all_d)), shape=(v, v)).tocsr()
