@@ -29,54 +29,7 @@ import numpy as np
 from madrep.errors import BadInput
 from madrep.metrics import asymmetry, mad_metrics
 
-POINT_MAZE_PREFIX = "PointMaze_"
-
-
-class MountainCarTruth:
-    """Minimum-time MAD of MountainCar-v0 for (src, goal) grids of states (no cell centres)."""
-
-    observations = None
-
-    def __init__(self, grids: tuple[int, ...] = (151, 201), tol: float = 0.02) -> None:
-        self.grids, self.tol = tuple(grids), float(tol)
-        self.info: dict[str, Any] = {}
-
-    def matrix(self, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
-        from madrep.envs.mountaincar_truth import converged_truth
-
-        d, self.info = converged_truth(src, dst, grids=self.grids, tol=self.tol)
-        return d
-
-
-def is_continuous_env(env_id: str, env_kwargs: dict[str, Any] | None = None) -> bool:
-    kw = env_kwargs or {}
-    return (env_id.startswith(POINT_MAZE_PREFIX) or "maze_map" in kw or "maze" in kw or env_id.startswith("MountainCar")
-            or env_id.split("/", 1)[-1] in _continuous_worlds())
-
-
-def _continuous_worlds() -> tuple[str, ...]:
-    from madrep.envs.continuous import CONTINUOUS_WORLDS
-
-    return tuple(CONTINUOUS_WORLDS)
-
-
-def continuous_truth(env_id: str, env_kwargs: dict[str, Any] | None = None) -> Any:
-    """The ground truth of a continuous world (module docstring); BadInput for an unknown one."""
-    kw = dict(env_kwargs or {})
-    if env_id.startswith(POINT_MAZE_PREFIX) or "maze_map" in kw or "maze" in kw:
-        from madrep.envs.pointmaze import cell_maze
-
-        return cell_maze(kw.get("maze_map") or kw.get("maze") or env_id, scale=float(kw.get("maze_size_scaling", 1.0)))
-    if env_id.startswith("MountainCar"):
-        grids = tuple(int(g) for g in kw.get("dp_grids", (151, 201)))
-        return MountainCarTruth(grids=grids, tol=float(kw.get("dp_tol", 0.02)))
-    name = env_id.split("/", 1)[-1]
-    if name in _continuous_worlds():
-        from madrep.envs.continuous import continuous_truth as world_truth
-
-        return world_truth(name, **kw)
-    raise BadInput(f"--env: {env_id!r} has no ground truth (discrete madrep worlds, PointMaze_*, a maze_map, "
-                   f"MountainCar-v0 or {', '.join(_continuous_worlds())})")
+from madrep.envs.truth import MountainCarTruth, continuous_truth, is_continuous_env  # noqa: F401  (re-exported)
 
 
 def stitch_reference(dataset: Any, run_config: dict[str, Any], seed: int) -> Any:

@@ -205,7 +205,7 @@ def train_embedding(
     if eval_graph is None and config.eval_env is not None:
         import madrep.envs as envs
 
-        from madrep.eval.mad_continuous import continuous_truth, is_continuous_env
+        from madrep.envs.truth import continuous_truth, is_continuous_env
 
         kw = dict(config.eval_env_kwargs or {})
         if is_continuous_env(config.eval_env, kw):  # point mazes, continuous one-way world: truth at cell centres
