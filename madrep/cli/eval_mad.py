@@ -6,7 +6,7 @@ from typing import Optional
 import typer
 
 from madrep.cli import eval_app
-from madrep.cli._options import EnvKwargs, Report, json_object
+from madrep.cli._options import EnvKwargs, Report, json_object, check_plots
 
 
 @eval_app.command("mad")
@@ -15,7 +15,7 @@ def eval_mad_cmd(
     env: str = typer.Option(..., "--env", help="World with a ground truth: a discrete madrep world (exact MAD, e.g. madrep/NineRooms0-v0; see `madrep envs`); a point maze, PointMaze_Medium-v3 / PointMaze_Large-v3 / PointMaze_UMaze-v3 or any id with --env-kwargs '{\"maze_map\": [[1,1,...],...]}' or '{\"maze\": \"dead-ends\"}' (cell-level BFS between the cells of two (x, y) observations); madrep/ContinuousOneWayMaze-v0 (exact asymmetric cell-level MAD); MountainCar-v0 (minimum-time MAD by a dynamic programme on 151- and 201-point grids over (position, velocity); the relative change between them is reported as dp_rel_change; --env-kwargs '{\"dp_grids\": [201, 301]}' to refine)."),
     env_kwargs: EnvKwargs = None,
     report: Report = None,
-    plots: Optional[str] = typer.Option(None, "--plots", help="Directory for PNG plots: scatter.png (predicted vs exact), heatmap.png (distance from a state), projection.png (2-D PCA of the embedding). Default: none."),
+    plots: Optional[str] = typer.Option(None, "--plots", callback=check_plots, help="Directory for PNG plots: scatter.png (predicted vs exact), heatmap.png (distance from a state), projection.png (2-D PCA of the embedding). Default: none."),
     dataset: Optional[str] = typer.Option(None, "--dataset", help="Held-out dataset whose trajectory pairs are checked against the upper bound d_MAD <= d_TD. Default: a fresh 100-episode random-walk rollout of --env."),
     pairs: int = typer.Option(20000, "--pairs", help="Held-out trajectory pairs to check (default 20000)."),
     seed: int = typer.Option(12345, "--seed", help="Seed of the held-out rollout and of the pair sample (default 12345)."),
@@ -26,7 +26,7 @@ def eval_mad_cmd(
 
     On continuous worlds also the Euclidean floor and (--reference graph) the stitching-graph reference, side by side.
     """
-    from madrep.atomic import write_json
+    from madrep.atomic import write_report
     from madrep.eval.mad import evaluate_mad, report_rows
     from madrep.tables import format_table
 
@@ -44,4 +44,4 @@ def eval_mad_cmd(
         rows = [("metric", "euclidean", "reference", "learned")] + comparison_rows(metrics)
         typer.echo("\n" + "\n".join(f"{a:<10}  {b:>10}  {c:>10}  {d:>10}" for a, b, c, d in rows))
     if report is not None:
-        write_json(report, metrics)
+        write_report(report, metrics)
