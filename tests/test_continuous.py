@@ -164,3 +164,44 @@ def test_eval_mad_continuous_bad_input(tmp_path, capsys):
         continuous_truth("PointMaze_Nowhere-v3")
     assert main(["eval", "mad", str(tmp_path / "nope"), "--env", "PointMaze_Medium-v3"]) == 2
     assert capsys.readouterr().err.count("\n") == 1
+
+
+def test_stitch_loss_by_hand():
+    """Stitch.loss = loss_graph on targets / target_scale: (d - t)^2 / t, d^2 where t = 0, far push where no path."""
+    from madrep.train.losses import loss_graph
+    from madrep.train.stitch import graph_asymmetry
+
+    d = torch.tensor([2.0, 1.0, 0.5, 3.0])
+    t = torch.tensor([1.0, 4.0, 0.0, float("inf")])
+    d_far = 5.0
+    by_hand = ((2 - 1) ** 2 / 1 + (1 - 4) ** 2 / 4 + 0.5**2 + (5 - 3) ** 2 / 5) / 4
+    assert abs(float(loss_graph(d, t, d_far)) - by_hand) < 1e-6
+
+    class G:  # two sources 0 and 1: t(0 -> 1) = 1, t(1 -> 0) = 3: asymmetry |1 - 3| / 2 = 1
+        sources = np.array([0, 1])
+        dist_from = np.array([[0.0, 1.0], [3.0, 0.0]], np.float32)
+    assert abs(graph_asymmetry(G) - 1.0) < 1e-9
+
+
+def test_stitch_objective_loss_is_the_graph_loss_on_scaled_targets():
+    from madrep.models import build_mad_net
+    from madrep.train.losses import loss_graph
+    from madrep.train.objectives import DataFacts, PairModel
+    from madrep.train.stitch import Stitch
+
+    a = np.stack([np.arange(30.0), np.zeros(30)], 1)
+    b = np.stack([np.arange(30.0)[::-1], np.full(30, 0.2)], 1)
+    ds = _episodes([a, b])
+    cfg = EmbeddingConfig(steps=1)
+    obj = Stitch(cfg, ds, np.random.default_rng(0), DataFacts(ds, cfg.graph_min_repeat))
+    arch = {"obs_shape": [2], "encoder": "mlp", "dim": 8, "hidden": 16, "layers": 1, "bins": 0, "head": "l1",
+            "head_groups": 1, "head_alpha": 0.75, "live": [True, True], "scale": 1.0}
+    net = build_mad_net(arch)
+    info = obj.setup(net)
+    assert info["target_scale"] == pytest.approx(float(np.nanmax(np.where(np.isfinite(obj.graph.dist_from), obj.graph.dist_from, np.nan))) / 100)
+    i, j, t = np.array([0, 5, 40]), np.array([10, 3, 45]), np.array([4.0, np.inf, 2.0])
+    obj.pairs.sample = lambda batch: (i, j, t)
+    model = PairModel(net, torch.as_tensor(ds.observations), net.encoder)
+    loss, _ = obj.loss(model, 3, 1)
+    want = loss_graph(model.dist(i, j), torch.as_tensor(t / obj.target_scale, dtype=torch.float32), obj.d_far)
+    assert float(loss) == pytest.approx(float(want), rel=1e-6)
