@@ -205,3 +205,23 @@ def test_stitch_objective_loss_is_the_graph_loss_on_scaled_targets():
     loss, _ = obj.loss(model, 3, 1)
     want = loss_graph(model.dist(i, j), torch.as_tensor(t / obj.target_scale, dtype=torch.float32), obj.d_far)
     assert float(loss) == pytest.approx(float(want), rel=1e-6)
+
+
+def test_collect_cli_point_maze_navigate_and_mountaincar_random_start(tmp_path):
+    pytest.importorskip("gymnasium_robotics")
+    from madrep.cli import main
+    from madrep.data import load_dataset
+
+    out = tmp_path / "pm.hdf5"
+    assert main(["collect", "--env", "PointMaze_UMaze-v3", "--policy", "navigate", "--episodes", "2", "--max-steps", "30",
+                 "--format", "hdf5", "--out", str(out), "--quiet"]) == 0
+    ds = load_dataset(str(out))
+    assert ds.observations.shape == (62, 2) and ds.n_episodes == 2
+    assert (cell_maze(U_MAZE).cell_of(ds.observations) >= 0).all()  # never inside a wall
+    mc = tmp_path / "mc.hdf5"
+    assert main(["collect", "--env", "MountainCar-v0", "--policy", "random-start", "--episodes", "5", "--max-steps", "40",
+                 "--format", "hdf5", "--out", str(mc), "--quiet"]) == 0
+    m = load_dataset(str(mc))
+    assert m.n_episodes == 5 and m.observations.shape[1] == 2 and (m.observations[:, 0] >= -1.2).all()
+    assert main(["collect", "--env", "CartPole-v1", "--policy", "random-start", "--episodes", "1", "--format", "hdf5",
+                 "--out", str(tmp_path / "x.hdf5")]) == 2
