@@ -207,10 +207,9 @@ def test_auto_on_sparse_walks_uses_thesis_ch8_with_raw_inputs(tmp_path):
     assert auto["eval_pearson"] >= 0.97 and auto["eval_pearson"] > forced["eval_pearson"] + 0.1
 
 
-def test_auto_on_continuous_states_uses_stitch(tmp_path):
-    """A 2-D point mass moved by box actions in [-1, 1]^2: no observation repeats, auto links the
-    trajectories (stitch), and the learned distance follows the number of steps needed, the L-inf
-    distance (rounded up). (td-regression: 0.975 here; stitch 0.948 in 800 steps.)"""
+def test_auto_on_continuous_states_uses_thesis_ch8(tmp_path):
+    """A 2-D point mass moved by box actions in [-1, 1]^2: no observation repeats, and the learned
+    distance follows the number of steps needed, the L-inf distance (rounded up)."""
     rng = np.random.default_rng(0)
     eps = []
     for _ in range(60):
@@ -221,7 +220,7 @@ def test_auto_on_continuous_states_uses_stitch(tmp_path):
     ds = Dataset.from_episodes(eps)
     train_embedding(ds, tmp_path / "auto", EmbeddingConfig(steps=800, eval_every=800), progress=False)
     cfg = json.loads((tmp_path / "auto" / "config.json").read_text())
-    assert _summary(tmp_path / "auto")["objective"] == "stitch" and cfg["arch"]["head"] == "l1"
+    assert _summary(tmp_path / "auto")["objective"] == "td-regression" and cfg["arch"]["bins"] == 0
     emb = madrep.load_embedding(tmp_path / "auto")
     i, j = rng.integers(len(ds.observations), size=(2, 2000))
     x, y = ds.observations[i], ds.observations[j]

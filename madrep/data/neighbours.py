@@ -139,9 +139,9 @@ class StitchGraph:
         return out
 
 
-def stitch_graph(dataset: Dataset, rng: np.random.Generator, *, voxel: float = 0.5, stitch: float = 0.5, neighbours: int = 16,
-                 max_nodes: int = 400_000, max_entries: int = 1 << 24, scale: np.ndarray | None = None,
-                 cost: str = "hops") -> StitchGraph:
+def stitch_graph(dataset: Dataset, rng: np.random.Generator, *, voxel: float = 2.0, stitch: float = 0.5, neighbours: int = 16,
+                 max_nodes: int = 4000, max_entries: int = 1 << 24, scale: np.ndarray | None = None,
+                 cost: str = "length") -> StitchGraph:
     """Build the directed stitching graph of ``dataset`` (module docstring) and BFS from/to sampled sources.
 
     ``voxel`` and ``stitch`` are in units of one step (per-coordinate RMS displacement); the voxel

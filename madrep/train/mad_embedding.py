@@ -82,6 +82,7 @@ class EmbeddingConfig:
     stitch_local: float = option(0.5, "stitch: fraction of pairs taken along the source observation's own trajectory.", minimum=0.0)
     stitch_max_nodes: int = option(4000, "stitch: most graph nodes: the voxel grows by 1.25x until there are no more (measured: 4000 beats 8000 and 400k on random-action point-maze data, ties on navigate data).", minimum=1)
     stitch_max_dim: int = option(8, "auto: stitch only for observations of at most this many coordinates.", minimum=1, cli=False)
+    stitch_min_steps: int = option(5000, "auto: stitch only on datasets of at least this many transitions (FetchReachXYZ, 100 random episodes = 4508 steps: td-regression 0.977 vs stitch 0.684 against the gripper distance).", minimum=0, cli=False)
     stitch_max_drift: float = option(0.7, "auto: stitch only when the observation predicts less than this fraction of the one-step move (R^2; MountainCar 0.84-0.95, point mazes <= 0.5).", minimum=0.0, cli=False)
     stitch_min_core: float = option(0.5, "auto: stitch only when the graph's largest strongly connected component holds this fraction of the observations.", minimum=0.0, cli=False)
     eval_env: str | None = option(None, "Env id with exact MAD (e.g. madrep/NineRooms0-v0): log pearson, spearman, ratio_cv, "

@@ -172,14 +172,17 @@ def resolve_auto(config: "EmbeddingConfig", facts: DataFacts) -> str:
                    README_API.md for the measurements), and the observation predicts less than
                    ``stitch_max_drift`` of the one-step move (``drift_fraction``: point mazes
                    0.07-0.50; MountainCar 0.84-0.95, where td-regression measured better: Pearson
-                   0.79 against 0.54 for stitch on the DDQN dataset);
+                   0.79 against 0.54 for stitch on the DDQN dataset), and the data hold at
+                   least ``stitch_min_steps`` transitions (100 random FetchReachXYZ episodes, 4508
+                   steps: td-regression 0.977 against the gripper distance, stitch 0.684);
     td-regression  otherwise, with raw inputs: sparse data (100 walks of 50 steps on the 40x40
                    GridWorld: Pearson 0.998 against 0.46 for graph) and continuous states the
                    stitching graph cannot link (100 random FetchReach episodes, 10-D: 0.98 against
                    the gripper distance, qrl 0.79).
     """
     if not facts.repeats and facts.groups is None:
-        if facts.dataset.observations[0].size <= config.stitch_max_dim and drift_fraction(facts.dataset) < config.stitch_max_drift \
+        if facts.dataset.observations[0].size <= config.stitch_max_dim and facts.dataset.n_steps >= config.stitch_min_steps \
+                and drift_fraction(facts.dataset) < config.stitch_max_drift \
                 and stitch_facts(facts, config).info["core_fraction_obs"] >= config.stitch_min_core:
             return "stitch"
         return "td-regression"
