@@ -20,7 +20,7 @@ from madrep.envs import is_madrep_env, make_env
 from madrep.errors import BadInput
 from madrep.tables import format_table
 
-POLICIES = ("random", "ddqn", "ddpg")
+POLICIES = ("random", "ddqn", "ddpg", "navigate", "random-start")
 
 
 @dataclass
@@ -106,6 +106,11 @@ def collect(
     env_kwargs = dict(env_kwargs or {})
     if max_steps is not None and max_steps < 1:
         raise BadInput(f"--max-steps: must be >= 1, got {max_steps}")
+    if policy in ("navigate", "random-start") or env_id.startswith("PointMaze_") or "maze_map" in env_kwargs:
+        from madrep.collect.pointmaze import collect_special  # continuous-state generators (point mazes, MountainCar)
+
+        return collect_special(env_id, policy, episodes, out, seed=seed, format=format, env_kwargs=env_kwargs,
+                               max_steps=max_steps, overwrite=overwrite, n_envs=n_envs)
     env = make_env(env_id, env_kwargs, max_steps)
     from madrep.data.writers import infer_format
 
@@ -147,6 +152,9 @@ def collect(
             from madrep.collect.grid_walks import grid_random_walks
 
             ds = grid_random_walks(grid, episodes, seed, max_steps)
+            bar.update(episodes)
+        elif policy == "random" and hasattr(env.unwrapped, "batch_random_walks"):  # continuous grid worlds, in numpy
+            ds = env.unwrapped.batch_random_walks(episodes, seed, max_steps)
             bar.update(episodes)
         elif policy == "random":
             from madrep.collect.random_walks import vector_random_episodes

@@ -94,17 +94,18 @@ class PendulumGoal(_GoalMixin, PendulumEnv):
 _ADROIT_NOTICE = "environment's reward functions were updated"
 
 
-def _import_fetch_reach():
-    """Import gymnasium-robotics' FetchReach, dropping only its unrelated Adroit-hand notice from stderr."""
+def import_robotics(module: str, name: str) -> Any:
+    """``from gymnasium_robotics.<module> import <name>``, dropping only its unrelated Adroit-hand notice from stderr."""
+    import importlib
+
     buf = io.StringIO()
     try:
         with contextlib.redirect_stderr(buf):
-            from gymnasium_robotics.envs.fetch.reach import MujocoFetchReachEnv
+            return getattr(importlib.import_module(f"gymnasium_robotics.{module}"), name)
     finally:
         rest = "".join(line for line in buf.getvalue().splitlines(keepends=True) if _ADROIT_NOTICE not in line)
         if rest:
             sys.stderr.write(rest)
-    return MujocoFetchReachEnv
 
 
 class FetchReachGoal(gym.Env):
@@ -121,7 +122,7 @@ class FetchReachGoal(gym.Env):
 
     def __init__(self, render_mode: str | None = None, **kwargs) -> None:
         try:
-            MujocoFetchReachEnv = _import_fetch_reach()
+            MujocoFetchReachEnv = import_robotics("envs.fetch.reach", "MujocoFetchReachEnv")
         except ImportError as e:
             raise BadInput(f"FetchReachGoal-v0 needs gymnasium-robotics: pip install madrep[robotics] (import failed: {e})") from None
         self._env = MujocoFetchReachEnv(reward_type="sparse", render_mode=render_mode, **kwargs)

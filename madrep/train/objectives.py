@@ -43,6 +43,7 @@ from madrep.data.samplers import (
     transition_graph,
     transition_scale,
 )
+from madrep.data.neighbours import drift_fraction
 from madrep.errors import BadInput
 
 from .losses import loss_graph, loss_thesis_ch7, loss_thesis_ch8, qrl_objective
@@ -117,9 +118,17 @@ class Objective:
     def __init__(self, config: "EmbeddingConfig", dataset: Dataset, rng: np.random.Generator, facts: DataFacts) -> None:
         self.config, self.dataset, self.rng, self.facts = config, dataset, rng, facts
 
+    @classmethod
+    def head_for(cls, config: "EmbeddingConfig", facts: DataFacts | None) -> str:
+        """The head used when --head is "" (``default_head``; an objective may decide from the data)."""
+        return cls.default_head
+
     def setup(self, net: Any) -> dict[str, Any]:
         """Build samplers and targets (``net`` is the freshly built MADNet); return JSON info."""
         return {}
+
+    def finalize(self, net: Any) -> None:
+        """Called once after the last step, before the weights are saved (e.g. undo a target scaling)."""
 
     def loss(self, model: PairModel, batch: int, step: int) -> tuple[torch.Tensor, dict[str, float]]:
         """The loss of one step of ``batch`` pairs, and scalars to log with the metrics."""
@@ -165,12 +174,26 @@ def resolve_auto(config: "EmbeddingConfig", facts: DataFacts) -> str:
     graph          when observations repeat (or noisy ones form credible groups) and the data
                    tried at least ``graph_min_coverage`` of the (state, action) pairs: shortest
                    observed paths are then d_MAD;
+    stitch         continuous states (nothing repeats, no credible grouping) of at most
+                   ``stitch_max_dim`` coordinates whose stitching graph links the trajectories: its
+                   largest strongly connected component holds at least ``stitch_min_core`` of the
+                   observations (point mazes 0.97-0.99, continuous OneWayMaze 1.0; see
+                   README_API.md for the measurements), and the observation predicts less than
+                   ``stitch_max_drift`` of the one-step move (``drift_fraction``: point mazes
+                   0.07-0.50; MountainCar 0.84-0.95, where td-regression measured better: Pearson
+                   0.79 against 0.54 for stitch on the DDQN dataset), and the data hold at
+                   least ``stitch_min_steps`` transitions (100 random FetchReachXYZ episodes, 4508
+                   steps: td-regression 0.977 against the gripper distance, stitch 0.684);
     td-regression  otherwise, with raw inputs: sparse data (100 walks of 50 steps on the 40x40
-                   GridWorld: Pearson 0.998 against 0.46 for graph) and continuous states where
-                   nothing repeats (100 random FetchReach episodes: 0.98 against the gripper
-                   distance, qrl 0.79).
+                   GridWorld: Pearson 0.998 against 0.46 for graph) and continuous states the
+                   stitching graph cannot link (100 random FetchReach episodes, 10-D: 0.98 against
+                   the gripper distance, qrl 0.79).
     """
     if not facts.repeats and facts.groups is None:
+        if facts.dataset.observations[0].size <= config.stitch_max_dim and facts.dataset.n_steps >= config.stitch_min_steps \
+                and drift_fraction(facts.dataset) < config.stitch_max_drift \
+                and stitch_facts(facts, config).info["core_fraction_obs"] >= config.stitch_min_core:
+            return "stitch"
         return "td-regression"
     if facts.coverage is not None and facts.coverage < config.graph_min_coverage:
         return "td-regression"
@@ -323,3 +346,5 @@ class QRL(Objective):
         with torch.no_grad():
             self.lagrange.copy_(state["lagrange"])
 
+
+from .stitch import Stitch, stitch_facts  # noqa: E402,F401  (registers the stitch objective)

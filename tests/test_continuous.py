@@ -1,0 +1,228 @@
+"""Continuous states: stitching graph, point-maze / one-way / MountainCar truths, the stitch objective."""
+from __future__ import annotations
+
+import json
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+import madrep
+from madrep.data import Dataset
+from madrep.data.neighbours import StitchPairSampler, stitch_graph, stitched_edges, voxel_nodes
+from madrep.envs.continuous import ContinuousOneWayMaze
+from madrep.envs.mountaincar_truth import min_time_mad, mountaincar_step
+from madrep.envs.pointmaze import U_MAZE, bfs_next_cell, cell_maze
+from madrep.metrics import asymmetry, mad_metrics
+from madrep.train.mad_embedding import EmbeddingConfig, train_embedding
+
+
+def _episodes(trajs: list[np.ndarray]) -> Dataset:
+    eps = []
+    for x in trajs:
+        t = len(x) - 1
+        eps.append({"observations": np.asarray(x, np.float32), "actions": np.zeros((t, 1), np.float32), "rewards": np.zeros(t),
+                    "terminations": np.zeros(t, bool), "truncations": np.r_[np.zeros(t - 1, bool), True]})
+    return Dataset.from_episodes(eps)
+
+
+# ----------------------------------------------------------------------------- graph
+def test_voxel_nodes_and_relative_stitching_radius():
+    x = np.array([[0.1, 0.1], [0.2, 0.3], [1.5, 0.2], [0.4, 1.6]])
+    node, centres = voxel_nodes(x, 1.0)
+    assert node[0] == node[1] and len(set(node)) == 3
+    np.testing.assert_allclose(centres[node[0]], [0.15, 0.2])
+    # one edge 0 -> 1 of length 4 from (0, 0); node 2 at distance 1.5 is within 0.5 * 4, node 3 at 3 is not
+    c = np.array([[0.0, 0.0], [4.0, 0.0], [0.0, 1.5], [0.0, -3.0]])
+    s, d = stitched_edges(np.array([0]), np.array([1]), c, stitch=0.5)
+    assert sorted(zip(s.tolist(), d.tolist())) == [(2, 1)]
+
+
+def test_stitching_links_trajectories_and_stays_directed():
+    """Two rightward runs on parallel lines 0.2 steps apart: the graph links them forwards only."""
+    a = np.stack([np.arange(10.0), np.zeros(10)], 1)
+    b = np.stack([np.arange(10.0) + 0.3, np.full(10, 0.2)], 1)
+    ds = _episodes([a, b])
+    g = stitch_graph(ds, np.random.default_rng(0), voxel=0.25, stitch=0.5, scale=np.ones(2))
+    d = g.distances_between(np.array([[0.0, 0.0], [9.3, 0.2]]), np.array([[9.3, 0.2], [0.0, 0.0]]))
+    assert np.isfinite(d[0, 0]) and 8.5 <= d[0, 0] <= 10.5  # a -> end of b through stitches, ~ its length
+    assert np.isinf(d[1, 1])  # end of b -> start of a: nothing moves left
+    i, j, t = StitchPairSampler(g, np.random.default_rng(1), ds.obs_episode(), ds.obs_offsets).sample(4000)
+    fin = np.isfinite(t)
+    assert fin.mean() > 0.4 and (t[fin] >= 0).all()
+    dx = ds.observations[j, 0] - ds.observations[i, 0]
+    assert (dx[fin & (t > 1.5)] > 0).all()  # finite targets always point right
+
+
+# ----------------------------------------------------------------------------- truths
+def test_point_maze_cell_truth_matches_gymnasium_robotics_layout():
+    m = cell_maze(U_MAZE)
+    assert m.n_states == 7 and m.distances.max() == 6
+    # gymnasium-robotics: cell (1, 1) of the U maze is at (-1, 1)
+    np.testing.assert_allclose(m.centre(np.array([1, 1])), [-1.0, 1.0])
+    assert m.cell_of(np.array([[-1.2, 0.9], [0.0, 0.0], [9.0, 9.0]])).tolist()[1:] == [-1, -1]
+    assert m.mad(m.centre(np.array([1, 1])), m.centre(np.array([3, 1]))) == 6
+    nxt = bfs_next_cell(m)
+    a, b = m.cell_of(m.centre(np.array([1, 1]))), m.cell_of(m.centre(np.array([3, 1])))
+    assert m.distances[nxt[a, b], b] == 5
+
+
+def test_continuous_one_way_gates_hold():
+    env = ContinuousOneWayMaze(noise=0.0)
+    rng = np.random.default_rng(0)
+    gate = np.array([[5.0, 1.0]])  # the '>' cell
+    assert np.allclose(env.move(gate, np.array([2]), rng), gate)  # left is refused inside the gate
+    assert env.move(gate, np.array([3]), rng)[0, 0] == 5.25
+    assert np.allclose(env.move(np.array([[5.6, 1.0]]), np.array([2]), rng), [[5.6, 1.0]])  # no way back in
+    t = env.truth()
+    assert asymmetry(t.distances, np.isfinite(t.distances)) > 0.3 and np.isfinite(t.distances).all()
+
+
+def test_mountaincar_dynamics_and_dp_truth():
+    env = gym.make("MountainCar-v0").unwrapped
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        s = np.array(env.state, dtype=float)
+        a = int(rng.integers(3))
+        env.step(a)
+        p, v = mountaincar_step(s[:1], s[1:], np.array([a]))
+        np.testing.assert_allclose([p[0], v[0]], env.state, atol=1e-12)
+    src = np.array([[-0.5, 0.0], [-0.5, 0.0], [-0.9, 0.0]])
+    goals = np.array([[-0.5, 0.0], [-0.3, 0.03]])
+    d = min_time_mad(src, goals, n=81)
+    assert d[0, 0] == 0 and 10 < d[0, 1] < 200 and d[2, 1] > 0
+    d2 = min_time_mad(src, goals, n=121)
+    assert abs(d2[0, 1] - d[0, 1]) / d2[0, 1] < 0.15  # the grid is converging
+
+
+# ----------------------------------------------------------------------------- learning
+def test_stitch_learns_a_continuous_one_way_world(tmp_path):
+    env = ContinuousOneWayMaze()
+    ds = env.batch_random_walks(400, seed=0, max_steps=60)
+    truth = env.truth()
+    run = train_embedding(ds, tmp_path / "ow", EmbeddingConfig(steps=700, eval_every=700), eval_graph=truth, progress=False)
+    s = json.loads((run.path / "summary.json").read_text())
+    assert s["objective"] == "stitch" and s["head"] == "maxmean" and s["stitch_asymmetry"] > 0.1
+    emb = madrep.load_embedding(run.path)
+    pred = emb.pairwise(truth.observations)
+    m = mad_metrics(pred, truth.distances)
+    assert m["pearson"] >= 0.9 and m["ratio_cv"] <= 0.2, m
+    assert asymmetry(pred, np.isfinite(truth.distances)) > 0.2  # no symmetric shortcut
+    # distances come out in (fast) steps: moves of 1/4 cell, so at least about 3 per cell
+    assert 2.0 < np.median(pred[truth.distances > 0] / truth.distances[truth.distances > 0]) < 8.0
+
+
+def test_stitch_on_a_dead_end_point_maze(tmp_path):
+    pytest.importorskip("gymnasium_robotics")
+    from madrep.collect.pointmaze import collect_point_maze
+
+    ds = collect_point_maze("small-dead-ends", "navigate", 60, 150, seed=0)
+    truth = cell_maze("small-dead-ends")
+    run = train_embedding(ds, tmp_path / "pm", EmbeddingConfig(steps=800, eval_every=800), eval_graph=truth, progress=False)
+    s = json.loads((run.path / "summary.json").read_text())
+    assert s["objective"] == "stitch" and s["head"] == "l1"
+    assert s["eval_pearson"] >= 0.97 and s["eval_ratio_cv"] <= 0.15, s
+    from madrep.eval.mad_continuous import evaluate_continuous
+
+    out = evaluate_continuous(madrep.load_embedding(run.path), "x", {"maze": "small-dead-ends"}, dataset=ds, reference="graph")
+    assert out["reference_pearson"] >= 0.97 and out["euclidean_pearson"] < out["pearson"]
+
+
+def test_auto_keeps_td_regression_on_wide_continuous_states(tmp_path):
+    """12-D observations: no stitching graph (too many coordinates to link by neighbourhoods)."""
+    rng = np.random.default_rng(0)
+    trajs = [np.cumsum(rng.normal(size=(21, 12)), 0) for _ in range(30)]
+    run = train_embedding(_episodes(trajs), tmp_path / "wide", EmbeddingConfig(steps=50, eval_every=50), progress=False)
+    assert json.loads((run.path / "summary.json").read_text())["objective"] == "td-regression"
+
+
+def test_stitch_finalize_rescales_to_steps():
+    from madrep.models import build_mad_net
+    from madrep.train.objectives import Stitch
+
+    arch = {"obs_shape": [2], "encoder": "mlp", "dim": 8, "hidden": 16, "layers": 1, "bins": 0, "head": "l1",
+            "head_groups": 1, "head_alpha": 0.75, "live": [True, True], "scale": 1.0}
+    net = build_mad_net(arch)
+    x = torch.randn(5, 2)
+    before = net(x, x.flip(0)).detach()
+    obj = Stitch.__new__(Stitch)
+    obj.target_scale = 7.0
+    obj.finalize(net)
+    torch.testing.assert_close(net(x, x.flip(0)).detach(), 7.0 * before, rtol=1e-5, atol=1e-5)
+
+
+def test_eval_mad_continuous_bad_input(tmp_path, capsys):
+    from madrep.cli import main
+    from madrep.errors import BadInput
+    from madrep.envs.truth import continuous_truth
+    from madrep.eval.mad_continuous import evaluate_continuous
+
+    with pytest.raises(BadInput):
+        evaluate_continuous(None, "PointMaze_Medium-v3", {}, at="sideways")
+    with pytest.raises(BadInput):
+        continuous_truth("PointMaze_Nowhere-v3")
+    assert main(["eval", "mad", str(tmp_path / "nope"), "--env", "PointMaze_Medium-v3"]) == 2
+    assert capsys.readouterr().err.count("\n") == 1
+
+
+def test_stitch_loss_by_hand():
+    """Stitch.loss = loss_graph on targets / target_scale: (d - t)^2 / t, d^2 where t = 0, far push where no path."""
+    from madrep.train.losses import loss_graph
+    from madrep.train.stitch import graph_asymmetry
+
+    d = torch.tensor([2.0, 1.0, 0.5, 3.0])
+    t = torch.tensor([1.0, 4.0, 0.0, float("inf")])
+    d_far = 5.0
+    by_hand = ((2 - 1) ** 2 / 1 + (1 - 4) ** 2 / 4 + 0.5**2 + (5 - 3) ** 2 / 5) / 4
+    assert abs(float(loss_graph(d, t, d_far)) - by_hand) < 1e-6
+
+    class G:  # two sources 0 and 1: t(0 -> 1) = 1, t(1 -> 0) = 3: asymmetry |1 - 3| / 2 = 1
+        sources = np.array([0, 1])
+        dist_from = np.array([[0.0, 1.0], [3.0, 0.0]], np.float32)
+    assert abs(graph_asymmetry(G) - 1.0) < 1e-9
+
+
+def test_stitch_objective_loss_is_the_graph_loss_on_scaled_targets():
+    from madrep.models import build_mad_net
+    from madrep.train.losses import loss_graph
+    from madrep.train.objectives import DataFacts, PairModel
+    from madrep.train.stitch import Stitch
+
+    a = np.stack([np.arange(30.0), np.zeros(30)], 1)
+    b = np.stack([np.arange(30.0)[::-1], np.full(30, 0.2)], 1)
+    ds = _episodes([a, b])
+    cfg = EmbeddingConfig(steps=1)
+    obj = Stitch(cfg, ds, np.random.default_rng(0), DataFacts(ds, cfg.graph_min_repeat))
+    arch = {"obs_shape": [2], "encoder": "mlp", "dim": 8, "hidden": 16, "layers": 1, "bins": 0, "head": "l1",
+            "head_groups": 1, "head_alpha": 0.75, "live": [True, True], "scale": 1.0}
+    net = build_mad_net(arch)
+    info = obj.setup(net)
+    assert info["target_scale"] == pytest.approx(float(np.nanmax(np.where(np.isfinite(obj.graph.dist_from), obj.graph.dist_from, np.nan))) / 100)
+    i, j, t = np.array([0, 5, 40]), np.array([10, 3, 45]), np.array([4.0, np.inf, 2.0])
+    obj.pairs.sample = lambda batch: (i, j, t)
+    model = PairModel(net, torch.as_tensor(ds.observations), net.encoder)
+    loss, _ = obj.loss(model, 3, 1)
+    want = loss_graph(model.dist(i, j), torch.as_tensor(t / obj.target_scale, dtype=torch.float32), obj.d_far)
+    assert float(loss) == pytest.approx(float(want), rel=1e-6)
+
+
+def test_collect_cli_point_maze_navigate_and_mountaincar_random_start(tmp_path):
+    pytest.importorskip("gymnasium_robotics")
+    from madrep.cli import main
+    from madrep.data import load_dataset
+
+    out = tmp_path / "pm.hdf5"
+    assert main(["collect", "--env", "PointMaze_UMaze-v3", "--policy", "navigate", "--episodes", "2", "--max-steps", "30",
+                 "--format", "hdf5", "--out", str(out), "--quiet"]) == 0
+    ds = load_dataset(str(out))
+    assert ds.observations.shape == (62, 2) and ds.n_episodes == 2
+    assert (cell_maze(U_MAZE).cell_of(ds.observations) >= 0).all()  # never inside a wall
+    mc = tmp_path / "mc.hdf5"
+    assert main(["collect", "--env", "MountainCar-v0", "--policy", "random-start", "--episodes", "5", "--max-steps", "40",
+                 "--format", "hdf5", "--out", str(mc), "--quiet"]) == 0
+    m = load_dataset(str(mc))
+    assert m.n_episodes == 5 and m.observations.shape[1] == 2 and (m.observations[:, 0] >= -1.2).all()
+    assert main(["collect", "--env", "CartPole-v1", "--policy", "random-start", "--episodes", "1", "--format", "hdf5",
+                 "--out", str(tmp_path / "x.hdf5")]) == 2
