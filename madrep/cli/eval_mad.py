@@ -17,7 +17,7 @@ def eval_mad_cmd(
     report: Report = None,
     plots: Optional[str] = typer.Option(None, "--plots", callback=check_plots, help="Directory for PNG plots: scatter.png (predicted vs exact), heatmap.png (distance from a state), projection.png (2-D PCA of the embedding). Default: none."),
     dataset: Optional[str] = typer.Option(None, "--dataset", help="Held-out dataset whose trajectory pairs are checked against the upper bound d_MAD <= d_TD. Default: a fresh 100-episode random-walk rollout of --env."),
-    pairs: int = typer.Option(20000, "--pairs", help="Held-out trajectory pairs to check (default 20000)."),
+    pairs: int = typer.Option(20000, "--pairs", min=1, help="Held-out trajectory pairs to check (default 20000)."),
     seed: int = typer.Option(12345, "--seed", help="Seed of the held-out rollout and of the pair sample (default 12345)."),
     at: str = typer.Option("auto", "--at", help="Continuous worlds: where to compare. centres: every ordered pair of free-cell centres (Steccanella et al. 2025; point mazes and the one-way world); dataset: 400 x 50 observations of --dataset (MountainCar's only protocol). auto (default): centres where the world has cells."),
     reference: str = typer.Option("none", "--reference", help="Continuous worlds: graph adds reference_* rows, the shortest paths of the stitching graph of --dataset (the training data; the run's stitch options) read directly, no network. Euclidean_* rows (the floor: Euclidean distance in steps of --dataset) are always shown. Default: none."),

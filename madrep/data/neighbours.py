@@ -31,6 +31,7 @@ from scipy.sparse import coo_matrix, csr_matrix
 from scipy.sparse.csgraph import shortest_path
 
 from madrep.data.dataset import Dataset
+from madrep.data.samplers import GraphPairSampler
 
 
 def step_scale(dataset: Dataset) -> np.ndarray:
@@ -218,10 +219,7 @@ class StitchPairSampler:
             self.ep_lo, self.ep_hi = obs_offsets[:-1][obs_episode], obs_offsets[1:][obs_episode] - 1  # per observation
             self.log_max = np.log(max(float(np.max(np.diff(obs_offsets))), 2.0))
 
-    def _member(self, nodes: np.ndarray) -> np.ndarray:
-        g = self.graph
-        lo, hi = g.member_start[nodes], g.member_start[nodes + 1]
-        return g.members[lo + (self.rng.random(len(nodes)) * (hi - lo)).astype(np.int64)]
+    _member = GraphPairSampler._member  # one observation of each node, drawn uniformly
 
     def sample(self, batch: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Observation indices (i, j) and the graph distance from i to j (inf: no path)."""

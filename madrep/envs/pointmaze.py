@@ -18,6 +18,8 @@ from scipy.sparse.csgraph import shortest_path
 
 from madrep.errors import BadInput
 
+from .worlds import CORRIDOR_MAZE
+
 # gymnasium-robotics' maps (copied so that no MuJoCo import is needed to score); 1 wall, 0 free
 MEDIUM_MAZE = [
     [1, 1, 1, 1, 1, 1, 1, 1],
@@ -41,26 +43,8 @@ LARGE_MAZE = [
     [1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1],
 ]
 U_MAZE = [[1, 1, 1, 1, 1], [1, 0, 0, 0, 1], [1, 1, 1, 0, 1], [1, 0, 0, 0, 1], [1, 1, 1, 1, 1]]
-# a maze of dead-end corridors (madrep's CorridorMaze layout: 15 x 15 interior, one-cell corridors)
-DEAD_END_MAZE = [
-    "#################",
-    "#.#...#.........#",
-    "#.#.#.#.#######.#",
-    "#.#.#.#...#.#...#",
-    "#.#.#####.#.#.###",
-    "#.#.#.....#.#...#",
-    "#.#.#.#####.###.#",
-    "#.#...#.....#...#",
-    "#.#.#######.#.###",
-    "#.#.#...#...#...#",
-    "#.#.#.#.#.#####.#",
-    "#.#.#.#...#...#.#",
-    "#.#.#.#.###.#.#.#",
-    "#.#...#...#.#.#.#",
-    "#.#########.#.#.#",
-    "#...........#...#",
-    "#################",
-]
+# a maze of dead-end corridors: madrep's CorridorMaze layout (15 x 15 interior, one-cell corridors)
+DEAD_END_MAZE = list(CORRIDOR_MAZE)
 # a small maze of dead ends (tests, quick checks)
 SMALL_DEAD_END_MAZE = [
     "#######",
