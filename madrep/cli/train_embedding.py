@@ -38,8 +38,11 @@ def train_embedding_cmd(
         kwargs = default_eval_kwargs(ds, eval_env)
     run = train_embedding(ds, out, replace(config, eval_env=eval_env, eval_env_kwargs=kwargs), resume=resume, overwrite=overwrite,
                           progress=progress_bar(quiet))
-    summary = run.read_summary()
-    typer.echo(format_table([(k, v) for k, v in summary.items() if k != "weights_sha256"], header=("train-embedding", str(run))))
+    rows = []
+    for k, v in run.read_summary().items():
+        if k != "weights_sha256":  # nested records (e.g. the stitching graph's) one row per field
+            rows += [(f"{k}.{kk}", vv) for kk, vv in v.items()] if isinstance(v, dict) else [(k, v)]
+    typer.echo(format_table(rows, header=("train-embedding", str(run))))
 
 
 def default_eval_kwargs(ds, eval_env: str) -> dict:

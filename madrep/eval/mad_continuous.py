@@ -15,6 +15,10 @@ Protocols (``at``): ``centres``, every ordered pair of free-cell centres (Stecca
 point mazes and the one-way world), or ``dataset``, a grid of ``n_src`` x ``n_dst`` observations of
 ``--dataset`` (the only protocol for MountainCar, whose states have no cells).
 
+``mse`` and the absolute errors are in truth units after dividing the prediction by one fitted scale,
+``pred_per_truth_unit`` (median of prediction / truth: env steps per cell on the point mazes), since the
+truth and the embedding count different units; Pearson, Spearman and ratio CV need no scale.
+
 Rows beside the learned embedding: ``euclidean_*``, the Euclidean distance between observations
 scaled by the dataset's per-coordinate step (the floor: what ignoring walls and dynamics gives),
 and ``reference_*``, the stitching graph's own shortest paths read directly with no network
@@ -73,6 +77,13 @@ def evaluate_continuous(emb: Any, env_id: str, env_kwargs: dict[str, Any] | None
         out.update({f"dp_{k}": v for k, v in truth.info.items()})
     pred = emb.distance(src[:, None], dst[None])
     out.update(mad_metrics(pred, true))
+    # The truth counts cells (or seconds of the DP), the embedding env steps: the absolute errors are
+    # reported after dividing the prediction by one fitted scale, the median of pred / true.
+    ok = np.isfinite(true) & (true > 0) & np.isfinite(pred)
+    k = float(np.median(pred[ok] / true[ok])) if ok.any() else float("nan")
+    if np.isfinite(k) and k > 0:
+        out.update({key: v for key, v in mad_metrics(pred / k, true).items() if key in ("mse", "mean_abs_error", "max_abs_error")})
+    out["pred_per_truth_unit"] = k
     square = at == "centres"
     finite = np.isfinite(true)
     if square:
