@@ -8,7 +8,7 @@ from madrep.cli import main
 from madrep.collect.grid_walks import grid_random_walks
 from madrep.envs import make
 from madrep.errors import RunDirError
-from madrep.eval.mad import evaluate_mad
+from madrep.eval.mad import MadEvalConfig, evaluate_mad
 from madrep.tables import format_table
 from madrep.metrics import asymmetry, mad_metrics
 from madrep.train import EmbeddingConfig, train_embedding
@@ -50,7 +50,7 @@ def test_evaluate_mad_report_and_plots(run, tmp_path):
         data = (tmp_path / "plots" / name).read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 5000
     # held-out pairs from a given dataset instead of a fresh rollout
-    m2 = evaluate_mad(out, ENV, KW, dataset=ds, n_holdout_pairs=5000)
+    m2 = evaluate_mad(out, ENV, KW, MadEvalConfig(pairs=5000), dataset=ds)
     assert m2["n_holdout_pairs"] == 5000 and m2["pearson"] == pytest.approx(m["pearson"])
 
 

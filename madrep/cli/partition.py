@@ -10,6 +10,7 @@ from madrep.cli import app, eval_app
 from madrep.cli._options import EnvKwargs, Quiet, Report, config_options, json_object, progress_bar, trainer_command, check_plots
 from madrep.errors import BadInput
 from madrep.runs import check_obs_shape
+from madrep.eval.bottleneck import BottleneckConfig
 from madrep.train.compression import CompressionConfig
 
 trainer_command(app, "train-compression", CompressionConfig, "madrep.train.compression:train_compression",
@@ -64,19 +65,15 @@ def eval_partition_cmd(
 
 
 @eval_app.command("bottleneck")
+@config_options(BottleneckConfig)
 def eval_bottleneck_cmd(
     embedding: str = typer.Option(..., "--embedding", help="A finished train-embedding run whose learned distance d_MAD is used."),
     env: Optional[str] = typer.Option(None, "--env", help="Grid world with a known state graph: score all its states and compare with exact MAD and networkx closeness/betweenness. Default: none (score --dataset's states)."),
     dataset: Optional[str] = typer.Option(None, "--dataset", help="Without --env: score the dataset's distinct observations (at most --max-states of them)."),
-    top: int = typer.Option(10, "--top-k", min=1, help="Number of top states to list and to compare rankings on (overlap@k) (default 10)."),
-    ranking: str = typer.Option("closeness", "--ranking", help="closeness (default): eq. 7.15, (sum_s' d_MAD(s, s'))^-1, the thesis' measure and computable from learned distances alone; it peaks around KeyDoorGridWorld's key (Fig. 7.2) but in the middle of the four-room map. betweenness: fraction of sampled pairs with s on a shortest path by the same distances; it singles out the four-room doorways."),
-    symmetrize: str = typer.Option("min", "--symmetrize", help="min (default): d(s, s') := min(d(s, s'), d(s', s)), finite when either direction is reachable; none: outgoing distances as in eq. 7.15. Unreachable (inf) pairs are ignored with the Wasserman-Faust scaling."),
-    pairs: int = typer.Option(20000, "--pairs", min=1, help="Sampled (a, b) pairs for betweenness (default 20000)."),
-    max_states: int = typer.Option(2000, "--max-states", min=2, help="Without --env: at most this many distinct dataset states (a seeded random subset) (default 2000)."),
     env_kwargs: EnvKwargs = None,
-    seed: int = typer.Option(0, "--seed", help="Seed of the pair sample and the state subset (default 0)."),
     report: Report = None,
     plots: Optional[str] = typer.Option(None, "--plots", callback=check_plots, help="Directory for bottleneck.png, the heat map of the score with the top-k marked (Fig. 7.2). Default: none."),
+    config: BottleneckConfig = None,
 ) -> None:
     """Bottleneck states by MAD centrality (eq. 7.15) of a learned embedding; with --env, compared with
     exact-MAD centrality and networkx closeness and betweenness (Spearman, overlap@k)."""
@@ -85,8 +82,8 @@ def eval_bottleneck_cmd(
 
     ds = _load(dataset)
     emb = _embedding(embedding, ds)
-    rep, tops = evaluate_bottlenecks(emb, env_id=env, dataset=ds, obs_shape=emb.obs_shape, env_kwargs=json_object(env_kwargs, "--env-kwargs"),
-                                     top=top, ranking=ranking, how=symmetrize, n_pairs=pairs, max_states=max_states, seed=seed, plot=_in_dir(plots, "bottleneck.png"))
+    rep, tops = evaluate_bottlenecks(emb, config, env_id=env, dataset=ds, obs_shape=emb.obs_shape,
+                                     env_kwargs=json_object(env_kwargs, "--env-kwargs"), plot=_in_dir(plots, "bottleneck.png"))
     typer.echo(format_bottlenecks({"embedding": embedding, **rep}, tops))
     if report is not None:
         write_report(report, {"embedding": embedding, **rep, "top_states": [list(s) if isinstance(s, tuple) else s for s, _ in tops],

@@ -5,13 +5,15 @@ betweenness (Spearman, overlap@k). The scores are ``madrep.algorithms.centrality
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from scipy.stats import spearmanr
 
-from madrep.algorithms.centrality import RANKINGS, centrality, mad_betweenness, rank_scores, symmetrize
+from madrep.algorithms.centrality import RANKINGS, SYMMETRIZE, centrality, mad_betweenness, rank_scores, symmetrize
+from madrep.config import check_config, option
 from madrep.algorithms.partition import distance_matrix
 from madrep.data.samplers import observation_ids
 from madrep.envs.regions import world_graph
@@ -46,30 +48,41 @@ def _compare(a: np.ndarray, b: np.ndarray, k: int) -> tuple[float, float]:
     return float(rho) if np.isfinite(rho) else 0.0, overlap_at_k(a, b, k)
 
 
+@dataclass
+class BottleneckConfig:
+    """Options of ``evaluate_bottlenecks``: which score (eq. 7.15 closeness or betweenness), over what."""
+
+    top: int = option(10, "Number of top states to list and to compare rankings on (overlap@k).", flag="--top-k", minimum=1)
+    ranking: str = option("closeness", "closeness: eq. 7.15, (sum_s' d_MAD(s, s'))^-1, the thesis' measure and computable from "
+                          "learned distances alone; it peaks around KeyDoorGridWorld's key (Fig. 7.2) but in the middle of the "
+                          "four-room map. betweenness: fraction of sampled pairs with s on a shortest path by the same "
+                          "distances; it singles out the four-room doorways.", choices=RANKINGS)
+    symmetrize: str = option("min", "min: d(s, s') := min(d(s, s'), d(s', s)), finite when either direction is reachable; none: "
+                             "outgoing distances as in eq. 7.15. Unreachable (inf) pairs are ignored with the Wasserman-Faust "
+                             "scaling.", choices=SYMMETRIZE)
+    pairs: int = option(20000, "Sampled (a, b) pairs for betweenness.", minimum=1)
+    max_states: int = option(2000, "Without --env: at most this many distinct dataset states (a seeded random subset).", minimum=2)
+    seed: int = option(0, "Seed of the pair sample and the state subset.")
+
+
 def evaluate_bottlenecks(
     metric: Any,
+    config: BottleneckConfig | None = None,
     *,
     env_id: str | None = None,
     dataset: Any | None = None,
     obs_shape: tuple[int, ...] | None = None,
     env_kwargs: dict[str, Any] | None = None,
-    top: int = 10,
-    ranking: str = "closeness",
-    how: str = "min",
-    n_pairs: int = 20000,
-    max_states: int = 2000,
-    seed: int = 0,
     plot: str | os.PathLike | None = None,
 ) -> tuple[dict[str, Any], list[tuple[Any, float]]]:
-    """Rank states by ``ranking`` of the learned distance; compare with exact MAD and networkx on a world.
+    """Rank states by ``config.ranking`` of the learned distance; compare with exact MAD and networkx on a world.
 
     Returns the flat report and the top-k (state or observation, score) list.
     """
-    if ranking not in RANKINGS:
-        raise BadInput(f"--ranking must be one of {', '.join(RANKINGS)}, got {ranking!r}")
-    if top < 1:
-        raise BadInput(f"--top-k must be >= 1, got {top}")
-    rng = np.random.default_rng(seed)
+    cfg = config or BottleneckConfig()
+    check_config(cfg)
+    top, ranking, how, n_pairs, max_states = cfg.top, cfg.ranking, cfg.symmetrize, cfg.pairs, cfg.max_states
+    rng = np.random.default_rng(cfg.seed)
     report: dict[str, Any] = {"ranking": ranking, "symmetrize": how, "top_k": top}
     if env_id is not None:
         mode = "image" if obs_shape is not None and len(obs_shape) == 3 else "vector"
@@ -83,8 +96,8 @@ def evaluate_bottlenecks(
         ref = {
             "learned_closeness": centrality(learned),
             "exact_closeness": centrality(exact),
-            "learned_betweenness": mad_betweenness(learned, np.random.default_rng(seed), n_pairs),
-            "exact_betweenness": mad_betweenness(exact, np.random.default_rng(seed), n_pairs),
+            "learned_betweenness": mad_betweenness(learned, np.random.default_rng(cfg.seed), n_pairs),
+            "exact_betweenness": mad_betweenness(exact, np.random.default_rng(cfg.seed), n_pairs),
             **graph_centralities(graph),
         }
         k = min(top, graph.n_states)

@@ -8,11 +8,13 @@ and an asymmetry score mean|d(a,b) - d(b,a)| / mean d for prediction and truth.
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from madrep.config import check_config, option
 from madrep.runs import check_obs_shape
 
 from madrep.metrics import asymmetry, mad_metrics
@@ -42,18 +44,31 @@ def random_walk_dataset(env_id: str, env_kwargs: dict[str, Any], n_episodes: int
     return grid_random_walks(env, n_episodes, seed=seed)
 
 
+@dataclass
+class MadEvalConfig:
+    """Options of ``evaluate_mad``: the held-out pairs for the upper bound, and the continuous protocols."""
+
+    pairs: int = option(20000, "Held-out trajectory pairs checked against the upper bound d_MAD <= d_TD.", minimum=1)
+    seed: int = option(12345, "Seed of the held-out rollout and of the pair sample.")
+    at: str = option("auto", "Continuous worlds: where to compare. centres: every ordered pair of free-cell centres "
+                     "(Steccanella et al. 2025; point mazes and the one-way world); dataset: 400 x 50 observations of "
+                     "--dataset (MountainCar's only protocol). auto: centres where the world has cells.",
+                     choices=("auto", "centres", "dataset"))
+    reference: str = option("none", "Continuous worlds: graph adds reference_* rows, the shortest paths of the stitching "
+                            "graph of --dataset (the training data; the run's stitch options) read directly, no network. "
+                            "Euclidean_* rows (the floor: Euclidean distance in steps of --dataset) are always shown.",
+                            choices=("none", "graph"))
+    holdout_episodes: int = option(100, "Episodes of the fresh random-walk rollout when no --dataset is given.", cli=False, minimum=1)
+
+
 def evaluate_mad(
     run_dir: str | os.PathLike,
     env_id: str,
     env_kwargs: dict[str, Any] | None = None,
+    config: MadEvalConfig | None = None,
     *,
     dataset: Any | None = None,
-    n_holdout_pairs: int = 20000,
-    n_holdout_episodes: int = 100,
     plots: str | os.PathLike | None = None,
-    seed: int = 12345,
-    at: str = "auto",
-    reference: str = "none",
 ) -> dict[str, Any]:
     """Metrics of the embedding in ``run_dir`` against exact MAD of ``env_id`` (flat dict).
 
@@ -63,6 +78,9 @@ def evaluate_mad(
     """
     from madrep.load import load_embedding
 
+    cfg = config or MadEvalConfig()
+    check_config(cfg)
+    n_holdout_pairs, n_holdout_episodes, seed, at, reference = cfg.pairs, cfg.holdout_episodes, cfg.seed, cfg.at, cfg.reference
     emb = load_embedding(run_dir)
     env_kwargs = dict(env_kwargs or {})
     from madrep.envs.truth import is_continuous_env
