@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from madrep.collect import collect
+from madrep.collect.core import CollectConfig
 from madrep.envs import make_env
 
 GRID = ("madrep/NineRooms0-v0", {"random_start": True, "max_steps": 100, "goal": None})
@@ -35,7 +36,7 @@ def raw_step_rate(env_id: str, env_kwargs: dict, steps: int, seed: int = 0) -> f
 
 def collect_rate(tmp: Path, name: str, env_id: str, policy: str, episodes: int, env_kwargs: dict | None = None, **kw) -> tuple[float, float, int]:
     t = time.perf_counter()
-    res = collect(env_id, policy, episodes, tmp / name, env_kwargs=env_kwargs, progress=False, **kw)
+    res = collect(env_id, tmp / name, CollectConfig(policy=policy, episodes=episodes, **kw), env_kwargs=env_kwargs, progress=False)
     total = time.perf_counter() - t
     s = res.summary
     return s["steps_per_s"], s["steps"] / total, s["steps"]
@@ -60,7 +61,7 @@ def main() -> None:
         sps, _, steps = collect_rate(tmp, "p", "Pendulum-v1", "random", 100 // q)
         rows.append(("collect n_envs=16", "Pendulum-v1", "random", steps, sps, None))
         t = time.perf_counter()
-        res = collect("CartPole-v0", "ddqn", 100 // q, tmp / "dq", progress=False)
+        res = collect("CartPole-v0", tmp / "dq", CollectConfig(policy="ddqn", episodes=100 // q), progress=False)
         rows.append(("collect (learning)", "CartPole-v0", "ddqn", res.summary["steps"], res.summary["steps_per_s"],
                      f"mean return {res.summary['mean_return']:.1f}, last 20 {np.mean(_last(tmp / 'dq', 20)):.1f}"))
     fixed = []

@@ -14,6 +14,7 @@ import pytest
 import madrep.envs as menvs
 from madrep.cli import main
 from madrep.collect import collect, grid_random_walks
+from madrep.collect.core import CollectConfig
 from madrep.data import load_dataset
 
 ARRAYS = ("observations", "actions", "rewards", "terminations", "truncations", "step_offsets")
@@ -26,7 +27,7 @@ def _leftovers(parent: Path) -> list[str]:
 
 
 def test_grid_random_walks_round_trip_bit_for_bit(tmp_path):
-    res = collect("madrep/NineRooms0-v0", "random", 30, tmp_path / "walks", seed=3, env_kwargs=NINE_ROOMS_WALKS, progress=False)
+    res = collect("madrep/NineRooms0-v0", tmp_path / "walks", CollectConfig(policy="random", episodes=30, seed=3), env_kwargs=NINE_ROOMS_WALKS, progress=False)
     ds = load_dataset(res.path)
     env = menvs.make("madrep/NineRooms0-v0", **NINE_ROOMS_WALKS).unwrapped
     ref = grid_random_walks(env, 30, 3)  # the same batched walks, produced independently
@@ -42,7 +43,7 @@ def test_grid_random_walks_round_trip_bit_for_bit(tmp_path):
 
 
 def test_ddqn_collect_round_trip_and_metadata(tmp_path):
-    res = collect("CartPole-v1", "ddqn", 8, tmp_path / "cp", seed=1, progress=False, agent_options=TINY_DDQN)
+    res = collect("CartPole-v1", tmp_path / "cp", CollectConfig(policy="ddqn", episodes=8, seed=1), progress=False, agent_options=TINY_DDQN)
     ds = load_dataset(res.path)
     assert ds.fingerprint() == res.summary["fingerprint"]
     assert ds.n_episodes == 8 and ds.actions.dtype == np.int64 and ds.observations.dtype == np.float32
@@ -58,7 +59,7 @@ def test_ddqn_collect_round_trip_and_metadata(tmp_path):
     inner = np.setdiff1d(np.arange(ds.n_steps), last)
     assert not (ds.terminations[inner] | ds.truncations[inner]).any()
     # a second, identical collect reproduces the dataset exactly
-    again = collect("CartPole-v1", "ddqn", 8, tmp_path / "again", seed=1, progress=False, agent_options=TINY_DDQN)
+    again = collect("CartPole-v1", tmp_path / "again", CollectConfig(policy="ddqn", episodes=8, seed=1), progress=False, agent_options=TINY_DDQN)
     assert again.summary["fingerprint"] == res.summary["fingerprint"]
 
 
@@ -75,9 +76,9 @@ def test_mountaincar_ddqn_preset_under_user_overrides():
 
 
 def test_vector_random_collect_is_seeded_and_well_formed(tmp_path):
-    a = collect("CartPole-v1", "random", 120, tmp_path / "a", seed=4, progress=False)
-    b = collect("CartPole-v1", "random", 120, tmp_path / "b", seed=4, progress=False)
-    c = collect("CartPole-v1", "random", 120, tmp_path / "c", seed=5, progress=False)
+    a = collect("CartPole-v1", tmp_path / "a", CollectConfig(policy="random", episodes=120, seed=4), progress=False)
+    b = collect("CartPole-v1", tmp_path / "b", CollectConfig(policy="random", episodes=120, seed=4), progress=False)
+    c = collect("CartPole-v1", tmp_path / "c", CollectConfig(policy="random", episodes=120, seed=5), progress=False)
     assert a.summary["fingerprint"] == b.summary["fingerprint"] != c.summary["fingerprint"]
     ds = load_dataset(a.path)
     assert ds.n_episodes == 120
@@ -92,7 +93,7 @@ def test_vector_random_collect_is_seeded_and_well_formed(tmp_path):
 
 def test_ddpg_collect_pendulum_actions_in_bounds(tmp_path):
     opts = {"learning_starts": 100, "batch_size": 16, "hidden": "16"}
-    res = collect("Pendulum-v1", "ddpg", 2, tmp_path / "pd.hdf5", format="hdf5", seed=0, progress=False, agent_options=opts)
+    res = collect("Pendulum-v1", tmp_path / "pd.hdf5", CollectConfig(policy="ddpg", episodes=2, format="hdf5", seed=0), progress=False, agent_options=opts)
     ds = load_dataset(res.path)
     assert ds.actions.shape == (400, 1) and ds.actions.dtype == np.float32
     assert np.abs(ds.actions).max() <= 2.0 and ds.truncations.sum() == 2
@@ -100,7 +101,7 @@ def test_ddpg_collect_pendulum_actions_in_bounds(tmp_path):
 
 
 def test_goal_task_random_collect(tmp_path):
-    res = collect("madrep/MountainCarGoal-v0", "random", 3, tmp_path / "mc", seed=0, progress=False, max_steps=50)
+    res = collect("madrep/MountainCarGoal-v0", tmp_path / "mc", CollectConfig(policy="random", episodes=3, seed=0, max_steps=50), progress=False)
     ds = load_dataset(res.path)
     assert ds.n_episodes == 3 and ds.n_steps == 150 and ds.metadata["max_steps"] == 50
 
@@ -120,7 +121,7 @@ def test_keyboard_interrupt_midway_leaves_no_dataset(tmp_path, monkeypatch):
     monkeypatch.setattr(CartPoleEnv, "step", step)
     out = tmp_path / "sub" / "ds"
     with pytest.raises(KeyboardInterrupt):
-        collect("CartPole-v1", "ddqn", 500, out, seed=0, progress=False, agent_options=TINY_DDQN)
+        collect("CartPole-v1", out, CollectConfig(policy="ddqn", episodes=500, seed=0), progress=False, agent_options=TINY_DDQN)
     assert calls["n"] == 300
     assert not out.exists() and _leftovers(out.parent) == []
 

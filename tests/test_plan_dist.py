@@ -108,13 +108,14 @@ def test_plan_dist_reaches_fetch_reach_goals_from_random_data(tmp_path):
     """FetchReach (gripper position, box actions discretised): tiny budgets, still most goals."""
     pytest.importorskip("gymnasium_robotics")
     from madrep.collect import collect
+    from madrep.collect.core import CollectConfig
     from madrep.data import load_dataset
     from madrep.envs.goal_env import make_goal_env
     from madrep.train import EmbeddingConfig, train_embedding
     from madrep.train.dynamics import DynamicsConfig, train_dynamics
 
     torch.set_num_threads(1)
-    res = collect("madrep/FetchReachXYZGoal-v0", "random", 40, tmp_path / "data.hdf5", seed=0, format="hdf5", progress=False)
+    res = collect("madrep/FetchReachXYZGoal-v0", tmp_path / "data.hdf5", CollectConfig(episodes=40, seed=0, format="hdf5"), progress=False)
     ds = load_dataset(res.path)
     train_embedding(ds, tmp_path / "emb", EmbeddingConfig(steps=800, eval_every=800), progress=False)
     train_dynamics(ds, tmp_path / "dyn", DynamicsConfig(embedding=str(tmp_path / "emb"), steps=1500, log_every=1500), progress=False)

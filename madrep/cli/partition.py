@@ -11,6 +11,7 @@ from madrep.cli._options import EnvKwargs, Quiet, Report, config_options, json_o
 from madrep.errors import BadInput
 from madrep.runs import check_obs_shape
 from madrep.eval.bottleneck import BottleneckConfig
+from madrep.experiments import compression_curve as curve
 from madrep.train.compression import CompressionConfig
 
 trainer_command(app, "train-compression", CompressionConfig, "madrep.train.compression:train_compression",
@@ -94,10 +95,10 @@ def eval_bottleneck_cmd(
 @config_options(CompressionConfig, skip=("encoder", "weight_decay", "hidden", "layers", "bins", "batchnorm"))
 def eval_compression_curve_cmd(
     env: str = typer.Option("madrep/NineRooms0-v0", "--env", help="Grid world with known rooms."),
-    sizes: str = typer.Option("50,100,200,500,1000", "--sizes", help="Replay-memory sizes in trajectories, comma separated."),
-    seeds: int = typer.Option(3, "--seeds", min=1, help="Seeds per size; run s trains with seed + s on walks seeded 1000 * s + size."),
+    sizes: str = typer.Option(",".join(map(str, curve.SIZES)), "--sizes", help="Replay-memory sizes in trajectories, comma separated."),
+    seeds: int = typer.Option(curve.SEEDS, "--seeds", min=1, help="Seeds per size; run s trains with seed + s on walks seeded 1000 * s + size."),
     out: str = typer.Option(..., "--out", help="Directory for curve.json, curve.png and the runs/ trained on the way."),
-    episode_steps: int = typer.Option(100, "--episode-steps", min=1, help="Length of every random trajectory (§6.2.1)."),
+    episode_steps: int = typer.Option(curve.EPISODE_STEPS, "--episode-steps", min=1, help="Length of every random trajectory (§6.2.1)."),
     env_kwargs: EnvKwargs = None,
     quiet: Quiet = False,
     config: CompressionConfig = None,

@@ -11,11 +11,12 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Optional
 
 import gymnasium as gym
 import numpy as np
 
+from madrep.config import check_config, option
 from madrep.envs import is_madrep_env, make_env
 from madrep.errors import BadInput
 from madrep.tables import format_table
@@ -75,23 +76,32 @@ def _destination(out: str | Path, format: str) -> Path:
 
 
 # --------------------------------------------------------------------------- collect
+@dataclass
+class CollectConfig:
+    """Options of ``collect``: which policy, how many episodes, how long, how to write them."""
+
+    policy: str = option("random", "random: uniform actions; ddqn: Double DQN + prioritized replay (discrete actions); ddpg: DDPG (continuous actions). ddqn/ddpg record every episode they play while learning. navigate: point mazes (PointMaze_Medium-v3, PointMaze_Large-v3, or --env-kwargs '{\"maze_map\": [[1,1,...],...]}'): a noisy waypoint controller (random goal cell, BFS route over cells, PD steering to the next cell centre, Gaussian action noise 0.5), observations (x, y), --max-steps steps per episode (default 200); random on a point maze: uniform actions, same layout. random-start: MountainCar-v0 from uniform (position, velocity) starts with random actions.", choices=POLICIES)
+    episodes: int = option(100, "Number of episodes to record.", minimum=1)
+    seed: int = option(0, "Seed of the env resets, the actions and the agent's networks; same seed, same dataset.")
+    format: Optional[str] = option(None, "Dataset format: minari | hdf5 (Minari episode layout in one file) | npz (OGBench layout). "
+                                   "Default: from --out's suffix (.hdf5 / .h5: hdf5, .npz: npz), else minari.")
+    max_steps: Optional[int] = option(None, "Episode length limit (grid worlds' max_steps, the TimeLimit of other envs). Default: the env's own.", minimum=1)
+    n_envs: int = option(16, "Random policy on non-grid envs: env copies stepped together as a vector env (part of what --seed reproduces).", minimum=1)
+    threads: int = option(1, "torch CPU threads for DDQN/DDPG.", minimum=1)
+    warmup_episodes: int = option(0, "DDQN/DDPG: learn for this many episodes before recording starts; the recorded episodes are "
+                                  "still played while learning (0: record from the first episode).", minimum=0)
+
+
 def collect(
     env_id: str,
-    policy: str = "random",
-    episodes: int = 100,
-    out: str | Path = "dataset",
+    out: str | Path,
+    config: CollectConfig | None = None,
     *,
-    seed: int = 0,
-    format: str | None = None,
     env_kwargs: dict | None = None,
-    max_steps: int | None = None,
     overwrite: bool = False,
     progress: bool = True,
-    n_envs: int = 16,
     agent_options: dict[str, Any] | None = None,
     dataset_id: str | None = None,
-    threads: int = 1,
-    warmup_episodes: int = 0,
 ) -> CollectResult:
     """Collect ``episodes`` episodes of ``policy`` on ``env_id`` and write them to ``out``.
 
@@ -103,18 +113,20 @@ def collect(
     """
     from madrep.data import Dataset, write_dataset
 
+    cfg_ = config or CollectConfig()
+    check_config(cfg_)
+    policy, episodes, seed, format, max_steps = cfg_.policy, cfg_.episodes, cfg_.seed, cfg_.format, cfg_.max_steps
+    n_envs, threads, warmup_episodes = cfg_.n_envs, cfg_.threads, cfg_.warmup_episodes
     env_kwargs = dict(env_kwargs or {})
-    if max_steps is not None and max_steps < 1:
-        raise BadInput(f"--max-steps: must be >= 1, got {max_steps}")
+    from madrep.data.writers import infer_format
+
+    format = infer_format(out, format)
     if policy in ("navigate", "random-start") or env_id.startswith("PointMaze_") or "maze_map" in env_kwargs:
         from madrep.collect.pointmaze import collect_special  # continuous-state generators (point mazes, MountainCar)
 
         return collect_special(env_id, policy, episodes, out, seed=seed, format=format, env_kwargs=env_kwargs,
                                max_steps=max_steps, overwrite=overwrite, n_envs=n_envs)
     env = make_env(env_id, env_kwargs, max_steps)
-    from madrep.data.writers import infer_format
-
-    format = infer_format(out, format)
     _check_inputs(env, env_id, policy, episodes, format, n_envs)
     if warmup_episodes < 0 or (warmup_episodes and policy == "random"):
         raise BadInput(f"--warmup-episodes: must be >= 0 and applies only to --policy ddqn or ddpg, got {warmup_episodes}")

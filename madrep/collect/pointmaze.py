@@ -86,8 +86,8 @@ def collect_point_maze(maze: Any, policy: str, episodes: int, steps: int, *, see
     )
 
 
-def collect_special(env_id: str, policy: str, episodes: int, out: Any, *, seed: int = 0, format: str = "minari",
-                    env_kwargs: dict | None = None, max_steps: int | None = None, overwrite: bool = False, n_envs: int = 16):
+def collect_special(env_id: str, policy: str, episodes: int, out: Any, *, seed: int, format: str,
+                    env_kwargs: dict | None, max_steps: int | None, overwrite: bool, n_envs: int):
     """``madrep collect`` for the continuous-state generators: ``--policy navigate | random`` on a point maze
     (``PointMaze_*`` ids or ``--env-kwargs '{"maze_map": ...}'``; ``--max-steps`` = episode length, default
     200) and ``--policy random-start`` on MountainCar-v0 (uniform starts, random actions, 200 steps)."""

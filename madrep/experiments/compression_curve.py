@@ -26,6 +26,11 @@ from madrep.tables import format_table
 from madrep.train.compression import CompressionConfig, train_compression
 
 
+EPISODE_STEPS = 100  # length of every random trajectory of the replay memory (§6.2.1)
+SIZES = (50, 100, 200, 500, 1000)  # replay-memory sizes of Fig. 6.3, in trajectories
+SEEDS = 3
+
+
 def compression_curve(
     env_id: str,
     sizes: Sequence[int],
@@ -34,7 +39,7 @@ def compression_curve(
     config: CompressionConfig | None = None,
     *,
     env_kwargs: dict[str, Any] | None = None,
-    episode_steps: int = 100,
+    episode_steps: int = EPISODE_STEPS,
     progress: bool = False,
 ) -> dict[str, Any]:
     """Train one compression function per (size, seed); write ``curve.json``, ``curve.png`` and the runs under ``out``."""
