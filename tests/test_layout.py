@@ -36,3 +36,11 @@ def test_imports_point_down(package):
 def test_no_module_over_400_lines():
     long = {str(p.relative_to(ROOT)): n for p in ROOT.rglob("*.py") if (n := len(p.read_text().splitlines())) > 400}
     assert not long, long
+
+
+def test_building_the_command_line_imports_no_torch():
+    import subprocess
+    import sys
+
+    code = "import sys, madrep.cli; madrep.cli._register(); print(int('torch' in sys.modules))"
+    assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip() == "0"

@@ -1,8 +1,14 @@
-"""Online agents (DDQN + PER, DDPG), replay memories and the learning loop."""
-from madrep.agents.ddpg import DDPGAgent, DDPGConfig
-from madrep.agents.ddqn import DDQNAgent, DDQNConfig
-from madrep.agents.loop import learn_episodes, make_buffer
-from madrep.agents.replay import PrioritizedReplayBuffer, ReplayBuffer, SumTree
+"""Online agents (DDQN + PER, DDPG), replay memories and the learning loop (loaded on first use: torch)."""
+from __future__ import annotations
 
-__all__ = ["DDPGAgent", "DDPGConfig", "DDQNAgent", "DDQNConfig", "PrioritizedReplayBuffer", "ReplayBuffer",
-           "SumTree", "learn_episodes", "make_buffer"]
+import importlib
+
+_HOME = {"DDPGAgent": "ddpg", "DDPGConfig": "ddpg", "DDQNAgent": "ddqn", "DDQNConfig": "ddqn", "learn_episodes": "loop",
+         "make_buffer": "loop", "PrioritizedReplayBuffer": "replay", "ReplayBuffer": "replay", "SumTree": "replay"}
+__all__ = list(_HOME)
+
+
+def __getattr__(name: str):
+    if name in _HOME:
+        return getattr(importlib.import_module(f"madrep.agents.{_HOME[name]}"), name)
+    raise AttributeError(name)

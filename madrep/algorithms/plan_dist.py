@@ -13,24 +13,12 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-from madrep.config import option
 from madrep.data.actions import ActionSpec
 from madrep.errors import BadInput
 from madrep.load import Dynamics, Embedding, load_dynamics, load_embedding
 from madrep.models.dynamics import FusedActionStep, Scratch, unroll
 
-
-@dataclass
-class PlanDistConfig:
-    """Plan-Dist (Algorithm 8.1). For sampled sequences a_{0:H-1} ~ U(A^H), n = 1..N:
-
-        z_0 = phi_theta(s),  z_{t+1} = rho_zeta(z_t, a_t),  r(a_{0:H-1}) = -sum_{t=0}^{H} d(z_t, z_goal)
-        act a*_0 of argmax_n r,  replan at every step.
-    """
-
-    n_sequences: int = option(1024, "N, sampled action sequences per step.", minimum=1)
-    horizon: int = option(10, "H, length of each sequence.", minimum=1)
-    bins: int = option(5, "Box actions: K bins per dimension.", minimum=2)
+from .configs import PlanDistConfig
 
 
 def discretise_actions(spec: ActionSpec, bins: int) -> np.ndarray:

@@ -5,13 +5,12 @@ from typing import Annotated, Optional
 
 import typer
 
-from madrep.algorithms.plan_dist import PlanDistConfig
+from madrep.algorithms.configs import PlanDistConfig
 from madrep.cli import app, eval_app
 from madrep.cli._options import EnvKwargs, Quiet, Report, config_options, json_object, progress_bar, trainer_command, check_plots
 from madrep.eval.episodes import GoalEvalConfig
 from madrep.eval.shaping import ShapingConfig
-from madrep.train.dynamics import DynamicsConfig
-from madrep.train.gcsl import GCSLConfig
+from madrep.train.configs import DynamicsConfig, GCSLConfig
 
 ENV_HELP = ("Goal-reaching env id: madrep/GridWorld40-v0 (a goal per episode), MountainCarGoal-v0, CartPoleGoal-v0, "
             "AcrobotGoal-v0, PendulumGoal-v0 (fixed goal states of §8.2.1; MountainCar-v0 etc. are aliases), FetchReachXYZGoal-v0 (gripper position) and FetchReachGoal-v0 (full observation), a goal per episode.")

@@ -11,8 +11,8 @@ from madrep.cli._options import EnvKwargs, Quiet, Report, config_options, json_o
 from madrep.errors import BadInput
 from madrep.runs import check_obs_shape
 from madrep.eval.bottleneck import BottleneckConfig
-from madrep.experiments import compression_curve as curve
-from madrep.train.compression import CompressionConfig
+from madrep import experiments as curve
+from madrep.train.configs import CompressionConfig
 
 trainer_command(app, "train-compression", CompressionConfig, "madrep.train.compression:train_compression",
                 "madrep.train.compression:format_compression_summary",

@@ -7,7 +7,7 @@ import typer
 
 from madrep.cli import app
 from madrep.cli._options import DatasetArg, Out, Overwrite, Quiet, config_options, json_object, progress_bar
-from madrep.train.mad_embedding import EmbeddingConfig
+from madrep.train.configs import EmbeddingConfig
 
 
 @app.command("train-embedding")

@@ -10,7 +10,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy.stats import spearmanr
 
 from madrep.algorithms.centrality import RANKINGS, SYMMETRIZE, centrality, mad_betweenness, rank_scores, symmetrize
 from madrep.config import check_config, option
@@ -44,6 +43,8 @@ def graph_centralities(graph: Any) -> dict[str, np.ndarray]:
 
 
 def _compare(a: np.ndarray, b: np.ndarray, k: int) -> tuple[float, float]:
+    from scipy.stats import spearmanr  # 0.3 s to import: only when comparing
+
     rho = spearmanr(a, b).statistic
     return float(rho) if np.isfinite(rho) else 0.0, overlap_at_k(a, b, k)
 

@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from madrep.algorithms.plan_dist import PlanDistConfig
+from madrep.algorithms.configs import PlanDistConfig
 from madrep.errors import BadInput
 from madrep.eval.episodes import GoalEvalConfig
 from madrep.eval.plan_dist import evaluate_plan_dist

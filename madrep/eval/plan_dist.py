@@ -7,7 +7,8 @@ from __future__ import annotations
 import os
 from typing import Any
 
-from madrep.algorithms.plan_dist import PlanDistConfig, load_planner
+from madrep.algorithms.configs import PlanDistConfig
+from madrep.algorithms.plan_dist import load_planner
 from madrep.config import check_config
 from madrep.eval.episodes import GoalEvalConfig, evaluate_policy, start
 

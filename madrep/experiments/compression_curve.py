@@ -23,12 +23,9 @@ from madrep.eval.partition import partition_properties
 from madrep.eval.plots import save_png
 from madrep.load import load_compression
 from madrep.tables import format_table
+
+from . import EPISODE_STEPS
 from madrep.train.compression import CompressionConfig, train_compression
-
-
-EPISODE_STEPS = 100  # length of every random trajectory of the replay memory (§6.2.1)
-SIZES = (50, 100, 200, 500, 1000)  # replay-memory sizes of Fig. 6.3, in trajectories
-SEEDS = 3
 
 
 def compression_curve(

@@ -13,13 +13,13 @@ is kept. The deterministic compression g(s) = argmax_z f_psi(z|s) (§6.1.2) part
 from __future__ import annotations
 
 import os
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 from typing import Any
 
 import numpy as np
 import torch
 
-from madrep.config import check_config, option
+from madrep.config import check_config
 from madrep.data.dataset import Dataset
 from madrep.errors import BadInput
 from madrep.load import Compression
@@ -29,57 +29,9 @@ from madrep.runs import WEIGHTS, RunDir, seed_everything, set_threads
 from madrep.tables import format_table
 
 from ._common import check_loss
+from .configs import CompressionConfig
 
 KIND = "compression"
-ENCODERS = ("auto", "mlp", "cnn")
-
-
-@dataclass
-class CompressionConfig:
-    """Hyper-parameters of the compression function (Table 6.1; defaults chosen on NineRooms0).
-
-    Loss 6.1 over a batch D of m transitions chi = (s_t, s_{t+1}) drawn uniformly from the dataset:
-
-        L(D)   = L_Z(D) + w_H * L_H(D) + w_D * L_D(D)
-        L_Z(D) = -(1/m) sum_chi sum_z f(z|s_t) log f(z|s_{t+1})      cross-entropy of consecutive states
-        L_H(D) = sum_z F(z|D) log F(z|D),   F(z|D) = (1/m) sum_chi f(z|s_t)   (-entropy of the mean)
-        L_D(D) = -(1/m) sum_chi sum_z f(z|s_t) log f(z|s_t)          mean per-state entropy
-
-    The thesis writes L_Z as a sum over D; we average it so that w_H and w_D do not change meaning
-    with the batch size (a sum equals the mean with w_H, w_D divided by m). The thesis uses
-    w_H, w_D = 0.2, 0.1 with batch 32 and 4000 iterations on the grid worlds (2, 0.1 on MountainCar).
-
-    w_H trades equally likely regions against few region changes, and no single value serves
-    every world (1000 random trajectories, measured, see benchmarks/partition_acceptance.sh):
-    NineRooms0 (9 equal rooms) needs w_H ~ 2 (ARI 0.96; w_H = 0.2 or 0.5 uses only 5 regions),
-    KeyDoor0 (has-key states are 22 % of the data) needs w_H <= 0.2 (ARI 1.0 with the has-key
-    split; w_H >= 1 cuts the no-key room in two instead). The default is 2.0; pass
-    ``--w-h 0.2`` for KeyDoor0. BatchNorm1d (Table 6.1) keeps f from collapsing to one region
-    when w_H is small.
-
-    Training sometimes settles in a local optimum (two rooms merged, one split: 1 of 3 seeds at
-    200 and at 500 NineRooms0 trajectories, measured); ``restarts`` independent runs are compared
-    by loss 6.1 over every transition of the memory, which ranks those optima last, and the lowest
-    is kept (no labels involved).
-    """
-
-    n_regions: int = option(9, "Number of regions |Z| (9 for NineRooms0, 2 for KeyDoor0 as in §6.2.1).", flag=("--regions", "-k"), minimum=2)
-    encoder: str = option("auto", "mlp (vector observations) | cnn (images, Table 6.1) | auto: by observation rank.", choices=ENCODERS)
-    steps: int = option(3000, "Iterations per restart.", minimum=1)
-    batch: int = option(32, "Transitions per iteration, m = |D|, drawn uniformly from the whole dataset (Table 6.1).", minimum=1)
-    lr: float = option(1e-3, "AdamW learning rate.", minimum=1e-12)
-    weight_decay: float = option(1e-2, "AdamW weight decay.", minimum=0.0)
-    w_h: float = option(2.0, "Weight w_H of L_H = -entropy of the mean region distribution (2.0: equal-sized regions, NineRooms0; "
-                        "use 0.2, the Table 6.1 value, where regions are unequal, e.g. KeyDoor0's has-key split).", minimum=0.0)
-    w_d: float = option(0.1, "Weight w_D of L_D = mean per-state entropy (Table 6.1).", minimum=0.0)
-    hidden: int = option(128, "MLP width.", minimum=1)
-    layers: int = option(2, "MLP hidden layers.", minimum=1)
-    bins: int = option(-1, "Radial-basis bins per input coordinate for the MLP (-1: by observation size; 0: raw inputs).", minimum=-1)
-    batchnorm: bool = option(True, "BatchNorm1d on the MLP's last hidden layer (Table 6.1; the CNN always has it).", flag="--batchnorm/--no-batchnorm")
-    restarts: int = option(3, "Independent trainings (seeds seed, seed + 1, ...); the one with the lowest loss 6.1 over the whole dataset is kept (escapes merged-room local optima).", minimum=1)
-    seed: int = option(0, "Seed: same seed, same result on CPU.")
-    threads: int = option(1, "torch CPU threads (1: fastest for small MLPs).", minimum=1)
-    log_every: int = option(100, "Iterations between metric rows.", cli=False, minimum=1)
 
 
 def compression_loss(logits_t: torch.Tensor, logits_t1: torch.Tensor, w_h: float, w_d: float) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:

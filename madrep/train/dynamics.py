@@ -9,49 +9,26 @@ that was trained on another embedding.
 from __future__ import annotations
 
 import os
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 from typing import Any
 
 import numpy as np
 import torch
 
-from madrep.config import check_config, option
+from madrep.config import check_config
 from madrep.data.actions import action_array, action_spec
 from madrep.data.dataset import Dataset
 from madrep.data.samplers import episode_steps, split_episodes
 from madrep.errors import BadInput
 from madrep.load import Embedding, load_embedding
-from madrep.models.dynamics import ACTIVATIONS, TransitionModel, transition_loss
+from madrep.models.dynamics import TransitionModel, transition_loss
 from madrep.runs import RunDir, check_obs_shape, seed_everything, set_threads
 from madrep.tables import format_table
 
 from ._common import check_loss
+from .configs import DynamicsConfig
 
 KIND = "dynamics"
-
-
-@dataclass
-class DynamicsConfig:
-    """Latent transition model, phi_theta frozen (eqs. 8.4, 8.7). Loss over a batch B of (s, a, s'):
-
-        L(B) = 1/|B| sum_{(s,a,s') in B} ||rho_zeta(phi_theta(s), a) - phi_theta(s')||^2        (eq. 8.7)
-
-    AdamW, batch 512, lr 5e-4, 10k steps as in the thesis (§8.2.3).
-    """
-
-    embedding: str = option("", "MAD embedding run directory (train-embedding); phi stays frozen.", flag="--embedding")
-    hidden: int = option(64, "Width of the residual MLP (64: Plan-Dist 1.8x faster than 128, same success on GridWorld40).", minimum=1)
-    layers: int = option(2, "Hidden layers of the residual MLP.", minimum=1)
-    activation: str = option("relu", "Hidden activation, relu or silu (relu: 4x cheaper per planning step on CPU).", choices=tuple(ACTIVATIONS))
-    batch_size: int = option(512, "Transitions per step.", minimum=1)
-    lr: float = option(5e-4, "AdamW learning rate.", minimum=0.0)
-    weight_decay: float = option(1e-2, "AdamW decoupled weight decay.", minimum=0.0)
-    steps: int = option(10_000, "Gradient steps (thesis §8.2.3).", minimum=1)
-    holdout: float = option(0.1, "Fraction of episodes held out for the multi-step prediction errors.", minimum=0.0, below=1.0)
-    eval_horizons: tuple[int, ...] = option((1, 5, 10), "Multi-step prediction errors reported.", cli=False)
-    log_every: int = option(250, "Steps between metric rows.", cli=False, minimum=1)
-    seed: int = option(0, "Seed: same seed, same result on CPU.")
-    threads: int = option(1, "torch CPU threads (1: fastest for small MLPs).", minimum=1)
 
 
 # ---------------------------------------------------------------------------- errors

@@ -7,47 +7,23 @@ policy π_θ(a | s, g) (GCSL) or π_θ(a | s, g, h) (GCSL-TVP) is fitted by maxi
 from __future__ import annotations
 
 import os
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, replace
 
 import numpy as np
 import torch
 
-from madrep.config import check_config, option
+from madrep.config import check_config
 from madrep.data.actions import action_array, action_spec
 from madrep.data.dataset import Dataset
 from madrep.data.samplers import episode_steps, split_episodes
 from madrep.errors import BadInput
-from madrep.models.policy import CONTINUOUS_LOSSES, GCSLPolicy, gcsl_loss
+from madrep.models.policy import GCSLPolicy, gcsl_loss
 from madrep.runs import RunDir, seed_everything, set_threads
 
 from ._common import check_loss
+from .configs import GCSLConfig
 
 KIND = "gcsl"
-
-
-@dataclass
-class GCSLConfig:
-    """Offline GCSL (Ghosh et al. 2020) with hindsight relabelling of sub-trajectories (eq. 2.39):
-
-        max_theta  E_{e, t, k} [ log pi_theta(a_t | s_t, g = s_{t+k} [, h = k]) ],   1 <= k <= min(H, T_e - t)
-
-    with (e, t) uniform over the dataset's steps and k uniform, all inside episode e. Discrete actions:
-    cross-entropy. Box actions: Gaussian NLL (``continuous_loss="gaussian"``) or its fixed-variance form,
-    the squared error ||mu_theta(s, g[, h]) - a_t||^2 (``"mse"``). GCSL-TVP (``tvp``) also feeds h / H.
-    """
-
-    horizon: int | None = option(None, "Largest relabelling offset k (and TVP horizon H). Default: the longest episode.", minimum=1)
-    tvp: bool = option(False, "GCSL-TVP: condition on the remaining horizon h (default: plain GCSL).")
-    hidden: tuple[int, ...] = option((256, 256), "Hidden layer widths, comma-separated.", minimum=1)
-    batch_size: int = option(512, "Relabelled samples per step.", minimum=1)
-    lr: float = option(5e-4, "AdamW learning rate.", minimum=0.0)
-    weight_decay: float = option(0.0, "AdamW weight decay.", minimum=0.0)
-    steps: int = option(10_000, "Gradient steps.", minimum=1)
-    continuous_loss: str = option("mse", "Box actions: mse or gaussian (NLL with learned sigma).", choices=CONTINUOUS_LOSSES)
-    holdout: float = option(0.1, "Fraction of episodes held out for the validation loss.", minimum=0.0, below=1.0)
-    log_every: int = option(250, "Steps between metric rows.", cli=False, minimum=1)
-    seed: int = option(0, "Seed: same seed, same result on CPU.")
-    threads: int = option(1, "torch CPU threads (1: fastest for small MLPs).", minimum=1)
 
 
 class HindsightSampler:

@@ -10,92 +10,23 @@ import json
 import math
 import sys
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
 import torch
 
-from madrep.config import check_config, option
 from madrep.data.dataset import Dataset
 from madrep.data.samplers import check_pairs
 from madrep.errors import BadInput, RunDirError
-from madrep.models import HEADS, MADNet, build_mad_net, default_bins
+from madrep.models import MADNet, build_mad_net, default_bins
 from madrep.runs import RunDir, check_obs_shape, seed_everything, set_threads
 
-from .objectives import DataFacts, PairModel, canonical, objective_names, resolve_auto, OBJECTIVES
+from .objectives import OBJECTIVES, DataFacts, PairModel, canonical, resolve_auto
+from .configs import EmbeddingConfig
 
 KIND = "embedding"
-
-
-@dataclass
-class EmbeddingConfig:
-    """Options of ``train_embedding``; the objectives and their losses are in ``objectives.py``.
-
-    Defaults chosen by measurement (full table in madrep/train/README_API.md): on random-walk
-    datasets of EmptyGridWorld, NineRooms0, CorridorMaze, CliffWalking, OneWayMaze and
-    KeyDoorGridWorld the default reaches Pearson >= 0.996 and ratio CV <= 0.066 in 3000 steps,
-    with and without jitter 0.3; td-regression gets Pearson 0.07-0.999 (CorridorMaze 0.07), the l1
-    head 0.70-0.76 on the asymmetric worlds; the max-mean head with alpha 0.75 and one group fit
-    best (NineRooms0 ratio CV 0.056 vs 0.064 for l1 and 0.098 for alpha 0.5 with 8 groups).
-    """
-
-    objective: str = option("auto", "auto: 'graph' when observations repeat (or noisy ones form separable groups) and cover "
-                            "at least --graph-min-coverage of the (state, action) pairs, else 'td-regression' with raw inputs. "
-                            "On continuous states that a stitching graph links (<= 8 coordinates), 'stitch'. "
-                            "graph: regression to shortest paths over the dataset's observed transitions; stitch: the same "
-                            "over a directed graph that links trajectories of continuous states; qrl: quasimetric RL "
-                            "(Lagrangian); td-regression (alias thesis-ch8): eqs. 8.2, 8.3 + PER; td-discounted (alias "
-                            "thesis-ch7): eqs. 7.9, 7.10; thesis-ch7-wide: td-discounted with the asymmetric Wide Norm "
-                            "(eqs. 7.11, 7.12).", choices=lambda: objective_names())
-    head: str = option("", "Distance head: maxmean (asymmetric max-mean quasimetric) | l1 | l2 (symmetric norms) | widenorm "
-                       "(asymmetric Wide Norm) | widenorm-sym. '': the objective's own (maxmean; l1 for td-regression and "
-                       "td-discounted; thesis-ch7-wide always uses widenorm).", choices=("", *HEADS))
-    dim: int = option(64, "Embedding dimension (thesis §8.2.2).", minimum=1)
-    head_groups: int = option(0, "maxmean head: the embedding is split into this many max-mean groups, summed (0: the "
-                              "objective's own, 2 for graph, 1 otherwise).", minimum=0)
-    head_alpha: float = option(0.75, "maxmean / Wide Norm heads: alpha of the max-mean reduction.", minimum=0.0)
-    hidden: int = option(128, "Width of the MLP's hidden layers.", minimum=1)
-    layers: int = option(2, "Number of hidden layers of the MLP.", minimum=1)
-    bins: int = option(-1, "Radial-basis input bins per coordinate (-1: 32 for <= 4-D observations, 8 up to 16-D, none "
-                       "above, and none when auto picks td-regression; 0: raw inputs only).", minimum=-1)
-    steps: int = option(3000, "Gradient steps.", minimum=1)
-    batch: int = option(512, "Pairs per gradient step (thesis §8.2.2).", minimum=1)
-    lr: float = option(0.0, "AdamW learning rate, cosine-decayed to 5 % (0: the objective's own, 3e-3 for graph / qrl, "
-                       "5e-4 for the td objectives as in §8.2.2).", minimum=0.0)
-    weight_decay: float = option(1e-4, "AdamW weight decay.", minimum=0.0)
-    lr_decay: bool = option(True, "Cosine decay of the learning rate to 5 % over the run.", cli=False)
-    gamma: float = option(0.95, "td-discounted: weight gamma^d_TD of eq. 7.9.", minimum=0.0)
-    per_alpha: float = option(0.6, "td-regression: PER priority exponent (§8.2.2).", cli=False)
-    per_beta: float = option(0.4, "td-regression: PER importance-weight exponent.", cli=False)
-    graph_min_repeat: float = option(0.5, "auto / graph: fraction of observations that must repeat exactly to be graph nodes.", cli=False)
-    graph_min_coverage: float = option(0.9, "auto: below this (state, action) coverage, td-regression with raw inputs.", cli=False)
-    graph_max_entries: int = option(1 << 24, "graph: most shortest-path distances kept (BFS from sampled sources beyond).", cli=False)
-    graph_power: float = option(1.0, "graph: loss (d - t)^2 / t^power.", cli=False)
-    qrl_eps: float = option(0.05, "qrl: tolerance eps of the one-step constraint.", cli=False)
-    qrl_beta: float = option(0.1, "qrl: softplus sharpness beta.", cli=False)
-    qrl_lagrange_lr: float = option(1e-2, "qrl: learning rate of the Lagrange multiplier.", cli=False)
-    qrl_tie: float = option(0.0, "qrl: std of a local tie perturbation, in per-coordinate steps (0: off; 0.25 measured no gain).", cli=False)
-    stitch_voxel: float = option(2.0, "stitch: voxel size of the graph's nodes, in steps (per-coordinate RMS displacement of one transition).", minimum=0.0)
-    stitch_radius: float = option(0.5, "stitch: an observation within this fraction of a move's length of its start also reaches its end.", minimum=0.0)
-    stitch_cost: str = option("length", "stitch: edge cost, length (the move's length in steps) or hops (1 per edge).", choices=("length", "hops"))
-    stitch_local: float = option(0.5, "stitch: fraction of pairs taken along the source observation's own trajectory.", minimum=0.0)
-    stitch_max_nodes: int = option(4000, "stitch: most graph nodes: the voxel grows by 1.25x until there are no more (measured: 4000 beats 8000 and 400k on random-action point-maze data, ties on navigate data).", minimum=1)
-    stitch_max_dim: int = option(8, "auto: stitch only for observations of at most this many coordinates.", minimum=1, cli=False)
-    stitch_min_steps: int = option(5000, "auto: stitch only on datasets of at least this many transitions (FetchReachXYZ, 100 random episodes = 4508 steps: td-regression 0.977 vs stitch 0.684 against the gripper distance).", minimum=0, cli=False)
-    stitch_max_drift: float = option(0.7, "auto: stitch only when the observation predicts less than this fraction of the one-step move (R^2; MountainCar 0.84-0.95, point mazes <= 0.5).", minimum=0.0, cli=False)
-    stitch_min_core: float = option(0.5, "auto: stitch only when the graph's largest strongly connected component holds this fraction of the observations.", minimum=0.0, cli=False)
-    eval_env: str | None = option(None, "Env id with exact MAD (e.g. madrep/NineRooms0-v0): log pearson, spearman, ratio_cv, "
-                                  "mse to metrics.csv during training. Default: none.", cli=False)
-    eval_env_kwargs: dict | None = option(None, "Keyword arguments of --eval-env.", cli=False)
-    eval_every: int = option(250, "Steps between metric rows in metrics.csv.", minimum=1)
-    checkpoint_every: int = option(1000, "Steps between resumable checkpoints.", minimum=1)
-    seed: int = option(0, "Seed of initialisation and pair sampling; same seed, same weights.")
-    threads: int = option(1, "torch CPU threads (1: fastest for small MLPs).", minimum=1)
-
-    def validate(self) -> None:
-        check_config(self)
 
 
 def observation_stats(obs: np.ndarray) -> dict[str, np.ndarray]:
