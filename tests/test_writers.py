@@ -184,3 +184,38 @@ def test_resume_refuses_a_checkpoint_that_is_not_this_runs(small, tmp_path, caps
     assert main(["train-embedding", src, "--out", str(out), "--steps", "40", "--checkpoint-every", "20", "-q", "--resume"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "checkpoint.pt" in err, err
+
+
+def test_destinations_the_file_system_refuses_give_one_line(small, tmp_path, capsys, monkeypatch):
+    root, src, emb = small
+    (tmp_path / "plots-file").write_text("x")
+    assert main(["eval", "mad", emb, "--env", "madrep/FourRooms-v0", "--pairs", "50", "--plots", str(tmp_path / "plots-file")]) == 2
+    assert "--plots" in capsys.readouterr().err
+    assert main(["eval", "mad", emb, "--env", "madrep/FourRooms-v0", "--pairs", "-5"]) == 2
+    assert "--pairs" in capsys.readouterr().err
+    # a read-only destination (root ignores file modes, so the refusal is simulated where madrep renames into place)
+    import madrep.atomic
+
+    def refuse(src_, dst_):
+        raise PermissionError(13, "Permission denied", str(dst_))
+
+    monkeypatch.setattr(madrep.atomic.os, "replace", refuse)
+    assert main(["datasets", "convert", src, str(tmp_path / "ro.hdf5")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Permission denied" in err and "ro.hdf5" in err
+    assert not (tmp_path / "ro.hdf5").exists() and not list(tmp_path.glob(".ro.hdf5.tmp-*"))
+
+
+def test_train_dynamics_refuses_an_embedding_of_another_observation_shape(small, tmp_path, capsys):
+    import numpy as np
+
+    from madrep.data import write_dataset
+    from madrep.data.dataset import Dataset
+
+    root, src, emb = small
+    eps = [{"observations": np.random.default_rng(e).random((6, 3)).astype(np.float32), "actions": np.zeros(5, np.int64),
+            "rewards": np.zeros(5), "terminations": np.zeros(5, bool), "truncations": np.r_[np.zeros(4, bool), True]} for e in range(4)]
+    other = write_dataset(Dataset.from_episodes(eps), tmp_path / "3d.hdf5")
+    assert main(["train-dynamics", str(other), "--embedding", emb, "--out", str(tmp_path / "dyn"), "--steps", "5", "-q"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "observation shape (3,)" in err
