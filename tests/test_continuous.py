@@ -126,7 +126,9 @@ def test_stitch_on_a_dead_end_point_maze(tmp_path):
     assert s["eval_pearson"] >= 0.97 and s["eval_ratio_cv"] <= 0.15, s
     from madrep.eval.mad_continuous import evaluate_continuous
 
-    out = evaluate_continuous(madrep.load_embedding(run.path), "x", {"maze": "small-dead-ends"}, dataset=ds, reference="graph")
+    from madrep.eval.mad import MadEvalConfig
+
+    out = evaluate_continuous(madrep.load_embedding(run.path), "x", {"maze": "small-dead-ends"}, MadEvalConfig(reference="graph"), dataset=ds)
     assert out["reference_pearson"] >= 0.97 and out["euclidean_pearson"] < out["pearson"]
 
 
@@ -157,10 +159,11 @@ def test_eval_mad_continuous_bad_input(tmp_path, capsys):
     from madrep.cli import main
     from madrep.errors import BadInput
     from madrep.envs.truth import continuous_truth
+    from madrep.eval.mad import MadEvalConfig
     from madrep.eval.mad_continuous import evaluate_continuous
 
     with pytest.raises(BadInput):
-        evaluate_continuous(None, "PointMaze_Medium-v3", {}, at="sideways")
+        evaluate_continuous(None, "PointMaze_Medium-v3", {}, MadEvalConfig(at="sideways"))
     with pytest.raises(BadInput):
         continuous_truth("PointMaze_Nowhere-v3")
     assert main(["eval", "mad", str(tmp_path / "nope"), "--env", "PointMaze_Medium-v3"]) == 2

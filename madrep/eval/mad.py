@@ -80,7 +80,7 @@ def evaluate_mad(
 
     cfg = config or MadEvalConfig()
     check_config(cfg)
-    n_holdout_pairs, n_holdout_episodes, seed, at, reference = cfg.pairs, cfg.holdout_episodes, cfg.seed, cfg.at, cfg.reference
+    n_holdout_pairs, n_holdout_episodes, seed, reference = cfg.pairs, cfg.holdout_episodes, cfg.seed, cfg.reference
     emb = load_embedding(run_dir)
     env_kwargs = dict(env_kwargs or {})
     from madrep.envs.truth import is_continuous_env
@@ -88,7 +88,7 @@ def evaluate_mad(
     from .mad_continuous import evaluate_continuous
 
     if is_continuous_env(env_id, env_kwargs):  # point mazes, MountainCar, continuous one-way world
-        out = evaluate_continuous(emb, env_id, env_kwargs, dataset=dataset, at=at, reference=reference, seed=seed)
+        out = evaluate_continuous(emb, env_id, env_kwargs, cfg, dataset=dataset)
         out["run_dir"] = str(run_dir)
         if dataset is not None:
             check_obs_shape(dataset.obs_shape, emb.obs_shape, "--dataset", f"the embedding {run_dir}")

@@ -52,20 +52,24 @@ def _dataset_grid(dataset: Any, n_src: int, n_dst: int, seed: int) -> tuple[np.n
     return obs[rng.choice(len(obs), n_src, replace=False)], obs[rng.choice(len(obs), n_dst, replace=False)]
 
 
-def evaluate_continuous(emb: Any, env_id: str, env_kwargs: dict[str, Any] | None, *, dataset: Any | None = None,
-                        at: str = "auto", reference: str = "none", n_src: int = 400, n_dst: int = 50, seed: int = 12345) -> dict[str, Any]:
-    """Learned / Euclidean / reference metrics of ``emb`` against a continuous world's truth (flat dict)."""
+def evaluate_continuous(emb: Any, env_id: str, env_kwargs: dict[str, Any] | None, config: Any = None, *,
+                        dataset: Any | None = None, n_src: int = 400, n_dst: int = 50) -> dict[str, Any]:
+    """Learned / Euclidean / reference metrics of ``emb`` against a continuous world's truth (flat dict).
+
+    ``config`` is a :class:`madrep.eval.mad.MadEvalConfig` (its ``at``, ``reference`` and ``seed``)."""
+    from madrep.config import check_config
+    from madrep.eval.mad import MadEvalConfig
+
+    cfg = config or MadEvalConfig()
+    check_config(cfg)
+    at, reference, seed = cfg.at, cfg.reference, cfg.seed
     truth = continuous_truth(env_id, env_kwargs)
     if at == "auto":
         at = "dataset" if truth.observations is None else "centres"
-    if at not in ("centres", "dataset"):
-        raise BadInput(f"--at: unknown protocol {at!r} (choose from auto, centres, dataset)")
     if at == "centres" and truth.observations is None:
         raise BadInput(f"--at centres: {env_id} has no cells; use --at dataset with --dataset")
     if (at == "dataset" or reference == "graph") and dataset is None:
         raise BadInput(f"--dataset: needed for {'--at dataset' if at == 'dataset' else '--reference graph'} on {env_id}")
-    if reference not in ("none", "graph"):
-        raise BadInput(f"--reference: unknown {reference!r} (choose from none, graph)")
     if at == "centres":
         src = dst = np.asarray(truth.observations, np.float32)
         true = truth.distances

@@ -36,12 +36,12 @@ def observation_stats(obs: np.ndarray) -> dict[str, np.ndarray]:
 
 
 def architecture(config: EmbeddingConfig, dataset: Dataset, objective: str, forced: dict[str, Any], by_auto: bool,
-                 stats: dict[str, np.ndarray], facts: DataFacts | None = None) -> dict[str, Any]:
+                 stats: dict[str, np.ndarray], facts: DataFacts) -> dict[str, Any]:
     """The network's rebuildable description (config.json ``arch``)."""
     cls = OBJECTIVES[objective]
     obs_shape = list(dataset.obs_shape)
     image = len(obs_shape) == 3
-    head = forced.get("head") or config.head or (cls.head_for(config, facts) if facts is not None else cls.default_head)
+    head = forced.get("head") or config.head or cls.head_for(config, facts)
     n = int(np.prod(obs_shape))
     bins = config.bins if config.bins >= 0 else (cls.auto_bins if by_auto and cls.auto_bins is not None else default_bins(n))
     return {

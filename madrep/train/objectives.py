@@ -119,7 +119,7 @@ class Objective:
         self.config, self.dataset, self.rng, self.facts = config, dataset, rng, facts
 
     @classmethod
-    def head_for(cls, config: "EmbeddingConfig", facts: DataFacts | None) -> str:
+    def head_for(cls, config: "EmbeddingConfig", facts: DataFacts) -> str:
         """The head used when --head is "" (``default_head``; an objective may decide from the data)."""
         return cls.default_head
 
