@@ -12,7 +12,7 @@ import madrep
 from madrep.data import Dataset
 from madrep.data.neighbours import StitchPairSampler, stitch_graph, stitched_edges, voxel_nodes
 from madrep.envs.continuous import ContinuousOneWayMaze
-from madrep.envs.mountaincar_truth import min_time_mad, mountaincar_step
+from madrep.envs.mountaincar_truth import forward_min_time, mountaincar_step
 from madrep.envs.pointmaze import U_MAZE, bfs_next_cell, cell_maze
 from madrep.metrics import asymmetry, mad_metrics
 from madrep.train.mad_embedding import EmbeddingConfig, train_embedding
@@ -89,12 +89,38 @@ def test_mountaincar_dynamics_and_dp_truth():
         env.step(a)
         p, v = mountaincar_step(s[:1], s[1:], np.array([a]))
         np.testing.assert_allclose([p[0], v[0]], env.state, atol=1e-12)
-    src = np.array([[-0.5, 0.0], [-0.5, 0.0], [-0.9, 0.0]])
-    goals = np.array([[-0.5, 0.0], [-0.3, 0.03]])
-    d = min_time_mad(src, goals, n=81)
-    assert d[0, 0] == 0 and 10 < d[0, 1] < 200 and d[2, 1] > 0
-    d2 = min_time_mad(src, goals, n=121)
-    assert abs(d2[0, 1] - d[0, 1]) / d2[0, 1] < 0.15  # the grid is converging
+    src = np.array([[-0.5, 0.0], [-0.9, 0.0], [-0.3, 0.03]])
+    goals = np.array([[-0.5, 0.0], [-0.3, 0.03], [0.0, 0.0]])
+    d = forward_min_time(src, goals, refine=4)
+    assert d[0, 0] == 0 and 10 < d[0, 1] < 200 and d[1, 1] > 0
+    d2 = forward_min_time(src, goals, refine=8)
+    assert np.all(d2 <= d + 1) and np.all(np.abs(d2 - d) <= 0.1 * d + 2)  # finer cells: no longer, converging
+    # the time is near what a bang-bang control with one switch achieves from [-0.5, 0] into the box of [-0.3, 0.03]
+    half = 0.02 * np.array([1.8, 0.14])
+    t = int(d2[0, 1])
+    best = np.inf
+    for switch in range(0, t + 7):
+        for first, second in ((0, 2), (2, 0)):
+            p, v = np.array([-0.5]), np.array([0.0])
+            for k in range(t + 6):
+                p, v = mountaincar_step(p, v, np.array([first if k < switch else second]))
+                if abs(p[0] + 0.3) <= half[0] and abs(v[0] - 0.03) <= half[1]:
+                    best = min(best, k + 1)
+                    break
+    assert best >= t - 1 and best <= t + 6, (best, t)
+
+
+def test_forward_search_counts_steps_on_a_line():
+    """On x' = x + a - 1 (a in 0, 1, 2) with cells of 1, the first entry into cell k from 0 is |k| steps."""
+    from madrep.algorithms.min_time import forward_search
+
+    depth, rep = forward_search(np.array([[0.0]]), lambda x, a: x + (a - 1)[:, None], 3, np.array([-10.0]), np.array([1.0]), (21,),
+                                keep_states=True)
+    assert depth[0].tolist() == [abs(k) for k in range(-10, 11)]
+    # a state that is not expandable stops the search there (a one-way wall at +3)
+    depth, _ = forward_search(np.array([[0.0]]), lambda x, a: x + (a - 1)[:, None], 3, np.array([-10.0]), np.array([1.0]), (21,),
+                              expandable=lambda x, c: x[:, 0] < 3)
+    assert depth[0, 13] == 3 and depth[0, 14] == -1 and depth[0, 0] == 10
 
 
 # ----------------------------------------------------------------------------- learning

@@ -2,7 +2,7 @@
 
 Point mazes: cell-level BFS (``madrep.envs.pointmaze``); madrep's continuous grid worlds: the exact
 cell-level MAD of their layout (``madrep.envs.continuous``); MountainCar-v0: minimum-time MAD by a
-fine-grid dynamic programme (``madrep.envs.mountaincar_truth``), on (src, goal) grids of states.
+exact forward search on the true dynamics (``madrep.envs.mountaincar_truth``), on (src, goal) grids of states.
 """
 from __future__ import annotations
 
@@ -20,14 +20,14 @@ class MountainCarTruth:
 
     observations = None
 
-    def __init__(self, grids: tuple[int, ...] = (151, 201), tol: float = 0.02) -> None:
-        self.grids, self.tol = tuple(grids), float(tol)
+    def __init__(self, refine: tuple[float, ...] = (6.0, 9.0), tol: float = 0.02) -> None:
+        self.refine, self.tol = tuple(refine), float(tol)
         self.info: dict[str, Any] = {}
 
     def matrix(self, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
         from madrep.envs.mountaincar_truth import converged_truth
 
-        d, self.info = converged_truth(src, dst, grids=self.grids, tol=self.tol)
+        d, self.info = converged_truth(src, dst, refine=self.refine, tol=self.tol)
         return d
 
 
@@ -51,8 +51,8 @@ def continuous_truth(env_id: str, env_kwargs: dict[str, Any] | None = None) -> A
 
         return cell_maze(kw.get("maze_map") or kw.get("maze") or env_id, scale=float(kw.get("maze_size_scaling", 1.0)))
     if env_id.startswith("MountainCar"):
-        grids = tuple(int(g) for g in kw.get("dp_grids", (151, 201)))
-        return MountainCarTruth(grids=grids, tol=float(kw.get("dp_tol", 0.02)))
+        refine = tuple(float(g) for g in kw.get("truth_refine", (6.0, 9.0)))
+        return MountainCarTruth(refine=refine, tol=float(kw.get("truth_tol", 0.02)))
     name = env_id.split("/", 1)[-1]
     if name in _continuous_worlds():
         from madrep.envs.continuous import continuous_truth as world_truth

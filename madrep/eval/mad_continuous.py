@@ -7,9 +7,9 @@ Ground truths (``continuous_truth``):
   ``'{"maze": "dead-ends"}'``): cell-level BFS distance between the cells of two (x, y) observations
   (``madrep.envs.pointmaze``);
 - ``madrep/ContinuousOneWayMaze-v0``: the exact, asymmetric cell-level MAD of its grid layout;
-- ``MountainCar-v0``: minimum-time MAD from a fine-grid dynamic programme over (position,
-  velocity), on two grids (151 and 201 points a side by default) whose relative change is reported
-  as the convergence check (``madrep.envs.mountaincar_truth``).
+- ``MountainCar-v0``: minimum-time MAD by an exact forward search on the true dynamics at two cell
+  sizes (1/6 and 1/9 of the goal box by default), whose relative change is reported as the
+  convergence check (``madrep.envs.mountaincar_truth``).
 
 Protocols (``at``): ``centres``, every ordered pair of free-cell centres (Steccanella et al. 2025;
 point mazes and the one-way world), or ``dataset``, a grid of ``n_src`` x ``n_dst`` observations of
@@ -78,7 +78,7 @@ def evaluate_continuous(emb: Any, env_id: str, env_kwargs: dict[str, Any] | None
         true = truth.matrix(src, dst) if isinstance(truth, MountainCarTruth) else truth.mad(src[:, None], dst[None])
     out: dict[str, Any] = {"env_id": env_id, "protocol": at, "n_src": int(len(src)), "n_dst": int(len(dst))}
     if isinstance(truth, MountainCarTruth):
-        out.update({f"dp_{k}": v for k, v in truth.info.items()})
+        out.update({f"truth_{k}": v for k, v in truth.info.items()})
     pred = emb.distance(src[:, None], dst[None])
     out.update(mad_metrics(pred, true))
     # The truth counts cells (or seconds of the DP), the embedding env steps: the absolute errors are

@@ -93,6 +93,11 @@ class DataFacts:
         return None if self.repeats else aggregate_observations(self.dataset, transition_scale(self.dataset))
 
     @cached_property
+    def drift(self) -> float:
+        """How much of the one-step move the observation predicts (``drift_fraction``)."""
+        return drift_fraction(self.dataset)
+
+    @cached_property
     def coverage(self) -> float | None:
         return action_coverage(self.dataset, None if self.groups is None else self.groups[0])
 
@@ -190,8 +195,11 @@ def resolve_auto(config: "EmbeddingConfig", facts: DataFacts) -> str:
                    the gripper distance, qrl 0.79).
     """
     if not facts.repeats and facts.groups is None:
+        if facts.dataset.discrete_actions and facts.dataset.observations[0].size <= config.min_time_max_dim \
+                and facts.drift >= config.stitch_max_drift:
+            return "min-time"
         if facts.dataset.observations[0].size <= config.stitch_max_dim and facts.dataset.n_steps >= config.stitch_min_steps \
-                and drift_fraction(facts.dataset) < config.stitch_max_drift \
+                and facts.drift < config.stitch_max_drift \
                 and stitch_facts(facts, config).info["core_fraction_obs"] >= config.stitch_min_core:
             return "stitch"
         return "td-regression"
@@ -348,3 +356,4 @@ class QRL(Objective):
 
 
 from .stitch import Stitch, stitch_facts  # noqa: E402,F401  (registers the stitch objective)
+from .min_time import MinTime  # noqa: E402,F401  (registers the min-time objective)

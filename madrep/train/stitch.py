@@ -46,6 +46,15 @@ def graph_asymmetry(graph: Any, max_sources: int = 256) -> float:
     return float(np.abs(d - d.T)[m].mean() / d[m].mean()) if m.any() and d[m].mean() > 0 else 0.0
 
 
+@torch.no_grad()
+def scale_encoder_output(net: Any, k: float) -> None:
+    """Multiply the encoder's last linear layer by ``k`` (targets were divided by it while training), so
+    distances come out in steps: the max-mean, Lp and Wide Norm heads are positively homogeneous."""
+    last = [m for m in net.encoder.modules() if isinstance(m, torch.nn.Linear)][-1]
+    last.weight.mul_(k)
+    last.bias.mul_(k)
+
+
 @register
 class Stitch(Objective):
     """Regression to shortest paths on a directed stitching graph over continuous observations.
@@ -85,10 +94,5 @@ class Stitch(Objective):
         t = torch.as_tensor(t / self.target_scale, dtype=torch.float32)
         return loss_graph(model.dist(i, j), t, self.d_far, self.config.graph_power), {}
 
-    @torch.no_grad()
     def finalize(self, net: Any) -> None:
-        """Multiply the encoder's last linear layer by ``target_scale``: distances in steps (the max-mean,
-        Lp and Wide Norm heads are positively homogeneous)."""
-        last = [m for m in net.encoder.modules() if isinstance(m, torch.nn.Linear)][-1]
-        last.weight.mul_(self.target_scale)
-        last.bias.mul_(self.target_scale)
+        scale_encoder_output(net, self.target_scale)

@@ -1,0 +1,192 @@
+"""The ``min-time`` objective: MAD of low-dimensional continuous states with discrete actions, from a
+step model learned on the dataset and a forward search on it; registered in ``objectives``.
+
+Where the observation is the full state of smooth dynamics (MountainCar: the position moves by
+the velocity whatever the action), a stitch between nearby observations teleports further than
+one action can go, and time gaps inside one trajectory are far from minimal. Here the dataset
+instead teaches a step model x' = x + f(x, a) (an MLP on standardised inputs, in per-coordinate
+step units), tabulated on a grid; a breadth-first search with every action on that model
+(``madrep.algorithms.min_time.forward_search``) gives, from sampled source observations, the
+first time every cell is entered; the least time over a goal's box is the target, distilled into
+the embedding with the graph loss. The search only expands cells near the data (``min_time_support``
+steps from an observation) and not those nearer a terminal observation than any other, so it stays
+in the region the model was fitted on. Measurements: ``madrep/train/README_API.md``.
+"""
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch
+
+from madrep.algorithms.min_time import cell_index, forward_search
+from madrep.data.neighbours import step_scale
+
+from .losses import loss_graph
+from .objectives import Objective, PairModel, register
+from .stitch import scale_encoder_output
+
+UNREACHED = np.iinfo(np.uint16).max  # target tables are uint16 steps; this marks "never reached"
+
+
+def fit_step_model(x: np.ndarray, a: np.ndarray, dx: np.ndarray, n_actions: int, steps: int, seed: int,
+                   hidden: int = 128, batch: int = 1024) -> torch.nn.Module:
+    """MLP (x, one-hot a) -> dx, on standardised inputs and outputs (Adam, cosine-decayed lr 1e-3)."""
+    g = torch.Generator().manual_seed(int(seed))
+    torch.manual_seed(int(seed))
+    mu, sd = x.mean(0), x.std(0) + 1e-9
+    dmu, dsd = dx.mean(0), dx.std(0) + 1e-9
+    d = x.shape[1]
+    net = torch.nn.Sequential(torch.nn.Linear(d + n_actions, hidden), torch.nn.ReLU(), torch.nn.Linear(hidden, hidden),
+                              torch.nn.ReLU(), torch.nn.Linear(hidden, d))
+    X = torch.cat([torch.as_tensor((x - mu) / sd, dtype=torch.float32),
+                   torch.nn.functional.one_hot(torch.as_tensor(a, dtype=torch.int64), n_actions).float()], 1)
+    Y = torch.as_tensor((dx - dmu) / dsd, dtype=torch.float32)
+    opt = torch.optim.Adam(net.parameters(), 1e-3)
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, steps)
+    for _ in range(steps):
+        i = torch.randint(len(X), (batch,), generator=g)
+        loss = ((net(X[i]) - Y[i]) ** 2).mean()
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        sched.step()
+
+    class Model(torch.nn.Module):
+        def forward(self, xa_x: np.ndarray, act: int) -> np.ndarray:
+            inp = torch.cat([torch.as_tensor((xa_x - mu) / sd, dtype=torch.float32),
+                             torch.nn.functional.one_hot(torch.full((len(xa_x),), act), n_actions).float()], 1)
+            with torch.no_grad():
+                return net(inp).numpy().astype(np.float64) * dsd + dmu
+
+    return Model()
+
+
+class TabulatedStep:
+    """x -> x + f(x, a) with f read bilinearly (multilinearly) from the model's values on a grid."""
+
+    def __init__(self, model: torch.nn.Module, n_actions: int, low: np.ndarray, high: np.ndarray, n: int) -> None:
+        self.low, self.n = low, n
+        self.h = (high - low) / (n - 1)
+        axes = [np.linspace(low[k], high[k], n) for k in range(len(low))]
+        pts = np.stack([m.ravel() for m in np.meshgrid(*axes, indexing="ij")], 1)
+        self.table = np.stack([model(pts, act) for act in range(n_actions)])  # (A, n^d, d)
+
+    def __call__(self, x: np.ndarray, a: np.ndarray) -> np.ndarray:
+        d = x.shape[1]
+        f = np.clip((x - self.low) / self.h, 0, self.n - 1 - 1e-9)
+        i0, w1 = np.floor(f).astype(np.int64), f - np.floor(f)
+        out = np.zeros_like(x)
+        for corner in np.ndindex(*(2,) * d):
+            c = np.array(corner)
+            idx = (i0 + c) @ (self.n ** np.arange(d - 1, -1, -1))
+            out += self.table[a, idx] * np.prod(np.where(c == 1, w1, 1 - w1), axis=1, keepdims=True)
+        return x + out
+
+
+@register
+class MinTime(Objective):
+    """Regression to minimum-time distances of a learned step model (module docstring).
+
+    L = E_(k,j)[(d(s_k, s_j) - t_kj)^2 / t_kj^power] (+ max(0, d_far - d)^2 / d_far where no path),
+    t_kj = least steps from source observation s_k until the model's search enters the box of
+    half-width ``min_time_box`` steps around s_j. Head: max-mean (the dynamics are one-way).
+    """
+
+    name = "min-time"
+    default_head = "maxmean"
+
+    def setup(self, net: Any) -> dict[str, Any]:
+        c, ds = self.config, self.dataset
+        obs = ds.observations.reshape(len(ds.observations), -1).astype(np.float64)
+        so = ds.step_obs_index()
+        x = (obs - obs.min(0)) / step_scale(ds)  # per-coordinate steps
+        n_actions = int(ds.actions.max()) + 1
+        act = ds.actions.reshape(-1)
+        # the searched grid: the data's box padded beyond the support, cells of box / refine
+        pad = c.min_time_support + 1.0
+        low, high = -pad * np.ones(x.shape[1]), x.max(0) + pad
+        cell = np.full(x.shape[1], c.min_time_box / c.min_time_refine)
+        while np.prod(np.ceil((high - low) / cell)) > c.min_time_max_cells:
+            cell = cell * 1.25
+        shape = tuple(int(v) for v in np.ceil((high - low) / cell))
+        alive = self._alive(x, so, ds.terminations, low, cell, shape)
+        self.obs_cell = cell_index(x, low, cell, np.asarray(shape))
+        k = min(c.min_time_sources, len(obs), max(16, c.graph_max_entries // len(obs)))  # two uint16 tables
+        width = int(round(2 * c.min_time_box / cell[0])) | 1  # odd window covering the goal box
+        # forward: from sources s_k, the first time the search enters the box of every observation
+        fwd = TabulatedStep(fit_step_model(x[so], act, x[so + 1] - x[so], n_actions, c.min_time_model_steps, c.seed),
+                            n_actions, low, high, c.min_time_table)
+        self.sources = np.sort(self.rng.choice(len(obs), k, replace=False))
+        self.forward = self._search(x[self.sources], None, fwd, n_actions, low, cell, shape, alive, width)
+        # backward (a model of the step taken back): from the box of goals g_k, the first time every observation is met
+        bwd = TabulatedStep(fit_step_model(x[so + 1], act, x[so] - x[so + 1], n_actions, c.min_time_model_steps, c.seed + 1),
+                            n_actions, low, high, c.min_time_table)
+        self.goals = np.sort(self.rng.choice(len(obs), k, replace=False))
+        box = self._box_starts(x[self.goals], low, cell, width)
+        self.backward = self._search(*box, bwd, n_actions, low, cell, shape, alive, 1)
+        reach = np.concatenate([self.forward[self.forward < UNREACHED], self.backward[self.backward < UNREACHED]])
+        top = float(reach.max()) if len(reach) else 1.0
+        self.target_scale = max(top / 100.0, 1e-6)
+        self.d_far = (top + 1.0) / self.target_scale
+        return {"min_time": {"cells": list(shape), "cell_steps": cell.tolist(), "alive_fraction": float(alive.mean()),
+                             "sources": int(k), "goals": int(k), "largest": top,
+                             "reachable_fraction": float(np.mean(self.forward < UNREACHED))}, "target_scale": self.target_scale}
+
+    def _search(self, starts: np.ndarray, search: np.ndarray | None, step: "TabulatedStep", n_actions: int, low: np.ndarray,
+                cell: np.ndarray, shape: tuple[int, ...], alive: np.ndarray, width: int, chunk: int = 64) -> np.ndarray:
+        """(searches, observations) uint16 first times (UNREACHED: never), least over a ``width``-cell window."""
+        from scipy.ndimage import minimum_filter
+
+        sid = np.arange(len(starts)) if search is None else search
+        n = int(sid.max()) + 1
+        out = np.empty((n, len(self.obs_cell)), np.uint16)
+        for c0 in range(0, n, chunk):
+            m = (sid >= c0) & (sid < c0 + chunk)
+            depth, _ = forward_search(starts[m], step, n_actions, low, cell, shape, expandable=lambda s, cc: alive[cc],
+                                      search=sid[m] - c0)
+            t = np.where(depth < 0, np.inf, depth.astype(np.float32))
+            if width > 1:
+                t = minimum_filter(t.reshape(len(t), *shape), size=(1,) + (width,) * len(shape), mode="constant", cval=np.inf)
+            t = t.reshape(len(t), -1)[:, self.obs_cell]
+            out[c0:c0 + len(t)] = np.where(np.isfinite(t), np.minimum(t, UNREACHED - 1), UNREACHED)
+        return out
+
+    @staticmethod
+    def _box_starts(goals: np.ndarray, low: np.ndarray, cell: np.ndarray, width: int) -> tuple[np.ndarray, np.ndarray]:
+        """Start states of the backward searches: the centres of the width^d cells around each goal's cell."""
+        d = goals.shape[1]
+        offs = np.stack([m.ravel() for m in np.meshgrid(*[np.arange(width) - width // 2] * d, indexing="ij")], 1)
+        centre = (np.floor((goals - low) / cell) + 0.5) * cell + low
+        starts = (centre[:, None, :] + offs[None] * cell).reshape(-1, d)
+        return starts, np.repeat(np.arange(len(goals)), len(offs))
+
+    def _alive(self, x: np.ndarray, so: np.ndarray, terminations: np.ndarray, low: np.ndarray, cell: np.ndarray,
+               shape: tuple[int, ...]) -> np.ndarray:
+        """Cells the search expands: centre within ``min_time_support`` steps of an observation, and not
+        nearer a terminal observation than any other."""
+        from scipy.spatial import cKDTree
+
+        axes = [low[k] + (np.arange(shape[k]) + 0.5) * cell[k] for k in range(len(shape))]
+        centres = np.stack([m.ravel() for m in np.meshgrid(*axes, indexing="ij")], 1)
+        terminal = np.zeros(len(x), bool)
+        terminal[so[terminations] + 1] = True
+        near, _ = cKDTree(x[~terminal]).query(centres, distance_upper_bound=self.config.min_time_support)
+        alive = np.isfinite(near)
+        if terminal.any():
+            nt, _ = cKDTree(x[terminal]).query(centres)
+            alive &= ~(nt < near)
+        return alive
+
+    def loss(self, model: PairModel, batch: int, step: int) -> tuple[torch.Tensor, dict[str, float]]:
+        """Half the pairs from a source s_k (forward targets), half to a goal g_k (backward targets)."""
+        h = batch // 2
+        k, j = self.rng.integers(len(self.sources), size=batch), self.rng.integers(len(self.obs_cell), size=batch)
+        t = np.concatenate([self.forward[k[:h], j[:h]], self.backward[k[h:], j[h:]]]).astype(np.float32)
+        t = torch.as_tensor(np.where(t < UNREACHED, t / self.target_scale, np.inf), dtype=torch.float32)
+        i = np.concatenate([self.sources[k[:h]], j[h:]])
+        g = np.concatenate([j[:h], self.goals[k[h:]]])
+        return loss_graph(model.dist(i, g), t, self.d_far, self.config.graph_power), {}
+
+    def finalize(self, net: Any) -> None:
+        scale_encoder_output(net, self.target_scale)
