@@ -33,6 +33,24 @@ def option(default: Any, help: str, *, flag: str | None = None, cli: bool = True
     return field(default=default, metadata=meta)
 
 
+DEVICE_HELP = ("Where the networks run: auto (CUDA when present, else CPU) | cpu | cuda | cuda:N. Samplers stay numpy on "
+               "the CPU and only the gathered batch moves (pinned on CUDA); weights are saved device-free. "
+               "--threads keeps its CPU meaning.")
+AMP_HELP = ("Automatic mixed precision (bfloat16 autocast) on CUDA; refused on the CPU. Off by default: "
+            "not yet measured on a GPU.")
+
+
+def device_option() -> Any:
+    """The ``--device`` field of every trainer and network evaluator config: default and help written here once
+    (resolved and checked by ``madrep.device.resolve_device``)."""
+    return option("auto", DEVICE_HELP)
+
+
+def amp_option() -> Any:
+    """The ``--amp`` field of the trainers' configs (CUDA only; ``madrep.device.check_amp``)."""
+    return option(False, AMP_HELP)
+
+
 def config_fields(cls: type) -> list[dataclasses.Field]:
     return list(dataclasses.fields(cls))
 

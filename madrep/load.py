@@ -18,12 +18,13 @@ import numpy as np
 import torch
 
 from madrep.data.actions import ActionSpec
+from madrep.device import as_tensor, resolve_device
 from madrep.errors import BadInput, RunDirError
 from madrep.runs import RunDir
 
 
-def _as_input(a: np.ndarray | torch.Tensor) -> torch.Tensor:
-    """Observations as the encoders take them: uint8 stays (images), everything else float32.
+def _as_input(a: np.ndarray | torch.Tensor, device: torch.device | None = None) -> torch.Tensor:
+    """Observations as the encoders take them, on ``device``: uint8 stays (images), everything else float32.
 
     Read-only arrays (a memory-mapped or loaded dataset) are wrapped without a copy: the encoders
     never write to their input, so torch's warning about non-writable arrays does not apply.
@@ -33,6 +34,8 @@ def _as_input(a: np.ndarray | torch.Tensor) -> torch.Tensor:
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", message="The given NumPy array is not writable")
             a = torch.as_tensor(a)
+    if device is not None and a.device != device:
+        a = as_tensor(a, device)
     return a if a.dtype == torch.uint8 else a.float()
 
 
@@ -44,11 +47,13 @@ class Embedding:
     ``distance(src, dst)`` is the directed estimate of d_MAD(src -> dst) for broadcastable batches;
     ``pairwise(A, B)`` the matrix. A single observation (shape ``obs_shape``) is accepted wherever
     a batch is. torch face (no gradients; for planners and shaping): ``embed_t(obs)`` -> (N, dim)
-    float32 tensor, ``distance_t(zs, zg)`` the head on latent tensors.
+    float32 tensor on ``device``, ``distance_t(zs, zg)`` the head on latent tensors.
     """
 
-    def __init__(self, net: Any, config: dict[str, Any], path: Path, weights_sha256: dict[str, str]) -> None:
-        self.net = net.eval().requires_grad_(False)
+    def __init__(self, net: Any, config: dict[str, Any], path: Path, weights_sha256: dict[str, str],
+                 device: torch.device | None = None) -> None:
+        self.device = device or torch.device("cpu")
+        self.net = net.to(self.device).eval().requires_grad_(False)
         self.config = config
         self.path = path
         self.weights_sha256 = dict(weights_sha256)
@@ -77,8 +82,8 @@ class Embedding:
     @torch.no_grad()
     def embed_t(self, obs: np.ndarray | torch.Tensor, chunk: int = 16384) -> torch.Tensor:
         """phi(obs) of a batch (N, *obs_shape) as a float32 tensor (N, dim), in chunks."""
-        out = [self.net.embed(_as_input(obs[i : i + chunk])) for i in range(0, len(obs), chunk)]
-        return torch.cat(out).float() if out else torch.zeros(0, self.dim)
+        out = [self.net.embed(_as_input(obs[i : i + chunk], self.device)) for i in range(0, len(obs), chunk)]
+        return torch.cat(out).float() if out else torch.zeros(0, self.dim, device=self.device)
 
     def distance_t(self, zs: torch.Tensor, zg: torch.Tensor) -> torch.Tensor:
         """d(z_s, z_g) on latent tensors (broadcast over leading dimensions)."""
@@ -88,12 +93,13 @@ class Embedding:
     def embed(self, obs: Any, chunk: int = 8192) -> np.ndarray:
         """phi(obs): (..., *obs_shape) -> (..., dim) float32."""
         flat, lead = self._batch(obs, "obs")
-        return self.embed_t(flat, chunk).numpy().reshape(*lead, self.dim)
+        return self.embed_t(flat, chunk).cpu().numpy().reshape(*lead, self.dim)
 
     def distance_z(self, zs: np.ndarray, zg: np.ndarray) -> np.ndarray:
         """d(z_s, z_g) on embeddings (broadcast over leading dimensions)."""
         with torch.no_grad():
-            return self.distance_t(torch.as_tensor(zs, dtype=torch.float32), torch.as_tensor(zg, dtype=torch.float32)).double().numpy()
+            dev = self.device
+            return self.distance_t(as_tensor(zs, dev, torch.float32), as_tensor(zg, dev, torch.float32)).double().cpu().numpy()
 
     def distance(self, src_obs: Any, dst_obs: Any) -> np.ndarray:
         """Estimated MAD from each ``src_obs`` to the matching ``dst_obs`` (batched, broadcast)."""
@@ -118,8 +124,8 @@ def _malformed(run: RunDir, kind: str, e: Exception) -> RunDirError:
     return RunDirError(f"{run.path / 'config.json'}: malformed {kind} config ({type(e).__name__}: {e})")
 
 
-def load_embedding(run_dir: str | os.PathLike) -> Embedding:
-    """Load a finished ``train-embedding`` run."""
+def load_embedding(run_dir: str | os.PathLike, device: str | torch.device = "cpu") -> Embedding:
+    """Load a finished ``train-embedding`` run onto ``device`` (``auto``, ``cpu``, ``cuda[:N]``)."""
     from madrep.models import build_mad_net
 
     run, cfg = _open(run_dir, "embedding")
@@ -130,7 +136,7 @@ def load_embedding(run_dir: str | os.PathLike) -> Embedding:
     except (KeyError, TypeError, ValueError) as e:
         raise _malformed(run, "embedding", e) from None
     run.load_into(net)
-    return Embedding(net, cfg, run.path, run.read_summary().get("weights_sha256") or {})
+    return Embedding(net, cfg, run.path, run.read_summary().get("weights_sha256") or {}, resolve_device(device))
 
 
 # --------------------------------------------------------------------------- dynamics
@@ -157,8 +163,8 @@ class Dynamics:
         return self.model(z, a)
 
 
-def load_dynamics(run_dir: str | os.PathLike) -> Dynamics:
-    """Load a finished ``train-dynamics`` run."""
+def load_dynamics(run_dir: str | os.PathLike, device: str | torch.device = "cpu") -> Dynamics:
+    """Load a finished ``train-dynamics`` run onto ``device``."""
     from madrep.models.dynamics import TransitionModel
 
     run, cfg = _open(run_dir, "dynamics")
@@ -170,7 +176,7 @@ def load_dynamics(run_dir: str | os.PathLike) -> Dynamics:
     except (KeyError, TypeError, ValueError) as e:
         raise _malformed(run, "dynamics", e) from None
     run.load_into(model)
-    model.eval().requires_grad_(False)
+    model.to(resolve_device(device)).eval().requires_grad_(False)
     return Dynamics(run.path, model, spec, dict(cfg.get("embedding") or {}), tuple(cfg.get("obs_shape") or ()), cfg)
 
 
@@ -186,21 +192,23 @@ class GCSL:
     tvp: bool
     horizon: int
     config: dict[str, Any]
+    device: torch.device = torch.device("cpu")
 
     @torch.no_grad()
     def act(self, obs: np.ndarray, goal: np.ndarray, h: np.ndarray | None = None) -> np.ndarray:
         """Greedy actions for batches of observations, goals and (TVP) remaining horizons."""
-        s = torch.as_tensor(np.asarray(obs, dtype=np.float32).reshape(len(obs), -1))
-        g = torch.as_tensor(np.asarray(goal, dtype=np.float32).reshape(len(goal), -1))
+        dev = self.device
+        s = as_tensor(np.asarray(obs, dtype=np.float32).reshape(len(obs), -1), dev)
+        g = as_tensor(np.asarray(goal, dtype=np.float32).reshape(len(goal), -1), dev)
         ht = None
         if self.tvp:
             hh = np.ones(len(obs)) * self.horizon if h is None else np.asarray(h, dtype=np.float64)
-            ht = torch.as_tensor(np.clip(hh, 1, self.horizon).astype(np.float32))
-        return self.policy.act(s, g, ht).numpy()
+            ht = as_tensor(np.clip(hh, 1, self.horizon).astype(np.float32), dev)
+        return self.policy.act(s, g, ht).cpu().numpy()
 
 
-def load_gcsl(run_dir: str | os.PathLike) -> GCSL:
-    """Load a finished ``train-gcsl`` run."""
+def load_gcsl(run_dir: str | os.PathLike, device: str | torch.device = "cpu") -> GCSL:
+    """Load a finished ``train-gcsl`` run onto ``device``."""
     from madrep.models.policy import GCSLPolicy
 
     run, cfg = _open(run_dir, "gcsl")
@@ -211,16 +219,18 @@ def load_gcsl(run_dir: str | os.PathLike) -> GCSL:
     except (KeyError, TypeError, ValueError) as e:
         raise _malformed(run, "gcsl", e) from None
     run.load_into(policy)
-    policy.eval().requires_grad_(False)
-    return GCSL(run.path, policy, spec, tuple(cfg.get("obs_shape") or ()), bool(cfg["tvp"]), int(arch["horizon"]), cfg)
+    dev = resolve_device(device)
+    policy.to(dev).eval().requires_grad_(False)
+    return GCSL(run.path, policy, spec, tuple(cfg.get("obs_shape") or ()), bool(cfg["tvp"]), int(arch["horizon"]), cfg, dev)
 
 
 # --------------------------------------------------------------------------- compression
 class Compression:
     """A trained compression function: ``probs(obs)`` = f_psi(.|s), ``region(obs)`` = g(s) = argmax (§6.1.2)."""
 
-    def __init__(self, net: torch.nn.Module, arch: dict[str, Any], source: str = "") -> None:
-        self.net, self.arch, self.source = net.eval(), dict(arch), source
+    def __init__(self, net: torch.nn.Module, arch: dict[str, Any], source: str = "", device: torch.device | None = None) -> None:
+        self.device = device or next(net.parameters()).device
+        self.net, self.arch, self.source = net.to(self.device).eval(), dict(arch), source
         self.obs_shape = tuple(int(k) for k in arch["obs_shape"])
         self.n_regions = int(arch["n_regions"])
 
@@ -233,7 +243,7 @@ class Compression:
     @torch.no_grad()
     def logits(self, obs: np.ndarray, batch: int = 4096) -> np.ndarray:
         obs = self._check(obs)
-        out = [self.net(torch.as_tensor(obs[i : i + batch])).numpy() for i in range(0, len(obs), batch)]
+        out = [self.net(as_tensor(obs[i : i + batch], self.device)).cpu().numpy() for i in range(0, len(obs), batch)]
         return np.concatenate(out) if out else np.zeros((0, self.n_regions), np.float32)
 
     def probs(self, obs: np.ndarray) -> np.ndarray:
@@ -245,8 +255,8 @@ class Compression:
         return self.logits(obs).argmax(-1).astype(np.int64)
 
 
-def load_compression(run_dir: str | os.PathLike) -> Compression:
-    """Load a finished ``train-compression`` run."""
+def load_compression(run_dir: str | os.PathLike, device: str | torch.device = "cpu") -> Compression:
+    """Load a finished ``train-compression`` run onto ``device``."""
     from madrep.models.compression import build_compression_net
 
     run, cfg = _open(run_dir, "compression")
@@ -258,4 +268,4 @@ def load_compression(run_dir: str | os.PathLike) -> Compression:
     except (KeyError, TypeError, ValueError) as e:
         raise _malformed(run, "compression", e) from None
     run.load_into(net)
-    return Compression(net, arch, source=str(run.path))
+    return Compression(net, arch, source=str(run.path), device=resolve_device(device))

@@ -81,6 +81,9 @@ def sha256_file(path: str | os.PathLike) -> str:
     return h.hexdigest()
 
 
+RESUME_FREE = ("device", "amp", "world_size")  # config keys a resumed run may change
+
+
 class RunDir:
     """A run directory being written (``create``) or read (``open``)."""
 
@@ -148,7 +151,10 @@ class RunDir:
                 if old is None:
                     raise RunDirError(f"{run.path}: --resume given but there is no {CONFIG} to resume from")
                 for key in ("kind", "config", "seed", "dataset"):
-                    if _jsonable(old.get(key)) != _jsonable(record.get(key)):
+                    a, b = _jsonable(old.get(key)), _jsonable(record.get(key))
+                    if key == "config" and isinstance(a, dict) and isinstance(b, dict):  # resumable on any device / world size
+                        a, b = ({k: v for k, v in c.items() if k not in RESUME_FREE} for c in (a, b))
+                    if a != b:
                         raise RunDirError(f"{run.path / CONFIG}: cannot resume, '{key}' differs from this command's")
                 return run
             if not overwrite:

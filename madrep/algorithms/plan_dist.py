@@ -51,23 +51,24 @@ class PlanDist:
 
     def __post_init__(self) -> None:
         self.actions = discretise_actions(self.dynamics.action_spec, self.config.bins)
-        a = torch.as_tensor(self.actions)
+        self.device = self.embedding.device
+        a = torch.as_tensor(self.actions).to(self.device)
         self.action_feats = self.dynamics.model.encode_action(a)  # (M, action_dim), encoded once
         self.step = FusedActionStep(self.dynamics.model, self.action_feats)
         self.gen = torch.Generator().manual_seed(int(self.seed))
-        self._scratch = Scratch()  # the latents of every tree node
+        self._scratch = Scratch(self.device)  # the latents of every tree node
 
     @torch.no_grad()
     def plan(self, z: torch.Tensor, z_goal: torch.Tensor) -> np.ndarray:
         """First action of the best of N sampled sequences, for each of B states: z, z_goal (B, D)."""
         B = len(z)
         N, H = self.config.n_sequences, self.config.horizon
-        idx = torch.randint(len(self.actions), (B * N, H), generator=self.gen)
+        idx = torch.randint(len(self.actions), (B * N, H), generator=self.gen).to(self.device)  # drawn on the CPU: same on any device
         per = max(1, self.rows_per_pass // N)  # episodes per tree pass: small passes stay in cache
         scores = torch.cat([self.tree_scores(z[b:b + per], z_goal[b:b + per], idx[b * N:(b + per) * N])
                             for b in range(0, B, per)])
         best = scores.reshape(B, N).argmax(dim=1)
-        return self.actions[idx.reshape(B, N, H)[torch.arange(B), best, 0].numpy()]
+        return self.actions[idx.reshape(B, N, H)[torch.arange(B, device=idx.device), best, 0].cpu().numpy()]
 
     @torch.no_grad()
     def tree_scores(self, z: torch.Tensor, z_goal: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
@@ -81,25 +82,26 @@ class PlanDist:
         """
         B, M = len(z), len(self.actions)
         n, H = idx.shape
-        ep = torch.arange(B).repeat_interleave(n // B)
+        dev = idx.device
+        ep = torch.arange(B, device=dev).repeat_interleave(n // B)
         code, k, cap = ep.clone(), 0, (1 << 62) // max(B, 1)
         while k < H and M ** (k + 1) <= cap:  # sort key: (episode, a_0..a_{k-1}) for the deepest k fitting int64
             code, k = code * M + idx[:, k], k + 1
         order = torch.argsort(code)
         seq, ep = idx.index_select(0, order), ep.index_select(0, order)
         # new[i, t]: row i starts a new depth-t node (its prefix a_0..a_{t-1} differs from row i-1's)
-        new = torch.ones(n, H + 1, dtype=torch.bool)
+        new = torch.ones(n, H + 1, dtype=torch.bool, device=dev)
         new[1:, 0] = ep[1:] != ep[:-1]
         new[1:, 1:] = seq[1:] != seq[:-1]
         new = new.cumsum(1, dtype=torch.int32) > 0
         node_of = new.cumsum(0) - 1  # (n, H+1): each row's node at every depth (depth 0: its episode's z)
         counts = new.sum(0).tolist()
         offsets = [0, *itertools.accumulate(counts)]
-        node_of += torch.tensor(offsets[:-1])  # ... as an index into all nodes, depth after depth
+        node_of += torch.tensor(offsets[:-1], device=dev)  # ... as an index into all nodes, depth after depth
         t_of, row = new[:, 1:].t().nonzero().unbind(1)  # the nodes below the roots, depth-major
         act = seq[row, t_of].split(counts[1:])
         parent = node_of[row, t_of].split(counts[1:])
-        goal_of = torch.cat([torch.arange(B), ep[row]]) if B > 1 else None
+        goal_of = torch.cat([torch.arange(B, device=dev), ep[row]]) if B > 1 else None
         nodes = self._scratch("nodes", offsets[-1], z.shape[1])
         nodes[:B] = z
         for t in range(H):  # depth t+1 from depth t, one batched ρ_ζ pass
@@ -109,7 +111,7 @@ class PlanDist:
         d = torch.cat([self.embedding.distance_t(nodes[a:a + 1024], z_goal if goal_of is None else z_goal.index_select(0, goal_of[a:a + 1024]))
                        for a in range(0, offsets[-1], 1024)])  # in chunks: megabyte temporaries cost page faults
         scores = -d[node_of].sum(1)
-        out = torch.empty(n)
+        out = torch.empty(n, device=dev)
         out[order] = scores
         return out
 
@@ -125,9 +127,9 @@ class PlanDist:
 
 
 def load_planner(embedding_run: str | os.PathLike, dynamics_run: str | os.PathLike,
-                 config: PlanDistConfig | None = None, seed: int = 0) -> PlanDist:
-    """Plan-Dist from run directories; refuses a dynamics run trained on another embedding."""
-    embedding = load_embedding(embedding_run)
-    dyn = load_dynamics(dynamics_run)
+                 config: PlanDistConfig | None = None, seed: int = 0, device: str = "cpu") -> PlanDist:
+    """Plan-Dist from run directories, on ``device``; refuses a dynamics run trained on another embedding."""
+    embedding = load_embedding(embedding_run, device)
+    dyn = load_dynamics(dynamics_run, embedding.device)
     dyn.check_embedding(embedding)
     return PlanDist(embedding, dyn, config or PlanDistConfig(), seed)

@@ -157,12 +157,21 @@ def trainer_command(app: typer.Typer, name: str, cls: type, train: str, describe
         from madrep.data import load_dataset
 
         run = resolve(train)(load_dataset(dataset), out, config, overwrite=overwrite, progress=progress_bar(quiet))
+        if not is_main_process():
+            return
         typer.echo(resolve(describe)(run.read_summary()))
         typer.echo(f"wrote {out}")
 
     command.__doc__ = doc
     command.__name__ = command.__qualname__ = name.replace("-", "_") + "_cmd"
     app.command(name)(config_options(cls, defaults=defaults)(command))
+
+
+def is_main_process() -> bool:
+    """False in torchrun's ranks > 0 (they train but print nothing)."""
+    import os
+
+    return os.environ.get("RANK", "0") in ("", "0")
 
 
 def progress_bar(quiet: bool) -> bool:

@@ -6,7 +6,7 @@ from typing import Optional
 import typer
 
 from madrep.cli import app
-from madrep.cli._options import DatasetArg, Out, Overwrite, Quiet, config_options, json_object, progress_bar
+from madrep.cli._options import DatasetArg, Out, Overwrite, Quiet, config_options, is_main_process, json_object, progress_bar
 from madrep.train.configs import EmbeddingConfig
 
 
@@ -38,6 +38,8 @@ def train_embedding_cmd(
         kwargs = default_eval_kwargs(ds, eval_env)
     run = train_embedding(ds, out, replace(config, eval_env=eval_env, eval_env_kwargs=kwargs), resume=resume, overwrite=overwrite,
                           progress=progress_bar(quiet))
+    if not is_main_process():
+        return
     rows = []
     for k, v in run.read_summary().items():
         if k != "weights_sha256":  # nested records (e.g. the stitching graph's) one row per field

@@ -14,7 +14,7 @@ from typing import Any, Callable
 import gymnasium as gym
 import numpy as np
 
-from madrep.config import check_config, option
+from madrep.config import check_config, device_option, option
 from madrep.data.actions import ActionSpec
 from madrep.envs.goal_env import is_grid, make_goal_env, max_episode_steps, reached, true_distance
 from madrep.errors import BadInput
@@ -29,6 +29,7 @@ class GoalEvalConfig:
     episodes: int = option(20, "Goal episodes; episode i is reset with seed SEED + i.", minimum=1)
     seed: int = option(0, "Seed: same seed, same result on CPU.")
     threads: int = option(1, "torch CPU threads (1: fastest for small MLPs).", minimum=1)
+    device: str = device_option()
 
 
 @dataclass

@@ -18,7 +18,7 @@ def evaluate_gcsl(run_dir: str | os.PathLike, env_id: str, run: GoalEvalConfig |
     """Run a GCSL run's greedy policy for ``run.episodes`` goal episodes of ``env_id``; return the metrics."""
     run = run or GoalEvalConfig()
     start(run)
-    policy = load_gcsl(run_dir)
+    policy = load_gcsl(run_dir, run.device)
     return evaluate_policy(policy.act, env_id, run_dir, policy.obs_shape, policy.action_spec, run,
                            method="gcsl-tvp" if policy.tvp else "gcsl", env_kwargs=env_kwargs, plots=plots, report=report,
                            progress=progress)

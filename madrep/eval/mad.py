@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from madrep.config import check_config, option
+from madrep.config import check_config, device_option, option
 from madrep.runs import check_obs_shape
 
 from madrep.metrics import asymmetry, mad_metrics
@@ -58,6 +58,7 @@ class MadEvalConfig:
                             "graph of --dataset (the training data; the run's stitch options) read directly, no network. "
                             "Euclidean_* rows (the floor: Euclidean distance in steps of --dataset) are always shown.",
                             choices=("none", "graph"))
+    device: str = device_option()
     holdout_episodes: int = option(100, "Episodes of the fresh random-walk rollout when no --dataset is given.", cli=False, minimum=1)
 
 
@@ -81,7 +82,7 @@ def evaluate_mad(
     cfg = config or MadEvalConfig()
     check_config(cfg)
     n_holdout_pairs, n_holdout_episodes, seed, reference = cfg.pairs, cfg.holdout_episodes, cfg.seed, cfg.reference
-    emb = load_embedding(run_dir)
+    emb = load_embedding(run_dir, cfg.device)
     env_kwargs = dict(env_kwargs or {})
     from madrep.envs.truth import is_continuous_env
 

@@ -21,7 +21,7 @@ def evaluate_plan_dist(embedding_run: str | os.PathLike, dynamics_run: str | os.
     cfg, run = config or PlanDistConfig(), run or GoalEvalConfig()
     check_config(cfg)
     start(run)
-    planner = load_planner(embedding_run, dynamics_run, cfg, run.seed)
+    planner = load_planner(embedding_run, dynamics_run, cfg, run.seed, device=run.device)
     return evaluate_policy(planner.act, env_id, dynamics_run, planner.dynamics.obs_shape, planner.dynamics.action_spec, run,
                            method="plan-dist", env_kwargs=env_kwargs, plots=plots, report=report, progress=progress,
                            extra={"n_sequences": cfg.n_sequences, "horizon": cfg.horizon})

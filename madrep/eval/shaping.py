@@ -15,7 +15,7 @@ from typing import Any, Callable
 import gymnasium as gym
 import numpy as np
 
-from madrep.config import check_config, option
+from madrep.config import check_config, device_option, option
 from madrep.errors import BadInput
 from madrep.tables import format_table
 
@@ -35,6 +35,7 @@ class ShapingConfig:
     scale: float = option(1.0, "Multiplier of F (1 = eq. 8.6).")
     window: int = option(10, "Episodes in the moving average of the curves.", minimum=1)
     threads: int = option(1, "torch CPU threads (1: fastest for small MLPs).", minimum=1)
+    device: str = device_option()
     force: bool = option(False, "Shape with an embedding whose dataset came from another environment than --env.")
 
 
@@ -113,7 +114,7 @@ def evaluate_shaping(embedding_run: str | os.PathLike, env_id: str, config: Shap
     cfg = config or ShapingConfig()
     check_config(cfg)
     set_threads(cfg.threads)
-    embedding = load_embedding(embedding_run)
+    embedding = load_embedding(embedding_run, cfg.device)
     probe = make_goal_env(env_id)
     check_obs_shape(probe.observation_space.shape, embedding.obs_shape, f"--env {env_id}", str(embedding_run))
     trained_on = (embedding.config.get("dataset") or {}).get("env_id")

@@ -75,14 +75,15 @@ class Scratch:
     (the planner's inner loop) would otherwise allocate fresh megabyte-sized tensors each time, which
     costs more in page faults than the matmuls themselves."""
 
-    def __init__(self) -> None:
+    def __init__(self, device: torch.device | None = None) -> None:
         self._bufs: dict[object, torch.Tensor] = {}
+        self.device = device
 
     def __call__(self, key: object, rows: int, cols: int) -> torch.Tensor:
         """A (rows, cols) float32 view of the buffer ``key``; its contents are undefined."""
         buf = self._bufs.get(key)
         if buf is None or buf.shape[0] < rows or buf.shape[1] != cols:
-            buf = self._bufs[key] = torch.empty(max(rows, 1024), cols)
+            buf = self._bufs[key] = torch.empty(max(rows, 1024), cols, device=self.device)
         return buf[:rows]
 
 
@@ -106,7 +107,7 @@ class FusedActionStep:
             self.w_out = (model.out.weight * model.z_std[:, None]).t().contiguous()  # (hidden, D)
             self.b_out = (model.out.bias * model.z_std).clone()
         self.act = torch.relu_ if model.activation == "relu" else model.act  # in place on fresh addmm outputs
-        self._scratch = Scratch()  # hidden activations
+        self._scratch = Scratch(self.bias.device)  # hidden activations
 
     def __call__(self, z: torch.Tensor, action_index: torch.Tensor, out: torch.Tensor | None = None) -> torch.Tensor:
         """ρ_ζ(z_i, a_i) for rows z (n, D) and action-set indices (n,), written into ``out`` when given."""

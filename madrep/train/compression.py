@@ -21,6 +21,7 @@ import torch
 
 from madrep.config import check_config
 from madrep.data.dataset import Dataset
+from madrep.device import describe, resolve_device, state_dict_cpu
 from madrep.errors import BadInput
 from madrep.load import Compression
 from madrep.models.compression import build_compression_net
@@ -88,19 +89,20 @@ def train_compression(
     check_config(cfg)
     check_dataset(dataset)
     arch = _arch(cfg, dataset)
+    device = resolve_device(cfg.device)
     set_threads(cfg.threads)
     stats = _stats(dataset.observations) if arch["encoder"] == "mlp" else None
     if stats is not None:
         arch["live"] = ((stats["high"] - stats["low"]) > 1e-6).tolist()
     run = RunDir.create(out, kind=KIND, config=asdict(cfg), dataset=dataset, seed=cfg.seed, overwrite=overwrite,
-                        extra={"arch": arch, "env_kwargs": dataset.metadata.get("env_kwargs")})
-    obs = torch.as_tensor(dataset.observations)
+                        extra={"arch": arch, "env_kwargs": dataset.metadata.get("env_kwargs"), "device": describe(device)})
+    obs = torch.as_tensor(dataset.observations)  # on the CPU: only the gathered batches move to the device
     first = torch.as_tensor(dataset.step_obs_index())  # s_t of every transition; s_{t+1} = first + 1
     bar = tqdm(total=cfg.steps * cfg.restarts, desc="train-compression", disable=not progress, leave=False)
     best: tuple[float, int, torch.nn.Module] | None = None
     losses = []
     for r in range(cfg.restarts):
-        net = _train_one(cfg, arch, stats, obs, first, cfg.seed + r, r, run, bar)
+        net = _train_one(cfg, arch, stats, obs, first, cfg.seed + r, r, run, bar, device)
         full = replay_loss(net, obs, first, cfg)  # loss 6.1 over every transition of the replay memory
         losses.append(full)
         if best is None or full["loss"] < best[0]:
@@ -108,7 +110,7 @@ def train_compression(
     bar.close()
     _, chosen, net = best
     used = np.bincount(Compression(net.eval(), arch).region(dataset.observations), minlength=cfg.n_regions)
-    sha = run.save_weights(net.state_dict())
+    sha = run.save_weights(state_dict_cpu(net))
     run.write_summary(
         {**{f"final_{k}": v for k, v in losses[chosen].items()}, "restart_chosen": chosen,
          "restart_losses": [round(x["loss"], 6) for x in losses], "regions_used": int((used > 0).sum()), "steps": cfg.steps},
@@ -123,16 +125,16 @@ def format_compression_summary(summary: dict[str, Any]) -> str:
 
 
 def _train_one(cfg: CompressionConfig, arch: dict[str, Any], stats: dict[str, torch.Tensor] | None, obs: torch.Tensor,
-               first: torch.Tensor, seed: int, restart: int, run: RunDir, bar: Any) -> torch.nn.Module:
+               first: torch.Tensor, seed: int, restart: int, run: RunDir, bar: Any, device: torch.device) -> torch.nn.Module:
     """One training run of f_psi: ``cfg.steps`` AdamW steps on batches drawn uniformly from the replay memory."""
     rng = seed_everything(seed)
-    net = build_compression_net(arch, stats)
+    net = build_compression_net(arch, stats).to(device)
     opt = torch.optim.AdamW(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     m = cfg.batch
     net.train()
     for step in range(1, cfg.steps + 1):
         idx = first[torch.as_tensor(rng.integers(len(first), size=m))]
-        logits = net(torch.cat([obs[idx], obs[idx + 1]]))
+        logits = net(torch.cat([obs[idx], obs[idx + 1]]).to(device))
         loss, terms = compression_loss(logits[:m], logits[m:], cfg.w_h, cfg.w_d)
         check_loss(loss, step)
         opt.zero_grad(set_to_none=True)
@@ -150,7 +152,8 @@ def _train_one(cfg: CompressionConfig, arch: dict[str, Any], stats: dict[str, to
 def replay_loss(net: torch.nn.Module, obs: torch.Tensor, first: torch.Tensor, cfg: CompressionConfig, chunk: int = 8192) -> dict[str, float]:
     """Loss 6.1 with D = every transition of the replay memory (how restarts are compared)."""
     net.eval()
-    lt = torch.cat([net(obs[first[k : k + chunk]]) for k in range(0, len(first), chunk)])
-    lt1 = torch.cat([net(obs[first[k : k + chunk] + 1]) for k in range(0, len(first), chunk)])
+    dev = next(net.parameters()).device
+    lt = torch.cat([net(obs[first[k : k + chunk]].to(dev)) for k in range(0, len(first), chunk)])
+    lt1 = torch.cat([net(obs[first[k : k + chunk] + 1].to(dev)) for k in range(0, len(first), chunk)])
     _, terms = compression_loss(lt, lt1, cfg.w_h, cfg.w_d)
     return {k: float(v) for k, v in terms.items()}

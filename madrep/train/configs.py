@@ -7,7 +7,7 @@ This module imports no torch (``madrep --help`` stays fast); the trainers import
 from __future__ import annotations
 
 from dataclasses import dataclass
-from madrep.config import check_config, option
+from madrep.config import amp_option, check_config, device_option, option
 
 ENCODERS = ("auto", "mlp", "cnn")  # of the compression function
 
@@ -100,6 +100,9 @@ class EmbeddingConfig:
     checkpoint_every: int = option(1000, "Steps between resumable checkpoints.", minimum=1)
     seed: int = option(0, "Seed of initialisation and pair sampling; same seed, same weights.")
     threads: int = option(1, "torch CPU threads (1: fastest for small MLPs).", minimum=1)
+    device: str = device_option()
+    amp: bool = amp_option()
+    world_size: int = option(1, "Processes training together (set by torchrun's WORLD_SIZE; recorded, not an option).", cli=False)
 
     def validate(self) -> None:
         check_config(self)
@@ -127,6 +130,9 @@ class DynamicsConfig:
     log_every: int = option(250, "Steps between metric rows.", cli=False, minimum=1)
     seed: int = option(0, "Seed: same seed, same result on CPU.")
     threads: int = option(1, "torch CPU threads (1: fastest for small MLPs).", minimum=1)
+    device: str = device_option()
+    amp: bool = amp_option()
+    world_size: int = option(1, "Processes training together (set by torchrun's WORLD_SIZE; recorded, not an option).", cli=False)
 
 
 @dataclass
@@ -152,6 +158,9 @@ class GCSLConfig:
     log_every: int = option(250, "Steps between metric rows.", cli=False, minimum=1)
     seed: int = option(0, "Seed: same seed, same result on CPU.")
     threads: int = option(1, "torch CPU threads (1: fastest for small MLPs).", minimum=1)
+    device: str = device_option()
+    amp: bool = amp_option()
+    world_size: int = option(1, "Processes training together (set by torchrun's WORLD_SIZE; recorded, not an option).", cli=False)
 
 
 @dataclass
@@ -199,4 +208,5 @@ class CompressionConfig:
     restarts: int = option(3, "Independent trainings (seeds seed, seed + 1, ...); the one with the lowest loss 6.1 over the whole dataset is kept (escapes merged-room local optima).", minimum=1)
     seed: int = option(0, "Seed: same seed, same result on CPU.")
     threads: int = option(1, "torch CPU threads (1: fastest for small MLPs).", minimum=1)
+    device: str = device_option()
     log_every: int = option(100, "Iterations between metric rows.", cli=False, minimum=1)

@@ -9,7 +9,7 @@ that was trained on another embedding.
 from __future__ import annotations
 
 import os
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from typing import Any
 
 import numpy as np
@@ -19,12 +19,14 @@ from madrep.config import check_config
 from madrep.data.actions import action_array, action_spec
 from madrep.data.dataset import Dataset
 from madrep.data.samplers import episode_steps, split_episodes
+from madrep.device import autocast, check_amp, describe, resolve_device, state_dict_cpu
 from madrep.errors import BadInput
 from madrep.load import Embedding, load_embedding
 from madrep.models.dynamics import TransitionModel, transition_loss
 from madrep.runs import RunDir, check_obs_shape, seed_everything, set_threads
 from madrep.tables import format_table
 
+from . import distributed
 from ._common import check_loss
 from .configs import DynamicsConfig
 
@@ -47,13 +49,14 @@ def multistep_errors(model: TransitionModel, embedding: Embedding, Z: torch.Tens
     ep = dataset.step_episode()[steps]
     t = steps - dataset.step_offsets[ep]
     remaining = dataset.episode_lengths[ep] - t  # steps left in the episode from s_t
-    obs_i = torch.as_tensor(steps + ep)
+    dev = Z.device
+    obs_i = torch.as_tensor(steps + ep, device=dev)
     for k in horizons:
         ok = remaining >= k
         if not ok.any():
             continue
-        s_i = torch.as_tensor(steps[ok])
-        o_i = obs_i[torch.as_tensor(ok)]
+        s_i = torch.as_tensor(steps[ok], device=dev)
+        o_i = obs_i[torch.as_tensor(ok, device=dev)]
         z = Z[o_i]
         for j in range(k):
             z = model(z, A[s_i + j])
@@ -74,37 +77,45 @@ def train_dynamics(dataset: Dataset, out: str | os.PathLike, config: DynamicsCon
         raise BadInput("embedding: a train-embedding run directory is required (--embedding RUN)")
     if dataset.n_steps == 0:
         raise BadInput(f"{dataset.source or 'dataset'}: has no transitions")
+    dist = distributed.from_env()
+    device = resolve_device(cfg.device, local_rank=dist.local_rank)
+    check_amp(cfg.amp, device)
     set_threads(cfg.threads)
-    embedding = load_embedding(cfg.embedding)
+    distributed.start(dist, device)
+    cfg = replace(cfg, world_size=dist.world_size)
+    embedding = load_embedding(cfg.embedding, device=device)
     spec = action_spec(dataset)
     rng = seed_everything(cfg.seed)
     check_obs_shape(dataset.obs_shape, embedding.obs_shape, dataset.source or "dataset", f"embedding {cfg.embedding}")
-    Z = embedding.embed_t(dataset.observations)
-    A = torch.as_tensor(action_array(dataset))
+    Z = embedding.embed_t(dataset.observations)  # (N + E, D) latents, on the device: phi is frozen
+    A = torch.as_tensor(action_array(dataset)).to(device)
     train_eps, hold_eps = split_episodes(dataset.n_episodes, cfg.holdout, rng)
     train_steps, hold_steps = episode_steps(dataset, train_eps), episode_steps(dataset, hold_eps)
-    obs_idx = torch.as_tensor(dataset.step_obs_index())
+    obs_idx = torch.as_tensor(dataset.step_obs_index()).to(device)
     z_train = Z[obs_idx[torch.as_tensor(train_steps)]]
     model = TransitionModel(
         Z.shape[1], spec.dim, spec.discrete, cfg.hidden, cfg.layers, cfg.activation,
         z_mean=z_train.mean(0), z_std=z_train.std(0).clamp_min(1e-3),
         a_low=None if spec.discrete else torch.tensor(spec.low), a_high=None if spec.discrete else torch.tensor(spec.high),
-    )
-    run = RunDir.create(out, kind=KIND, config=asdict(cfg), dataset=dataset, seed=cfg.seed,
-                        overwrite=overwrite, extra={"embedding": embedding.identity, "action_spec": spec.to_dict(),
-                                                    "latent_dim": int(Z.shape[1]), "obs_shape": list(dataset.obs_shape),
-                                                    "arch": {"hidden": cfg.hidden, "layers": cfg.layers,
-                                                             "activation": cfg.activation}})
+    ).to(device)
+    run = distributed.open_run(dist, out, kind=KIND, config=asdict(cfg), dataset=dataset, seed=cfg.seed,
+                               overwrite=overwrite, extra={"embedding": embedding.identity, "action_spec": spec.to_dict(),
+                                                           "latent_dim": int(Z.shape[1]), "obs_shape": list(dataset.obs_shape),
+                                                           "arch": {"hidden": cfg.hidden, "layers": cfg.layers,
+                                                                    "activation": cfg.activation},
+                                                           "device": describe(device), "global_batch": cfg.batch_size * dist.world_size})
+    ddp = distributed.wrap(model, dist, device)
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     train_steps_t = torch.as_tensor(train_steps)
-    gen = torch.Generator().manual_seed(int(cfg.seed))
+    gen = torch.Generator().manual_seed(int(cfg.seed) if dist.rank == 0 else int(cfg.seed) * 1000 + dist.rank)  # each rank its own stream
     from tqdm import tqdm
 
-    bar = tqdm(range(1, cfg.steps + 1), desc="train-dynamics", disable=not progress, leave=False)
+    bar = tqdm(range(1, cfg.steps + 1), desc="train-dynamics", disable=not progress or not dist.is_main, leave=False)
     for step in bar:
-        i = train_steps_t[torch.randint(len(train_steps_t), (cfg.batch_size,), generator=gen)]
+        i = train_steps_t[torch.randint(len(train_steps_t), (cfg.batch_size,), generator=gen)].to(device)
         o = obs_idx[i]
-        loss = transition_loss(model(Z[o], A[i]), Z[o + 1])
+        with autocast(device, cfg.amp):
+            loss = transition_loss(ddp(Z[o], A[i]).float(), Z[o + 1])
         check_loss(loss, step)
         opt.zero_grad(set_to_none=True)
         loss.backward()
@@ -117,8 +128,9 @@ def train_dynamics(dataset: Dataset, out: str | os.PathLike, config: DynamicsCon
             bar.set_postfix(loss=f"{loss.item():.4g}")
     model.eval()
     errors = multistep_errors(model, embedding, Z, A, dataset, hold_steps if len(hold_steps) else train_steps, tuple(cfg.eval_horizons))
-    sha = run.save_weights(model.state_dict())
+    sha = run.save_weights(state_dict_cpu(model))
     summary = {
+        "world_size": dist.world_size, "device": describe(device),
         "train_loss": loss.item(),
         **{f"val_{k}": v for k, v in errors.items()},
         "n_train_transitions": int(len(train_steps)),
@@ -127,6 +139,8 @@ def train_dynamics(dataset: Dataset, out: str | os.PathLike, config: DynamicsCon
         "latent_dim": int(Z.shape[1]),
     }
     run.write_summary(summary, weights={"model.safetensors": sha})
+    dist.barrier()
+    dist.close()
     return run
 
 

@@ -16,10 +16,12 @@ from madrep.config import check_config
 from madrep.data.actions import action_array, action_spec
 from madrep.data.dataset import Dataset
 from madrep.data.samplers import episode_steps, split_episodes
+from madrep.device import as_tensor, autocast, check_amp, describe, resolve_device, state_dict_cpu
 from madrep.errors import BadInput
 from madrep.models.policy import GCSLPolicy, gcsl_loss
 from madrep.runs import RunDir, seed_everything, set_threads
 
+from . import distributed
 from ._common import check_loss
 from .configs import GCSLConfig
 
@@ -54,33 +56,44 @@ def train_gcsl(dataset: Dataset, out: str | os.PathLike, config: GCSLConfig | No
     if dataset.n_steps == 0:
         raise BadInput(f"{dataset.source or 'dataset'}: has no transitions")
     horizon = int(cfg.horizon) if cfg.horizon else int(dataset.episode_lengths.max())
+    dist = distributed.from_env()
+    device = resolve_device(cfg.device, local_rank=dist.local_rank)
+    check_amp(cfg.amp, device)
     set_threads(cfg.threads)
+    distributed.start(dist, device)
+    cfg = replace(cfg, world_size=dist.world_size)
     rng = seed_everything(cfg.seed)
     spec = action_spec(dataset)
     train_eps, hold_eps = split_episodes(dataset.n_episodes, cfg.holdout, rng)
     train_steps, hold_steps = episode_steps(dataset, train_eps), episode_steps(dataset, hold_eps)
-    obs = torch.as_tensor(dataset.observations.reshape(len(dataset.observations), -1).astype(np.float32))
-    A = torch.as_tensor(action_array(dataset))
-    train_obs = obs[torch.as_tensor(train_steps + dataset.step_episode()[train_steps])]
+    obs = dataset.observations.reshape(len(dataset.observations), -1)  # numpy (maybe memory-mapped): batches are gathered from it
+    A = action_array(dataset)
+    train_obs = torch.as_tensor(obs[train_steps + dataset.step_episode()[train_steps]], dtype=torch.float32)
     policy = GCSLPolicy(
         obs.shape[1], spec.dim, spec.discrete, tuple(cfg.hidden), cfg.tvp, horizon,
         obs_mean=train_obs.mean(0), obs_std=train_obs.std(0).clamp_min(1e-3),
         a_low=None if spec.discrete else torch.tensor(spec.low), a_high=None if spec.discrete else torch.tensor(spec.high),
-    )
-    run = RunDir.create(out, kind=KIND, config=asdict(replace(cfg, horizon=horizon)), dataset=dataset,
-                        seed=cfg.seed, overwrite=overwrite,
-                        extra={"action_spec": spec.to_dict(), "obs_shape": list(dataset.obs_shape), "tvp": bool(cfg.tvp),
-                               "arch": {"hidden": list(cfg.hidden), "obs_dim": int(obs.shape[1]), "horizon": horizon}})
+    ).to(device)
+    run = distributed.open_run(dist, out, kind=KIND, config=asdict(replace(cfg, horizon=horizon)), dataset=dataset,
+                               seed=cfg.seed, overwrite=overwrite,
+                               extra={"action_spec": spec.to_dict(), "obs_shape": list(dataset.obs_shape), "tvp": bool(cfg.tvp),
+                                      "arch": {"hidden": list(cfg.hidden), "obs_dim": int(obs.shape[1]), "horizon": horizon},
+                                      "device": describe(device), "global_batch": cfg.batch_size * dist.world_size})
+    ddp = distributed.wrap(policy, dist, device)
+    val_rng = np.random.default_rng([cfg.seed, 7])
     sampler = HindsightSampler(dataset, train_steps, horizon, rng)
-    val_sampler = HindsightSampler(dataset, hold_steps, horizon, np.random.default_rng([cfg.seed, 7])) if len(hold_steps) else None
+    distributed.rank_stream(rng, cfg.seed, dist)  # each rank its own relabelled samples
+    val_sampler = HindsightSampler(dataset, hold_steps, horizon, val_rng) if len(hold_steps) else None
     val_batch = val_sampler.sample(4096) if val_sampler is not None else None
     opt = torch.optim.AdamW(policy.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     from tqdm import tqdm
 
-    def batch_loss(b) -> tuple[torch.Tensor, torch.Tensor]:
-        s_i, a_i, g_i, h = (torch.as_tensor(x) for x in b)
-        out_ = policy(obs[s_i], obs[g_i], h if cfg.tvp else None)
-        return gcsl_loss(policy, out_, A[a_i], cfg.continuous_loss), out_
+    def batch_loss(b, module: torch.nn.Module = policy) -> tuple[torch.Tensor, torch.Tensor]:
+        s_i, a_i, g_i, h = b  # numpy indices: gather on the CPU, move only the batch
+        f32 = torch.float32
+        with autocast(device, cfg.amp):
+            out_ = module(as_tensor(obs[s_i], device, f32), as_tensor(obs[g_i], device, f32), as_tensor(h, device) if cfg.tvp else None)
+        return gcsl_loss(policy, out_.float(), as_tensor(A[a_i], device), cfg.continuous_loss), out_
 
     def validate() -> dict[str, float]:
         if val_batch is None:
@@ -89,12 +102,12 @@ def train_gcsl(dataset: Dataset, out: str | os.PathLike, config: GCSLConfig | No
             loss_, out_ = batch_loss(val_batch)
             res = {"val_loss": float(loss_)}
             if spec.discrete:
-                res["val_accuracy"] = float((out_.argmax(-1) == A[torch.as_tensor(val_batch[1])]).float().mean())
+                res["val_accuracy"] = float((out_.argmax(-1).cpu() == torch.as_tensor(A[val_batch[1]])).float().mean())
         return res
 
-    bar = tqdm(range(1, cfg.steps + 1), desc="train-gcsl-tvp" if cfg.tvp else "train-gcsl", disable=not progress, leave=False)
+    bar = tqdm(range(1, cfg.steps + 1), desc="train-gcsl-tvp" if cfg.tvp else "train-gcsl", disable=not progress or not dist.is_main, leave=False)
     for step in bar:
-        loss, _ = batch_loss(sampler.sample(cfg.batch_size))
+        loss, _ = batch_loss(sampler.sample(cfg.batch_size), ddp)
         check_loss(loss, step)
         opt.zero_grad(set_to_none=True)
         loss.backward()
@@ -102,10 +115,13 @@ def train_gcsl(dataset: Dataset, out: str | os.PathLike, config: GCSLConfig | No
         if step % cfg.log_every == 0 or step == cfg.steps:
             run.log_metrics({"step": step, "loss": loss.item(), **validate()})
             bar.set_postfix(loss=f"{loss.item():.4g}")
-    sha = run.save_weights(policy.state_dict())
+    sha = run.save_weights(state_dict_cpu(policy))
     summary = {"train_loss": loss.item(), **validate(), "horizon": horizon, "tvp": bool(cfg.tvp),
-               "n_train_transitions": int(len(train_steps)), "n_heldout_transitions": int(len(hold_steps))}
+               "n_train_transitions": int(len(train_steps)), "n_heldout_transitions": int(len(hold_steps)),
+               "world_size": dist.world_size, "device": describe(device)}
     run.write_summary(summary, weights={"model.safetensors": sha})
+    dist.barrier()
+    dist.close()
     return run
 
 

@@ -10,7 +10,7 @@ import json
 import math
 import sys
 import time
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any, Callable
 
@@ -19,20 +19,33 @@ import torch
 
 from madrep.data.dataset import Dataset
 from madrep.data.samplers import check_pairs
+from madrep.device import as_tensor, autocast, check_amp, describe, resolve_device, state_dict_cpu
 from madrep.errors import BadInput, RunDirError
 from madrep.models import MADNet, build_mad_net, default_bins
 from madrep.runs import RunDir, check_obs_shape, seed_everything, set_threads
 
+from . import distributed
 from .objectives import OBJECTIVES, DataFacts, PairModel, canonical, resolve_auto
 from .configs import EmbeddingConfig
 
 KIND = "embedding"
 
 
-def observation_stats(obs: np.ndarray) -> dict[str, np.ndarray]:
-    """Per-coordinate low, high, mean, std of the (flattened) observations."""
-    flat = obs.reshape(len(obs), -1).astype(np.float64)
-    return {"low": flat.min(0), "high": flat.max(0), "mean": flat.mean(0), "std": flat.std(0)}
+def observation_stats(obs: np.ndarray, chunk: int = 1 << 20) -> dict[str, np.ndarray]:
+    """Per-coordinate low, high, mean, std of the (flattened) observations, in float64, read in
+    chunks (a memory-mapped dataset is never copied whole)."""
+    flat = obs.reshape(len(obs), -1)
+    n, d = flat.shape
+    lo, hi = np.full(d, np.inf), np.full(d, -np.inf)
+    s1, s2 = np.zeros(d), np.zeros(d)
+    for k in range(0, n, chunk):
+        x = flat[k : k + chunk].astype(np.float64)
+        lo, hi = np.minimum(lo, x.min(0)), np.maximum(hi, x.max(0))
+        s1 += x.sum(0)
+    mean = s1 / max(n, 1)
+    for k in range(0, n, chunk):
+        s2 += np.square(flat[k : k + chunk].astype(np.float64) - mean).sum(0)
+    return {"low": lo, "high": hi, "mean": mean, "std": np.sqrt(s2 / max(n, 1))}
 
 
 def architecture(config: EmbeddingConfig, dataset: Dataset, objective: str, forced: dict[str, Any], by_auto: bool,
@@ -70,8 +83,8 @@ def cosine_lr(steps: int, decay: bool) -> Callable[[int], float]:
 class _Evaluator:
     """Exact-MAD quality of the current network on a StateGraph (logged every ``eval_every`` steps)."""
 
-    def __init__(self, graph: Any) -> None:
-        self.obs = torch.as_tensor(np.asarray(graph.observations))
+    def __init__(self, graph: Any, device: torch.device) -> None:
+        self.obs = as_tensor(np.asarray(graph.observations), device)
         self.true = graph.distances
 
     @torch.no_grad()
@@ -91,16 +104,19 @@ def predicted_matrix(net: MADNet, obs: torch.Tensor, rows: int = 64) -> np.ndarr
     z = net.embed(obs.float() if obs.dtype != torch.uint8 else obs)
     out = torch.empty(len(z), len(z))
     for k in range(0, len(z), rows):
-        out[k : k + rows] = net.head(z[k : k + rows, None, :], z[None, :, :])
+        out[k : k + rows] = net.head(z[k : k + rows, None, :], z[None, :, :]).float().cpu()
     return out.double().numpy()
 
 
-def _check_observations(dataset: Dataset) -> None:
+def _check_observations(dataset: Dataset, chunk: int = 1 << 20) -> None:
     check_pairs(dataset)
     obs = dataset.observations
-    if np.issubdtype(obs.dtype, np.floating) and not np.isfinite(obs).all():
-        bad = int(np.argmax(~np.isfinite(obs.reshape(len(obs), -1)).any(1)))
-        raise BadInput(f"{dataset.source or 'dataset'}: observations are not finite (NaN or inf), first at observation {bad}")
+    if np.issubdtype(obs.dtype, np.floating):
+        flat = obs.reshape(len(obs), -1)
+        for k in range(0, len(flat), chunk):  # in chunks: a memory-mapped dataset is not copied whole
+            bad = ~np.isfinite(flat[k : k + chunk]).all(1)
+            if bad.any():
+                raise BadInput(f"{dataset.source or 'dataset'}: observations are not finite (NaN or inf), first at observation {k + int(np.argmax(bad))}")
 
 
 # --------------------------------------------------------------------------- training
@@ -125,8 +141,13 @@ def train_embedding(
     t_start = time.perf_counter()
     config = config or EmbeddingConfig()
     config.validate()
+    dist = distributed.from_env()
+    device = resolve_device(config.device, local_rank=dist.local_rank)
+    check_amp(config.amp, device)
     _check_observations(dataset)
     set_threads(config.threads)
+    distributed.start(dist, device)
+    config = replace(config, world_size=dist.world_size)
     name, forced = (None, {}) if config.objective == "auto" else canonical(config.objective)
     facts = DataFacts(dataset, config.graph_min_repeat)
     by_auto = name is None
@@ -149,26 +170,26 @@ def train_embedding(
     evaluator = None
     if eval_graph is not None:
         check_obs_shape(np.asarray(eval_graph.observations).shape[1:], arch["obs_shape"], "eval env", "the embedding being trained")
-        evaluator = _Evaluator(eval_graph)
+        evaluator = _Evaluator(eval_graph, device)
 
     rng = seed_everything(config.seed)
     objective = OBJECTIVES[objective_name](config, dataset, rng, facts)
-    run = RunDir.create(
-        out, kind=KIND, config=asdict(config), dataset=dataset, seed=config.seed, resume=resume, overwrite=overwrite,
+    run = distributed.open_run(
+        dist, out, kind=KIND, config=asdict(config), dataset=dataset, seed=config.seed, resume=resume, overwrite=overwrite,
         extra={"objective_resolved": objective_name, **facts.record(), "arch": arch,
-               "input_stats": {k: v.tolist() for k, v in stats.items()}},
+               "input_stats": {k: v.tolist() for k, v in stats.items()}, "device": describe(device),
+               "global_batch": config.batch * dist.world_size},
     )
 
-    net = build_mad_net(arch, {k: torch.as_tensor(v, dtype=torch.float32) for k, v in stats.items()})
-    obs_t = torch.as_tensor(dataset.observations)
-    if obs_t.dtype != torch.uint8:
-        obs_t = obs_t.float()
-    if arch["encoder"] == "mlp":  # the input features are fixed: compute them once for the whole dataset
-        with torch.no_grad():
-            model = PairModel(net, net.encoder.features(obs_t.reshape(len(obs_t), -1)), net.encoder.net)
+    net = build_mad_net(arch, {k: torch.as_tensor(v, dtype=torch.float32) for k, v in stats.items()}).to(device)
+    if arch["encoder"] == "mlp":  # radial-basis features of the gathered rows only (memory: the batch, not the dataset)
+        flat = lambda x: net.encoder.features(x.reshape(len(x), -1).float())  # noqa: E731
+        model = PairModel(net, dataset.observations, net.encoder.net, flat, device)
     else:
-        model = PairModel(net, obs_t, net.encoder)
+        model = PairModel(net, dataset.observations, net.encoder, None, device)
     info = objective.setup(net)
+    distributed.rank_stream(rng, config.seed, dist)
+    step_fn = distributed.wrap(_Step(net, objective, model, device, config.amp), dist, device)
 
     opt = torch.optim.AdamW(net.parameters(), lr=config.lr or objective.default_lr, weight_decay=config.weight_decay)
     sched = torch.optim.lr_scheduler.LambdaLR(opt, cosine_lr(config.steps, config.lr_decay))
@@ -183,10 +204,14 @@ def train_embedding(
                 net.load_state_dict(ck["net"])
                 opt.load_state_dict(ck["opt"])
                 sched.load_state_dict(ck["sched"])
-                objective.load_state_dict(ck["objective"])
-                rng.bit_generator.state = json.loads(ck["rng"])
-                torch.set_rng_state(ck["torch_rng"])
                 start_step, elapsed = int(ck["step"]), float(ck["elapsed"])
+                mine = _rank_state(ck, dist.rank)  # this rank's streams, if the checkpoint's world had it
+                objective.load_state_dict(mine["objective"] if mine else ck["objective"])
+                if mine:
+                    rng.bit_generator.state = json.loads(mine["rng"])
+                    torch.set_rng_state(mine["torch_rng"])
+                else:
+                    distributed.rank_stream(rng, config.seed, dist, start_step)
             except (KeyError, TypeError, ValueError, RuntimeError, AttributeError, IndexError) as e:
                 what = f"missing {e}" if isinstance(e, KeyError) else str(e).splitlines()[0][:120]
                 raise RunDirError(f"{run.path / 'checkpoint.pt'}: not a checkpoint of this run ({type(e).__name__}: {what}); "
@@ -194,15 +219,20 @@ def train_embedding(
             run.truncate_metrics(start_step)
 
     def save_checkpoint(step: int) -> None:
+        ranks = dist.gather({"objective": _cpu(objective.state_dict()), "rng": json.dumps(rng.bit_generator.state),
+                             "torch_rng": torch.get_rng_state()})
+        if ranks is None:
+            return
         run.save_checkpoint({
-            "net": net.state_dict(), "opt": opt.state_dict(), "sched": sched.state_dict(), "objective": objective.state_dict(),
-            "rng": json.dumps(rng.bit_generator.state), "torch_rng": torch.get_rng_state(),
+            "net": state_dict_cpu(net), "opt": _cpu(opt.state_dict()), "sched": sched.state_dict(), **ranks[0],
+            "ranks": ranks[1:], "world_size": dist.world_size,
             "step": step, "elapsed": elapsed + (time.perf_counter() - t0) - eval_time,
         })
 
     from tqdm import tqdm
 
-    bar = tqdm(total=config.steps, initial=start_step, disable=not progress or not sys.stderr.isatty(), desc="train-embedding", unit="step")
+    bar = tqdm(total=config.steps, initial=start_step, disable=not progress or not sys.stderr.isatty() or not dist.is_main,
+               desc="train-embedding", unit="step")
     t0 = time.perf_counter()
     setup_s = t0 - t_start  # pair samplers, graphs, observation groups
     t_last, step_last = t0, start_step
@@ -212,14 +242,14 @@ def train_embedding(
     logged: dict[str, float] = {}
     b = config.batch
     for step in range(start_step + 1, config.steps + 1):
-        loss, logged = objective.loss(model, b, step)
+        loss, logged = step_fn(step)
         if not torch.isfinite(loss):
             raise BadInput(f"training diverged: loss is {loss.item()} at step {step} (try a smaller --lr)")
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
         sched.step()
-        loss_sum += float(loss.detach())
+        loss_sum += float(loss.detach())  # a sync point on CUDA, once per step
         loss_n += 1
         bar.update(1)
 
@@ -229,13 +259,13 @@ def train_embedding(
             row: dict[str, Any] = {
                 "step": step,
                 "time_s": elapsed + (now - t0) - eval_time,
-                "loss": loss_sum / max(loss_n, 1),
+                "loss": dist.mean(loss_sum / max(loss_n, 1), device),
                 "steps_per_s": (step - step_last) / dt,
-                "pairs_per_s": (step - step_last) * b * objective.pairs_per_step / dt,
+                "pairs_per_s": (step - step_last) * b * objective.pairs_per_step * dist.world_size / dt,
                 "lr": sched.get_last_lr()[0],
                 **logged,
             }
-            if evaluator is not None:
+            if evaluator is not None and dist.is_main:
                 te = time.perf_counter()
                 last_metrics = evaluator(net)
                 eval_time += time.perf_counter() - te
@@ -248,11 +278,12 @@ def train_embedding(
             save_checkpoint(step)
         if stop_at_step is not None and step >= stop_at_step:
             bar.close()
+            dist.close()
             return run
     bar.close()
     elapsed += time.perf_counter() - t0 - eval_time
     objective.finalize(net)  # e.g. stitch: back from scaled training targets to steps
-    sha = run.save_weights(net.state_dict())
+    sha = run.save_weights(state_dict_cpu(net))
     summary: dict[str, Any] = {
         "steps": config.steps,
         "train_time_s": elapsed,  # excludes --eval-env evaluations
@@ -264,6 +295,43 @@ def train_embedding(
     }
     if evaluator is not None:
         summary.update({f"eval_{k}": v for k, v in last_metrics.items()})
+    summary.update(world_size=dist.world_size, global_batch=b * dist.world_size, device=describe(device))
     run.write_summary(summary, weights={"model.safetensors": sha})
-    (run.path / "checkpoint.pt").unlink(missing_ok=True)
+    if dist.is_main:
+        (run.path / "checkpoint.pt").unlink(missing_ok=True)
+    dist.barrier()
+    dist.close()
     return run
+
+
+class _Step(torch.nn.Module):
+    """One step's loss as a module call, so that DistributedDataParallel sees the forward that precedes
+    each backward (the objective samples its pairs and runs phi and d inside)."""
+
+    def __init__(self, net: MADNet, objective: Any, model: PairModel, device: torch.device, amp: bool) -> None:
+        super().__init__()
+        self.net, self.objective, self.model, self.device, self.amp = net, objective, model, device, amp
+
+    def forward(self, step: int) -> tuple[torch.Tensor, dict[str, float]]:
+        with autocast(self.device, self.amp):
+            loss, logged = self.objective.loss(self.model, self.objective.config.batch, step)
+        return loss.float(), logged
+
+
+def _cpu(state: Any) -> Any:
+    """A (nested) state dict with every tensor on the CPU (checkpoints load on any device)."""
+    if torch.is_tensor(state):
+        return state.detach().cpu()
+    if isinstance(state, dict):
+        return {k: _cpu(v) for k, v in state.items()}
+    if isinstance(state, (list, tuple)):
+        return type(state)(_cpu(v) for v in state)
+    return state
+
+
+def _rank_state(ck: dict[str, Any], rank: int) -> dict[str, Any] | None:
+    """Rank ``rank``'s sampler streams in a checkpoint (rank 0: the top level; older checkpoints: rank 0 only)."""
+    if rank == 0:
+        return {"objective": ck["objective"], "rng": ck["rng"], "torch_rng": ck["torch_rng"]}
+    others = ck.get("ranks") or []
+    return others[rank - 1] if rank - 1 < len(others) else None

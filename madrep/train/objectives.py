@@ -44,6 +44,7 @@ from madrep.data.samplers import (
     transition_scale,
 )
 from madrep.data.neighbours import drift_fraction
+from madrep.device import as_tensor
 from madrep.errors import BadInput
 
 from .losses import loss_graph, loss_thesis_ch7, loss_thesis_ch8, qrl_objective
@@ -56,14 +57,24 @@ class PairModel:
     """What an objective may call: phi and d on observations given by dataset index.
 
     ``embed(idx)`` = phi(obs[idx]); ``head(za, zb)`` = d(za, zb); ``dist(i, j)`` = d(phi(obs[i]),
-    phi(obs[j])) with one encoder pass for both sides.
+    phi(obs[j])) with one encoder pass for both sides. ``inputs`` stay where they are (numpy, maybe
+    memory-mapped): only the gathered rows are moved to ``device`` (pinned on CUDA) and turned
+    into the encoder's input by ``prepare`` (the MLP's radial-basis features), so training needs
+    memory for the batch, not for features of the whole dataset. ``tensor(a)`` puts targets there too.
     """
 
-    def __init__(self, net: Any, inputs: torch.Tensor, encode: Callable[[torch.Tensor], torch.Tensor]) -> None:
+    def __init__(self, net: Any, inputs: Any, encode: Callable[[torch.Tensor], torch.Tensor],
+                 prepare: Callable[[torch.Tensor], torch.Tensor] | None = None, device: torch.device | None = None) -> None:
         self.net, self.inputs, self.encode = net, inputs, encode
+        self.prepare = prepare or (lambda x: x if x.dtype == torch.uint8 else x.float())
+        self.device = device or torch.device("cpu")
+
+    def tensor(self, a: Any, dtype: torch.dtype = torch.float32) -> torch.Tensor:
+        """A numpy batch (targets, weights) as a tensor on the training device."""
+        return as_tensor(np.asarray(a), self.device, dtype)
 
     def embed(self, idx: np.ndarray) -> torch.Tensor:
-        return self.encode(self.inputs[idx])
+        return self.encode(self.prepare(as_tensor(self.inputs[np.asarray(idx)], self.device)))
 
     def head(self, za: torch.Tensor, zb: torch.Tensor) -> torch.Tensor:
         return self.net.head(za, zb)
@@ -222,8 +233,8 @@ class TDRegression(Objective):
     def loss(self, model: PairModel, batch: int, step: int) -> tuple[torch.Tensor, dict[str, float]]:
         pb = self.pairs.sample(batch)
         d = model.dist(pb.i, pb.j)
-        loss, viol = loss_thesis_ch8(d, torch.as_tensor(pb.d_td, dtype=torch.float32), torch.as_tensor(pb.weight, dtype=torch.float32))
-        self.pairs.update(pb.anchor, viol.numpy())
+        loss, viol = loss_thesis_ch8(d, model.tensor(pb.d_td), model.tensor(pb.weight))
+        self.pairs.update(pb.anchor, viol.detach().cpu().numpy())
         return loss, {}
 
     def state_dict(self) -> dict[str, Any]:
@@ -256,7 +267,7 @@ class TDDiscounted(Objective):
         pb = self.pairs.sample(batch)
         si, sj, _ = self.trans.sample(batch)
         d = model.dist(np.concatenate([pb.i, si]), np.concatenate([pb.j, sj]))
-        return loss_thesis_ch7(d[:batch], torch.as_tensor(pb.d_td, dtype=torch.float32), d[batch:], self.config.gamma), {}
+        return loss_thesis_ch7(d[:batch], model.tensor(pb.d_td), d[batch:], self.config.gamma), {}
 
 
 @register
@@ -293,7 +304,7 @@ class ObservedGraph(Objective):
 
     def loss(self, model: PairModel, batch: int, step: int) -> tuple[torch.Tensor, dict[str, float]]:
         i, j, t = self.pairs.sample(batch)
-        return loss_graph(model.dist(i, j), torch.as_tensor(t, dtype=torch.float32), self.d_far, self.config.graph_power), {}
+        return loss_graph(model.dist(i, j), model.tensor(t), self.d_far, self.config.graph_power), {}
 
 
 @register
@@ -310,10 +321,11 @@ class QRL(Objective):
     def setup(self, net: Any) -> dict[str, Any]:
         cfg = self.config
         self.trans = TransitionSampler(self.dataset, self.rng)
-        self.lagrange = torch.zeros((), requires_grad=True)
+        device = next(net.parameters()).device
+        self.lagrange = torch.zeros((), device=device, requires_grad=True)
         self.lam_opt = torch.optim.Adam([self.lagrange], lr=cfg.qrl_lagrange_lr)
         self.offset = 2.0 * float(self.dataset.episode_lengths.max()) + 10.0
-        self.step_scale = torch.as_tensor(transition_scale(self.dataset), dtype=torch.float32)
+        self.step_scale = torch.as_tensor(transition_scale(self.dataset), dtype=torch.float32, device=device)
         self.tie = cfg.qrl_tie > 0 and len(self.dataset.obs_shape) != 3  # the local tie needs the MLP's input features
         self.net = net
         return {}
@@ -326,8 +338,8 @@ class QRL(Objective):
         zs, zn, zg = z[:b], z[b : 2 * b], z[2 * b :]
         d_tie = tie_bound = None
         if self.tie:
-            x = torch.as_tensor(self.dataset.observations[si], dtype=torch.float32).reshape(b, -1)
-            delta = torch.randn(x.shape) * (cfg.qrl_tie * self.step_scale)
+            x = model.tensor(self.dataset.observations[si]).reshape(b, -1)
+            delta = torch.randn(x.shape, device=x.device) * (cfg.qrl_tie * self.step_scale)
             zt = model.encode(self.net.encoder.features(x + delta))
             d_tie = torch.cat([model.head(zs, zt), model.head(zt, zs)])
             tie_bound = (delta / self.step_scale.clamp_min(1e-9)).abs().sum(-1).repeat(2)

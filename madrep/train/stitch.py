@@ -82,7 +82,7 @@ class Stitch(Objective):
 
     def loss(self, model: PairModel, batch: int, step: int) -> tuple[torch.Tensor, dict[str, float]]:
         i, j, t = self.pairs.sample(batch)
-        t = torch.as_tensor(t / self.target_scale, dtype=torch.float32)
+        t = model.tensor(t / self.target_scale)
         return loss_graph(model.dist(i, j), t, self.d_far, self.config.graph_power), {}
 
     @torch.no_grad()
