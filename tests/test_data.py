@@ -15,7 +15,7 @@ import pytest
 
 from madrep.cli import main
 from madrep.data import Dataset, dataset_summary, load_dataset, validate_dataset, write_dataset
-from madrep.data.readers import FLAT_FILE
+from madrep.data.readers import FLAT_FIELDS, FLAT_FILE
 from madrep.errors import BadInput, DatasetError
 
 FIELDS = ("observations", "actions", "rewards", "terminations", "truncations", "step_offsets")
@@ -75,10 +75,17 @@ def test_minari_and_hdf5_round_trip_bit_for_bit(tmp_path, minari_root, obs, acti
     assert_same(ds, back)
     assert (back.metadata["format"], back.metadata["env_id"], back.metadata["env_kwargs"]) == ("hdf5", "Foo-v0", {"size": 5})
     assert (back.metadata["author"], back.metadata["n_rooms"]) == (["a", "b"], 9)
-    with h5py.File(h) as f:  # Minari's episode layout
+    with h5py.File(h) as f:  # madrep's flat layout: six contiguous arrays
+        assert f.attrs["madrep_layout"] == "flat-v1" and sorted(f.keys()) == sorted(FLAT_FIELDS)
+        assert all(f[k].chunks is None and f[k].compression is None for k in FLAT_FIELDS)
+        assert json.loads(f.attrs["madrep_metadata"])["policy"] == "random"
+    assert_same(ds, load_dataset(h, mmap=True))
+    assert isinstance(load_dataset(h, mmap=True).observations, np.memmap)
+    e = write_dataset(ds, tmp_path / "rt-eps.hdf5", format="hdf5", layout="episodes", metadata={"author": {"b", "a"}})
+    assert_same(ds, load_dataset(e))
+    with h5py.File(e) as f:  # Minari's episode layout, still written on request and read
         assert sorted(f["episode_2"].keys()) == ["actions", "observations", "rewards", "terminations", "truncations"]
         assert f["episode_2"].attrs["total_steps"] == ds.episode_lengths[2]
-        assert json.loads(f.attrs["madrep_metadata"])["policy"] == "random"
 
 
 def test_minari_reads_what_madrep_writes(minari_root):
@@ -194,7 +201,7 @@ def test_interrupted_minari_write_leaves_nothing(minari_root, monkeypatch):
 def test_interrupted_file_write_leaves_nothing(tmp_path, monkeypatch):
     import madrep.data.writers as w
 
-    def boom(ds, path, meta, progress=False):
+    def boom(ds, path, meta, progress=False, layout="flat"):
         Path(path).write_bytes(b"partial")
         raise Boom()
 
@@ -313,7 +320,7 @@ def test_ogbench_npz_matches_ogbench_loader(tmp_path):
 
 # --------------------------------------------------------------------------- validation
 def _write_hdf5_eps(path: Path, ds: Dataset, edit=None) -> Path:
-    p = write_dataset(ds, path, format="hdf5")
+    p = write_dataset(ds, path, format="hdf5", layout="episodes")
     if edit:
         with h5py.File(p, "a") as f:
             edit(f)

@@ -32,7 +32,7 @@ def good(tmp_path_factory):
     env = E.make(ENV, random_start=True, goal=None, max_steps=12).unwrapped
     ds = grid_random_walks(env, 8, seed=0)
     paths = {
-        "hdf5": write_dataset(ds, root / "good.hdf5", env_id=ENV),
+        "hdf5": write_dataset(ds, root / "good.hdf5", env_id=ENV, layout="episodes"),  # the corruptions edit episode groups
         "minari": write_dataset(ds, root / "good-minari", format="minari", env_id=ENV),
         "npz": write_dataset(ds, root / "good.npz", env_id=ENV),
     }

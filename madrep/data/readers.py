@@ -1,8 +1,12 @@
-"""Read Minari datasets (id or directory), Minari-layout HDF5 files and (``ogbench.py``) OGBench ``.npz`` files.
+"""Read Minari datasets (id or directory), HDF5 files (madrep's flat layout or Minari's episode
+layout) and (``ogbench.py``) OGBench ``.npz`` files.
 
-Everything lands in one flat :class:`Dataset` in a single pass: episode lengths come from HDF5
-metadata, the flat arrays are preallocated, and each episode group is copied straight into its
-slice (a loop over episodes, never over steps).
+Flat layout (what madrep writes to ``.hdf5`` files, and the ``madrep_flat.hdf5`` companion of a
+Minari dataset): six contiguous, uncompressed datasets ``observations``, ``actions``, ``rewards``,
+``terminations``, ``truncations``, ``step_offsets`` at the root, read with one call each or
+memory-mapped (``np.memmap`` at each dataset's byte offset: training then needs RAM for the
+sampled batches, not for the file). Episode layout (Minari's, and madrep files written before):
+one ``episode_<i>`` group per episode, each read straight into its slice of the flat arrays.
 """
 from __future__ import annotations
 
@@ -23,10 +27,7 @@ from madrep.errors import DatasetError
 MINARI_ID = re.compile(r"^[\w.-]+(/[\w.-]+)*-v\d+$")
 EPISODE_FIELDS = ("observations", "actions", "rewards", "terminations", "truncations")
 GOAL_KEYS = ("observation", "achieved_goal", "desired_goal")
-FLAT_FILE = "madrep_flat.hdf5"  # flat companion of main_data.hdf5 that madrep writes beside it
-FLAT_FIELDS = ("observations", "actions", "rewards", "terminations", "truncations", "step_offsets")
-
-
+from madrep.data.flat import FLAT_FIELDS, FLAT_FILE, FLAT_LAYOUT, flat_arrays, want_mmap  # noqa: F401  (re-exported)
 def minari_root() -> Path:
     """Minari's datasets root: ``$MINARI_DATASETS_PATH`` or ``~/.minari/datasets``."""
     env = os.environ.get("MINARI_DATASETS_PATH")
@@ -82,17 +83,19 @@ def resolve_source(source: str | Path) -> tuple[str, Path]:
     raise DatasetError(f"{source}: no such file, directory or Minari dataset id")
 
 
-def load_dataset(source: str | Path, *, validate: bool = True) -> Dataset:
-    """Read a dataset from a Minari id / directory, a Minari-layout HDF5 file or an OGBench ``.npz``.
+def load_dataset(source: str | Path, *, validate: bool = True, mmap: bool | None = None) -> Dataset:
+    """Read a dataset from a Minari id / directory, an HDF5 file (flat or episode layout) or an OGBench ``.npz``.
 
     ``Dataset.metadata`` carries ``env_id``, ``env_kwargs``, ``policy``, ``format``, ``dataset_id``,
     ``observation_space`` / ``action_space`` (Minari's JSON) and any extra metadata written.
+    ``mmap``: memory-map flat-layout arrays (read-only ``np.memmap``) instead of reading them;
+    None: ``$MADREP_MMAP`` (1 / 0), else when they total at least 512 MiB (:func:`want_mmap`).
     """
     kind, path = resolve_source(source)
     if kind == "minari":
-        ds = _read_minari(path)
+        ds = _read_minari(path, mmap=mmap)
     elif kind == "hdf5":
-        ds = _read_hdf5_file(path)
+        ds = _read_hdf5_file(path, mmap=mmap)
     else:
         ds = read_npz(path)
     ds.source = str(source)
@@ -109,7 +112,7 @@ def main_file_stamp(main: Path) -> list[int]:
     return [int(st.st_size), int(st.st_mtime_ns)]
 
 
-def _read_flat(data_dir: Path) -> dict[str, np.ndarray] | None:
+def _read_flat(data_dir: Path, mmap: bool | None = None) -> dict[str, np.ndarray] | None:
     """Arrays of ``madrep_flat.hdf5`` if it exists and still describes main_data.hdf5, else None."""
     import h5py
 
@@ -120,12 +123,12 @@ def _read_flat(data_dir: Path) -> dict[str, np.ndarray] | None:
         with h5py.File(flat, "r") as f:
             if list(f.attrs.get("main_stamp", [])) != main_file_stamp(data_dir / "main_data.hdf5"):
                 return None
-            return {k: f[k][()] for k in FLAT_FIELDS}
-    except READ_ERRORS:
+            return flat_arrays(f, flat, mmap)
+    except (DatasetError, *READ_ERRORS):
         return None  # a damaged companion is only a lost shortcut: read the episodes instead
 
 
-def _read_minari(data_dir: Path, *, use_flat: bool = True) -> Dataset:
+def _read_minari(data_dir: Path, *, use_flat: bool = True, mmap: bool | None = None) -> Dataset:
     meta_file = data_dir / "metadata.json"
     try:
         text = meta_file.read_text()
@@ -160,25 +163,33 @@ def _read_minari(data_dir: Path, *, use_flat: bool = True) -> Dataset:
     }
     if meta.get("env_id") is None:
         meta["env_id"] = env_id
-    arrays = _read_flat(data_dir) if use_flat else None
+    arrays = _read_flat(data_dir, mmap) if use_flat else None
     if arrays is not None:
         meta["_file"] = str(data_dir / FLAT_FILE)
         return Dataset(**arrays, metadata=meta)
     return _read_episodes(data_dir / "main_data.hdf5", meta, jpeg=bool(raw.get("jpeg_encoding", True)))
 
 
-def _read_hdf5_file(path: Path) -> Dataset:
+def _read_hdf5_file(path: Path, mmap: bool | None = None) -> Dataset:
     try:
         import h5py
 
         with h5py.File(path, "r") as f:
             text = f.attrs.get("madrep_metadata")
+            layout = f.attrs.get("madrep_layout")
+            extra: dict[str, Any] = {}
+            if text is not None:
+                extra = json_object(text, f"{path}: madrep_metadata attribute")
+            meta = {"env_id": None, "env_kwargs": {}, "policy": None, "dataset_id": None, **extra, "format": "hdf5"}
+            if layout is not None:
+                if (layout.decode() if isinstance(layout, bytes) else str(layout)) != FLAT_LAYOUT:
+                    raise DatasetError(f"{path}: madrep_layout {layout!r} is not one this madrep reads ({FLAT_LAYOUT})")
+                meta["_file"] = str(path)
+                return Dataset(**flat_arrays(f, path, mmap), metadata=meta)
+    except DatasetError:
+        raise
     except READ_ERRORS as e:
         raise DatasetError(f"{path}: unreadable HDF5 file ({first_line(e)})") from None
-    extra: dict[str, Any] = {}
-    if text is not None:
-        extra = json_object(text, f"{path}: madrep_metadata attribute")
-    meta = {"env_id": None, "env_kwargs": {}, "policy": None, "dataset_id": None, **extra, "format": "hdf5"}
     return _read_episodes(path, meta, jpeg=bool(extra.get("jpeg_encoding", False)))
 
 

@@ -15,7 +15,8 @@ import numpy as np
 
 from madrep.atomic import _json_default, atomic_path, clean_stale, exclusive
 from madrep.data.dataset import Dataset
-from madrep.data.readers import FLAT_FIELDS, FLAT_FILE, is_dataset_path, looks_like_id, main_file_stamp, minari_root
+from madrep.data.flat import FLAT_FIELDS, FLAT_FILE, FLAT_LAYOUT, write_flat
+from madrep.data.readers import is_dataset_path, looks_like_id, main_file_stamp, minari_root
 from madrep.data.spaces import deserialize, fits_space, infer_action_space, infer_observation_space, serialize
 from madrep.data.validate import validate_dataset
 from madrep.errors import BadInput
@@ -63,6 +64,7 @@ def write_dataset(
     overwrite: bool = False,
     progress: bool = False,
     flat_companion: bool | None = None,
+    layout: str = "flat",
 ) -> Path:
     """Validate ``dataset`` and write it to ``dest``; return the path written.
 
@@ -75,7 +77,12 @@ def write_dataset(
     ``progress`` shows a tqdm bar over episodes. ``flat_companion`` (Minari only; default: when
     the arrays total at most 1 GiB) also stores them contiguously in ``data/madrep_flat.hdf5``,
     which :func:`load_dataset` reads instead of the episode groups while main_data.hdf5 is unchanged.
+    ``layout`` (hdf5 only): ``"flat"`` (default) six contiguous arrays with ``step_offsets``, written in
+    one call each and memory-mappable on read (``madrep.data.flat``); ``"episodes"``: Minari's layout,
+    one ``episode_<i>`` group per episode (slow to write: HDF5 pays per object).
     """
+    if layout not in ("flat", "episodes"):
+        raise BadInput(f"layout: unknown HDF5 layout {layout!r} (choose flat or episodes)")
     format = infer_format(dest, format)
     validate_dataset(dataset, dataset.source or "dataset to write")
     base = dict(dataset.metadata)
@@ -116,7 +123,7 @@ def write_dataset(
     )
     with exclusive(dest), atomic_path(dest) as tmp:
         if format == "hdf5":
-            _write_hdf5(dataset, tmp, madrep_meta, progress)
+            _write_hdf5(dataset, tmp, madrep_meta, progress, layout)
         else:
             _write_npz(dataset, tmp, madrep_meta)
     return dest
@@ -302,19 +309,22 @@ def _write_flat(ds: Dataset, data_dir: Path) -> None:
     import h5py
 
     with h5py.File(data_dir / FLAT_FILE, "w") as f:
-        for k in FLAT_FIELDS:
-            f.create_dataset(k, data=np.ascontiguousarray(getattr(ds, k)))
+        write_flat(f, ds)
         f.attrs["main_stamp"] = main_file_stamp(data_dir / "main_data.hdf5")
         f.attrs["fingerprint"] = ds.fingerprint()
 
 
-def _write_hdf5(ds: Dataset, path: Path, madrep_meta: dict, progress: bool = False) -> None:
+def _write_hdf5(ds: Dataset, path: Path, madrep_meta: dict, progress: bool = False, layout: str = "flat") -> None:
     import h5py
 
     with h5py.File(path, "w", track_order=True) as f:
         f.attrs["madrep_metadata"] = json.dumps(madrep_meta)
         f.attrs["total_episodes"] = ds.n_episodes
         f.attrs["total_steps"] = ds.n_steps
+        if layout == "flat":
+            f.attrs["madrep_layout"] = FLAT_LAYOUT
+            write_flat(f, ds)
+            return
         for e in _episodes(ds, progress, f"writing {path.name}"):
             g = f.create_group(f"episode_{e}")
             g.attrs["id"] = e

@@ -1,0 +1,65 @@
+"""madrep's flat HDF5 layout: six contiguous datasets, read with one call each or memory-mapped.
+
+``observations`` (N + E, ...), ``actions`` (N, ...), ``rewards``, ``terminations``, ``truncations``
+(N,) and ``step_offsets`` (E + 1,) at the root of the file, stored contiguously and uncompressed so
+that ``np.memmap`` can map each one at its byte offset (``h5py.Dataset.id.get_offset()``).
+Written by :func:`write_flat` for ``.hdf5`` datasets (attribute ``madrep_layout = "flat-v1"``)
+and for the ``madrep_flat.hdf5`` companion of a Minari dataset.
+"""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from madrep.data.validate import check_dtype
+from madrep.errors import DatasetError
+
+FLAT_FILE = "madrep_flat.hdf5"  # flat companion of main_data.hdf5 that madrep writes beside it
+FLAT_FIELDS = ("observations", "actions", "rewards", "terminations", "truncations", "step_offsets")
+FLAT_LAYOUT = "flat-v1"  # the madrep_layout attribute of a flat-layout HDF5 file
+MMAP_MIN_BYTES = 512 << 20  # mmap=None memory-maps flat files whose arrays total at least this
+
+
+def want_mmap(mmap: bool | None, nbytes: int) -> bool:
+    """Whether to memory-map ``nbytes`` of flat arrays: ``mmap`` when given, else ``$MADREP_MMAP``
+    (1 / 0), else from ``MMAP_MIN_BYTES`` up."""
+    if mmap is not None:
+        return bool(mmap)
+    env = os.environ.get("MADREP_MMAP", "").strip()
+    if env in ("0", "1"):
+        return env == "1"
+    return nbytes >= MMAP_MIN_BYTES
+
+
+def flat_arrays(f: Any, path: Path, mmap: bool | None) -> dict[str, np.ndarray]:
+    """The six flat datasets of an open HDF5 file, read whole or memory-mapped (contiguous,
+    uncompressed datasets only; anything else is read)."""
+    import h5py
+
+    dsets = {}
+    for k in FLAT_FIELDS:
+        d = f.get(k)
+        if not isinstance(d, h5py.Dataset):
+            raise DatasetError(f"{path}: {k}: missing (flat layout needs {', '.join(FLAT_FIELDS)})")
+        check_dtype(str(path), k, np.empty(0, d.dtype), allow_bool=k in ("terminations", "truncations"))
+        dsets[k] = d
+    use_map = want_mmap(mmap, sum(int(d.size) * d.dtype.itemsize for d in dsets.values()))
+    out = {}
+    for k, d in dsets.items():
+        offset = d.id.get_offset() if use_map and d.chunks is None and d.compression is None and d.size else None
+        if offset is not None:
+            out[k] = np.memmap(path, dtype=d.dtype, mode="r", offset=offset, shape=d.shape)
+        else:
+            out[k] = np.empty(d.shape, d.dtype)
+            if d.size:
+                d.read_direct(out[k])
+    return out
+
+
+def write_flat(f: Any, ds: Any) -> None:
+    """The six arrays of ``ds`` into the open h5py file ``f`` (contiguous, uncompressed: memory-mappable)."""
+    for k in FLAT_FIELDS:
+        f.create_dataset(k, data=np.ascontiguousarray(getattr(ds, k)))
