@@ -290,9 +290,9 @@ def _read_episodes(path: Path, meta: dict[str, Any], *, jpeg: bool) -> Dataset:
                 for rel in obs_paths:
                     check_dtype(name, f"{names[0]}/{rel}", np.empty(0, g0[rel].dtype))
             fid = f.id
-            handles: list[list[Any]] = []
             lengths = np.empty(len(names), dtype=np.int64)
             first: list[tuple[Any, tuple[int, ...]]] = []
+            parts: list[list[np.ndarray]] = [[] for _ in paths]  # each episode's arrays, concatenated at the end
             for e, ep in enumerate(names):
                 row = []
                 for rel in paths:
@@ -319,47 +319,36 @@ def _read_episodes(path: Path, meta: dict[str, Any], *, jpeg: bool) -> Dataset:
                         raise DatasetError(
                             f"{name}: {ep}/{rel}: dtype {d.dtype} shape {sh[1:]}, but episode_0 has dtype {dt0} shape {sh0}"
                         )
-                handles.append(row)
+                # read now and let the handles go: HDF5 keeps metadata per open object (1.4 GB for 100 000)
+                for i, (rel, d, sh) in enumerate(zip(paths, row, shapes)):
+                    if jpeg_obs and i == 4:
+                        parts[i].append(_decode_jpeg(f[f"{ep}/observations"]))
+                    else:
+                        buf = np.empty(sh, dtype=d.dtype)
+                        _read_into(d, buf)
+                        parts[i].append(buf)
+                del row
             offsets = np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64)
-            n, n_ep = int(offsets[-1]), len(names)
-            act_dt, act_sh = first[0]
-            actions = np.empty((n, *act_sh), dtype=act_dt)
-            rewards = np.empty(n, dtype=np.float64)
-            terminations = np.empty(n, dtype=bool)
-            truncations = np.empty(n, dtype=bool)
+            n_ep = len(names)
+            actions = np.concatenate(parts[0]) if parts[0] else np.empty((0, *first[0][1]), first[0][0])
+            rewards = np.concatenate(parts[1]).astype(np.float64, copy=False)
+            terminations = np.concatenate(parts[2]).astype(bool, copy=False)
+            truncations = np.concatenate(parts[3]).astype(bool, copy=False)
+            del parts[:4]
             if flat_obs:
                 widths = [int(np.prod(sh, dtype=np.int64)) for _, sh in first[4:]]
                 dtype = np.result_type(np.float32, *[dt for dt, _ in first[4:] if dt.kind == "f"])
-                observations = np.empty((n + n_ep, sum(widths)), dtype=dtype)
                 cols = np.concatenate([[0], np.cumsum(widths)])
+                observations = np.empty((int(offsets[-1]) + n_ep, sum(widths)), dtype=dtype)
+                for i, leaf in enumerate(parts):
+                    observations[:, cols[i] : cols[i + 1]] = np.concatenate(leaf).reshape(len(observations), -1)
                 meta["obs_keys"] = [k for k, _ in leaves0]
                 meta["obs_key_slices"] = {k: [int(cols[i]), int(cols[i + 1])] for i, (k, _) in enumerate(leaves0)}
                 meta["source_observation_space"] = meta.get("observation_space")
                 meta["observation_space"] = serialize(infer_observation_space(observations))
-            elif jpeg_obs:
-                observations = None  # frame shape known after decoding the first episode
             else:
-                observations = np.empty((n + n_ep, *first[4][1]), dtype=first[4][0])
-            for e, row in enumerate(handles):
-                s0, s1 = int(offsets[e]), int(offsets[e + 1])
-                o0, o1 = s0 + e, s1 + e + 1
-                _read_into(row[0], actions[s0:s1])
-                _read_into(row[1], rewards[s0:s1])
-                _read_into(row[2], terminations[s0:s1])
-                _read_into(row[3], truncations[s0:s1])
-                if flat_obs:
-                    for i, d in enumerate(row[4:]):
-                        tmp = np.empty((o1 - o0, *first[4 + i][1]), dtype=d.dtype)
-                        _read_into(d, tmp)
-                        observations[o0:o1, cols[i] : cols[i + 1]] = tmp.reshape(o1 - o0, -1)
-                elif jpeg_obs:
-                    frames = _decode_jpeg(f[f"{names[e]}/observations"])
-                    if observations is None:
-                        observations = np.empty((n + n_ep, *frames.shape[1:]), dtype=np.uint8)
-                    observations[o0:o1] = frames
-                else:
-                    _read_into(row[4], observations[o0:o1])
-            del handles
+                observations = np.concatenate(parts[0])
+            del parts
     except DatasetError:
         raise
     except READ_ERRORS as e:

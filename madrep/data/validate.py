@@ -26,6 +26,12 @@ def check_dtype(name: str, field: str, arr: np.ndarray, *, allow_bool: bool = Fa
         raise DatasetError(f"{name}: {field}: dtype {arr.dtype} ({what}) is not a numeric array")
 
 
+def _all_finite(arr: np.ndarray, chunk: int = 1 << 22) -> bool:
+    """Whether every value is finite, in chunks (no full-size temporary for a memory-mapped array)."""
+    flat = arr.reshape(-1)
+    return all(np.isfinite(flat[k : k + chunk]).all() for k in range(0, len(flat), chunk))
+
+
 def validate_dataset(ds: Dataset, source: str | Path | None = None) -> Dataset:
     """Raise :class:`DatasetError` (one line: file, field, episode, problem) unless ``ds`` is well formed.
 
@@ -68,7 +74,7 @@ def validate_dataset(ds: Dataset, source: str | Path | None = None) -> Dataset:
     check_dtype(name, "truncations", ds.truncations, allow_bool=True)
     obs_off = ds.obs_offsets
     for field, arr, offsets in (("observations", ds.observations, obs_off), ("actions", ds.actions, off), ("rewards", ds.rewards, off)):
-        if arr.dtype.kind == "f":
+        if arr.dtype.kind == "f" and not _all_finite(arr):  # one fast pass; rows located only on failure
             bad = ~np.isfinite(arr.reshape(len(arr), -1)).all(axis=1)
             if bad.any():
                 i = int(np.flatnonzero(bad)[0])
