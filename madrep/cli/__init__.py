@@ -74,7 +74,18 @@ def main(argv: list[str] | None = None) -> int:
         if isinstance(e, Abort):
             return 130
         raise
+    finally:
+        _leave_process_group()
     return 0
+
+
+def _leave_process_group() -> None:
+    """Under torchrun, leave the trainers' process group once the command is done (torch is only
+    looked at when something imported it)."""
+    torch = sys.modules.get("torch")
+    dist = getattr(torch, "distributed", None) if torch is not None else None
+    if dist is not None and dist.is_available() and dist.is_initialized():
+        dist.destroy_process_group()
 
 
 if __name__ == "__main__":

@@ -11,7 +11,7 @@ from typing import Annotated, Any, Callable, Optional
 
 import typer
 
-from madrep.config import field_default, field_help
+from madrep.config import DEVICE_HELP, field_default, field_help
 from madrep.errors import BadInput
 
 
@@ -134,6 +134,7 @@ Out = Annotated[str, typer.Option("--out", help=OUT_HELP, show_default=False, ca
 Overwrite = Annotated[bool, typer.Option("--overwrite", help=OVERWRITE_HELP)]
 Quiet = Annotated[bool, typer.Option("--quiet", "-q", help=QUIET_HELP)]
 EnvKwargs = Annotated[Optional[str], typer.Option("--env-kwargs", help="JSON object of keyword arguments for the env, e.g. '{\"random_start\": true}'. Default: none.")]
+Device = Annotated[str, typer.Option("--device", help=DEVICE_HELP)]  # commands without a config dataclass
 Report = Annotated[Optional[str], typer.Option("--report", help="Also write the figures as flat JSON to this path. Default: none.",
                                                callback=_report_callback)]
 

@@ -7,7 +7,7 @@ from typing import Optional
 import typer
 
 from madrep.cli import app, eval_app
-from madrep.cli._options import EnvKwargs, Quiet, Report, config_options, json_object, progress_bar, trainer_command, check_plots
+from madrep.cli._options import Device, EnvKwargs, Quiet, Report, config_options, json_object, progress_bar, trainer_command, check_plots
 from madrep.errors import BadInput
 from madrep.runs import check_obs_shape
 from madrep.eval.bottleneck import BottleneckConfig
@@ -32,6 +32,7 @@ def eval_partition_cmd(
     env: Optional[str] = typer.Option(None, "--env", help="Grid world with a known state graph (e.g. madrep/NineRooms0-v0): report M, |E|, strong connectivity, equivalent subMDPs, ARI/NMI against its rooms."),
     env_kwargs: EnvKwargs = None,
     report: Report = None,
+    device: Device = "auto",
     plots: Optional[str] = typer.Option(None, "--plots", callback=check_plots, help="Directory for regions.png, the region map: with --env over the grid, one panel per inventory value (Fig. 6.1, 6.2); without, over the 2-D box of --dataset's observations (MountainCar position x velocity, Fig. 6.7). Default: none."),
 ) -> None:
     """Evaluate a state partition: number of regions, max subMDP size M (Def. 2), exit states |E| (Def. 4),
@@ -47,13 +48,13 @@ def eval_partition_cmd(
     if embedding is not None:
         if ds is None or threshold is None:
             raise BadInput("--embedding needs --dataset (states that propose centroids) and --threshold d_t")
-        emb = _embedding(embedding, ds)
+        emb = _embedding(embedding, ds, device)
         part = centroid_partition(emb, ds.observations, threshold)
         shape, source = emb.obs_shape, embedding
     else:
         from madrep.load import load_compression
 
-        comp = load_compression(run_dir)
+        comp = load_compression(run_dir, device)
         if ds is not None:
             check_obs_shape(ds.obs_shape, comp.obs_shape, str(dataset), f"the compression run {run_dir}")
         part, shape, source = CompressionPartition(comp), comp.obs_shape, run_dir
@@ -82,7 +83,7 @@ def eval_bottleneck_cmd(
     from madrep.eval.bottleneck import evaluate_bottlenecks, format_bottlenecks
 
     ds = _load(dataset)
-    emb = _embedding(embedding, ds)
+    emb = _embedding(embedding, ds, config.device)
     rep, tops = evaluate_bottlenecks(emb, config, env_id=env, dataset=ds, obs_shape=emb.obs_shape,
                                      env_kwargs=json_object(env_kwargs, "--env-kwargs"), plot=_in_dir(plots, "bottleneck.png"))
     typer.echo(format_bottlenecks({"embedding": embedding, **rep}, tops))
@@ -125,10 +126,10 @@ def _load(dataset: Optional[str]):
     return load_dataset(dataset)
 
 
-def _embedding(run: str, ds):
+def _embedding(run: str, ds, device: str = "auto"):
     import madrep
 
-    emb = madrep.load_embedding(run)
+    emb = madrep.load_embedding(run, device)
     if ds is not None:
         check_obs_shape(ds.obs_shape, emb.obs_shape, ds.source or "dataset", f"the embedding {run}")
     return emb

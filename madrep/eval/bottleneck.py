@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from madrep.algorithms.centrality import RANKINGS, SYMMETRIZE, centrality, mad_betweenness, rank_scores, symmetrize
-from madrep.config import check_config, option
+from madrep.config import check_config, device_option, option
 from madrep.algorithms.partition import distance_matrix
 from madrep.data.samplers import observation_ids
 from madrep.envs.regions import world_graph
@@ -64,6 +64,7 @@ class BottleneckConfig:
     pairs: int = option(20000, "Sampled (a, b) pairs for betweenness.", minimum=1)
     max_states: int = option(2000, "Without --env: at most this many distinct dataset states (a seeded random subset).", minimum=2)
     seed: int = option(0, "Seed of the pair sample and the state subset.")
+    device: str = device_option()
 
 
 def evaluate_bottlenecks(

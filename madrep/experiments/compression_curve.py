@@ -64,7 +64,7 @@ def compression_curve(
         data.metadata.update({"env_id": env_id, "env_kwargs": dict(env_kwargs or {})})
         run = out / "runs" / f"n{n}_seed{s}"
         train_compression(data, run, replace(cfg, seed=cfg.seed + s), overwrite=True)
-        labels = CompressionPartition(load_compression(run)).assign(graph.observations)
+        labels = CompressionPartition(load_compression(run, cfg.device)).assign(graph.observations)
         p = partition_properties(graph, labels, ref, doors)
         p.pop("_detail")
         err = p.get("matched_error_rooms", p["matched_error"])

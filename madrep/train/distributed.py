@@ -58,10 +58,6 @@ class Dist:
         torch.distributed.all_reduce(t)
         return float(t.item()) / self.world_size
 
-    def close(self) -> None:
-        if self.enabled and torch.distributed.is_initialized():
-            torch.distributed.destroy_process_group()
-
 
 def from_env() -> Dist:
     """The torchrun environment of this process (``WORLD_SIZE`` unset or 1: a single process)."""
@@ -72,7 +68,8 @@ def from_env() -> Dist:
 
 
 def start(dist: Dist, device: torch.device) -> None:
-    """Join the process group (nccl on CUDA, gloo on the CPU) once per process."""
+    """Join the process group (nccl on CUDA, gloo on the CPU) once per process; it stays joined for
+    the next trainer call of the process (``madrep.cli.main`` leaves it at the end)."""
     if dist.enabled and not torch.distributed.is_initialized():
         backend = "nccl" if device.type == "cuda" else "gloo"
         if device.type == "cuda":
@@ -95,7 +92,7 @@ def wrap(module: torch.nn.Module, dist: Dist, device: torch.device) -> torch.nn.
         return module
     from torch.nn.parallel import DistributedDataParallel
 
-    return DistributedDataParallel(module, device_ids=[device] if device.type == "cuda" else None, broadcast_buffers=False)
+    return DistributedDataParallel(module, device_ids=[device] if device.type == "cuda" else None)
 
 
 class Follower(RunDir):

@@ -140,7 +140,6 @@ def train_dynamics(dataset: Dataset, out: str | os.PathLike, config: DynamicsCon
     }
     run.write_summary(summary, weights={"model.safetensors": sha})
     dist.barrier()
-    dist.close()
     return run
 
 

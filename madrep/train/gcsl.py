@@ -121,7 +121,6 @@ def train_gcsl(dataset: Dataset, out: str | os.PathLike, config: GCSLConfig | No
                "world_size": dist.world_size, "device": describe(device)}
     run.write_summary(summary, weights={"model.safetensors": sha})
     dist.barrier()
-    dist.close()
     return run
 
 

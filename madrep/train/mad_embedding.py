@@ -278,7 +278,6 @@ def train_embedding(
             save_checkpoint(step)
         if stop_at_step is not None and step >= stop_at_step:
             bar.close()
-            dist.close()
             return run
     bar.close()
     elapsed += time.perf_counter() - t0 - eval_time
@@ -300,7 +299,6 @@ def train_embedding(
     if dist.is_main:
         (run.path / "checkpoint.pt").unlink(missing_ok=True)
     dist.barrier()
-    dist.close()
     return run
 
 
