@@ -177,15 +177,18 @@ def test_two_gloo_processes(tmp_path, data):
     assert 0 < _gap(a, c) < 1.0  # the same start, 10 steps on half the batch
 
 
-def test_memory_mapped_training_matches_in_memory(tmp_path, data):
-    """A memory-mapped dataset trains to the same weights as the same data read into memory."""
+def test_memory_mapped_training_matches_in_memory(tmp_path, data, monkeypatch):
+    """A memory-mapped dataset whose input features are computed per batch (as on datasets too large for
+    a feature table) trains to the same weights as the data read into memory with the table."""
+    import madrep.train.mad_embedding as me
     from madrep.train import EmbeddingConfig, train_embedding
 
     cfg = EmbeddingConfig(steps=20, dim=8, hidden=16, eval_every=20, seed=1, device="cpu")
+    train_embedding(load_dataset(data, mmap=False), tmp_path / "r", cfg, progress=False)
     mapped = load_dataset(data, mmap=True)
     assert isinstance(mapped.observations, np.memmap) and not mapped.observations.flags.writeable
+    monkeypatch.setattr(me, "FEATURE_TABLE_BYTES", 0)
     train_embedding(mapped, tmp_path / "m", cfg, progress=False)
-    train_embedding(load_dataset(data, mmap=False), tmp_path / "r", cfg, progress=False)
     assert (tmp_path / "m" / "model.safetensors").read_bytes() == (tmp_path / "r" / "model.safetensors").read_bytes()
     os.environ["MADREP_MMAP"] = "1"
     try:

@@ -29,6 +29,7 @@ from .objectives import OBJECTIVES, DataFacts, PairModel, canonical, resolve_aut
 from .configs import EmbeddingConfig
 
 KIND = "embedding"
+FEATURE_TABLE_BYTES = 256 << 20  # the MLP's input features of every observation are kept up to this size
 
 
 def observation_stats(obs: np.ndarray, chunk: int = 1 << 20) -> dict[str, np.ndarray]:
@@ -182,9 +183,16 @@ def train_embedding(
     )
 
     net = build_mad_net(arch, {k: torch.as_tensor(v, dtype=torch.float32) for k, v in stats.items()}).to(device)
-    if arch["encoder"] == "mlp":  # radial-basis features of the gathered rows only (memory: the batch, not the dataset)
+    if arch["encoder"] == "mlp":
         flat = lambda x: net.encoder.features(x.reshape(len(x), -1).float())  # noqa: E731
-        model = PairModel(net, dataset.observations, net.encoder.net, flat, device)
+        obs = dataset.observations
+        if len(obs) * net.encoder.features.out_dim * 4 <= FEATURE_TABLE_BYTES:  # fixed features: once for the dataset
+            with torch.no_grad():
+                chunk = 1 << 18
+                table = torch.cat([flat(as_tensor(obs[k : k + chunk], device)) for k in range(0, len(obs), chunk)])
+            model = PairModel(net, table, net.encoder.net, None, device)
+        else:  # features of the gathered rows only (memory: the batch, not the dataset)
+            model = PairModel(net, obs, net.encoder.net, flat, device)
     else:
         model = PairModel(net, dataset.observations, net.encoder, None, device)
     info = objective.setup(net)

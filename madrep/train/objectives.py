@@ -57,10 +57,11 @@ class PairModel:
     """What an objective may call: phi and d on observations given by dataset index.
 
     ``embed(idx)`` = phi(obs[idx]); ``head(za, zb)`` = d(za, zb); ``dist(i, j)`` = d(phi(obs[i]),
-    phi(obs[j])) with one encoder pass for both sides. ``inputs`` stay where they are (numpy, maybe
-    memory-mapped): only the gathered rows are moved to ``device`` (pinned on CUDA) and turned
-    into the encoder's input by ``prepare`` (the MLP's radial-basis features), so training needs
-    memory for the batch, not for features of the whole dataset. ``tensor(a)`` puts targets there too.
+    phi(obs[j])) with one encoder pass for both sides. ``inputs`` is either a tensor on ``device``
+    (the MLP's input features of every observation, computed once when they are small) or the
+    observations where they are (numpy, maybe memory-mapped): then only the gathered rows are moved
+    to ``device`` (pinned on CUDA) and turned into the encoder's input by ``prepare``, so training
+    needs memory for the batch, not for the whole dataset. ``tensor(a)`` puts targets there too.
     """
 
     def __init__(self, net: Any, inputs: Any, encode: Callable[[torch.Tensor], torch.Tensor],
@@ -74,6 +75,8 @@ class PairModel:
         return as_tensor(np.asarray(a), self.device, dtype)
 
     def embed(self, idx: np.ndarray) -> torch.Tensor:
+        if torch.is_tensor(self.inputs):  # a precomputed table, already on the device
+            return self.encode(self.prepare(self.inputs[torch.as_tensor(np.asarray(idx), device=self.inputs.device)]))
         return self.encode(self.prepare(as_tensor(self.inputs[np.asarray(idx)], self.device)))
 
     def head(self, za: torch.Tensor, zb: torch.Tensor) -> torch.Tensor:
