@@ -328,6 +328,8 @@ def _read_episodes(path: Path, meta: dict[str, Any], *, jpeg: bool) -> Dataset:
                         _read_into(d, buf)
                         parts[i].append(buf)
                 del row
+                if e % 1024 == 1023:  # a few large arrays instead of many small ones (object and malloc overhead)
+                    parts = [[np.concatenate(p)] for p in parts]
             offsets = np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64)
             n_ep = len(names)
             actions = np.concatenate(parts[0]) if parts[0] else np.empty((0, *first[0][1]), first[0][0])
