@@ -1,8 +1,12 @@
-"""Read Minari datasets (id or directory), Minari-layout HDF5 files and (``ogbench.py``) OGBench ``.npz`` files.
+"""Read Minari datasets (id or directory), HDF5 files (madrep's flat layout or Minari's episode
+layout) and (``ogbench.py``) OGBench ``.npz`` files.
 
-Everything lands in one flat :class:`Dataset` in a single pass: episode lengths come from HDF5
-metadata, the flat arrays are preallocated, and each episode group is copied straight into its
-slice (a loop over episodes, never over steps).
+Flat layout (what madrep writes to ``.hdf5`` files, and the ``madrep_flat.hdf5`` companion of a
+Minari dataset): six contiguous, uncompressed datasets ``observations``, ``actions``, ``rewards``,
+``terminations``, ``truncations``, ``step_offsets`` at the root, read with one call each or
+memory-mapped (``np.memmap`` at each dataset's byte offset: training then needs RAM for the
+sampled batches, not for the file). Episode layout (Minari's, and madrep files written before):
+one ``episode_<i>`` group per episode, each read straight into its slice of the flat arrays.
 """
 from __future__ import annotations
 
@@ -23,10 +27,7 @@ from madrep.errors import DatasetError
 MINARI_ID = re.compile(r"^[\w.-]+(/[\w.-]+)*-v\d+$")
 EPISODE_FIELDS = ("observations", "actions", "rewards", "terminations", "truncations")
 GOAL_KEYS = ("observation", "achieved_goal", "desired_goal")
-FLAT_FILE = "madrep_flat.hdf5"  # flat companion of main_data.hdf5 that madrep writes beside it
-FLAT_FIELDS = ("observations", "actions", "rewards", "terminations", "truncations", "step_offsets")
-
-
+from madrep.data.flat import FLAT_FIELDS, FLAT_FILE, FLAT_LAYOUT, flat_arrays, want_mmap  # noqa: F401  (re-exported)
 def minari_root() -> Path:
     """Minari's datasets root: ``$MINARI_DATASETS_PATH`` or ``~/.minari/datasets``."""
     env = os.environ.get("MINARI_DATASETS_PATH")
@@ -82,17 +83,19 @@ def resolve_source(source: str | Path) -> tuple[str, Path]:
     raise DatasetError(f"{source}: no such file, directory or Minari dataset id")
 
 
-def load_dataset(source: str | Path, *, validate: bool = True) -> Dataset:
-    """Read a dataset from a Minari id / directory, a Minari-layout HDF5 file or an OGBench ``.npz``.
+def load_dataset(source: str | Path, *, validate: bool = True, mmap: bool | None = None) -> Dataset:
+    """Read a dataset from a Minari id / directory, an HDF5 file (flat or episode layout) or an OGBench ``.npz``.
 
     ``Dataset.metadata`` carries ``env_id``, ``env_kwargs``, ``policy``, ``format``, ``dataset_id``,
     ``observation_space`` / ``action_space`` (Minari's JSON) and any extra metadata written.
+    ``mmap``: memory-map flat-layout arrays (read-only ``np.memmap``) instead of reading them;
+    None: ``$MADREP_MMAP`` (1 / 0), else when they total at least 512 MiB (:func:`want_mmap`).
     """
     kind, path = resolve_source(source)
     if kind == "minari":
-        ds = _read_minari(path)
+        ds = _read_minari(path, mmap=mmap)
     elif kind == "hdf5":
-        ds = _read_hdf5_file(path)
+        ds = _read_hdf5_file(path, mmap=mmap)
     else:
         ds = read_npz(path)
     ds.source = str(source)
@@ -109,7 +112,7 @@ def main_file_stamp(main: Path) -> list[int]:
     return [int(st.st_size), int(st.st_mtime_ns)]
 
 
-def _read_flat(data_dir: Path) -> dict[str, np.ndarray] | None:
+def _read_flat(data_dir: Path, mmap: bool | None = None) -> dict[str, np.ndarray] | None:
     """Arrays of ``madrep_flat.hdf5`` if it exists and still describes main_data.hdf5, else None."""
     import h5py
 
@@ -120,12 +123,12 @@ def _read_flat(data_dir: Path) -> dict[str, np.ndarray] | None:
         with h5py.File(flat, "r") as f:
             if list(f.attrs.get("main_stamp", [])) != main_file_stamp(data_dir / "main_data.hdf5"):
                 return None
-            return {k: f[k][()] for k in FLAT_FIELDS}
-    except READ_ERRORS:
+            return flat_arrays(f, flat, mmap)
+    except (DatasetError, *READ_ERRORS):
         return None  # a damaged companion is only a lost shortcut: read the episodes instead
 
 
-def _read_minari(data_dir: Path, *, use_flat: bool = True) -> Dataset:
+def _read_minari(data_dir: Path, *, use_flat: bool = True, mmap: bool | None = None) -> Dataset:
     meta_file = data_dir / "metadata.json"
     try:
         text = meta_file.read_text()
@@ -160,25 +163,33 @@ def _read_minari(data_dir: Path, *, use_flat: bool = True) -> Dataset:
     }
     if meta.get("env_id") is None:
         meta["env_id"] = env_id
-    arrays = _read_flat(data_dir) if use_flat else None
+    arrays = _read_flat(data_dir, mmap) if use_flat else None
     if arrays is not None:
         meta["_file"] = str(data_dir / FLAT_FILE)
         return Dataset(**arrays, metadata=meta)
     return _read_episodes(data_dir / "main_data.hdf5", meta, jpeg=bool(raw.get("jpeg_encoding", True)))
 
 
-def _read_hdf5_file(path: Path) -> Dataset:
+def _read_hdf5_file(path: Path, mmap: bool | None = None) -> Dataset:
     try:
         import h5py
 
         with h5py.File(path, "r") as f:
             text = f.attrs.get("madrep_metadata")
+            layout = f.attrs.get("madrep_layout")
+            extra: dict[str, Any] = {}
+            if text is not None:
+                extra = json_object(text, f"{path}: madrep_metadata attribute")
+            meta = {"env_id": None, "env_kwargs": {}, "policy": None, "dataset_id": None, **extra, "format": "hdf5"}
+            if layout is not None:
+                if (layout.decode() if isinstance(layout, bytes) else str(layout)) != FLAT_LAYOUT:
+                    raise DatasetError(f"{path}: madrep_layout {layout!r} is not one this madrep reads ({FLAT_LAYOUT})")
+                meta["_file"] = str(path)
+                return Dataset(**flat_arrays(f, path, mmap), metadata=meta)
+    except DatasetError:
+        raise
     except READ_ERRORS as e:
         raise DatasetError(f"{path}: unreadable HDF5 file ({first_line(e)})") from None
-    extra: dict[str, Any] = {}
-    if text is not None:
-        extra = json_object(text, f"{path}: madrep_metadata attribute")
-    meta = {"env_id": None, "env_kwargs": {}, "policy": None, "dataset_id": None, **extra, "format": "hdf5"}
     return _read_episodes(path, meta, jpeg=bool(extra.get("jpeg_encoding", False)))
 
 
@@ -279,9 +290,9 @@ def _read_episodes(path: Path, meta: dict[str, Any], *, jpeg: bool) -> Dataset:
                 for rel in obs_paths:
                     check_dtype(name, f"{names[0]}/{rel}", np.empty(0, g0[rel].dtype))
             fid = f.id
-            handles: list[list[Any]] = []
             lengths = np.empty(len(names), dtype=np.int64)
             first: list[tuple[Any, tuple[int, ...]]] = []
+            parts: list[list[np.ndarray]] = [[] for _ in paths]  # each episode's arrays, concatenated at the end
             for e, ep in enumerate(names):
                 row = []
                 for rel in paths:
@@ -308,47 +319,38 @@ def _read_episodes(path: Path, meta: dict[str, Any], *, jpeg: bool) -> Dataset:
                         raise DatasetError(
                             f"{name}: {ep}/{rel}: dtype {d.dtype} shape {sh[1:]}, but episode_0 has dtype {dt0} shape {sh0}"
                         )
-                handles.append(row)
+                # read now and let the handles go: HDF5 keeps metadata per open object (1.4 GB for 100 000)
+                for i, (rel, d, sh) in enumerate(zip(paths, row, shapes)):
+                    if jpeg_obs and i == 4:
+                        parts[i].append(_decode_jpeg(f[f"{ep}/observations"]))
+                    else:
+                        buf = np.empty(sh, dtype=d.dtype)
+                        _read_into(d, buf)
+                        parts[i].append(buf)
+                del row
+                if e % 1024 == 1023:  # a few large arrays instead of many small ones (object and malloc overhead)
+                    parts = [[np.concatenate(p)] for p in parts]
             offsets = np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64)
-            n, n_ep = int(offsets[-1]), len(names)
-            act_dt, act_sh = first[0]
-            actions = np.empty((n, *act_sh), dtype=act_dt)
-            rewards = np.empty(n, dtype=np.float64)
-            terminations = np.empty(n, dtype=bool)
-            truncations = np.empty(n, dtype=bool)
+            n_ep = len(names)
+            actions = np.concatenate(parts[0]) if parts[0] else np.empty((0, *first[0][1]), first[0][0])
+            rewards = np.concatenate(parts[1]).astype(np.float64, copy=False)
+            terminations = np.concatenate(parts[2]).astype(bool, copy=False)
+            truncations = np.concatenate(parts[3]).astype(bool, copy=False)
+            del parts[:4]
             if flat_obs:
                 widths = [int(np.prod(sh, dtype=np.int64)) for _, sh in first[4:]]
                 dtype = np.result_type(np.float32, *[dt for dt, _ in first[4:] if dt.kind == "f"])
-                observations = np.empty((n + n_ep, sum(widths)), dtype=dtype)
                 cols = np.concatenate([[0], np.cumsum(widths)])
+                observations = np.empty((int(offsets[-1]) + n_ep, sum(widths)), dtype=dtype)
+                for i, leaf in enumerate(parts):
+                    observations[:, cols[i] : cols[i + 1]] = np.concatenate(leaf).reshape(len(observations), -1)
                 meta["obs_keys"] = [k for k, _ in leaves0]
                 meta["obs_key_slices"] = {k: [int(cols[i]), int(cols[i + 1])] for i, (k, _) in enumerate(leaves0)}
                 meta["source_observation_space"] = meta.get("observation_space")
                 meta["observation_space"] = serialize(infer_observation_space(observations))
-            elif jpeg_obs:
-                observations = None  # frame shape known after decoding the first episode
             else:
-                observations = np.empty((n + n_ep, *first[4][1]), dtype=first[4][0])
-            for e, row in enumerate(handles):
-                s0, s1 = int(offsets[e]), int(offsets[e + 1])
-                o0, o1 = s0 + e, s1 + e + 1
-                _read_into(row[0], actions[s0:s1])
-                _read_into(row[1], rewards[s0:s1])
-                _read_into(row[2], terminations[s0:s1])
-                _read_into(row[3], truncations[s0:s1])
-                if flat_obs:
-                    for i, d in enumerate(row[4:]):
-                        tmp = np.empty((o1 - o0, *first[4 + i][1]), dtype=d.dtype)
-                        _read_into(d, tmp)
-                        observations[o0:o1, cols[i] : cols[i + 1]] = tmp.reshape(o1 - o0, -1)
-                elif jpeg_obs:
-                    frames = _decode_jpeg(f[f"{names[e]}/observations"])
-                    if observations is None:
-                        observations = np.empty((n + n_ep, *frames.shape[1:]), dtype=np.uint8)
-                    observations[o0:o1] = frames
-                else:
-                    _read_into(row[4], observations[o0:o1])
-            del handles
+                observations = np.concatenate(parts[0])
+            del parts
     except DatasetError:
         raise
     except READ_ERRORS as e:
