@@ -255,3 +255,24 @@ def test_collect_cli_point_maze_navigate_and_mountaincar_random_start(tmp_path):
     assert m.n_episodes == 5 and m.observations.shape[1] == 2 and (m.observations[:, 0] >= -1.2).all()
     assert main(["collect", "--env", "CartPole-v1", "--policy", "random-start", "--episodes", "1", "--format", "hdf5",
                  "--out", str(tmp_path / "x.hdf5")]) == 2
+
+
+def test_min_time_learns_mountaincar_from_random_starts(tmp_path):
+    """auto picks min-time on MountainCar (full state, drift-dominated moves, discrete actions); on a tiny
+    budget it lands far above td-regression (measured on these data: Pearson 0.56 against -0.28)."""
+    from madrep.collect.mountaincar import mountaincar_random_starts
+    from madrep.envs.mountaincar_truth import forward_min_time
+
+    ds = mountaincar_random_starts(300, steps=100, seed=0)
+    run = train_embedding(ds, tmp_path / "mc", EmbeddingConfig(steps=600, eval_every=600, min_time_sources=48, min_time_model_steps=800),
+                          progress=False)
+    s = json.loads((run.path / "summary.json").read_text())
+    assert s["objective"] == "min-time" and s["head"] == "maxmean"
+    info = json.loads((run.path / "config.json").read_text())
+    assert "min_time" in json.dumps(info)
+    emb = madrep.load_embedding(run.path)
+    rng = np.random.default_rng(0)
+    o = ds.observations
+    src, dst = o[rng.choice(len(o), 60, replace=False)], o[rng.choice(len(o), 20, replace=False)]
+    m = mad_metrics(emb.distance(src[:, None], dst[None]), forward_min_time(src, dst, refine=4))
+    assert m["pearson"] >= 0.45, m

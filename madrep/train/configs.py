@@ -50,9 +50,11 @@ class EmbeddingConfig:
 
     objective: str = option("auto", "auto: 'graph' when observations repeat (or noisy ones form separable groups) and cover "
                             "at least --graph-min-coverage of the (state, action) pairs, else 'td-regression' with raw inputs. "
-                            "On continuous states that a stitching graph links (<= 8 coordinates), 'stitch'. "
+                            "On continuous states that a stitching graph links (<= 8 coordinates), 'stitch'; on the full state of smooth dynamics "
+                            "with discrete actions (<= 3 coordinates, e.g. MountainCar), 'min-time'. "
                             "graph: regression to shortest paths over the dataset's observed transitions; stitch: the same "
-                            "over a directed graph that links trajectories of continuous states; qrl: quasimetric RL "
+                            "over a directed graph that links trajectories of continuous states; min-time: the same over searches of a step model "
+                            "learned from the data; qrl: quasimetric RL "
                             "(Lagrangian); td-regression (alias thesis-ch8): eqs. 8.2, 8.3 + PER; td-discounted (alias "
                             "thesis-ch7): eqs. 7.9, 7.10; thesis-ch7-wide: td-discounted with the asymmetric Wide Norm "
                             "(eqs. 7.11, 7.12).", choices=lambda: _objective_names())

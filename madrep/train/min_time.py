@@ -23,8 +23,7 @@ from madrep.algorithms.min_time import cell_index, forward_search
 from madrep.data.neighbours import step_scale
 
 from .losses import loss_graph
-from .objectives import Objective, PairModel, register
-from .stitch import scale_encoder_output
+from .objectives import Objective, PairModel, register, scale_encoder_output
 
 UNREACHED = np.iinfo(np.uint16).max  # target tables are uint16 steps; this marks "never reached"
 

@@ -161,6 +161,15 @@ class Objective:
         pass
 
 
+@torch.no_grad()
+def scale_encoder_output(net: Any, k: float) -> None:
+    """Multiply the encoder's last linear layer by ``k`` (targets were divided by it while training), so
+    distances come out in steps: the max-mean, Lp and Wide Norm heads are positively homogeneous."""
+    last = [m for m in net.encoder.modules() if isinstance(m, torch.nn.Linear)][-1]
+    last.weight.mul_(k)
+    last.bias.mul_(k)
+
+
 OBJECTIVES: dict[str, type[Objective]] = {}
 ALIASES: dict[str, tuple[str, dict[str, Any]]] = {}
 
@@ -193,14 +202,20 @@ def resolve_auto(config: "EmbeddingConfig", facts: DataFacts) -> str:
     graph          when observations repeat (or noisy ones form credible groups) and the data
                    tried at least ``graph_min_coverage`` of the (state, action) pairs: shortest
                    observed paths are then d_MAD;
+    min-time       continuous states (nothing repeats, no credible grouping) of at most
+                   ``min_time_max_dim`` coordinates with discrete actions where the observation
+                   predicts at least ``stitch_max_drift`` of the one-step move (the full state of
+                   smooth dynamics; MountainCar 0.84-0.95): a step model learned from the data and
+                   searched (Pearson on the Table 8.1 DDQN dataset 0.80 against 0.72 for
+                   td-regression, against the forward-search truth);
     stitch         continuous states (nothing repeats, no credible grouping) of at most
                    ``stitch_max_dim`` coordinates whose stitching graph links the trajectories: its
                    largest strongly connected component holds at least ``stitch_min_core`` of the
                    observations (point mazes 0.97-0.99, continuous OneWayMaze 1.0; see
                    README_API.md for the measurements), and the observation predicts less than
                    ``stitch_max_drift`` of the one-step move (``drift_fraction``: point mazes
-                   0.07-0.50; MountainCar 0.84-0.95, where td-regression measured better: Pearson
-                   0.79 against 0.54 for stitch on the DDQN dataset), and the data hold at
+                   0.07-0.50; MountainCar 0.84-0.95, where a stitch teleports: Pearson 0.54 on the
+                   DDQN dataset), and the data hold at
                    least ``stitch_min_steps`` transitions (100 random FetchReachXYZ episodes, 4508
                    steps: td-regression 0.977 against the gripper distance, stitch 0.684);
     td-regression  otherwise, with raw inputs: sparse data (100 walks of 50 steps on the 40x40
@@ -214,7 +229,7 @@ def resolve_auto(config: "EmbeddingConfig", facts: DataFacts) -> str:
             return "min-time"
         if facts.dataset.observations[0].size <= config.stitch_max_dim and facts.dataset.n_steps >= config.stitch_min_steps \
                 and facts.drift < config.stitch_max_drift \
-                and stitch_facts(facts, config).info["core_fraction_obs"] >= config.stitch_min_core:
+                and stitch.stitch_facts(facts, config).info["core_fraction_obs"] >= config.stitch_min_core:
             return "stitch"
         return "td-regression"
     if facts.coverage is not None and facts.coverage < config.graph_min_coverage:
@@ -370,5 +385,6 @@ class QRL(Objective):
             self.lagrange.copy_(state["lagrange"])
 
 
-from .stitch import Stitch, stitch_facts  # noqa: E402,F401  (registers the stitch objective)
-from .min_time import MinTime  # noqa: E402,F401  (registers the min-time objective)
+# Objectives in modules of their own register on import. Modules, not names, so that importing one of
+# them first (which imports this module, which imports it back half-initialised) works too.
+from . import min_time, stitch  # noqa: E402,F401

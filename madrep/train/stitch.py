@@ -14,7 +14,7 @@ import torch
 from madrep.data.neighbours import StitchPairSampler, stitch_graph
 
 from .losses import loss_graph
-from .objectives import DataFacts, Objective, PairModel, register
+from .objectives import DataFacts, Objective, PairModel, register, scale_encoder_output
 
 if TYPE_CHECKING:
     from .mad_embedding import EmbeddingConfig
@@ -44,15 +44,6 @@ def graph_asymmetry(graph: Any, max_sources: int = 256) -> float:
     m = np.isfinite(d) & np.isfinite(d.T) & ~np.eye(len(s), dtype=bool)
     d = np.where(m, d, 0.0)
     return float(np.abs(d - d.T)[m].mean() / d[m].mean()) if m.any() and d[m].mean() > 0 else 0.0
-
-
-@torch.no_grad()
-def scale_encoder_output(net: Any, k: float) -> None:
-    """Multiply the encoder's last linear layer by ``k`` (targets were divided by it while training), so
-    distances come out in steps: the max-mean, Lp and Wide Norm heads are positively homogeneous."""
-    last = [m for m in net.encoder.modules() if isinstance(m, torch.nn.Linear)][-1]
-    last.weight.mul_(k)
-    last.bias.mul_(k)
 
 
 @register
