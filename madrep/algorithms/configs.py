@@ -12,8 +12,19 @@ class PlanDistConfig:
 
         z_0 = phi_theta(s),  z_{t+1} = rho_zeta(z_t, a_t),  r(a_{0:H-1}) = -sum_{t=0}^{H} d(z_t, z_goal)
         act a*_0 of argmax_n r,  replan at every step.
+
+    Box actions are searched by ``search``: ``bins`` draws a_t i.i.d. from the K^d grid of bin
+    centres (the thesis' set-up; rollouts that share a prefix share its latents); ``shooting`` draws
+    a_t i.i.d. uniform in the box; ``cem`` (cross-entropy method) draws N sequences from a Gaussian per
+    step (mean 0, std half the box at first, clipped to the box), keeps the ``elites`` best and refits
+    mean and std to them, ``cem_iters`` times, and acts on the first action of the best sequence seen.
     """
 
     n_sequences: int = option(1024, "N, sampled action sequences per step.", minimum=1)
     horizon: int = option(10, "H, length of each sequence.", minimum=1)
-    bins: int = option(5, "Box actions: K bins per dimension.", minimum=2)
+    bins: int = option(5, "Box actions, --search bins: K bins per dimension.", minimum=2)
+    search: str = option("bins", "Box actions: bins (i.i.d. over K^d bin centres, prefix-shared rollouts) | shooting "
+                         "(i.i.d. uniform in the box) | cem (cross-entropy method, --cem-iters refits to the --elites best).",
+                         choices=("bins", "shooting", "cem"))
+    cem_iters: int = option(3, "--search cem: iterations (each scores N sequences).", minimum=1)
+    elites: int = option(32, "--search cem: sequences kept to refit the sampling distribution.", minimum=2)

@@ -2,7 +2,8 @@
 
 At every step N action sequences of length H are sampled, all N rollouts are unrolled at once in
 latent space with rho_zeta from z_0 = phi(s), scored by -sum_t d(z_t, z_goal), and the first action of
-the best is applied. Box actions are discretised into K bins per dimension.
+the best is applied. Box actions are discretised into K bins per dimension (``search="bins"``), or
+searched in the continuous box by random shooting or the cross-entropy method (``shooting``, ``cem``).
 """
 from __future__ import annotations
 
@@ -50,7 +51,13 @@ class PlanDist:
     rows_per_pass: int = 2048  # sequences scored per prefix-tree pass (a speed knob, not part of the algorithm)
 
     def __post_init__(self) -> None:
-        self.actions = discretise_actions(self.dynamics.action_spec, self.config.bins)
+        spec = self.dynamics.action_spec
+        self.continuous = not spec.discrete and self.config.search != "bins"
+        self.low = torch.as_tensor(np.asarray(spec.low, np.float32)) if not spec.discrete else None
+        self.high = torch.as_tensor(np.asarray(spec.high, np.float32)) if not spec.discrete else None
+        if self.continuous and self.config.search == "cem" and self.config.elites > self.config.n_sequences:
+            raise BadInput(f"--elites {self.config.elites}: more than --n-sequences {self.config.n_sequences}")
+        self.actions = discretise_actions(spec, self.config.bins) if not self.continuous else np.zeros((1, len(spec.low)), np.float32)
         a = torch.as_tensor(self.actions)
         self.action_feats = self.dynamics.model.encode_action(a)  # (M, action_dim), encoded once
         self.step = FusedActionStep(self.dynamics.model, self.action_feats)
@@ -60,6 +67,8 @@ class PlanDist:
     @torch.no_grad()
     def plan(self, z: torch.Tensor, z_goal: torch.Tensor) -> np.ndarray:
         """First action of the best of N sampled sequences, for each of B states: z, z_goal (B, D)."""
+        if self.continuous:
+            return self.plan_continuous(z, z_goal)
         B = len(z)
         N, H = self.config.n_sequences, self.config.horizon
         idx = torch.randint(len(self.actions), (B * N, H), generator=self.gen)
@@ -112,6 +121,43 @@ class PlanDist:
         out = torch.empty(n)
         out[order] = scores
         return out
+
+    @torch.no_grad()
+    def sequence_scores(self, z: torch.Tensor, z_goal: torch.Tensor, a: torch.Tensor) -> torch.Tensor:
+        """r of continuous sequences ``a`` (B, N, H, d) from z[b] toward z_goal[b]: (B, N)."""
+        B, N, H, d = a.shape
+        feats = self.dynamics.model.encode_action(a.reshape(B * N, H, d))
+        zt = z.repeat_interleave(N, dim=0)
+        zg = z_goal.repeat_interleave(N, dim=0)
+        total = self.embedding.distance_t(zt, zg)
+        for t in range(H):
+            zt = self.dynamics.model.step_features(zt, feats[:, t])
+            total = total + self.embedding.distance_t(zt, zg)
+        return -total.reshape(B, N)
+
+    @torch.no_grad()
+    def plan_continuous(self, z: torch.Tensor, z_goal: torch.Tensor) -> np.ndarray:
+        """Random shooting or CEM over continuous box sequences (``config.search``): first action of the best."""
+        B, (N, H), d = len(z), (self.config.n_sequences, self.config.horizon), len(self.low)
+        low, high = self.low, self.high
+        if self.config.search == "shooting":
+            a = low + (high - low) * torch.rand(B, N, H, d, generator=self.gen)
+            s = self.sequence_scores(z, z_goal, a)
+            return a[torch.arange(B), s.argmax(1), 0].numpy()
+        mean = ((low + high) / 2).expand(B, H, d)
+        std = ((high - low) / 2).expand(B, H, d)
+        best_s, best_a = torch.full((B,), -float("inf")), torch.zeros(B, d)
+        rows = torch.arange(B)
+        for _ in range(self.config.cem_iters):
+            a = torch.maximum(torch.minimum(mean[:, None] + std[:, None] * torch.randn(B, N, H, d, generator=self.gen), high), low)
+            s = self.sequence_scores(z, z_goal, a)
+            top = s.topk(self.config.elites, dim=1).indices  # (B, k)
+            elite = a[rows[:, None], top]  # (B, k, H, d)
+            mean, std = elite.mean(1), elite.std(1).clamp_min(1e-3)
+            better = s[rows, top[:, 0]] > best_s
+            best_s = torch.where(better, s[rows, top[:, 0]], best_s)
+            best_a = torch.where(better[:, None], elite[:, 0, 0], best_a)
+        return best_a.numpy()
 
     @torch.no_grad()
     def reference_scores(self, z: torch.Tensor, z_goal: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:

@@ -12,7 +12,7 @@ from madrep.cli._options import EnvKwargs, Quiet, config_options, json_object
 
 
 @app.command("collect")
-@config_options(CollectConfig, defaults={"episodes": ...})
+@config_options(CollectConfig)
 @config_options(AgentOptions, param="agent")
 def collect_cmd(
     env: str = typer.Option(..., "--env", help="Environment id: a madrep env (madrep/NineRooms0-v0, madrep/MountainCarGoal-v0, ...; see `madrep envs`) or any gymnasium id (CartPole-v0, Pendulum-v1, ...)."),

@@ -21,7 +21,7 @@ from madrep.envs import is_madrep_env, make_env
 from madrep.errors import BadInput
 from madrep.tables import format_table
 
-POLICIES = ("random", "ddqn", "ddpg", "navigate", "random-start")
+POLICIES = ("random", "ddqn", "ddpg", "navigate", "random-start", "ogbench")
 
 
 @dataclass
@@ -80,8 +80,8 @@ def _destination(out: str | Path, format: str) -> Path:
 class CollectConfig:
     """Options of ``collect``: which policy, how many episodes, how long, how to write them."""
 
-    policy: str = option("random", "random: uniform actions; ddqn: Double DQN + prioritized replay (discrete actions); ddpg: DDPG (continuous actions). ddqn/ddpg record every episode they play while learning. navigate: point mazes (PointMaze_Medium-v3, PointMaze_Large-v3, or --env-kwargs '{\"maze_map\": [[1,1,...],...]}'): a noisy waypoint controller (random goal cell, BFS route over cells, PD steering to the next cell centre, Gaussian action noise 0.5), observations (x, y), --max-steps steps per episode (default 200); random on a point maze: uniform actions, same layout. random-start: MountainCar-v0 from uniform (position, velocity) starts with random actions.", choices=POLICIES)
-    episodes: int = option(100, "Number of episodes to record.", minimum=1)
+    policy: str = option("random", "random: uniform actions; ddqn: Double DQN + prioritized replay (discrete actions); ddpg: DDPG (continuous actions). ddqn/ddpg record every episode they play while learning. navigate: point mazes (PointMaze_Medium-v3, PointMaze_Large-v3, or --env-kwargs '{\"maze_map\": [[1,1,...],...]}'): a noisy waypoint controller (random goal cell, BFS route over cells, PD steering to the next cell centre, Gaussian action noise 0.5), observations (x, y), --max-steps steps per episode (default 200); random on a point maze: uniform actions, same layout. random-start: MountainCar-v0 from uniform (position, velocity) starts with random actions. ogbench: OGBench's own point-maze datasets (--env pointmaze-{medium,large,giant}-{navigate,stitch}-v0): its rule-based actor (unit vector to the oracle subgoal cell + Gaussian noise 0.5), its goals and sizes (navigate 1000 x 1000 steps, giant 500 x 2000, stitch 5000 x 200 toward a cell 4 steps away), its MuJoCo physics.", choices=POLICIES)
+    episodes: Optional[int] = option(None, "Number of episodes to record (required, except --policy ogbench: OGBench's size by default).", minimum=1)
     seed: int = option(0, "Seed of the env resets, the actions and the agent's networks; same seed, same dataset.")
     format: Optional[str] = option(None, "Dataset format: minari | hdf5 (Minari episode layout in one file) | npz (OGBench layout). "
                                    "Default: from --out's suffix (.hdf5 / .h5: hdf5, .npz: npz), else minari.")
@@ -121,7 +121,13 @@ def collect(
     from madrep.data.writers import infer_format
 
     format = infer_format(out, format)
-    if policy in ("navigate", "random-start") or env_id.startswith("PointMaze_") or "maze_map" in env_kwargs:
+    if episodes is None and policy != "ogbench":
+        raise BadInput("--episodes: required (only --policy ogbench has a default: OGBench's dataset size)")
+    from madrep.envs.ogbench_maze import is_ogbench_maze
+
+    if is_ogbench_maze(env_id) != (policy == "ogbench"):
+        raise BadInput(f"--policy ogbench is for OGBench point mazes (pointmaze-MAZE-TYPE-v0) and they take only it; got --env {env_id} --policy {policy}")
+    if policy in ("navigate", "random-start", "ogbench") or env_id.startswith("PointMaze_") or "maze_map" in env_kwargs:
         from madrep.collect.pointmaze import collect_special  # continuous-state generators (point mazes, MountainCar)
 
         return collect_special(env_id, policy, episodes, out, seed=seed, format=format, env_kwargs=env_kwargs,

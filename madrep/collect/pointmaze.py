@@ -98,6 +98,11 @@ def collect_special(env_id: str, policy: str, episodes: int, out: Any, *, seed: 
     from madrep.data import write_dataset
 
     kw = dict(env_kwargs or {})
+    if policy == "ogbench":
+        from madrep.collect.ogbench import collect_ogbench_dataset
+
+        return collect_ogbench_dataset(env_id, episodes, out, seed=seed, format=format, max_steps=max_steps, overwrite=overwrite,
+                                       n_envs=n_envs, noise=float(kw.get("noise", 0.5)))
     if episodes <= 0:
         raise BadInput(f"--episodes: must be >= 1, got {episodes}")
     dest = _destination(out, format)

@@ -30,7 +30,10 @@ def base_task(env_id: str | None) -> str | None:
 def make_goal_env(env_id: str, **kwargs: Any) -> gym.Env:
     """A goal-reaching env: a madrep id (grid worlds, goal tasks) or a classic-control / FetchReach alias."""
     from madrep.envs import make_env
+    from madrep.envs.ogbench_maze import is_ogbench_maze, make_task_env, parse_id
 
+    if is_ogbench_maze(env_id):  # OGBench point mazes: one evaluation task (its -singletask-taskK, else task 1)
+        return make_task_env(env_id, int(kwargs.get("task_id") or parse_id(env_id)[2] or 1))
     name = env_id.split("/", 1)[1] if env_id.startswith("madrep/") else env_id
     return make_env(GOAL_ALIASES.get(name, env_id), kwargs)
 

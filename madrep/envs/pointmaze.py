@@ -101,23 +101,35 @@ class CellMaze:
     observations: np.ndarray  # (S, 2) float32 cell centres
     distances: np.ndarray  # (S, S) float64 BFS distance in cells
     cell_index: np.ndarray  # (H * W,) row of each cell in ``cells``, -1 for walls
+    # cell (i, j) has its centre at (x0 + j * sx, y0 + i * sy); None: gymnasium-robotics' convention
+    # (x0 = s/2 - W s/2, sx = s, y0 = H s/2 - s/2, sy = -s). OGBench: x0 = y0 = -4, sx = sy = 4 (madrep.envs.ogbench_maze)
+    frame: tuple[float, float, float, float] | None = None
+
+    def axes(self) -> tuple[float, float, float, float]:
+        """(x0, sx, y0, sy): cell (i, j) has its centre at (x0 + j sx, y0 + i sy)."""
+        if self.frame is not None:
+            return self.frame
+        h, w = self.wall.shape
+        s = self.scale
+        return (0.5 * s - w * s / 2, s, h * s / 2 - 0.5 * s, -s)
 
     @property
     def n_states(self) -> int:
         return len(self.cells)
 
     def centre(self, rowcol: np.ndarray) -> np.ndarray:
-        """(x, y) of cell centres (..., 2) given (row, col) (gymnasium-robotics ``cell_rowcol_to_xy``)."""
-        h, w = self.wall.shape
+        """(x, y) of cell centres (..., 2) given (row, col) (gymnasium-robotics ``cell_rowcol_to_xy``, OGBench ``ij_to_xy``)."""
+        x0, sx, y0, sy = self.axes()
         rc = np.asarray(rowcol, dtype=np.float64)
-        return np.stack([(rc[..., 1] + 0.5) * self.scale - w * self.scale / 2, h * self.scale / 2 - (rc[..., 0] + 0.5) * self.scale], -1)
+        return np.stack([x0 + rc[..., 1] * sx, y0 + rc[..., 0] * sy], -1)
 
     def cell_of(self, xy: np.ndarray) -> np.ndarray:
         """Row of ``cells`` of the cell containing each (x, y) (..., >=2): -1 in walls or outside."""
         xy = np.asarray(xy, dtype=np.float64)[..., :2]
         h, w = self.wall.shape
-        col = np.floor((xy[..., 0] + w * self.scale / 2) / self.scale).astype(np.int64)
-        row = np.floor((h * self.scale / 2 - xy[..., 1]) / self.scale).astype(np.int64)
+        x0, sx, y0, sy = self.axes()
+        col = np.floor((xy[..., 0] - x0) / sx + 0.5).astype(np.int64)
+        row = np.floor((xy[..., 1] - y0) / sy + 0.5).astype(np.int64)
         ok = (0 <= row) & (row < h) & (0 <= col) & (col < w)
         return np.where(ok, self.cell_index[np.where(ok, row * w + col, 0)], -1)
 
@@ -128,8 +140,11 @@ class CellMaze:
         return np.where(ok, self.distances[np.maximum(a, 0), np.maximum(b, 0)], np.inf)
 
 
-def cell_maze(maze: Any, scale: float = 1.0) -> CellMaze:
-    """Cell-level ground truth of a point maze: BFS over 4-connected free cells (exact, symmetric)."""
+def cell_maze(maze: Any, scale: float = 1.0, frame: tuple[float, float, float, float] | None = None) -> CellMaze:
+    """Cell-level ground truth of a point maze: BFS over 4-connected free cells (exact, symmetric).
+
+    ``frame`` = (x0, sx, y0, sy) places cell (i, j)'s centre at (x0 + j sx, y0 + i sy); None is
+    gymnasium-robotics' convention with cell size ``scale``."""
     wall = wall_array(as_maze_map(maze))
     h, w = wall.shape
     free = np.argwhere(~wall)
@@ -146,7 +161,7 @@ def cell_maze(maze: Any, scale: float = 1.0) -> CellMaze:
     s, d = np.concatenate(src), np.concatenate(dst)
     adj = csr_matrix((np.ones(len(s)), (s, d)), shape=(len(free), len(free)))
     dist = shortest_path(adj, method="D", directed=True, unweighted=True)
-    out = CellMaze(wall=wall, scale=float(scale), cells=free, observations=np.zeros((len(free), 2), np.float32), distances=dist, cell_index=index)
+    out = CellMaze(wall=wall, scale=float(scale), cells=free, observations=np.zeros((len(free), 2), np.float32), distances=dist, cell_index=index, frame=frame)
     out.observations = out.centre(free).astype(np.float32)
     return out
 

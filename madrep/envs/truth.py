@@ -1,6 +1,7 @@
 """Ground truths of continuous worlds for ``madrep eval mad`` and the trainer's ``--eval-env``.
 
-Point mazes: cell-level BFS (``madrep.envs.pointmaze``); madrep's continuous grid worlds: the exact
+Point mazes: cell-level BFS (``madrep.envs.pointmaze``; OGBench's ``pointmaze-*`` in OGBench's own
+frame, ``madrep.envs.ogbench_maze``); madrep's continuous grid worlds: the exact
 cell-level MAD of their layout (``madrep.envs.continuous``); MountainCar-v0: minimum-time MAD by a
 fine-grid dynamic programme (``madrep.envs.mountaincar_truth``), on (src, goal) grids of states.
 """
@@ -33,7 +34,9 @@ class MountainCarTruth:
 
 def is_continuous_env(env_id: str, env_kwargs: dict[str, Any] | None = None) -> bool:
     kw = env_kwargs or {}
-    return (env_id.startswith(POINT_MAZE_PREFIX) or "maze_map" in kw or "maze" in kw or env_id.startswith("MountainCar")
+    from madrep.envs.ogbench_maze import is_ogbench_maze
+
+    return (env_id.startswith(POINT_MAZE_PREFIX) or is_ogbench_maze(env_id) or "maze_map" in kw or "maze" in kw or env_id.startswith("MountainCar")
             or env_id.split("/", 1)[-1] in _continuous_worlds())
 
 
@@ -46,6 +49,10 @@ def _continuous_worlds() -> tuple[str, ...]:
 def continuous_truth(env_id: str, env_kwargs: dict[str, Any] | None = None) -> Any:
     """The ground truth of a continuous world (module docstring); BadInput for an unknown one."""
     kw = dict(env_kwargs or {})
+    from madrep.envs.ogbench_maze import is_ogbench_maze, ogbench_cell_maze, parse_id
+
+    if is_ogbench_maze(env_id) and not ("maze_map" in kw or "maze" in kw):
+        return ogbench_cell_maze(parse_id(env_id)[0])
     if env_id.startswith(POINT_MAZE_PREFIX) or "maze_map" in kw or "maze" in kw:
         from madrep.envs.pointmaze import cell_maze
 
@@ -58,5 +65,5 @@ def continuous_truth(env_id: str, env_kwargs: dict[str, Any] | None = None) -> A
         from madrep.envs.continuous import continuous_truth as world_truth
 
         return world_truth(name, **kw)
-    raise BadInput(f"--env: {env_id!r} has no ground truth (discrete madrep worlds, PointMaze_*, a maze_map, "
+    raise BadInput(f"--env: {env_id!r} has no ground truth (discrete madrep worlds, PointMaze_*, pointmaze-*-v0, a maze_map, "
                    f"MountainCar-v0 or {', '.join(_continuous_worlds())})")

@@ -31,7 +31,10 @@ def shortest_path_row(env_id: str, episodes: int, seed: int) -> dict[str, Any] |
     worlds with items, whose goal state is not a cell)."""
     from madrep.envs.mad import grid_state_graph
     from madrep.envs.goal_env import is_grid, make_goal_env, max_episode_steps
+    from madrep.envs.ogbench_maze import is_ogbench_maze
 
+    if is_ogbench_maze(env_id):
+        return None
     env = make_goal_env(env_id)
     if not is_grid(env) or env.unwrapped.n_items:
         env.close()
@@ -78,7 +81,7 @@ def evaluate_compare(env_id: str, *, dataset: str | None = None, embedding: str 
     if (embedding is None) != (dynamics is None):
         raise BadInput("--embedding and --dynamics go together (Plan-Dist needs both)")
     run = run or GoalEvalConfig()
-    episodes, seed = run.episodes, run.seed
+    episodes, seed = run.episodes or 20, run.seed
     rows: dict[str, dict[str, Any]] = {}
     eps: dict[str, list] = {}
     if embedding is not None:

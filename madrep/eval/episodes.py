@@ -9,7 +9,7 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Optional
 
 import gymnasium as gym
 import numpy as np
@@ -26,7 +26,10 @@ from madrep.tables import format_table
 class GoalEvalConfig:
     """Goal-reaching evaluation: ``episodes`` episodes, episode i reset with seed ``seed + i``."""
 
-    episodes: int = option(20, "Goal episodes; episode i is reset with seed SEED + i.", minimum=1)
+    episodes: Optional[int] = option(None, "Goal episodes; episode i is reset with seed SEED + i. Default 20; on OGBench "
+                                     "pointmaze-* ids the episodes of each evaluation task, default 50 (OGBench's reference runs).", minimum=1)
+    tasks: tuple[int, ...] = option((1, 2, 3, 4, 5), "OGBench pointmaze-* ids: the evaluation tasks to run (comma-separated, 1-5); "
+                                    "each task is a row, and the mean over them is the success rate.")
     seed: int = option(0, "Seed: same seed, same result on CPU.")
     threads: int = option(1, "torch CPU threads (1: fastest for small MLPs).", minimum=1)
 
@@ -122,13 +125,23 @@ def format_metrics(rows: dict[str, dict[str, float]]) -> str:
     cols = [("method", None), ("episodes", "n_episodes"), ("success_rate", "success_rate"),
             ("final_distance", "mean_final_distance"), ("path_length", "mean_path_length"), ("return", "mean_return")]
     table = []
-    for name, m in rows.items():
+    for name, m in expand_tasks(rows).items():
         cells = [name]
         for _, key in cols[1:]:
             v = m.get(key)
             cells.append("-" if v is None or (isinstance(v, float) and np.isnan(v)) else (f"{v:d}" if isinstance(v, int) else f"{v:.3f}"))
         table.append(cells)
     return format_table(table, [c for c, _ in cols], rule=False)
+
+
+def expand_tasks(rows: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    """One row per OGBench task (``NAME task1`` ...) and the mean (``NAME mean``) where a row has ``per_task``."""
+    out: dict[str, dict[str, Any]] = {}
+    for name, m in rows.items():
+        for t in m.get("per_task") or []:
+            out[f"{name} {t['task']}"] = t
+        out[f"{name} mean" if m.get("per_task") else name] = m
+    return out
 
 
 def save_episodes(episodes: list[Episode], metrics: dict[str, Any], out_dir: str | os.PathLike, title: str,
@@ -187,12 +200,18 @@ def evaluate_policy(act: Actor, env_id: str, run_dir: str | os.PathLike, obs_sha
     The env must fit the run ``run_dir`` (its observation shape and action space), else BadInput.
     """
     from madrep.atomic import write_report
+    from madrep.envs.ogbench_maze import is_ogbench_maze
 
+    if is_ogbench_maze(env_id):
+        from madrep.eval.ogbench_tasks import evaluate_tasks
+
+        return evaluate_tasks(act, env_id, run_dir, obs_shape, action_spec, config, method=method, plots=plots,
+                              report=report, progress=progress, extra=extra)
     env_fn = lambda: make_goal_env(env_id, **(env_kwargs or {}))  # noqa: E731
     probe = env_fn()
     check_obs_shape(probe.observation_space.shape, obs_shape, f"--env {env_id}", str(run_dir))
     action_spec.check_env(probe.action_space, str(run_dir))
-    episodes = run_goal_episodes(env_fn, act, config.episodes, config.seed, progress=progress, desc=method)
+    episodes = run_goal_episodes(env_fn, act, config.episodes or 20, config.seed, progress=progress, desc=method)
     metrics = {"method": method, "env_id": env_id, **goal_metrics(episodes), **(extra or {}), "seed": config.seed}
     if plots is not None:
         save_episodes(episodes, metrics, plots, method.upper() if method.startswith("gcsl") else "Plan-Dist", probe)

@@ -1,0 +1,55 @@
+"""Goal episodes on OGBench's point mazes: its five evaluation tasks, each a row, and their mean.
+
+As OGBench's own evaluation (``impls/main.py``, ``impls/utils/evaluation.py``): each task resets
+``pointmaze-MAZE-v0`` with ``options={'task_id': k}`` (noisy start near the task's init cell, goal
+observation near its goal cell), the episode ends on ``info['success']`` (within 1.0 of the goal)
+or after 1000 steps, and the score is the success rate per task and its mean over the tasks; 50
+episodes per task by default (the number of OGBench's reference runs, ``--eval_episodes=50``).
+Episode i of every task is reset with seed ``seed + i``.
+"""
+from __future__ import annotations
+
+import os
+from typing import Any
+
+import numpy as np
+
+from madrep.envs.ogbench_maze import EVAL_EPISODES, make_task_env
+from madrep.errors import BadInput
+from madrep.runs import check_obs_shape
+
+
+def evaluate_tasks(act: Any, env_id: str, run_dir: str | os.PathLike, obs_shape: tuple[int, ...], action_spec: Any, config: Any, *,
+                   method: str, plots: str | os.PathLike | None = None, report: str | os.PathLike | None = None,
+                   progress: bool = False, extra: dict[str, Any] | None = None) -> dict[str, Any]:
+    """``evaluate_policy`` for ``pointmaze-*`` ids: ``config.episodes`` (default 50) episodes on each of ``config.tasks``.
+
+    The metrics are the mean over tasks (``success_rate`` etc.), ``task{k}_success_rate`` flat, and
+    ``per_task``, one dict per task with the goal-episode metrics of that task."""
+    from madrep.atomic import write_report
+    from madrep.eval.episodes import goal_metrics, per_episode, run_goal_episodes, save_episodes
+
+    tasks = tuple(int(t) for t in config.tasks)
+    if not tasks or any(not 1 <= t <= 5 for t in tasks):
+        raise BadInput(f"--tasks: OGBench point mazes have tasks 1-5, got {','.join(map(str, tasks)) or 'none'}")
+    n = int(config.episodes or EVAL_EPISODES)
+    probe = make_task_env(env_id, tasks[0])
+    check_obs_shape(probe.observation_space.shape, obs_shape, f"--env {env_id}", str(run_dir))
+    action_spec.check_env(probe.action_space, str(run_dir))
+    probe.close()
+    rows, every = [], []
+    for t in tasks:
+        eps = run_goal_episodes(lambda t=t: make_task_env(env_id, t), act, n, config.seed, progress=progress, desc=f"{method} task{t}")
+        rows.append({"task": f"task{t}", "method": method, **goal_metrics(eps)})
+        every += eps
+    keys = ("success_rate", "mean_final_distance", "mean_path_length", "mean_return")
+    metrics: dict[str, Any] = {"method": method, "env_id": env_id, "n_episodes": len(every), "episodes_per_task": n,
+                               "tasks": [r["task"] for r in rows]}
+    metrics.update({k: float(np.mean([r[k] for r in rows])) for k in keys})
+    metrics.update({f"{r['task']}_success_rate": r["success_rate"] for r in rows})
+    metrics.update({**(extra or {}), "seed": config.seed, "per_task": rows})
+    if plots is not None:
+        save_episodes(every, metrics, plots, method.upper() if method.startswith("gcsl") else "Plan-Dist")
+    if report is not None:
+        write_report(report, {**metrics, "episodes": per_episode(every)})
+    return {**metrics, "_episodes": every}

@@ -1,0 +1,136 @@
+"""OGBench point mazes: maps and tasks as ogbench has them, the cell truth in OGBench's frame, the
+regenerated datasets (OGBench's procedure, npz round trip), the five-task evaluation, and a tiny
+end-to-end run in which Plan-Dist beats a random policy."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from madrep.envs.ogbench_maze import MAPS, TASKS, next_cell_table, ogbench_cell_maze, parse_id, vertex_cells
+from madrep.errors import BadInput
+
+ogbench = pytest.importorskip("ogbench")
+pytest.importorskip("mujoco")
+
+
+def _env(maze: str):
+    import gymnasium as gym
+    import ogbench.locomaze  # noqa: F401
+
+    return gym.make(f"pointmaze-{maze}-v0").unwrapped
+
+
+@pytest.mark.parametrize("maze", ["medium", "large", "giant"])
+def test_maps_tasks_and_frame_match_ogbench(maze):
+    env = _env(maze)
+    assert np.array_equal(env.maze_map, np.array(MAPS[maze]))
+    assert [(t["init_ij"], t["goal_ij"]) for t in env.task_infos] == TASKS[maze]
+    cm = ogbench_cell_maze(maze)
+    assert np.allclose(cm.observations, [env.ij_to_xy(tuple(c)) for c in cm.cells])
+    rng = np.random.default_rng(0)
+    xy = cm.observations[rng.integers(cm.n_states, size=300)] + rng.uniform(-1.99, 1.99, size=(300, 2))
+    assert [tuple(cm.cells[k]) for k in cm.cell_of(xy)] == [env.xy_to_ij(p) for p in xy]
+    # the oracle subgoal of OGBench, tie order included, for every (cell, goal) pair of a sample
+    nxt = next_cell_table(cm)
+    for a, b in rng.integers(cm.n_states, size=(60, 2)):
+        sub, bfs = env.get_oracle_subgoal(cm.observations[a], cm.observations[b])
+        assert np.allclose(cm.observations[nxt[a, b]], sub)
+        assert bfs[tuple(cm.cells[a])] == cm.distances[a, b]
+
+
+def test_cell_truth_numbers_and_ids():
+    cm = ogbench_cell_maze("medium")
+    d = [cm.mad(np.array(cm.centre(np.array(i))), np.array(cm.centre(np.array(g)))) for i, g in TASKS["medium"]]
+    assert np.allclose(d, [10, 10, 6, 10, 8])
+    assert cm.n_states == 26 and len(vertex_cells(cm)) == 21
+    assert ogbench_cell_maze("giant").n_states == 86
+    assert parse_id("pointmaze-giant-stitch-v0") == ("giant", "stitch", None)
+    from madrep.envs.truth import continuous_truth, is_continuous_env
+
+    assert is_continuous_env("pointmaze-large-navigate-v0")
+    assert continuous_truth("pointmaze-large-navigate-v0").frame == (-4.0, 4.0, -4.0, 4.0)
+    with pytest.raises(BadInput, match="pointmaze-"):
+        parse_id("pointmaze-huge-navigate-v0")
+
+
+def test_wall_rule_is_exact():
+    """Where the sphere touches no wall after the move, a MuJoCo step leaves the point where it is."""
+    import mujoco
+
+    from madrep.collect.ogbench import maze_model, touching_wall
+
+    cm = ogbench_cell_maze("medium")
+    model, env = maze_model("medium")
+    d = mujoco.MjData(model)
+    rng = np.random.default_rng(1)
+    xy = cm.observations[rng.integers(cm.n_states, size=400)] + rng.uniform(-1.6, 1.6, size=(400, 2))
+    touch = touching_wall(xy, cm)
+    moved = []
+    for p in xy:
+        d.qpos[:] = p
+        d.qvel[:] = 0
+        mujoco.mj_step(model, d, nstep=5)
+        moved.append(np.abs(d.qpos - p).max())
+    moved = np.array(moved)
+    assert 50 < touch.sum() < 350
+    assert moved[~touch].max() == 0.0 and (moved[touch] > 0).mean() > 0.95
+    env.close()
+
+
+def test_collect_ogbench_procedure_and_npz_round_trip(tmp_path):
+    from madrep.collect import collect
+    from madrep.collect.core import CollectConfig
+    from madrep.collect.ogbench import collect_ogbench
+    from madrep.data import load_dataset, write_dataset
+
+    cm = ogbench_cell_maze("medium")
+    ds = collect_ogbench("pointmaze-medium-stitch-v0", 40, 200, seed=0)
+    obs = ds.observations.reshape(40, 201, 2)
+    assert np.all(cm.mad(obs[:, 0], obs[:, -1]) == 4)  # stitch: a trip 4 cells long, and the point stays
+    steps = np.linalg.norm(np.diff(obs, axis=1), axis=-1)
+    assert 0.17 < steps.mean() < 0.21 and steps.max() <= 0.2 * np.sqrt(2) + 1e-5
+    nav = collect_ogbench("pointmaze-medium-navigate-v0", 8, 1000, seed=0)
+    assert nav.n_steps == 8000 and np.all(cm.cell_of(nav.observations) >= 0)
+    # OGBench's real env agrees on where a step takes the point (same model, same step rule)
+    res = collect("pointmaze-medium-navigate-v0", tmp_path / "d.hdf5", CollectConfig(policy="ogbench", episodes=3, max_steps=50))
+    back = load_dataset(res.path)
+    assert back.metadata["env_id"] == "pointmaze-medium-navigate-v0" and back.n_steps == 150
+    path = write_dataset(back, tmp_path / "d.npz")
+    npz = np.load(path)
+    assert npz["observations"].shape == (153, 2) and npz["terminals"].sum() == 3
+    again = load_dataset(path)
+    assert np.array_equal(again.observations, back.observations) and np.array_equal(again.actions, back.actions)
+    with pytest.raises(BadInput, match="ogbench"):
+        collect("pointmaze-medium-navigate-v0", tmp_path / "e.hdf5", CollectConfig(policy="random", episodes=2))
+
+
+def test_tiny_end_to_end_plan_dist_beats_random(tmp_path):
+    """A small regenerated dataset, short training, one task: Plan-Dist succeeds where random actions do not."""
+    import torch
+
+    from madrep.algorithms.configs import PlanDistConfig
+    from madrep.collect.ogbench import collect_ogbench
+    from madrep.data import write_dataset
+    from madrep.data.actions import ActionSpec
+    from madrep.eval.episodes import GoalEvalConfig, evaluate_policy
+    from madrep.eval.plan_dist import evaluate_plan_dist
+    from madrep.train import EmbeddingConfig, train_embedding
+    from madrep.train.dynamics import DynamicsConfig, train_dynamics
+
+    torch.set_num_threads(1)
+    ds = collect_ogbench("pointmaze-medium-navigate-v0", 100, 400, seed=0)
+    data = write_dataset(ds, tmp_path / "d.hdf5", env_id="pointmaze-medium-navigate-v0")
+    train_embedding(ds, tmp_path / "emb", EmbeddingConfig(steps=600), progress=False)
+    train_dynamics(ds, tmp_path / "dyn", DynamicsConfig(embedding=str(tmp_path / "emb"), steps=1500), progress=False)
+    run = GoalEvalConfig(episodes=4, tasks=(5,), seed=0)
+    m = evaluate_plan_dist(tmp_path / "emb", tmp_path / "dyn", "pointmaze-medium-navigate-v0",
+                           PlanDistConfig(n_sequences=256, horizon=10), run, report=tmp_path / "r.json")
+    rng = np.random.default_rng(0)
+    rand = evaluate_policy(lambda o, g, r: rng.uniform(-1, 1, size=(len(o), 2)).astype(np.float32), "pointmaze-medium-navigate-v0",
+                           tmp_path / "dyn", (2,), ActionSpec(False, 0, [-1.0, -1.0], [1.0, 1.0]), run, method="random")
+    assert m["task5_success_rate"] >= 0.75 and m["success_rate"] == m["task5_success_rate"]
+    assert rand["success_rate"] <= 0.25 < m["success_rate"]
+    import json
+
+    rep = json.loads((tmp_path / "r.json").read_text())
+    assert rep["success_rate"] == m["success_rate"] and rep["per_task"][0]["task"] == "task5" and data.exists()
