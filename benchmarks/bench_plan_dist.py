@@ -5,7 +5,8 @@
 
 One decision = sample N action sequences, unroll all N·H latent steps in one batched pass per depth,
 score them, pick the best first action. ``--batch B`` plans for B episodes at once (as the evaluators
-do) and reports decisions per second over all of them. Prints the machine's load average beside the
+do) and reports decisions per second over all of them. ``--box 2 --search bins|shooting|cem`` times the
+planner on a 2-D box action (the OGBench point mazes' continuous actions) instead of 4 discrete ones. Prints the machine's load average beside the
 figure, since the 2-core development machine is shared.
 """
 from __future__ import annotations
@@ -21,7 +22,8 @@ import torch
 def _planner(args):
     from madrep.algorithms.plan_dist import PlanDist, PlanDistConfig, load_planner
 
-    cfg = PlanDistConfig(n_sequences=args.n_sequences, horizon=args.horizon)
+    cfg = PlanDistConfig(n_sequences=args.n_sequences, horizon=args.horizon, search=args.search, bins=args.bins,
+                         cem_iters=args.cem_iters, elites=args.elites)
     if args.embedding:
         return load_planner(args.embedding, args.dynamics, cfg, seed=0)
     from madrep.data.actions import ActionSpec
@@ -39,9 +41,10 @@ def _planner(args):
             return self.head(zs, zg)
 
     torch.manual_seed(0)
-    model = TransitionModel(args.dim, 4, True, args.hidden, args.layers).eval()
+    spec = ActionSpec(False, 0, [-1.0] * args.box, [1.0] * args.box) if args.box else ActionSpec(True, 4)
+    model = TransitionModel(args.dim, args.box or 4, not args.box, args.hidden, args.layers).eval()
     torch.nn.init.normal_(model.out.weight, std=0.1)
-    return PlanDist(_Head(), Dynamics(None, model, ActionSpec(True, 4), {}, (2,), {}), cfg, seed=0)
+    return PlanDist(_Head(), Dynamics(None, model, spec, {}, (2,), {}), cfg, seed=0)
 
 
 def main() -> None:
@@ -58,12 +61,17 @@ def main() -> None:
     p.add_argument("--decisions", type=int, default=100, help="timed decisions per repeat (default 100)")
     p.add_argument("--repeats", type=int, default=5, help="timed repeats per batch size; the median is reported (default 5)")
     p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--box", type=int, default=0, help="random-init models: a box action of this many dimensions (0: 4 discrete actions)")
+    p.add_argument("--search", default="bins", help="box actions: bins | shooting | cem (PlanDistConfig.search)")
+    p.add_argument("--bins", type=int, default=5)
+    p.add_argument("--cem-iters", type=int, default=3)
+    p.add_argument("--elites", type=int, default=32)
     args = p.parse_args()
     torch.set_num_threads(args.threads)
     planner = _planner(args)
     rng = np.random.default_rng(0)
     D = planner.dynamics.model.latent_dim
-    print(f"Plan-Dist N={args.n_sequences} H={args.horizon} latent={D} "
+    print(f"Plan-Dist N={args.n_sequences} H={args.horizon} latent={D} actions={'box %d, search %s' % (args.box, args.search) if args.box else '4 discrete'} "
           f"dynamics={planner.dynamics.model.hidden[0].out_features}x{len(planner.dynamics.model.hidden)} threads={args.threads}")
     for B in args.batch:
         if args.embedding:

@@ -98,6 +98,10 @@ def test_collect_ogbench_procedure_and_npz_round_trip(tmp_path):
     path = write_dataset(back, tmp_path / "d.npz")
     npz = np.load(path)
     assert npz["observations"].shape == (153, 2) and npz["terminals"].sum() == 3
+    from ogbench.utils import load_dataset as ogbench_load
+
+    theirs = ogbench_load(str(path))  # OGBench's own reader: 50 transitions per trajectory, next_observations shifted
+    assert theirs["observations"].shape == (150, 2) and np.array_equal(theirs["next_observations"][:49], back.observations[1:50])
     again = load_dataset(path)
     assert np.array_equal(again.observations, back.observations) and np.array_equal(again.actions, back.actions)
     with pytest.raises(BadInput, match="ogbench"):

@@ -39,7 +39,8 @@ def evaluate_tasks(act: Any, env_id: str, run_dir: str | os.PathLike, obs_shape:
     probe.close()
     rows, every = [], []
     for t in tasks:
-        eps = run_goal_episodes(lambda t=t: make_task_env(env_id, t), act, n, config.seed, progress=progress, desc=f"{method} task{t}")
+        eps = run_goal_episodes(lambda t=t: make_task_env(env_id, t), act, n, config.seed, parallel=min(n, 50), progress=progress,
+                                desc=f"{method} task{t}")
         rows.append({"task": f"task{t}", "method": method, **goal_metrics(eps)})
         every += eps
     keys = ("success_rate", "mean_final_distance", "mean_path_length", "mean_return")
