@@ -138,3 +138,44 @@ def test_tiny_end_to_end_plan_dist_beats_random(tmp_path):
 
     rep = json.loads((tmp_path / "r.json").read_text())
     assert rep["success_rate"] == m["success_rate"] and rep["per_task"][0]["task"] == "task5" and data.exists()
+
+
+def _point_planner(search: str, **kw):
+    """Plan-Dist on an exact toy: latent = position, rho(z, a) = z + 0.2 a (a ReLU net built by hand), L1 distance."""
+    import torch
+
+    from madrep.algorithms.configs import PlanDistConfig
+    from madrep.algorithms.plan_dist import PlanDist
+    from madrep.data.actions import ActionSpec
+    from madrep.load import Dynamics
+    from madrep.models.dynamics import TransitionModel
+
+    model = TransitionModel(2, 2, False, hidden=4, layers=2).eval()
+    with torch.no_grad():
+        first, second = model.hidden
+        first.weight.zero_(); first.bias.zero_(); second.bias.zero_(); model.out.bias.zero_()
+        first.weight[:, 2:] = torch.tensor([[1.0, 0], [-1, 0], [0, 1], [0, -1]])  # [a, -a] of each coordinate
+        second.weight.copy_(torch.eye(4))
+        model.out.weight.copy_(0.2 * torch.tensor([[1.0, -1, 0, 0], [0, 0, 1, -1]]))
+
+    class _L1:
+        def distance_t(self, zs, zg):
+            return (zs - zg).abs().sum(-1)
+
+    spec = ActionSpec(False, 0, [-1.0, -1.0], [1.0, 1.0])
+    return PlanDist(_L1(), Dynamics(None, model, spec, {}, (2,), {}), PlanDistConfig(search=search, **kw), seed=0)
+
+
+@pytest.mark.parametrize("search", ["bins", "shooting", "cem"])
+def test_continuous_searches_head_for_the_goal(search):
+    import torch
+
+    planner = _point_planner(search, n_sequences=128, horizon=5, elites=16)
+    z = torch.tensor([[0.0, 0.0], [3.0, 1.0]])
+    goal = torch.tensor([[5.0, -5.0], [-4.0, 1.0]])
+    a = planner.plan(z, goal)
+    assert a.shape == (2, 2) and np.all(np.abs(a) <= 1.0)
+    assert a[0, 0] > 0.25 and a[0, 1] < -0.25 and a[1, 0] < -0.25  # toward the goal on every axis where it lies
+    if search == "bins":  # the exact scores of the bins search equal the plain unroll
+        idx = torch.randint(25, (2 * 8, 5), generator=torch.Generator().manual_seed(1))
+        assert torch.allclose(planner.tree_scores(z, goal, idx), planner.reference_scores(z, goal, idx), atol=1e-4)
