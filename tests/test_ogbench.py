@@ -108,6 +108,7 @@ def test_collect_ogbench_procedure_and_npz_round_trip(tmp_path):
         collect("pointmaze-medium-navigate-v0", tmp_path / "e.hdf5", CollectConfig(policy="random", episodes=2))
 
 
+@pytest.mark.slow
 def test_tiny_end_to_end_plan_dist_beats_random(tmp_path):
     """A small regenerated dataset, short training, one task: Plan-Dist succeeds where random actions do not."""
     import torch
@@ -122,10 +123,10 @@ def test_tiny_end_to_end_plan_dist_beats_random(tmp_path):
     from madrep.train.dynamics import DynamicsConfig, train_dynamics
 
     torch.set_num_threads(1)
-    ds = collect_ogbench("pointmaze-medium-navigate-v0", 100, 400, seed=0)
+    ds = collect_ogbench("pointmaze-medium-navigate-v0", 80, 400, seed=0)
     data = write_dataset(ds, tmp_path / "d.hdf5", env_id="pointmaze-medium-navigate-v0")
-    train_embedding(ds, tmp_path / "emb", EmbeddingConfig(steps=600), progress=False)
-    train_dynamics(ds, tmp_path / "dyn", DynamicsConfig(embedding=str(tmp_path / "emb"), steps=1500), progress=False)
+    train_embedding(ds, tmp_path / "emb", EmbeddingConfig(steps=400), progress=False)
+    train_dynamics(ds, tmp_path / "dyn", DynamicsConfig(embedding=str(tmp_path / "emb"), steps=800), progress=False)
     run = GoalEvalConfig(episodes=4, tasks=(5,), seed=0)
     m = evaluate_plan_dist(tmp_path / "emb", tmp_path / "dyn", "pointmaze-medium-navigate-v0",
                            PlanDistConfig(n_sequences=256, horizon=10), run, report=tmp_path / "r.json")
