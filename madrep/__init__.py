@@ -8,7 +8,7 @@ from __future__ import annotations
 
 __version__ = "0.1.0"
 
-_LOADERS = ("load_embedding", "load_dynamics", "load_gcsl", "load_compression")
+_LOADERS = ("load_embedding", "load_dynamics", "load_gcsl", "load_compression", "load_partition")
 __all__ = ["__version__", *_LOADERS]
 
 

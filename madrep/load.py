@@ -259,3 +259,94 @@ def load_compression(run_dir: str | os.PathLike) -> Compression:
         raise _malformed(run, "compression", e) from None
     run.load_into(net)
     return Compression(net, arch, source=str(run.path))
+
+
+# --------------------------------------------------------------------------- partitions
+class RegionFunction:
+    """g(obs) -> region ids of a saved partition: a MAD centroid run (g(s, C), eq. 7.13) or a
+    compression run (g(s) = argmax_z f_psi(z|s), §6.1.2). ``source`` is the run; ``made_from``
+    the embedding (centroid runs) or dataset (compression runs) it was built from."""
+
+    def __init__(self, kind: str, n_regions: int, obs_shape: tuple[int, ...], assign: Any, source: str, made_from: dict[str, Any]) -> None:
+        self.kind, self.n_regions, self.obs_shape = kind, int(n_regions), tuple(obs_shape)
+        self._assign, self.source, self.made_from = assign, source, dict(made_from or {})
+
+    def __repr__(self) -> str:
+        return f"RegionFunction({self.source!r}, kind={self.kind!r}, n_regions={self.n_regions})"
+
+    def __call__(self, obs: Any) -> np.ndarray:
+        a = np.asarray(obs)
+        single = a.shape == self.obs_shape
+        a = a.reshape((-1, *self.obs_shape)) if single else a
+        if tuple(a.shape[1:]) != self.obs_shape:
+            raise BadInput(f"{self.source}: partition takes observations of shape {self.obs_shape}, got {tuple(a.shape[1:])}")
+        out = np.asarray(self._assign(a), dtype=np.int64)
+        return out[0] if single else out
+
+    assign = __call__
+
+
+def load_partition(run_dir: str | os.PathLike) -> RegionFunction:
+    """One loader for every saved partition: a ``train-partition`` (MAD centroids) or a
+    ``train-compression`` run, as ``g(obs) -> region``."""
+    from madrep.algorithms.partition import distance_matrix, nearest_centroid
+
+    run = RunDir.open(run_dir)
+    cfg = run.read_config()
+    kind = cfg.get("kind")
+    if kind == "compression":
+        comp = load_compression(run_dir)
+        return RegionFunction("compression", comp.n_regions, comp.obs_shape, comp.region, str(run.path), {"dataset": cfg.get("dataset")})
+    if kind != "partition":
+        raise RunDirError(f"{run.path / 'config.json'}: kind is '{kind}', expected a 'partition' or 'compression' run")
+    try:
+        emb_rec = dict(cfg["embedding"])
+        emb = load_embedding(emb_rec["path"])
+    except (KeyError, TypeError) as e:
+        raise _malformed(run, "partition", e) from None
+    if emb.weights_sha256 != emb_rec.get("weights_sha256"):
+        raise RunDirError(f"{run.path / 'config.json'}: embedding {emb_rec['path']} changed since the partition was built (weights sha256 differs)")
+    cent = run.load_weights("centroids.safetensors")["centroids"].numpy()
+    zc = emb.embed(cent)
+
+    def assign(obs: np.ndarray) -> np.ndarray:
+        z = emb.embed(obs)
+        return nearest_centroid(emb.distance_z(zc[:, None, :], z[None, :, :]))
+
+    return RegionFunction("mad_centroids", len(cent), emb.obs_shape, assign, str(run.path), {"embedding": emb_rec})
+
+
+# --------------------------------------------------------------------------- agent runs
+@dataclass
+class AgentRun:
+    """A finished ``train-agent`` run: its learning curve (one row per episode) and summary."""
+
+    path: Path
+    agent: str
+    env_id: str
+    seed: int
+    steps: int
+    curve: dict[str, np.ndarray]  # step, episode, return, length
+    summary: dict[str, Any]
+    option_graph: dict[str, Any]
+
+
+def load_agent_run(run_dir: str | os.PathLike) -> AgentRun:
+    """Load a finished ``train-agent`` run (curve.csv, option_graph.json, summary.json)."""
+    import csv
+    import json
+
+    run, cfg = _open(run_dir, "agent")
+    p = run.path / "curve.csv"
+    try:
+        with open(p, newline="") as f:
+            rows = list(csv.DictReader(f))
+        curve = {k: np.array([float(r[k]) for r in rows], dtype=np.float64) for k in ("step", "episode", "return", "length")}
+        graph = json.loads((run.path / "option_graph.json").read_text())
+        conf = cfg["config"]
+        return AgentRun(run.path, str(conf["agent"]), str(cfg["env_id"]), int(conf["seed"]), int(conf["steps"]), curve,
+                        run.read_summary(), graph)
+    except FileNotFoundError as e:
+        raise RunDirError(f"{e.filename}: missing from the agent run") from None
+    except (KeyError, ValueError, TypeError) as e:
+        raise RunDirError(f"{p}: malformed agent run ({type(e).__name__}: {e})") from None

@@ -200,3 +200,17 @@ class CompressionConfig:
     seed: int = option(0, "Seed: same seed, same result on CPU.")
     threads: int = option(1, "torch CPU threads (1: fastest for small MLPs).", minimum=1)
     log_every: int = option(100, "Iterations between metric rows.", cli=False, minimum=1)
+
+
+@dataclass
+class PartitionConfig:
+    """MAD centroid partition (thesis §7.2, Algorithm 7.1; g(s, C) of eq. 7.13).
+
+    The distinct observations of the dataset, in trajectory order, are scanned once: s becomes a
+    centroid iff d_MAD(c, s) > d_t for every centroid c chosen before it, with d_MAD the learned
+    distance of ``embedding``. g(s, C) = the first c in C with minimal d_MAD(c, s).
+    """
+
+    embedding: str = option("", "A finished train-embedding run whose learned d_MAD places the centroids (required).")
+    threshold: float = option(4.0, "Distance threshold d_t of Algorithm 7.1: a state farther than d_t from every centroid becomes one.", flag=("--threshold", "-t"), minimum=0.0)
+    seed: int = option(0, "Seed (recorded; the scan is deterministic).")

@@ -1,0 +1,61 @@
+"""Config of ``madrep train-agent`` (torch-free, so the command line builds without torch).
+
+One dataclass for every agent: the fields an agent does not use are recorded but ignored. The
+defaults are the thesis' (Tables 6.1, 6.2; §7.4) unless a comment says otherwise.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from madrep.config import option
+
+AGENTS = ("q", "skill-smdp", "hrl", "hrl-transfer", "ddqn-per")
+
+
+@dataclass
+class AgentConfig:
+    """Online agents on a grid world; the losses are in each agent's module docstring.
+
+    q / skill-smdp (§7.4): tabular (SMDP) Q-learning, ε ← ε·eps_decay after every env step.
+    hrl (§6.2, Alg. 6.1): manager = value iteration over the discovered task SMDP (rewards eq. 6.3,
+    option transitions deterministic); workers = one DDQN-PER per option o_{z,z'} with reward
+    r(s, a, s') + 1[g(s') = z'], terminating when g(s') != z (§6.1.2).
+    ddqn-per: the flat baseline with the workers' hyper-parameters (Table 6.2: "same as worker").
+    """
+
+    agent: str = option("hrl", "Agent: q (flat tabular Q-learning) | skill-smdp (ch. 7) | hrl | hrl-transfer (ch. 6) | ddqn-per (flat).", choices=AGENTS)
+    steps: int = option(20_000, "Environment steps (the thesis runs 100000 iterations).", minimum=1)
+    seed: int = option(0, "Seed: same seed, same result on CPU.")
+    partition: str = option("", "hrl: a train-partition or train-compression run giving g(obs) -> region, or 'known' for the world's own rooms / has-key flag (an oracle).")
+    threads: int = option(1, "torch CPU threads (1: fastest for small MLPs).", minimum=1)
+    # tabular Q-learning (FLAT and the Skill-SMDP level), §7.4
+    q_lr: float = option(0.1, "Tabular Q-learning step size.", minimum=1e-9)
+    q_gamma: float = option(0.99, "Tabular discount.", minimum=0.0, below=1.0)
+    eps_decay: float = option(0.9995, "Tabular agents: epsilon <- epsilon * eps_decay after every env step (§7.4).", minimum=0.0)
+    eps_min: float = option(0.01, "Smallest epsilon of the tabular agents and the workers.", minimum=0.0)
+    # workers / DDQN-PER (Table 6.1)
+    hidden: tuple[int, ...] = option((64, 64), "Worker / DDQN MLP hidden layers for vector observations (images: Table 6.1's CNN).")
+    lr: float = option(1e-3, "Worker / DDQN Adam learning rate.", minimum=1e-12)
+    gamma: float = option(0.95, "Worker / DDQN discount (Table 6.1).", minimum=0.0, below=1.0)
+    batch_size: int = option(100, "Worker / DDQN batch size (Table 6.1).", minimum=1)
+    buffer_size: int = option(50_000, "Replay capacity per worker (Table 6.1: 5e5; 5e4 is more than a 100k-step run fills per option).", minimum=1)
+    tau: float = option(0.05, "Polyak rate of the target network (Table 6.1).", minimum=1e-9, below=1.0 + 1e-9)
+    worker_eps_decay: float = option(0.9998, "Worker / DDQN epsilon decay per step the worker acts (Table 6.1).", minimum=0.0)
+    per_alpha: float = option(0.6, "PER exponent alpha (Table 6.1).", minimum=0.0)
+    per_beta: float = option(0.1, "PER bias correction beta (Table 6.1).", minimum=0.0)
+    learning_starts: int = option(100, "Transitions a worker holds before it trains.", minimum=1)
+    # manager (Table 6.1)
+    manager_gamma: float = option(0.95, "Manager discount per option (Table 6.1).", minimum=0.0, below=1.0)
+    manager_eps_decay: float = option(0.995, "Manager epsilon decay per option choice (Table 6.1).", minimum=0.0)
+    manager_eps_min: float = option(0.05, "Smallest manager epsilon (Table 5.1).", minimum=0.0)
+    option_steps: int = option(50, "Budget of env steps of one option (exploration and region transitions).", minimum=1)
+    # hrl-transfer (§6.2.3)
+    pretrain_env: str = option("NineRooms0-v0", "hrl-transfer: reward-free world the options are pretrained on.")
+    pretrain_steps: int = option(20_000, "hrl-transfer: pretraining steps (manager explores only).", minimum=0)
+    tasks: str = option("NineRooms1-v0,NineRooms2-v0", "hrl-transfer: tasks solved before --env, in order, --steps each; the SMDP and workers carry over, manager values reset per task.")
+    # skill-smdp (§7.2, §7.4)
+    threshold: float = option(12.0, "skill-smdp: centroid threshold d_t (Algorithm 7.1) in learned-distance units (loss 7.11 on random-walk data "
+                              "overestimates MAD about 2x at mad_gamma 0.9: d_t 12 ~ 6 true steps on EmptyGridWorld).", minimum=0.0)
+    mad_updates: int = option(20, "skill-smdp: gradient steps of loss 7.11 on the growing dataset after every episode.", minimum=0)
+    mad_batch: int = option(128, "skill-smdp: pairs per MAD gradient step.", minimum=1)
+    mad_gamma: float = option(0.9, "skill-smdp: gamma of the gamma^d_TD weight of loss 7.11 (0.9 keeps it closer to the shortest d_TD).", minimum=0.0, below=1.0 + 1e-9)

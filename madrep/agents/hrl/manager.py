@@ -1,0 +1,153 @@
+"""The HRL agent of thesis ch. 6 (Algorithm 6.1): a manager over the task SMDP it discovers, DDQN-PER workers.
+
+OGBench-style: ``HRLAgent.create(env, regions, config, seed)``, ``agent.learn(env, steps, on_episode)``
+(act, store, update inside), ``agent.act(obs, state)`` for the greedy hierarchical policy.
+
+Each env step: the running option o picks an action (the exploration option o_z^e acts uniformly
+at random; o_{z,z'} ε-greedily with its worker), the transition is stored for every option of z
+(hindsight relabelled) and one worker takes a DDQN-PER step. An option ends when the region
+changes, after ``option_steps`` steps, or with the episode; its return R (the sum of env rewards
+while it ran) is one sample of eq. 6.3, and so is the segment for o_{z,z'} of the region z' it
+actually reached. A new region adds its exploration option; a new region transition z -> z' adds
+o_{z,z'} and its worker; a terminal state is a region of its own (§6.2.2). After every option the
+manager re-plans by value iteration and picks the next option ε-greedily (ties broken at random).
+"""
+from __future__ import annotations
+
+from typing import Any, Callable, Hashable
+
+import numpy as np
+
+from .smdp import EXPLORE, TaskSMDP
+from .workers import EpsilonGreedy, OptionWorkers
+
+RegionOf = Callable[[np.ndarray, np.ndarray], Hashable]  # (obs, integer state) -> region key
+
+
+def region_key(regions: RegionOf, obs: np.ndarray, state: np.ndarray, terminated: bool) -> tuple[Hashable, bool]:
+    """g(s), or the terminal state itself as a region of its own (§6.2.2)."""
+    if terminated:
+        return ("terminal",) + tuple(int(v) for v in state), True
+    return regions(obs, state), False
+
+
+class HRLAgent:
+    """Manager (task SMDP + value iteration) and workers (one DDQN-PER per option)."""
+
+    def __init__(self, smdp: TaskSMDP, workers: OptionWorkers, regions: RegionOf, cfg: Any, seed: int) -> None:
+        self.smdp, self.workers, self.regions, self.cfg = smdp, workers, regions, cfg
+        self.rng = np.random.default_rng([seed, 3])
+        self.manager_eps = EpsilonGreedy(cfg.manager_eps_decay, cfg.manager_eps_min)
+        self.q = np.zeros(0)
+        self.explore_only = False
+
+    @classmethod
+    def create(cls, env: Any, regions: RegionOf, cfg: Any, seed: int) -> "HRLAgent":
+        return cls(TaskSMDP(), OptionWorkers(env.observation_space, env.action_space.n, cfg, seed), regions, cfg, seed)
+
+    def new_task(self, regions: RegionOf | None = None) -> None:
+        """HRL-TRANSFER: keep the SMDP graph and the workers, reset the manager's values (§6.2.3)."""
+        self.smdp.reset_values()
+        self.manager_eps = EpsilonGreedy(self.cfg.manager_eps_decay, self.cfg.manager_eps_min)
+        self.q = self.smdp.plan(self.cfg.manager_gamma)
+        if regions is not None:
+            self.regions = regions
+
+    # ------------------------------------------------------------------ manager
+    def _region(self, key: Hashable, terminal: bool) -> int:
+        return self.smdp.region(key, terminal)[0]
+
+    def _link(self, z: int, z2: int) -> int:
+        k, new = self.smdp.link(z, z2)
+        if new:
+            self.workers.add_option(k, z, z2)
+        return k
+
+    def choose(self, z: int, greedy: bool = False) -> int:
+        """GETOPTION: ε-greedy over the options of region z on the value-iteration Q (random ties)."""
+        opts = self.smdp.options_of[z]
+        eps = 0.0 if greedy else (1.0 if self.explore_only else self.manager_eps.step())
+        if self.rng.random() < eps:
+            return int(opts[self.rng.integers(len(opts))])
+        q = self.q[opts] if len(self.q) >= self.smdp.n_options else np.zeros(len(opts))
+        best = np.flatnonzero(q >= q.max() - 1e-12)
+        return int(opts[best[self.rng.integers(len(best))]])
+
+    def _act(self, o: int, obs: np.ndarray, greedy: bool) -> int:
+        if self.smdp.dst[o] == EXPLORE:
+            return int(self.rng.integers(self.workers.n_actions))
+        return self.workers.act(o, obs, greedy)
+
+    # ------------------------------------------------------------------ learning
+    def learn(self, env: Any, steps: int, on_episode: Callable[[int, float, int], None] | None = None, *, seed: int = 0) -> None:
+        """Algorithm 6.1 for ``steps`` env steps; ``on_episode(step, return, length)`` after every episode."""
+        cfg, smdp = self.cfg, self.smdp
+        obs, info = env.reset(seed=seed)
+        key, _ = region_key(self.regions, obs, info["state"], False)
+        z = self._region(key, False)
+        self.q = smdp.plan(cfg.manager_gamma)
+        o, ret, t_opt, ep_ret, ep_len = None, 0.0, 0, 0.0, 0
+        for step in range(1, steps + 1):
+            if o is None:
+                o, ret, t_opt = self.choose(z), 0.0, 0
+            a = self._act(o, obs, False)
+            obs2, r, term, trunc, info = env.step(a)
+            key2, is_term = region_key(self.regions, obs2, info["state"], term)
+            z2 = self._region(key2, is_term)
+            self.workers.store(z, obs, a, r, obs2, z2, term)
+            ret += r
+            t_opt += 1
+            ep_ret += r
+            ep_len += 1
+            if z2 != z:
+                k = self._link(z, z2)
+                smdp.record(o, ret)
+                if k != o:
+                    smdp.record(k, ret)
+            elif t_opt >= cfg.option_steps or term or trunc:
+                smdp.record(o, ret)
+            self.workers.train(o if smdp.dst[o] != EXPLORE else self._any_option(z))
+            if z2 != z or t_opt >= cfg.option_steps or term or trunc:
+                o = None
+                self.q = smdp.plan(cfg.manager_gamma)
+            obs, z = obs2, z2
+            if term or trunc:
+                if on_episode is not None:
+                    on_episode(step, ep_ret, ep_len)
+                obs, info = env.reset()
+                key, _ = region_key(self.regions, obs, info["state"], False)
+                z = self._region(key, False)
+                o, ep_ret, ep_len = None, 0.0, 0
+
+    def _any_option(self, z: int) -> int:
+        opts = self.workers.options_in(z)
+        return int(opts[self.rng.integers(len(opts))]) if opts else -1
+
+    # ------------------------------------------------------------------ greedy policy
+    def greedy_episode(self, env: Any, seed: int | None = None) -> tuple[float, int]:
+        """One episode of the greedy manager and greedy workers: (return, length)."""
+        obs, info = env.reset(seed=seed)
+        key, _ = region_key(self.regions, obs, info["state"], False)
+        z = self.smdp.index.get(key)
+        total, n, o, t_opt = 0.0, 0, None, 0
+        while True:
+            if z is None or not self.smdp.options_of[z]:
+                a = int(self.rng.integers(self.workers.n_actions))
+            else:
+                if o is None:
+                    o, t_opt = self.choose(z, greedy=True), 0
+                a = self._act(o, obs, True)
+            obs, r, term, trunc, info = env.step(a)
+            total += r
+            n += 1
+            t_opt += 1
+            if term or trunc:
+                return total, n
+            key2, _ = region_key(self.regions, obs, info["state"], False)
+            z2 = self.smdp.index.get(key2)
+            if z2 != z or t_opt >= self.cfg.option_steps:
+                o = None
+            z = z2
+
+    def option_graph(self) -> dict[str, Any]:
+        return self.smdp.graph()

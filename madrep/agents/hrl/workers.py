@@ -1,0 +1,152 @@
+"""Workers: one Double DQN + PER per option o_{z,z'} (thesis §6.2.2, Table 6.1), with hindsight relabelling.
+
+Option MDP M_{z,z'} (§6.1.2): defined on S_z, reward r_{z,z'}(s, a, s') = r(s, a, s') + 1[g(s') = z'],
+terminating as soon as g(s') != z (or the episode ends). Every transition made in region z is a
+transition of every option of z, so it is stored, relabelled with each option's reward, in every
+one of their replay memories; a new option starts from the region's history. Vector observations
+use an MLP, images the CNN of Table 6.1: CONV(32, 7×7, stride 1) - FC(32) - FC(32).
+"""
+from __future__ import annotations
+
+import copy
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from madrep.agents.common import ObsScale, mlp, seeded
+from madrep.agents.ddqn import DDQNAgent, DDQNConfig
+from madrep.agents.replay import PrioritizedReplayBuffer, ReplayBuffer
+
+
+EVAL_EPS = 0.05  # ε of the "greedy" evaluation of DDQN policies (walls can trap a purely greedy network)
+
+
+def option_reward(env_reward: np.ndarray, next_region: np.ndarray, target: int) -> np.ndarray:
+    """§6.1.2: r_{z,z'}(s, a, s') = r(s, a, s') + 1 if g(s') = z' (the bonus for reaching the target region)."""
+    return np.asarray(env_reward, dtype=np.float32) + (np.asarray(next_region) == target).astype(np.float32)
+
+
+class TableCNN(nn.Module):
+    """Table 6.1's worker network over (C, H, W) uint8 images: CONV1(32, (7, 7), (1, 1)) - FC1(32) - FC2(32) - Q."""
+
+    def __init__(self, obs_shape: tuple[int, ...], n_actions: int) -> None:
+        super().__init__()
+        c, h, w = obs_shape
+        self.conv = nn.Conv2d(c, 32, 7, stride=1, padding=3)
+        self.head = nn.Sequential(nn.ReLU(), nn.Flatten(), nn.Linear(32 * h * w, 32), nn.ReLU(), nn.Linear(32, 32), nn.ReLU(), nn.Linear(32, n_actions))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.head(self.conv(x.float() / 255.0))
+
+
+def make_q_agent(seed: int, obs_space: Any, n_actions: int, cfg: DDQNConfig) -> DDQNAgent:
+    """A DDQN agent with an MLP (vector observations, scaled to [-1, 1]) or Table 6.1's CNN (images)."""
+    shape = tuple(obs_space.shape)
+    with seeded(seed):
+        if len(shape) == 3:
+            q: nn.Module = TableCNN(shape, n_actions)
+        else:
+            q = nn.Sequential(ObsScale(obs_space.low, obs_space.high), *mlp(int(np.prod(shape)), cfg.hidden, n_actions))
+    q_target = copy.deepcopy(q).requires_grad_(False)
+    opt = torch.optim.Adam(q.parameters(), lr=cfg.lr, foreach=True)
+    return DDQNAgent(q, q_target, opt, cfg, n_actions, np.random.default_rng(seed))
+
+
+def ddqn_config(cfg: Any) -> DDQNConfig:
+    """The DDQN config of a worker (and of the flat DDQN-PER baseline) from an AgentConfig."""
+    return DDQNConfig(hidden=tuple(cfg.hidden), lr=cfg.lr, gamma=cfg.gamma, batch_size=cfg.batch_size, buffer_size=cfg.buffer_size,
+                      learning_starts=cfg.learning_starts, tau=cfg.tau, per=True, per_alpha=cfg.per_alpha, per_beta0=cfg.per_beta,
+                      per_beta_steps=max(1, cfg.steps), max_grad_norm=0.0)
+
+
+class EpsilonGreedy:
+    """ε ← max(ε_min, ε · decay) after every action (Table 6.1's ε-greedy decay)."""
+
+    def __init__(self, decay: float, minimum: float, start: float = 1.0) -> None:
+        self.eps, self.decay, self.minimum = float(start), float(decay), float(minimum)
+
+    def step(self) -> float:
+        eps = self.eps
+        self.eps = max(self.minimum, self.eps * self.decay)
+        return eps
+
+
+class Worker:
+    """The DDQN-PER learner of one option o_{z,z'}; ε comes from a schedule shared by all workers."""
+
+    def __init__(self, agent: DDQNAgent, buffer: PrioritizedReplayBuffer, target: int, explore: EpsilonGreedy) -> None:
+        self.agent, self.buffer, self.target = agent, buffer, int(target)
+        self.explore = explore
+        self.rng = agent.rng
+
+    def act(self, obs: np.ndarray, greedy: bool = False) -> int:
+        eps = EVAL_EPS if greedy else self.explore.eps
+        if self.rng.random() < eps:
+            return int(self.rng.integers(self.agent.n_actions))
+        with torch.no_grad():
+            return int(self.agent.q(torch.as_tensor(np.asarray(obs)[None])).argmax(1)[0])
+
+
+class OptionWorkers:
+    """Every option's worker plus the per-region history new options start from."""
+
+    def __init__(self, obs_space: Any, n_actions: int, cfg: Any, seed: int) -> None:
+        self.obs_space, self.n_actions, self.cfg, self.seed = obs_space, int(n_actions), cfg, int(seed)
+        self.dcfg = ddqn_config(cfg)
+        self.obs_shape = tuple(obs_space.shape)
+        self.obs_dtype = obs_space.dtype
+        self.workers: dict[int, Worker] = {}
+        self.region_options: dict[int, list[int]] = {}
+        self.history: dict[int, tuple[ReplayBuffer, np.ndarray]] = {}
+        self.rng = np.random.default_rng([seed, 7])
+        self.n_updates = 0
+        self.explore = EpsilonGreedy(cfg.worker_eps_decay, cfg.eps_min)  # stepped once per env step
+
+    def _buffer(self) -> PrioritizedReplayBuffer:
+        return PrioritizedReplayBuffer(self.cfg.buffer_size, self.obs_shape, obs_dtype=self.obs_dtype, alpha=self.cfg.per_alpha,
+                                       beta0=self.cfg.per_beta, beta_steps=max(1, self.cfg.steps))
+
+    def add_option(self, option: int, region: int, target: int) -> None:
+        """A worker for o_{region,target}, its memory filled from the region's history (relabelled)."""
+        w = Worker(make_q_agent(self.seed * 100_003 + option, self.obs_space, self.n_actions, self.dcfg), self._buffer(), target, self.explore)
+        self.workers[option] = w
+        self.region_options.setdefault(region, []).append(option)
+        if region in self.history:
+            h, nz = self.history[region]
+            n = len(h)
+            if n:
+                idx = np.arange(n)
+                w.buffer.add(h.obs[idx], h.actions[idx], option_reward(h.rewards[idx], nz[idx], target), h.next_obs[idx],
+                             np.maximum(h.terminated[idx], (nz[idx] != region).astype(np.float32)))
+
+    def store(self, region: int, obs: np.ndarray, action: int, reward: float, next_obs: np.ndarray, next_region: int, terminated: bool) -> None:
+        """Store one transition of region ``region`` in the region's history and every option of the region."""
+        if region not in self.history:
+            self.history[region] = (ReplayBuffer(self.cfg.buffer_size, self.obs_shape, obs_dtype=self.obs_dtype),
+                                    np.zeros(self.cfg.buffer_size, dtype=np.int64))
+        self.explore.step()
+        h, nz = self.history[region]
+        slot = h.add(obs[None], np.int64(action), np.float32(reward), next_obs[None], np.float32(terminated))
+        nz[slot] = next_region
+        done = np.float32(terminated or next_region != region)
+        for k in self.region_options.get(region, ()):
+            w = self.workers[k]
+            w.buffer.add(obs[None], np.int64(action), option_reward(np.float32(reward), next_region, w.target), next_obs[None], done)
+
+    def train(self, option: int) -> None:
+        """One DDQN-PER gradient step of the worker of ``option`` (when its memory is large enough)."""
+        w = self.workers.get(option)
+        if w is None or len(w.buffer) < max(self.cfg.learning_starts, 1):
+            return
+        batch = w.buffer.sample(self.cfg.batch_size, self.rng)
+        info = w.agent.update(batch)
+        w.buffer.update_priorities(batch["indices"], info["td_errors"])
+        self.n_updates += 1
+
+    def act(self, option: int, obs: np.ndarray, greedy: bool = False) -> int:
+        return self.workers[option].act(obs, greedy)
+
+    def options_in(self, region: int) -> list[int]:
+        return self.region_options.get(region, [])

@@ -1,0 +1,119 @@
+"""Hierarchical agents (thesis ch. 6, 7): SMDP value iteration, option graphs, HRL vs flat Q-learning, CLI."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from madrep.agents.configs import AgentConfig
+
+
+def test_value_iteration_on_a_hand_built_smdp():
+    from madrep.agents.hrl.smdp import EXPLORE, smdp_reward, value_iteration
+
+    # regions 0 -> 1 -> 2 (terminal), a shortcut 0 -> 2 paying 0.5, an exploration option in 0
+    src, dst = np.array([0, 1, 0, 0]), np.array([1, 2, 2, EXPLORE])
+    r = smdp_reward(np.array([0.0, 3.0, 1.0, 0.0]), np.array([2, 3, 2, 0]))  # eq. 6.3: means 0, 1, 0.5, 0 (unseen)
+    assert r.tolist() == [0.0, 1.0, 0.5, 0.0]
+    q, v = value_iteration(src, dst, r, np.array([False, False, True]), 3, gamma=0.9)
+    assert q == pytest.approx([0.9, 1.0, 0.5, 0.0])
+    assert v == pytest.approx([0.9, 1.0, 0.0])
+
+
+def test_task_smdp_grows_and_resets():
+    from madrep.agents.hrl.smdp import TaskSMDP
+
+    m = TaskSMDP()
+    a, _ = m.region(7)
+    b, new = m.region(("terminal", 3, 3, 0), terminal=True)
+    k, _ = m.link(a, b)
+    m.record(k, 1.0)
+    assert new and m.n_options == 2 and m.plan(0.95)[k] == pytest.approx(1.0)
+    m.reset_values()
+    assert m.plan(0.95)[k] == 0.0 and m.graph()["edges"] == [[0, 1]]
+
+
+def _region_adjacency(env_id: str) -> set[tuple[int, int]]:
+    import madrep.envs as E
+
+    env = E.make(env_id).unwrapped
+    g = E.exact_mad(env_id)
+    lab = env.room_labels(g.states)
+    s, t = g.adjacency.nonzero()
+    live = ~g.terminal[s] & ~g.terminal[t]
+    return {(int(a), int(b)) for a, b in zip(lab[s[live]], lab[t[live]]) if a != b}
+
+
+@pytest.fixture(scope="module")
+def four_rooms_runs(tmp_path_factory):
+    from madrep.train.agent import train_agent
+
+    root = tmp_path_factory.mktemp("hrl")
+    light = dict(steps=4000, seed=0, batch_size=32, hidden=(32, 32))
+    hrl = train_agent("FourRooms-v0", root / "hrl", AgentConfig(agent="hrl", partition="known", **light))
+    q = train_agent("FourRooms-v0", root / "q", AgentConfig(agent="q", **light))
+    return hrl, q
+
+
+def test_option_graph_matches_region_adjacency(four_rooms_runs):
+    hrl, _ = four_rooms_runs
+    graph = json.loads((hrl.path / "option_graph.json").read_text())
+    keys = {r["id"]: r["key"] for r in graph["regions"]}
+    term = {r["id"] for r in graph["regions"] if r["terminal"]}
+    found = {(keys[a], keys[b]) for a, b in graph["edges"] if b not in term}
+    assert found == _region_adjacency("FourRooms-v0")  # the 8 directed doorways of the four rooms
+    assert len(found) == 8 and len(term) == 1
+
+
+def test_hrl_solves_four_rooms_where_flat_q_learning_does_not(four_rooms_runs):
+    from madrep.load import load_agent_run
+
+    hrl, q = (load_agent_run(r.path) for r in four_rooms_runs)
+    assert hrl.curve["step"][-1] <= 4000 and q.curve["step"][-1] <= 4000
+    assert hrl.curve["return"][-5:].mean() >= 0.8  # solved within 4000 steps (measured: the last 8 episodes all reach the goal)
+    assert q.curve["return"].sum() == 0.0  # flat ε-greedy Q-learning never reaches the goal in the same budget
+
+
+def test_eval_agents_report(four_rooms_runs, tmp_path):
+    from madrep.cli import main
+
+    hrl, q = four_rooms_runs
+    rep = tmp_path / "r.json"
+    assert main(["eval", "agents", str(hrl.path), str(q.path), "--report", str(rep), "--window", "5", "--plots", str(tmp_path / "p")]) == 0
+    r = json.loads(rep.read_text())
+    assert set(r) == {"hrl", "q"} and r["q"]["n_seeds_reached"] == 0 and r["q"]["steps_to_threshold"] == 4000
+    assert r["hrl"]["n_seeds_reached"] == 1 and r["hrl"]["steps_to_threshold"] < 4000 and r["hrl"]["shortest_path_length"] == 20
+    assert (tmp_path / "p" / "curves.png").stat().st_size > 1000
+    one = tmp_path / "one.json"
+    assert main(["eval", "agents", str(q.path), "--report", str(one)]) == 0
+    assert json.loads(one.read_text())["n_seeds"] == 1  # one agent: flat report
+
+
+def test_train_partition_run_and_one_loader(tmp_path):
+    from _partition_helpers import four_rooms_dataset, four_rooms_embedding
+    from madrep.cli import main
+    from madrep.data import load_dataset
+    from madrep.load import load_partition
+
+    out = tmp_path / "part"
+    assert main(["train-partition", str(four_rooms_dataset()), "--embedding", str(four_rooms_embedding()), "--threshold", "4", "--out", str(out)]) == 0
+    cfg = json.loads((out / "config.json").read_text())
+    assert cfg["kind"] == "partition" and cfg["embedding"]["path"] == str(four_rooms_embedding().resolve())
+    g = load_partition(out)
+    obs = load_dataset(four_rooms_dataset()).observations[:500]
+    z = g(obs)
+    assert z.shape == (500,) and 2 <= g.n_regions and z.max() < g.n_regions and g(obs[0]) == z[0]
+    # the agent runs on it, recording where its partition came from
+    rc = main(["train-agent", "--agent", "hrl", "--env", "FourRooms-v0", "--partition", str(out), "--steps", "300", "--batch-size", "16",
+               "--out", str(tmp_path / "a")])
+    assert rc == 0
+    a = json.loads((tmp_path / "a" / "config.json").read_text())
+    assert a["partition_kind"] == "mad_centroids" and a["partition_from"]["embedding"]["path"] == cfg["embedding"]["path"]
+
+
+def test_bad_partition_is_one_line(tmp_path, capsys):
+    from _partition_helpers import one_line_error
+
+    msg = one_line_error(capsys, ["train-agent", "--agent", "hrl", "--env", "FourRooms-v0", "--steps", "10", "--out", str(tmp_path / "x")])
+    assert "--partition" in msg
