@@ -117,3 +117,35 @@ def test_bad_partition_is_one_line(tmp_path, capsys):
 
     msg = one_line_error(capsys, ["train-agent", "--agent", "hrl", "--env", "FourRooms-v0", "--steps", "10", "--out", str(tmp_path / "x")])
     assert "--partition" in msg
+
+
+def test_option_and_centroid_rewards():
+    from madrep.agents.hrl.workers import option_reward
+    from madrep.agents.skill_smdp import centroid_reward
+
+    assert option_reward(np.array([0.0, 1.0, 0.0]), np.array([2, 2, 5]), 2).tolist() == [1.0, 2.0, 0.0]  # env reward + 1 in z'
+    assert centroid_reward(np.array([0, 3, 3]), np.array([3, 3, 1])).tolist() == [-1.0, 0.0, -1.0]  # eq. 7.14
+
+
+def test_sil_loss_by_hand():
+    import torch
+
+    from madrep.agents.sil import sil_loss
+
+    loss, adv = sil_loss(torch.log(torch.tensor([0.5, 0.25])), torch.tensor([0.2, 1.0]), torch.tensor([1.0, 0.5]), torch.ones(2), 0.01)
+    # only the first sample has R > V: (R - V)+ = 0.8; loss = mean(-log 0.5 * 0.8 + 0.01 * 0.5 * 0.64, 0)
+    assert adv.tolist() == pytest.approx([0.8, 0.0])
+    assert float(loss) == pytest.approx((np.log(2) * 0.8 + 0.0032) / 2, rel=1e-5)
+
+
+@pytest.mark.parametrize("agent", ["skill-smdp", "sil", "ddqn-per"])
+def test_small_agents_run(agent, tmp_path):
+    from madrep.load import load_agent_run
+    from madrep.train.agent import train_agent
+
+    run = train_agent("KeyDoorGridWorld-v0", tmp_path / agent, AgentConfig(agent=agent, steps=600, seed=0, batch_size=16, learning_starts=50))
+    r = load_agent_run(run.path)
+    assert len(r.curve["step"]) == 6 and r.curve["length"].tolist() == [100.0] * 6  # 100-step episodes, none solved by chance
+    assert r.summary["shortest_path_length"] == 21  # (1,1) -> key (8,8) -> door (8,1): 14 + 7
+    if agent == "skill-smdp":  # centroids placed online once d_MAD has been trained, options between their regions
+        assert len(r.option_graph["regions"]) >= 2 and len(r.option_graph["edges"]) >= 1

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 from madrep.config import option
 
-AGENTS = ("q", "skill-smdp", "hrl", "hrl-transfer", "ddqn-per")
+AGENTS = ("q", "skill-smdp", "hrl", "hrl-transfer", "ddqn-per", "sil")
 
 
 @dataclass
@@ -23,7 +23,7 @@ class AgentConfig:
     ddqn-per: the flat baseline with the workers' hyper-parameters (Table 6.2: "same as worker").
     """
 
-    agent: str = option("hrl", "Agent: q (flat tabular Q-learning) | skill-smdp (ch. 7) | hrl | hrl-transfer (ch. 6) | ddqn-per (flat).", choices=AGENTS)
+    agent: str = option("hrl", "Agent: q (flat tabular Q-learning) | skill-smdp (ch. 7) | hrl | hrl-transfer (ch. 6) | ddqn-per | sil (flat).", choices=AGENTS)
     steps: int = option(20_000, "Environment steps (the thesis runs 100000 iterations).", minimum=1)
     seed: int = option(0, "Seed: same seed, same result on CPU.")
     partition: str = option("", "hrl: a train-partition or train-compression run giving g(obs) -> region, or 'known' for the world's own rooms / has-key flag (an oracle).")
@@ -52,10 +52,19 @@ class AgentConfig:
     # hrl-transfer (§6.2.3)
     pretrain_env: str = option("NineRooms0-v0", "hrl-transfer: reward-free world the options are pretrained on.")
     pretrain_steps: int = option(20_000, "hrl-transfer: pretraining steps (manager explores only).", minimum=0)
-    tasks: str = option("NineRooms1-v0,NineRooms2-v0", "hrl-transfer: tasks solved before --env, in order, --steps each; the SMDP and workers carry over, manager values reset per task.")
+    tasks: str = option("NineRooms1-v0,NineRooms2-v0", "hrl-transfer: tasks solved before --env, in order; the SMDP and workers carry over, manager values reset per task.")
+    task_steps: int = option(0, "hrl-transfer: env steps on each earlier task (0: --steps).", minimum=0)
     # skill-smdp (§7.2, §7.4)
     threshold: float = option(12.0, "skill-smdp: centroid threshold d_t (Algorithm 7.1) in learned-distance units (loss 7.11 on random-walk data "
                               "overestimates MAD about 2x at mad_gamma 0.9: d_t 12 ~ 6 true steps on EmptyGridWorld).", minimum=0.0)
     mad_updates: int = option(20, "skill-smdp: gradient steps of loss 7.11 on the growing dataset after every episode.", minimum=0)
     mad_batch: int = option(128, "skill-smdp: pairs per MAD gradient step.", minimum=1)
     mad_gamma: float = option(0.9, "skill-smdp: gamma of the gamma^d_TD weight of loss 7.11 (0.9 keeps it closer to the shortest d_TD).", minimum=0.0, below=1.0 + 1e-9)
+    # sil (Oh et al. 2018; Tables 5.1, 6.2)
+    sil_lr: float = option(7e-4, "sil: Adam learning rate (Table 5.1).", minimum=1e-12)
+    sil_n_steps: int = option(6, "sil: A2C steps per iteration (Table 5.1).", minimum=1)
+    sil_entropy: float = option(0.01, "sil: entropy regularisation alpha (Table 5.1).", minimum=0.0)
+    sil_updates: int = option(4, "sil: SIL updates per iteration M (Table 5.1).", minimum=0)
+    sil_batch: int = option(512, "sil: SIL batch size (Table 5.1).", minimum=1)
+    sil_value_weight: float = option(0.01, "sil: SIL value-loss weight beta^sil (Table 5.1).", minimum=0.0)
+    sil_buffer: int = option(10_000, "sil: SIL replay capacity (Table 5.1).", minimum=1)

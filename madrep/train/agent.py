@@ -72,6 +72,10 @@ def build_agent(name: str, env: Any, cfg: AgentConfig, seed: int, regions: Any =
         from madrep.agents.hrl.manager import HRLAgent
 
         return HRLAgent.create(env, regions, cfg, seed)
+    if name == "sil":
+        from madrep.agents.sil import SILAgent
+
+        return SILAgent.create(env, cfg, seed)
     if name == "skill-smdp":
         from madrep.agents.skill_smdp import SkillSMDP
 
@@ -160,6 +164,6 @@ def _transfer_phases(agent: Any, cfg: AgentConfig, env_kwargs: dict | None, env_
     for i, task in enumerate(t for t in cfg.tasks.split(",") if t.strip()):
         agent.new_task()
         ep: list[float] = []
-        agent.learn(make_world(task.strip()), cfg.steps, lambda s, r, n: ep.append(r), seed=cfg.seed + 2000 + i)
+        agent.learn(make_world(task.strip()), cfg.task_steps or cfg.steps, lambda s, r, n: ep.append(r), seed=cfg.seed + 2000 + i)
         out[f"task_{task.strip()}_mean_return"] = round(float(np.mean(ep)), 4) if ep else 0.0
     return out

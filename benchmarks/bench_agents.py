@@ -1,0 +1,40 @@
+"""Environment steps per second of every train-agent agent (one torch thread).
+
+Usage: python benchmarks/bench_agents.py [--steps N] [--partition RUN]
+Without --partition the HRL agent uses the world's known rooms (``--partition known``); the cost
+of a learned partition is one network call per distinct observation (memoised).
+"""
+from __future__ import annotations
+
+import argparse
+import time
+
+import torch
+
+from madrep.agents.configs import AgentConfig
+from madrep.train.agent import build_agent, make_world, region_function
+
+CASES = [("q", "EmptyGridWorld-v0"), ("skill-smdp", "EmptyGridWorld-v0"), ("ddqn-per", "NineRooms3-v0"), ("hrl", "NineRooms3-v0")]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--steps", type=int, default=3000)
+    ap.add_argument("--partition", default="known")
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    print(f"{'agent':12s} {'env':20s} {'steps':>7s} {'env steps/s':>12s}")
+    for name, env_id in CASES:
+        env = make_world(env_id)
+        steps = args.steps * (10 if name == "q" else 1)
+        cfg = AgentConfig(agent=name, steps=steps, partition=args.partition)
+        regions = region_function(args.partition, env)[0] if name == "hrl" else None
+        agent = build_agent(name, env, cfg, 0, regions)
+        t0 = time.perf_counter()
+        agent.learn(env, steps, None, seed=0)
+        dt = time.perf_counter() - t0
+        print(f"{name:12s} {env_id:20s} {steps:7d} {steps / dt:12.1f}")
+
+
+if __name__ == "__main__":
+    main()
