@@ -122,6 +122,7 @@ def train_agent(env_id: str, out: str | os.PathLike, config: AgentConfig | None 
         agent.new_task(regions)
     agent.learn(env, cfg.steps, on_episode, seed=cfg.seed)
     wall = time.perf_counter() - t0
+    total = cfg.steps + (extra.get("pretrain_steps", 0) + extra.get("task_steps", 0) if cfg.agent == "hrl-transfer" else 0)
     g_ret, g_len = final_evaluation(agent, make_world(env_id, env_kwargs), cfg.seed + 1)
     with atomic_path(run / CURVE) as tmp, open(tmp, "w", newline="") as f:
         w = csv.writer(f)
@@ -135,7 +136,7 @@ def train_agent(env_id: str, out: str | os.PathLike, config: AgentConfig | None 
         "mean_return_last_100": round(float(rets[-100:].mean()), 6) if len(rets) else 0.0,
         "greedy_return": g_ret, "greedy_length": g_len, "shortest_path_length": shortest_path_length(env_id, env_kwargs),
         "n_regions": len(graph["regions"]), "n_options": len(graph["options"]),
-        "wall_s": round(wall, 2), "env_steps_per_s": round(cfg.steps / max(wall, 1e-9), 1), **extra,
+        "wall_s": round(wall, 2), "total_env_steps": total, "env_steps_per_s": round(total / max(wall, 1e-9), 1), **extra,
     }
     run.write_summary(summary)
     return run
@@ -161,9 +162,11 @@ def _transfer_phases(agent: Any, cfg: AgentConfig, env_kwargs: dict | None, env_
         agent.learn(pre, cfg.pretrain_steps, None, seed=cfg.seed + 1000)
         agent.explore_only = False
         out["pretrain_options"] = agent.smdp.n_options
+        out["pretrain_steps"] = cfg.pretrain_steps
     for i, task in enumerate(t for t in cfg.tasks.split(",") if t.strip()):
         agent.new_task()
         ep: list[float] = []
         agent.learn(make_world(task.strip()), cfg.task_steps or cfg.steps, lambda s, r, n: ep.append(r), seed=cfg.seed + 2000 + i)
         out[f"task_{task.strip()}_mean_return"] = round(float(np.mean(ep)), 4) if ep else 0.0
+        out["task_steps"] = out.get("task_steps", 0) + (cfg.task_steps or cfg.steps)
     return out
