@@ -1,15 +1,16 @@
 #!/usr/bin/env bash
 # Thesis Figs 6.5, 6.6 (HRL / HRL-TRANSFER vs DDQN-PER on KeyDoor, NineRooms2, NineRooms3) and Figs 7.4, 7.5
 # (Skill-SMDP vs FLAT on EmptyGridWorld, KeyDoorGridWorld), at the budgets set below (the thesis: 100000 steps x 5 seeds).
-# Usage: bash benchmarks/hrl_experiments.sh [OUT_DIR] [GROUP ...]   groups: partitions keydoor nine3 ch7 nine2
-# Budgets: SEEDS_KD, STEPS_KD, SEEDS_NR, STEPS_NR, STEPS_TASK, STEPS_PRE, SEEDS_CH7, STEPS_EMPTY, STEPS_KDGW.
+# Usage: bash benchmarks/hrl_experiments.sh [OUT_DIR] [GROUP ...]   groups: partitions keydoor nine3 ch7 nine2 sil
+# Budgets: SEEDS_KD, STEPS_KD, SEEDS_NR, STEPS_NR (NineRooms3), STEPS_TASK, STEPS_PRE, SEEDS_NR2, STEPS_NR2, SEEDS_CH7, STEPS_EMPTY, STEPS_KDGW.
 set -euo pipefail
 OUT=${1:-runs/hrl}; shift || true
-GROUPS_=${*:-partitions keydoor nine3 ch7 nine2}
+GROUPS_=${*:-partitions keydoor nine3 ch7 nine2 sil}
 M=${MADREP:-madrep}
 mkdir -p "$OUT"
 SEEDS_KD=${SEEDS_KD:-5}; STEPS_KD=${STEPS_KD:-6000}
 SEEDS_NR=${SEEDS_NR:-3}; STEPS_NR=${STEPS_NR:-15000}; STEPS_TASK=${STEPS_TASK:-3000}; STEPS_PRE=${STEPS_PRE:-5000}
+SEEDS_NR2=${SEEDS_NR2:-2}; STEPS_NR2=${STEPS_NR2:-10000}
 SEEDS_CH7=${SEEDS_CH7:-2}; STEPS_EMPTY=${STEPS_EMPTY:-15000}; STEPS_KDGW=${STEPS_KDGW:-10000}
 
 agent() {  # agent env seed steps out [options...]
@@ -41,8 +42,15 @@ ch7)  # Figs 7.4, 7.5
   for s in $(seq 0 $((SEEDS_CH7 - 1))); do agent skill-smdp KeyDoorGridWorld-v0 $s $STEPS_KDGW "$OUT/kdgw-skill-$s"; agent q KeyDoorGridWorld-v0 $s $STEPS_KDGW "$OUT/kdgw-flat-$s"; done
   $M eval agents "$OUT"/kdgw-skill-? "$OUT"/kdgw-flat-? --report "$OUT/kdgw.json" --plots "$OUT/plots-kdgw" ;;
 nine2)  # Fig. 6.6 middle
-  for s in $(seq 0 $((SEEDS_NR - 1))); do agent hrl NineRooms2-v0 $s $STEPS_NR "$OUT/nr2-hrl-$s" --partition "$OUT/comp-nine"; done
-  for s in $(seq 0 $((SEEDS_NR - 1))); do agent ddqn-per NineRooms2-v0 $s $STEPS_NR "$OUT/nr2-ddqn-$s"; done
+  for s in $(seq 0 $((SEEDS_NR2 - 1))); do agent hrl NineRooms2-v0 $s $STEPS_NR2 "$OUT/nr2-hrl-$s" --partition "$OUT/comp-nine"; done
+  for s in $(seq 0 $((SEEDS_NR2 - 1))); do agent ddqn-per NineRooms2-v0 $s $STEPS_NR2 "$OUT/nr2-ddqn-$s"; done
   $M eval agents "$OUT"/nr2-hrl-? "$OUT"/nr2-ddqn-? --report "$OUT/nine2.json" --plots "$OUT/plots-nine2" ;;
+sil)  # the SIL baseline of Figs 6.5, 6.6 (then every comparison again, with it)
+  for s in $(seq 0 $((SEEDS_KD - 1))); do agent sil KeyDoor-v0 $s $STEPS_KD "$OUT/kd-sil-$s"; done
+  for s in $(seq 0 $((SEEDS_NR - 1))); do agent sil NineRooms3-v0 $s $STEPS_NR "$OUT/nr3-sil-$s"; done
+  for s in $(seq 0 $((SEEDS_NR2 - 1))); do agent sil NineRooms2-v0 $s $STEPS_NR2 "$OUT/nr2-sil-$s"; done
+  $M eval agents "$OUT"/kd-hrl-? "$OUT"/kd-ddqn-? "$OUT"/kd-sil-? --report "$OUT/keydoor.json" --plots "$OUT/plots-keydoor"
+  $M eval agents "$OUT"/nr3-hrl-? "$OUT"/nr3-ddqn-? "$OUT"/nr3-transfer-? "$OUT"/nr3-sil-? --report "$OUT/nine3.json" --plots "$OUT/plots-nine3"
+  $M eval agents "$OUT"/nr2-hrl-? "$OUT"/nr2-ddqn-? "$OUT"/nr2-sil-? --report "$OUT/nine2.json" --plots "$OUT/plots-nine2" ;;
 *) echo "unknown group $g" >&2; exit 2 ;;
 esac; done
