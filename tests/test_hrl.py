@@ -149,3 +149,10 @@ def test_small_agents_run(agent, tmp_path):
     assert r.summary["shortest_path_length"] == 21  # (1,1) -> key (8,8) -> door (8,1): 14 + 7
     if agent == "skill-smdp":  # centroids placed online once d_MAD has been trained, options between their regions
         assert len(r.option_graph["regions"]) >= 2 and len(r.option_graph["edges"]) >= 1
+
+
+def test_agent_bad_input_is_one_line(tmp_path, capsys):
+    from _partition_helpers import one_line_error
+
+    assert "grid world" in one_line_error(capsys, ["train-agent", "--agent", "q", "--env", "MountainCarGoal-v0", "--steps", "10", "--out", str(tmp_path / "m")])
+    assert "no such run directory" in one_line_error(capsys, ["eval", "agents", str(tmp_path / "missing")])
