@@ -198,7 +198,7 @@ def test_eval_mad_continuous_bad_input(tmp_path, capsys):
 
 def test_stitch_loss_by_hand():
     """Stitch.loss = loss_graph on targets / target_scale: (d - t)^2 / t, d^2 where t = 0, far push where no path."""
-    from madrep.train.losses import loss_graph
+    from madrep.losses import loss_graph
     from madrep.train.stitch import graph_asymmetry
 
     d = torch.tensor([2.0, 1.0, 0.5, 3.0])
@@ -215,7 +215,7 @@ def test_stitch_loss_by_hand():
 
 def test_stitch_objective_loss_is_the_graph_loss_on_scaled_targets():
     from madrep.models import build_mad_net
-    from madrep.train.losses import loss_graph
+    from madrep.losses import loss_graph
     from madrep.train.objectives import DataFacts, PairModel
     from madrep.train.stitch import Stitch
 

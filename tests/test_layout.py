@@ -13,6 +13,7 @@ FORBIDDEN = {
     "data": ("madrep.models", "madrep.train", "madrep.eval", "madrep.cli", "madrep.load"),
     "envs": ("madrep.models", "madrep.train", "madrep.eval", "madrep.cli", "madrep.load"),
     "algorithms": ("madrep.train", "madrep.eval", "madrep.cli"),
+    "agents": ("madrep.train", "madrep.eval", "madrep.cli", "madrep.experiments"),
 }
 
 

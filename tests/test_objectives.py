@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from madrep.errors import BadInput
-from madrep.train.losses import loss_graph, loss_thesis_ch7, loss_thesis_ch8, penalty_one_step, qrl_objective
+from madrep.losses import loss_graph, loss_thesis_ch7, loss_thesis_ch8, penalty_one_step, qrl_objective
 from madrep.train.objectives import OBJECTIVES, Objective, canonical, objective_names, register
 
 

@@ -28,7 +28,7 @@ from madrep.agents.ddqn import ddqn_target
 from madrep.agents.flat import greedy_random_ties
 from madrep.models.encoders import default_bins
 from madrep.models.madnet import build_mad_net
-from madrep.train.losses import loss_thesis_ch7
+from madrep.losses import loss_thesis_ch7
 
 MAX_OPTIONS = 512
 

@@ -22,7 +22,7 @@ import torch
 from madrep.algorithms.min_time import cell_index, forward_search
 from madrep.data.neighbours import step_scale
 
-from .losses import loss_graph
+from madrep.losses import loss_graph
 from .objectives import Objective, PairModel, register, scale_encoder_output
 
 UNREACHED = np.iinfo(np.uint16).max  # target tables are uint16 steps; this marks "never reached"

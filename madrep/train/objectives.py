@@ -2,7 +2,7 @@
 
 An objective decides which pairs of observations a training step sees and the loss on them; the
 trainer (``mad_embedding.train_embedding``) owns the network, the optimiser, checkpoints and
-logging. The losses themselves are equations in ``losses.py``.
+logging. The losses themselves are equations in ``madrep.losses``.
 
 Adding an objective is one class::
 
@@ -47,7 +47,7 @@ from madrep.data.neighbours import drift_fraction
 from madrep.device import as_tensor
 from madrep.errors import BadInput
 
-from .losses import loss_graph, loss_thesis_ch7, loss_thesis_ch8, qrl_objective
+from madrep.losses import loss_graph, loss_thesis_ch7, loss_thesis_ch8, qrl_objective
 
 if TYPE_CHECKING:
     from .mad_embedding import EmbeddingConfig

@@ -13,7 +13,7 @@ import torch
 
 from madrep.data.neighbours import StitchPairSampler, stitch_graph
 
-from .losses import loss_graph
+from madrep.losses import loss_graph
 from .objectives import DataFacts, Objective, PairModel, register, scale_encoder_output
 
 if TYPE_CHECKING:
