@@ -168,7 +168,7 @@ def test_auto_keeps_td_regression_on_wide_continuous_states(tmp_path):
 
 def test_stitch_finalize_rescales_to_steps():
     from madrep.models import build_mad_net
-    from madrep.train.objectives import Stitch
+    from madrep.train.stitch import Stitch
 
     arch = {"obs_shape": [2], "encoder": "mlp", "dim": 8, "hidden": 16, "layers": 1, "bins": 0, "head": "l1",
             "head_groups": 1, "head_alpha": 0.75, "live": [True, True], "scale": 1.0}

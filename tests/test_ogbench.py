@@ -160,6 +160,8 @@ def _point_planner(search: str, **kw):
         model.out.weight.copy_(0.2 * torch.tensor([[1.0, -1, 0, 0], [0, 0, 1, -1]]))
 
     class _L1:
+        device = torch.device("cpu")
+
         def distance_t(self, zs, zg):
             return (zs - zg).abs().sum(-1)
 

@@ -28,6 +28,8 @@ from madrep.envs.ogbench_maze import (GOAL_TOL, MAZE_UNIT, add_noise, next_cell_
                                       vertex_cells)
 from madrep.errors import BadInput
 
+from .pointmaze import fixed_length_dataset
+
 POINT_RADIUS = 0.7  # the point's sphere (ogbench/locomaze/assets/point.xml)
 # OGBench's sizes: (episodes, rows per episode) by (maze, dataset type)
 SIZES = {("giant", "navigate"): (500, 2001), ("medium", "navigate"): (1000, 1001), ("large", "navigate"): (1000, 1001)}
@@ -78,7 +80,6 @@ def collect_ogbench(env_id: str, episodes: int | None = None, steps: int | None 
     import mujoco
     from tqdm import tqdm
 
-    from madrep.data import Dataset
 
     maze, kind, _ = parse_id(env_id)
     if kind is None:
@@ -146,14 +147,8 @@ def collect_ogbench(env_id: str, episodes: int | None = None, steps: int | None 
             bar.update(b)
     bar.close()
     env.close()
-    n = episodes * steps
-    return Dataset(
-        observations=obs_all.reshape(-1, 2), actions=act_all.reshape(-1, 2), rewards=np.zeros(n, np.float32),
-        terminations=np.zeros(n, bool), truncations=np.tile(np.arange(steps) == steps - 1, episodes),
-        step_offsets=np.arange(episodes + 1, dtype=np.int64) * steps,
-        metadata={"policy": "ogbench", "ogbench_dataset_type": kind, "maze": maze, "noise": noise, "seed": seed,
-                  "mujoco_step_fraction": n_mujoco / max(n, 1)},
-    )
+    return fixed_length_dataset(obs_all, act_all, {"policy": "ogbench", "ogbench_dataset_type": kind, "maze": maze, "noise": noise,
+                                                   "seed": seed, "mujoco_step_fraction": n_mujoco / max(episodes * steps, 1)})
 
 
 def collect_ogbench_dataset(env_id: str, episodes: int | None, out: Any, *, seed: int, format: str, max_steps: int | None,

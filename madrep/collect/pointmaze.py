@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from madrep.data.dataset import Dataset
 from madrep.envs.pointmaze import as_maze_map, bfs_next_cell, cell_maze
 from madrep.errors import BadInput
 
@@ -36,7 +37,6 @@ def collect_point_maze(maze: Any, policy: str, episodes: int, steps: int, *, see
     Returns a :class:`madrep.data.Dataset` of (x, y) observations, float32 actions, zero rewards, every
     episode truncated.
     """
-    from madrep.data import Dataset
 
     if policy not in POLICIES:
         raise BadInput(f"--policy: unknown point-maze policy {policy!r} (choose from {', '.join(POLICIES)})")
@@ -77,12 +77,19 @@ def collect_point_maze(maze: Any, policy: str, episodes: int, steps: int, *, see
             act_all[batch, t] = a
     for env in envs:
         env.close()
+    return fixed_length_dataset(obs_all, act_all, {"policy": f"pointmaze-{policy}", "maze_map": as_maze_map(maze), "noise": noise,
+                                                   "seed": seed, **(metadata or {})})
+
+
+def fixed_length_dataset(obs_all: np.ndarray, act_all: np.ndarray, metadata: dict) -> Dataset:
+    """A Dataset of E episodes of T steps from (E, T + 1, d) observations and (E, T, k) actions: no
+    reward, no termination, each episode truncated at its last step."""
+    episodes, steps = act_all.shape[:2]
     n = episodes * steps
     return Dataset(
-        observations=obs_all.reshape(-1, 2), actions=act_all.reshape(-1, 2), rewards=np.zeros(n, np.float32),
+        observations=obs_all.reshape(n + episodes, -1), actions=act_all.reshape(n, -1), rewards=np.zeros(n, np.float32),
         terminations=np.zeros(n, bool), truncations=np.tile(np.arange(steps) == steps - 1, episodes),
-        step_offsets=np.arange(episodes + 1, dtype=np.int64) * steps,
-        metadata={"policy": f"pointmaze-{policy}", "maze_map": as_maze_map(maze), "noise": noise, "seed": seed, **(metadata or {})},
+        step_offsets=np.arange(episodes + 1, dtype=np.int64) * steps, metadata=metadata,
     )
 
 

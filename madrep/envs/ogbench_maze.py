@@ -21,6 +21,8 @@ import numpy as np
 
 from madrep.errors import BadInput
 
+from .pointmaze import LARGE_MAZE, MEDIUM_MAZE
+
 MAZE_UNIT = 4.0
 OFFSET = 4.0
 GOAL_TOL = 1.0  # point mazes: success within 1.0 of the goal (OGBench's _goal_tol for 'point')
@@ -29,27 +31,8 @@ EVAL_EPISODES = 50  # per task: OGBench's reference runs (impls/hyperparameters.
 FRAME = (-OFFSET, MAZE_UNIT, -OFFSET, MAZE_UNIT)  # (x0, sx, y0, sy) of madrep.envs.pointmaze.cell_maze
 
 MAPS: dict[str, list[list[int]]] = {
-    "medium": [
-        [1, 1, 1, 1, 1, 1, 1, 1],
-        [1, 0, 0, 1, 1, 0, 0, 1],
-        [1, 0, 0, 1, 0, 0, 0, 1],
-        [1, 1, 0, 0, 0, 1, 1, 1],
-        [1, 0, 0, 1, 0, 0, 0, 1],
-        [1, 0, 1, 0, 0, 1, 0, 1],
-        [1, 0, 0, 0, 1, 0, 0, 1],
-        [1, 1, 1, 1, 1, 1, 1, 1],
-    ],
-    "large": [
-        [1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1],
-        [1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 0, 1],
-        [1, 0, 1, 1, 0, 1, 0, 1, 0, 1, 0, 1],
-        [1, 0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 1],
-        [1, 0, 1, 1, 1, 1, 0, 1, 1, 1, 0, 1],
-        [1, 0, 0, 1, 0, 1, 0, 0, 0, 0, 0, 1],
-        [1, 1, 0, 1, 0, 1, 0, 1, 0, 1, 1, 1],
-        [1, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0, 1],
-        [1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1],
-    ],
+    "medium": MEDIUM_MAZE,  # the same maps as gymnasium-robotics'
+    "large": LARGE_MAZE,
     "giant": [
         [1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1],
         [1, 0, 1, 0, 0, 0, 0, 0, 0, 1, 1, 0, 0, 0, 0, 1],
