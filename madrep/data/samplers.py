@@ -162,7 +162,7 @@ def observation_ids(observations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def aggregate_observations(
     dataset: Dataset, scale: np.ndarray, factors: tuple[float, ...] = (1.5, 2, 3, 4, 6, 8, 12, 16, 24, 32, 48, 64),
-    max_dim: int = 8, min_moving: float = 0.3, neighbours: int = 8, max_spread: float = 0.6,
+    max_dim: int = 8, min_moving: float = 0.3, neighbours: int = 8, max_spread: float = 0.6, max_groups: float = 0.25,
 ) -> tuple[np.ndarray, dict] | None:
     """Group noisy observations of one state (no exact repeats) by density connectivity.
 
@@ -171,8 +171,10 @@ def aggregate_observations(
     connected components are the groups. eps is chosen among
     ``factors`` x the median nearest-neighbour distance: the smallest whose neighbours on both
     sides change the number of groups by less than 3 % (else the most stable one) (observations of one state form dense blobs separated by gaps wider than the noise). Returns
-    (group id of every observation, info) or None when no grouping is credible: more than half
-    as many groups as observations, fewer than ``min_moving`` of the transitions leave their group
+    (group id of every observation, info) or None when no grouping is credible: more than
+    ``max_groups`` as many groups as observations (fewer than 4 observations a state on average;
+    OGBench's pointmaze-medium-stitch data, continuous, gave 418 705 groups of 1 001 000 with
+    ``max_groups`` 0.5, and the graph objective then scored Pearson 0.939 against 0.993 for stitch), fewer than ``min_moving`` of the transitions leave their group
     or a root-mean-square distance of members to their group's centre above ``max_spread`` steps
     (then a group spans several states), or observations of more than ``max_dim`` coordinates.
     """
@@ -212,7 +214,7 @@ def aggregate_observations(
     spread = float(np.sqrt(np.mean(np.sum((x - centre[labels]) ** 2, axis=1))))
     info = {"eps": base * f, "eps_factor": f, "n_groups": int(n), "moving_fraction": moving, "spread": spread,
             "groups_by_factor": {str(t[0]): int(t[1]) for t in tried}}
-    if n > 0.5 * len(x) or moving < min_moving or spread > max_spread:
+    if n > max_groups * len(x) or moving < min_moving or spread > max_spread:
         return None
     return labels.astype(np.int64), info
 
