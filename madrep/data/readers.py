@@ -252,6 +252,29 @@ def _read_into(d: Any, out: np.ndarray) -> None:
         out[...] = tmp
 
 
+class _Grow:
+    """Rows appended episode after episode into one buffer, sized from the first episode x the number of
+    episodes and grown by half when short: no list of per-episode arrays and no final concatenation
+    (which held every field twice; 3.2x the arrays' size at peak on 20 000 episodes)."""
+
+    def __init__(self, n_episodes: int) -> None:
+        self.n_episodes, self.buf, self.n = n_episodes, None, 0
+
+    def append(self, a: np.ndarray) -> None:
+        if self.buf is None:
+            self.buf = np.empty((max(len(a), 1) * self.n_episodes + 16, *a.shape[1:]), a.dtype)
+        if self.n + len(a) > len(self.buf):
+            grown = np.empty((max(int(len(self.buf) * 1.5), self.n + len(a)), *self.buf.shape[1:]), self.buf.dtype)
+            grown[: self.n] = self.buf[: self.n]
+            self.buf = grown
+        self.buf[self.n : self.n + len(a)] = a
+        self.n += len(a)
+
+    def result(self) -> np.ndarray:
+        out = self.buf[: self.n]
+        return out.copy() if self.n < 0.75 * len(self.buf) else out
+
+
 def _read_episodes(path: Path, meta: dict[str, Any], *, jpeg: bool) -> Dataset:
     """One pass over ``episode_<i>`` groups: open, check shapes, preallocate, copy each into its slice.
 
@@ -292,7 +315,7 @@ def _read_episodes(path: Path, meta: dict[str, Any], *, jpeg: bool) -> Dataset:
             fid = f.id
             lengths = np.empty(len(names), dtype=np.int64)
             first: list[tuple[Any, tuple[int, ...]]] = []
-            parts: list[list[np.ndarray]] = [[] for _ in paths]  # each episode's arrays, concatenated at the end
+            parts = [_Grow(len(names)) for _ in paths]  # each field's rows, episode after episode
             for e, ep in enumerate(names):
                 row = []
                 for rel in paths:
@@ -328,14 +351,12 @@ def _read_episodes(path: Path, meta: dict[str, Any], *, jpeg: bool) -> Dataset:
                         _read_into(d, buf)
                         parts[i].append(buf)
                 del row
-                if e % 1024 == 1023:  # a few large arrays instead of many small ones (object and malloc overhead)
-                    parts = [[np.concatenate(p)] for p in parts]
             offsets = np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64)
             n_ep = len(names)
-            actions = np.concatenate(parts[0]) if parts[0] else np.empty((0, *first[0][1]), first[0][0])
-            rewards = np.concatenate(parts[1]).astype(np.float64, copy=False)
-            terminations = np.concatenate(parts[2]).astype(bool, copy=False)
-            truncations = np.concatenate(parts[3]).astype(bool, copy=False)
+            actions = parts[0].result()
+            rewards = parts[1].result().astype(np.float64, copy=False)
+            terminations = parts[2].result().astype(bool, copy=False)
+            truncations = parts[3].result().astype(bool, copy=False)
             del parts[:4]
             if flat_obs:
                 widths = [int(np.prod(sh, dtype=np.int64)) for _, sh in first[4:]]
@@ -343,13 +364,13 @@ def _read_episodes(path: Path, meta: dict[str, Any], *, jpeg: bool) -> Dataset:
                 cols = np.concatenate([[0], np.cumsum(widths)])
                 observations = np.empty((int(offsets[-1]) + n_ep, sum(widths)), dtype=dtype)
                 for i, leaf in enumerate(parts):
-                    observations[:, cols[i] : cols[i + 1]] = np.concatenate(leaf).reshape(len(observations), -1)
+                    observations[:, cols[i] : cols[i + 1]] = leaf.result().reshape(len(observations), -1)
                 meta["obs_keys"] = [k for k, _ in leaves0]
                 meta["obs_key_slices"] = {k: [int(cols[i]), int(cols[i + 1])] for i, (k, _) in enumerate(leaves0)}
                 meta["source_observation_space"] = meta.get("observation_space")
                 meta["observation_space"] = serialize(infer_observation_space(observations))
             else:
-                observations = np.concatenate(parts[0])
+                observations = parts[0].result()
             del parts
     except DatasetError:
         raise
