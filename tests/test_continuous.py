@@ -276,3 +276,16 @@ def test_min_time_learns_mountaincar_from_random_starts(tmp_path):
     src, dst = o[rng.choice(len(o), 60, replace=False)], o[rng.choice(len(o), 20, replace=False)]
     m = mad_metrics(emb.distance(src[:, None], dst[None]), forward_min_time(src, dst, refine=4))
     assert m["pearson"] >= 0.45, m
+
+
+def test_min_time_refuses_continuous_actions(tmp_path):
+    from madrep.data import Dataset
+    from madrep.errors import BadInput
+
+    rng = np.random.default_rng(0)
+    ds = Dataset(observations=rng.normal(size=(22, 2)).astype(np.float32), actions=rng.normal(size=(20, 2)).astype(np.float32),
+                 rewards=np.zeros(20), terminations=np.zeros(20, bool), truncations=np.r_[np.zeros(9, bool), True, np.zeros(9, bool), True],
+                 step_offsets=np.array([0, 10, 20]))
+    with pytest.raises(BadInput, match="min-time needs one discrete action"):
+        train_embedding(ds, tmp_path / "r", EmbeddingConfig(objective="min-time", steps=5), progress=False)
+    assert not (tmp_path / "r" / "summary.json").exists()

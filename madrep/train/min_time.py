@@ -21,11 +21,13 @@ import torch
 
 from madrep.algorithms.min_time import cell_index, forward_search
 from madrep.data.neighbours import step_scale
+from madrep.errors import BadInput
 
 from madrep.losses import loss_graph
 from .objectives import Objective, PairModel, register, scale_encoder_output
 
 UNREACHED = np.iinfo(np.uint16).max  # target tables are uint16 steps; this marks "never reached"
+MAX_DIM = 4  # the search grid has (cells a side)^d cells
 
 
 def fit_step_model(x: np.ndarray, a: np.ndarray, dx: np.ndarray, n_actions: int, steps: int, seed: int,
@@ -97,6 +99,12 @@ class MinTime(Objective):
 
     def setup(self, net: Any) -> dict[str, Any]:
         c, ds = self.config, self.dataset
+        if not ds.discrete_actions or ds.actions.ndim != 1:
+            raise BadInput(f"{ds.source or 'dataset'}: --objective min-time needs one discrete action per step "
+                           f"(this dataset's actions are {ds.actions.dtype} of shape {ds.actions.shape[1:]})")
+        if int(np.prod(ds.obs_shape)) > MAX_DIM:
+            raise BadInput(f"{ds.source or 'dataset'}: --objective min-time searches a grid over the observation: at most "
+                           f"{MAX_DIM} coordinates, this one has {int(np.prod(ds.obs_shape))}")
         obs = ds.observations.reshape(len(ds.observations), -1).astype(np.float64)
         so = ds.step_obs_index()
         x = (obs - obs.min(0)) / step_scale(ds)  # per-coordinate steps
