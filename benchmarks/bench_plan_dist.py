@@ -35,7 +35,8 @@ def _planner(args):
     emb = EmbeddingConfig()
 
     class _Head:  # the head of an embedding run (train-embedding's defaults), on random latents
-        head = make_head(args.head, args.dim, groups=emb.head_groups, alpha=emb.head_alpha)
+        head = make_head(args.head, args.dim, groups=emb.head_groups or 1, alpha=emb.head_alpha)
+        device = torch.device("cpu")
 
         def distance_t(self, zs, zg):
             return self.head(zs, zg)
