@@ -100,7 +100,7 @@ class EmbeddingConfig:
     min_time_support: float = option(3.0, "min-time: the search expands only cells within this many steps of an observation.", minimum=0.0)
     min_time_refine: float = option(4.0, "min-time: cells of the search are the box half-width / this a side.", minimum=1.0, cli=False)
     min_time_max_cells: int = option(400_000, "min-time: most cells of the search grid (cells grow until there are no more).", minimum=1, cli=False)
-    min_time_table: int = option(256, "min-time: the step model is tabulated on this many points a side.", minimum=2, cli=False)
+    min_time_table: int = option(256, "min-time: the step model is tabulated on this many points a side (fewer above 2-D: at most 2^20 points).", minimum=2, cli=False)
     min_time_model_steps: int = option(3000, "min-time: gradient steps of the step model.", minimum=1, cli=False)
     min_time_max_dim: int = option(3, "auto: min-time only for observations of at most this many coordinates.", minimum=1, cli=False)
     eval_env: str | None = option(None, "Env id with exact MAD (e.g. madrep/NineRooms0-v0): log pearson, spearman, ratio_cv, "

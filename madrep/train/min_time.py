@@ -5,16 +5,17 @@ Where the observation is the full state of smooth dynamics (MountainCar: the pos
 the velocity whatever the action), a stitch between nearby observations teleports further than
 one action can go, and time gaps inside one trajectory are far from minimal. Here the dataset
 instead teaches a step model x' = x + f(x, a) (an MLP on standardised inputs, in per-coordinate
-step units), tabulated on a grid; a breadth-first search with every action on that model
+step units), tabulated on a grid. A breadth-first search with every action on that model
 (``madrep.algorithms.min_time.forward_search``) gives, from sampled source observations, the
-first time every cell is entered; the least time over a goal's box is the target, distilled into
-the embedding with the graph loss. The search only expands cells near the data (``min_time_support``
+first time every cell is entered, and the least time over a goal's box is the target; a second
+model of the step taken back, searched from the boxes of sampled goal observations, gives the
+targets into them. Both are distilled into the embedding with the graph loss. The search only expands cells near the data (``min_time_support``
 steps from an observation) and not those nearer a terminal observation than any other, so it stays
 in the region the model was fitted on. Measurements: ``madrep/train/README_API.md``.
 """
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 import torch
@@ -22,17 +23,19 @@ import torch
 from madrep.algorithms.min_time import cell_index, forward_search
 from madrep.data.neighbours import step_scale
 from madrep.errors import BadInput
-
 from madrep.losses import loss_graph
+
 from .objectives import Objective, PairModel, register, scale_encoder_output
 
 UNREACHED = np.iinfo(np.uint16).max  # target tables are uint16 steps; this marks "never reached"
 MAX_DIM = 4  # the search grid has (cells a side)^d cells
+TABLE_POINTS = 1 << 20  # most points the step model is tabulated on (256^2 in 2-D, 101^3 in 3-D)
 
 
 def fit_step_model(x: np.ndarray, a: np.ndarray, dx: np.ndarray, n_actions: int, steps: int, seed: int,
-                   hidden: int = 128, batch: int = 1024) -> torch.nn.Module:
-    """MLP (x, one-hot a) -> dx, on standardised inputs and outputs (Adam, cosine-decayed lr 1e-3)."""
+                   hidden: int = 128, batch: int = 1024) -> Callable[[np.ndarray, int], np.ndarray]:
+    """MLP (x, one-hot a) -> dx, on standardised inputs and outputs (Adam, cosine-decayed lr 1e-3);
+    returns ``predict(states, action) -> dx`` on numpy arrays."""
     g = torch.Generator().manual_seed(int(seed))
     torch.manual_seed(int(seed))
     mu, sd = x.mean(0), x.std(0) + 1e-9
@@ -53,20 +56,21 @@ def fit_step_model(x: np.ndarray, a: np.ndarray, dx: np.ndarray, n_actions: int,
         opt.step()
         sched.step()
 
-    class Model(torch.nn.Module):
-        def forward(self, xa_x: np.ndarray, act: int) -> np.ndarray:
-            inp = torch.cat([torch.as_tensor((xa_x - mu) / sd, dtype=torch.float32),
-                             torch.nn.functional.one_hot(torch.full((len(xa_x),), act), n_actions).float()], 1)
-            with torch.no_grad():
-                return net(inp).numpy().astype(np.float64) * dsd + dmu
+    @torch.no_grad()
+    def predict(states: np.ndarray, act: int) -> np.ndarray:
+        inp = torch.cat([torch.as_tensor((states - mu) / sd, dtype=torch.float32),
+                         torch.nn.functional.one_hot(torch.full((len(states),), act), n_actions).float()], 1)
+        return net(inp).numpy().astype(np.float64) * dsd + dmu
 
-    return Model()
+    return predict
 
 
 class TabulatedStep:
     """x -> x + f(x, a) with f read bilinearly (multilinearly) from the model's values on a grid."""
 
-    def __init__(self, model: torch.nn.Module, n_actions: int, low: np.ndarray, high: np.ndarray, n: int) -> None:
+    def __init__(self, model: Callable[[np.ndarray, int], np.ndarray], n_actions: int, low: np.ndarray, high: np.ndarray,
+                 n: int) -> None:
+        n = min(n, int(TABLE_POINTS ** (1.0 / len(low))))  # at most TABLE_POINTS grid points
         self.low, self.n = low, n
         self.h = (high - low) / (n - 1)
         axes = [np.linspace(low[k], high[k], n) for k in range(len(low))]
