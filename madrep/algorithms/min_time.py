@@ -20,6 +20,11 @@ import numpy as np
 Step = Callable[[np.ndarray, np.ndarray], np.ndarray]  # (states (M, d), actions (M,)) -> next states (M, d)
 
 
+def grid_points(axes: list[np.ndarray]) -> np.ndarray:
+    """Every point of the grid axes[0] x ... x axes[d-1], (prod of lengths, d), in C order (the last axis fastest)."""
+    return np.stack([m.ravel() for m in np.meshgrid(*axes, indexing="ij")], 1)
+
+
 def cell_index(x: np.ndarray, low: np.ndarray, cell: np.ndarray, shape: np.ndarray) -> np.ndarray:
     """Flat C-order index of the cell of every state (M, d); states off the grid go to its edge cells."""
     shape = np.asarray(shape, np.int64)

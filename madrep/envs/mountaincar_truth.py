@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from madrep.algorithms.min_time import forward_search
+from madrep.algorithms.min_time import forward_search, grid_points
 
 LOW = np.array([-1.2, -0.07])
 HIGH = np.array([0.6, 0.07])
@@ -55,8 +55,7 @@ def forward_min_time(src: np.ndarray, goals: np.ndarray, refine: float = 8.0, to
         for g, goal in enumerate(goals):  # the cells that overlap the box, then the states inside it
             lo = np.maximum(np.floor((goal - half - LOW) / cell).astype(np.int64), 0)
             hi = np.minimum(np.floor((goal + half - LOW) / cell).astype(np.int64), shape - 1)
-            ii, jj = np.meshgrid(np.arange(lo[0], hi[0] + 1), np.arange(lo[1], hi[1] + 1), indexing="ij")
-            cells = (ii * shape[1] + jj).ravel()
+            cells = grid_points([np.arange(lo[0], hi[0] + 1), np.arange(lo[1], hi[1] + 1)]) @ np.array([shape[1], 1])
             dd, r = depth[:, cells], rep[:, cells]
             inside = (dd >= 0) & np.all(np.abs(r - goal) <= half, axis=-1)
             out[c0:c0 + len(dd), g] = np.where(inside, dd, np.inf).min(1)

@@ -20,7 +20,7 @@ from typing import Any, Callable
 import numpy as np
 import torch
 
-from madrep.algorithms.min_time import cell_index, forward_search
+from madrep.algorithms.min_time import cell_index, forward_search, grid_points
 from madrep.data.neighbours import step_scale
 from madrep.errors import BadInput
 from madrep.losses import loss_graph
@@ -74,7 +74,7 @@ class TabulatedStep:
         self.low, self.n = low, n
         self.h = (high - low) / (n - 1)
         axes = [np.linspace(low[k], high[k], n) for k in range(len(low))]
-        pts = np.stack([m.ravel() for m in np.meshgrid(*axes, indexing="ij")], 1)
+        pts = grid_points(axes)
         self.table = np.stack([model(pts, act) for act in range(n_actions)])  # (A, n^d, d)
 
     def __call__(self, x: np.ndarray, a: np.ndarray) -> np.ndarray:
@@ -167,7 +167,7 @@ class MinTime(Objective):
     def _box_starts(goals: np.ndarray, low: np.ndarray, cell: np.ndarray, width: int) -> tuple[np.ndarray, np.ndarray]:
         """Start states of the backward searches: the centres of the width^d cells around each goal's cell."""
         d = goals.shape[1]
-        offs = np.stack([m.ravel() for m in np.meshgrid(*[np.arange(width) - width // 2] * d, indexing="ij")], 1)
+        offs = grid_points([np.arange(width) - width // 2] * d)
         centre = (np.floor((goals - low) / cell) + 0.5) * cell + low
         starts = (centre[:, None, :] + offs[None] * cell).reshape(-1, d)
         return starts, np.repeat(np.arange(len(goals)), len(offs))
@@ -179,7 +179,7 @@ class MinTime(Objective):
         from scipy.spatial import cKDTree
 
         axes = [low[k] + (np.arange(shape[k]) + 0.5) * cell[k] for k in range(len(shape))]
-        centres = np.stack([m.ravel() for m in np.meshgrid(*axes, indexing="ij")], 1)
+        centres = grid_points(axes)
         terminal = np.zeros(len(x), bool)
         terminal[so[terminations] + 1] = True
         near, _ = cKDTree(x[~terminal]).query(centres, distance_upper_bound=self.config.min_time_support)
