@@ -289,3 +289,12 @@ def test_min_time_refuses_continuous_actions(tmp_path):
     with pytest.raises(BadInput, match="min-time needs one discrete action"):
         train_embedding(ds, tmp_path / "r", EmbeddingConfig(objective="min-time", steps=5), progress=False)
     assert not (tmp_path / "r" / "summary.json").exists()
+
+
+@pytest.mark.parametrize("kw", [{"truth_refine": ["a"]}, {"truth_refine": 5}, {"truth_refine": [0]}, {"truth_tol": -1}])
+def test_mountaincar_truth_options_are_checked(kw):
+    from madrep.envs.truth import continuous_truth
+    from madrep.errors import BadInput
+
+    with pytest.raises(BadInput, match="--env-kwargs: truth_"):
+        continuous_truth("MountainCar-v0", kw)

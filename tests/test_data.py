@@ -154,6 +154,14 @@ def test_relative_destinations_and_relative_minari_root(tmp_path, monkeypatch):
     assert not [p for p in (tmp_path / "out").iterdir() if p.name.startswith(".")]
 
 
+def test_a_folder_with_a_dot_becomes_a_minari_dataset(tmp_path):
+    """`--out data.csv`: an unknown suffix is a Minari folder; its id drops the dot Minari refuses."""
+    ds = make_dataset(seed=6)
+    path = write_dataset(ds, tmp_path / "data.csv")
+    assert_same(load_dataset(path), ds)
+    assert json.loads((path / "data" / "metadata.json").read_text())["dataset_id"] == "madrep/data-csv-v0"
+
+
 def test_write_refuses_to_overwrite_and_replaces_with_overwrite(tmp_path):
     a, b = make_dataset(seed=1), make_dataset(seed=2)
     write_dataset(a, "madrep/ow-v0")

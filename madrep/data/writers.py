@@ -203,7 +203,7 @@ def _minari_datasets_path(root: Path) -> Iterator[None]:
 def _default_id(path: Path) -> str:
     import re
 
-    stem = re.sub(r"[^\w.-]+", "-", path.name).strip("-") or "dataset"
+    stem = re.sub(r"[^\w-]+", "-", path.name).strip("-") or "dataset"  # Minari ids take no dots
     return f"madrep/{stem}" if re.search(r"-v\d+$", stem) else f"madrep/{stem}-v0"
 
 

@@ -58,8 +58,14 @@ def continuous_truth(env_id: str, env_kwargs: dict[str, Any] | None = None) -> A
 
         return cell_maze(kw.get("maze_map") or kw.get("maze") or env_id, scale=float(kw.get("maze_size_scaling", 1.0)))
     if env_id.startswith("MountainCar"):
-        refine = tuple(float(g) for g in kw.get("truth_refine", (6.0, 9.0)))
-        return MountainCarTruth(refine=refine, tol=float(kw.get("truth_tol", 0.02)))
+        try:
+            refine = tuple(float(g) for g in kw.get("truth_refine", (6.0, 9.0)))
+            tol = float(kw.get("truth_tol", 0.02))
+        except (TypeError, ValueError):
+            raise BadInput(f"--env-kwargs: truth_refine must be a list of numbers and truth_tol a number, got {kw!r}") from None
+        if not refine or min(refine) < 1 or not 0 < tol < 0.5:
+            raise BadInput(f"--env-kwargs: truth_refine needs numbers >= 1 and truth_tol one in (0, 0.5), got {kw!r}")
+        return MountainCarTruth(refine=refine, tol=tol)
     name = env_id.split("/", 1)[-1]
     if name in _continuous_worlds():
         from madrep.envs.continuous import continuous_truth as world_truth
