@@ -1,7 +1,9 @@
 """Shared fixtures of the partition / compression / bottleneck tests: tiny real runs, built once per session."""
 from __future__ import annotations
 
+import atexit
 import functools
+import shutil
 import tempfile
 from pathlib import Path
 
@@ -19,7 +21,10 @@ FOUR_KW = {"goal": None, "random_start": True}
 
 @functools.lru_cache(maxsize=None)
 def tmpdir() -> Path:
-    return Path(tempfile.mkdtemp(prefix="madrep-partition-tests-"))
+    """One folder per test process for the shared runs, removed when the process exits."""
+    path = Path(tempfile.mkdtemp(prefix="madrep-partition-tests-"))
+    atexit.register(shutil.rmtree, path, ignore_errors=True)
+    return path
 
 
 def two_rooms_env(**kw):

@@ -77,7 +77,20 @@ def test_partitions_notebook(tmp_path, monkeypatch):
     assert len(rho) == 1 and float(rho[0]) > 0.9
 
 
-@pytest.mark.parametrize("name", ["goal_reaching", "mad_embeddings", "partitions"])
+def test_ogbench_pointmaze_notebook(tmp_path, monkeypatch):
+    out = _execute("ogbench_pointmaze", tmp_path, monkeypatch)
+    assert out.startswith("quick {'episodes': 20,")
+    mad = re.findall(rf"^MAD at cell centres\s+pearson {NUM}\s+ratio_cv {NUM}", out, re.M)
+    assert len(mad) == 1 and 0.9 < float(mad[0][0]) <= 1.0 and float(mad[0][1]) >= 0.0
+    # the learned distance field to task 1's goal over the whole maze follows the corridors even after 300 steps
+    field = re.findall(rf"^distance field\s+pearson vs cell BFS {NUM}\s+points (\d+)", out, re.M)
+    assert len(field) == 1 and float(field[0][0]) > 0.9 and int(field[0][1]) > 1000
+    success = re.findall(rf"^Plan-Dist (task1|mean)\s+success {NUM}", out, re.M)
+    assert [s[0] for s in success] == ["task1", "mean"] and all(0.0 <= float(s[1]) <= 1.0 for s in success)
+    assert re.search(r"^trajectories 2\s+reached \d", out, re.M)
+
+
+@pytest.mark.parametrize("name", ["goal_reaching", "mad_embeddings", "partitions", "ogbench_pointmaze"])
 def test_notebook_run_folder_default_ignores_the_working_directory(name, tmp_path, monkeypatch):
     """Without MADREP_RUNS, runs go to <repo root>/runs/notebooks/<notebook>/<mode>, from any working directory."""
     monkeypatch.delenv("MADREP_RUNS", raising=False)

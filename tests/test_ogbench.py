@@ -14,10 +14,22 @@ pytest.importorskip("mujoco")
 
 
 def _env(maze: str):
-    import gymnasium as gym
-    import ogbench.locomaze  # noqa: F401
+    from madrep.envs.ogbench_maze import make_ogbench_env
 
-    return gym.make(f"pointmaze-{maze}-v0").unwrapped
+    return make_ogbench_env(maze).unwrapped
+
+
+def test_ogbench_env_leaves_no_xml_in_the_temporary_directory(tmp_path, monkeypatch):
+    """OGBench's MazeEnv writes its maze XML with mkstemp and keeps it; madrep's envs remove it once loaded."""
+    import tempfile
+
+    from madrep.envs.ogbench_maze import make_task_env
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    env = make_task_env("pointmaze-medium-navigate-v0", 1)
+    obs, _ = env.reset(seed=0)
+    env.step(np.zeros(2, np.float32))
+    assert list(tmp_path.iterdir()) == [] and tempfile.tempdir == str(tmp_path) and obs.shape == (2,)
 
 
 @pytest.mark.parametrize("maze", ["medium", "large", "giant"])

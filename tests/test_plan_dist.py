@@ -126,3 +126,29 @@ def test_plan_dist_reaches_fetch_reach_goals_from_random_data(tmp_path):
     rand = goal_metrics(run_goal_episodes(env_fn, lambda o, g, r: rng.uniform(-1, 1, (len(o), 4)).astype(np.float32), 8, seed=100))
     assert plan["success_rate"] >= 0.75 and plan["success_rate"] >= rand["success_rate"] + 0.5, (plan, rand)
     assert plan["mean_final_distance"] < 0.5 * rand["mean_final_distance"]
+
+
+def test_cli_waypoints_from_the_embeddings_dataset_and_a_named_one(runs, tmp_path, capsys):
+    """--waypoints K builds the landmark graph from the embedding run's own dataset (or --waypoint-data) and is recorded."""
+    rc, rep = _plan_cli(runs, tmp_path, "w", "--waypoints", "30", "--waypoint-radius", "4", "--seed", "4")
+    assert rc == 0
+    a = json.loads(rep.read_text())
+    assert a["waypoints"] == 30 and a["waypoint_radius"] == 4.0 and len(a["episodes"]) == 3
+    rc, rep = _plan_cli(runs, tmp_path, "w2", "--waypoints", "30", "--waypoint-data", str(runs["data.hdf5"]), "--seed", "4")
+    assert rc == 0 and json.loads(rep.read_text())["waypoints"] == 30
+    capsys.readouterr()
+    rc, _ = _plan_cli(runs, tmp_path, "w3", "--waypoints", "30", "--waypoint-data", str(tmp_path / "missing.hdf5"))
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and len(err.splitlines()) == 1 and "missing.hdf5" in err
+    rc, _ = _plan_cli(runs, tmp_path, "w4", "--waypoints", "1")
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and len(err.splitlines()) == 1 and "--waypoints 1" in err
+
+
+def test_plan_dist_with_waypoints_still_reaches_goals_on_small_grid(runs):
+    cfg = PlanDistConfig(n_sequences=256, horizon=6, waypoints=40, waypoint_radius=3.0)
+    planner = load_planner(runs["emb"], runs["dyn"], cfg, seed=0)
+    assert planner.waypoints is not None and len(planner.waypoints.landmarks) == 40
+    plan = goal_metrics(run_goal_episodes(small_grid, planner.act, 24, seed=100))
+    rand = goal_metrics(run_goal_episodes(small_grid, random_actor(0), 24, seed=100))
+    assert plan["success_rate"] >= 0.9 and plan["mean_path_length"] < 0.6 * rand["mean_path_length"], (plan, rand)

@@ -18,6 +18,10 @@ class PlanDistConfig:
     a_t i.i.d. uniform in the box; ``cem`` (cross-entropy method) draws N sequences from a Gaussian per
     step (mean 0, std half the box at first, clipped to the box), keeps the ``elites`` best and refits
     mean and std to them, ``cem_iters`` times, and acts on the first action of the best sequence seen.
+
+    With ``waypoints`` K > 0 the planner aims at a subgoal instead of z_goal: the next landmark on the
+    shortest path through a graph of K dataset landmarks whose edges are learned distances <= r
+    (``waypoint_radius``), or g itself once d(s, g) <= r (``madrep.algorithms.waypoints``).
     """
 
     n_sequences: int = option(1024, "N, sampled action sequences per step.", minimum=1)
@@ -28,3 +32,9 @@ class PlanDistConfig:
                          choices=("bins", "shooting", "cem"))
     cem_iters: int = option(3, "--search cem: iterations (each scores N sequences).", minimum=1)
     elites: int = option(32, "--search cem: sequences kept to refit the sampling distribution.", minimum=2)
+    waypoints: int = option(0, "K landmarks of a waypoint graph (0: off, plan straight at the goal). The planner aims at the "
+                            "next landmark on the graph's shortest path to the goal, whose edges are learned distances <= "
+                            "--waypoint-radius: this escapes dead ends where the long learned distance dips.", minimum=0)
+    waypoint_radius: float = option(15.0, "--waypoints: r, the longest learned distance trusted as one edge (and the distance at "
+                                    "which the planner aims at the goal itself).", minimum=1e-6)
+    waypoint_data: str = option("", "--waypoints: dataset the landmarks are drawn from (default: the embedding run's own dataset).")

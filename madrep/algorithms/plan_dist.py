@@ -20,6 +20,7 @@ from madrep.load import Dynamics, Embedding, load_dynamics, load_embedding
 from madrep.models.dynamics import FusedActionStep, Scratch, unroll
 
 from .configs import PlanDistConfig
+from .waypoints import WaypointGraph
 
 
 def discretise_actions(spec: ActionSpec, bins: int) -> np.ndarray:
@@ -49,6 +50,7 @@ class PlanDist:
     config: PlanDistConfig = field(default_factory=PlanDistConfig)
     seed: int = 0  # of the action-sequence sampler
     rows_per_pass: int = 2048  # sequences scored per prefix-tree pass (a speed knob, not part of the algorithm)
+    waypoints: WaypointGraph | None = None  # aim at landmark subgoals (config.waypoints > 0)
 
     def __post_init__(self) -> None:
         spec = self.dynamics.action_spec
@@ -170,7 +172,10 @@ class PlanDist:
         return plan_scores(self.embedding, zs, z_goal.repeat_interleave(N, dim=0))
 
     def act(self, obs: np.ndarray, goal: np.ndarray, remaining: np.ndarray | None = None) -> np.ndarray:
-        return self.plan(self.embedding.embed_t(obs), self.embedding.embed_t(goal))
+        z, z_goal = self.embedding.embed_t(obs), self.embedding.embed_t(goal)
+        if self.waypoints is not None:
+            z_goal = self.waypoints.subgoals(z, z_goal)
+        return self.plan(z, z_goal)
 
 
 def load_planner(embedding_run: str | os.PathLike, dynamics_run: str | os.PathLike,
@@ -179,4 +184,21 @@ def load_planner(embedding_run: str | os.PathLike, dynamics_run: str | os.PathLi
     embedding = load_embedding(embedding_run, device)
     dyn = load_dynamics(dynamics_run, embedding.device)
     dyn.check_embedding(embedding)
-    return PlanDist(embedding, dyn, config or PlanDistConfig(), seed)
+    cfg = config or PlanDistConfig()
+    graph = waypoint_graph(embedding, cfg, seed) if cfg.waypoints else None
+    return PlanDist(embedding, dyn, cfg, seed, waypoints=graph)
+
+
+def waypoint_graph(embedding: Embedding, cfg: PlanDistConfig, seed: int = 0) -> WaypointGraph:
+    """The landmark graph of ``--waypoints`` from ``--waypoint-data`` or the embedding run's own dataset."""
+    from madrep.data import load_dataset
+    from madrep.runs import check_obs_shape
+
+    source = cfg.waypoint_data or str((embedding.config.get("dataset") or {}).get("source") or "")
+    if not source:
+        raise BadInput(f"--waypoint-data: {embedding.path} records no dataset; name the dataset the landmarks come from")
+    if not cfg.waypoint_data and not os.path.exists(source):
+        raise BadInput(f"--waypoint-data: {embedding.path} was trained on {source}, which is gone; name a dataset")
+    ds = load_dataset(source, validate=False)
+    check_obs_shape(ds.obs_shape, embedding.obs_shape, source, f"embedding {embedding.path}")
+    return WaypointGraph.from_observations(embedding, ds.observations, cfg.waypoints, cfg.waypoint_radius, seed)

@@ -24,8 +24,8 @@ from typing import Any
 
 import numpy as np
 
-from madrep.envs.ogbench_maze import (GOAL_TOL, MAZE_UNIT, add_noise, next_cell_table, ogbench_cell_maze, parse_id,
-                                      vertex_cells)
+from madrep.envs.ogbench_maze import (GOAL_TOL, MAZE_UNIT, add_noise, make_ogbench_env, next_cell_table, ogbench_cell_maze,
+                                      parse_id, vertex_cells)
 from madrep.errors import BadInput
 
 from .pointmaze import fixed_length_dataset
@@ -45,11 +45,9 @@ def default_size(maze: str, kind: str) -> tuple[int, int]:
 def maze_model(maze: str):
     """The MuJoCo model of OGBench's ``pointmaze-MAZE-v0`` (built by ogbench's own ``MazeEnv``)."""
     try:
-        import gymnasium as gym
-        import ogbench.locomaze  # noqa: F401
+        env = make_ogbench_env(maze)
     except ImportError as e:
         raise BadInput(f"--policy ogbench needs ogbench (pip install madrep[ogbench]; import failed: {e})") from None
-    env = gym.make(f"pointmaze-{maze}-v0")
     return env.unwrapped.model, env
 
 

@@ -122,11 +122,9 @@ class OGBenchGoalEnv(gym.Wrapper):
     (``terminate_at_goal``) or after 1000 steps, as in OGBench's evaluation."""
 
     def __init__(self, maze: str, task_id: int) -> None:
-        import ogbench.locomaze  # noqa: F401  (registers pointmaze-*-v0)
-
         if not 1 <= int(task_id) <= 5:
             raise BadInput(f"task_id: must be in 1..5, got {task_id}")
-        super().__init__(gym.make(f"pointmaze-{maze}-v0"))
+        super().__init__(make_ogbench_env(maze))
         self.task_id = int(task_id)
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (2,), np.float32)
 
@@ -144,6 +142,24 @@ class OGBenchGoalEnv(gym.Wrapper):
         info["is_success"] = bool(info.get("success", 0.0) > 0)
         info["goal_distance"] = float(np.linalg.norm(self.env.unwrapped.get_xy() - self.env.unwrapped.cur_goal_xy))
         return np.asarray(obs, np.float32), float(reward), bool(terminated), bool(truncated), info
+
+
+def make_ogbench_env(maze: str) -> gym.Env:
+    """OGBench's own ``pointmaze-MAZE-v0``, leaving no file behind.
+
+    OGBench's ``MazeEnv`` writes its maze XML with ``tempfile.mkstemp`` and never deletes it (one file in
+    /tmp per env). Built here with the temporary directory pointed at a private folder, removed once
+    MuJoCo has read the model."""
+    import tempfile
+
+    import ogbench.locomaze  # noqa: F401  (registers pointmaze-*-v0)
+
+    with tempfile.TemporaryDirectory(prefix="madrep-ogbench-") as private:
+        before, tempfile.tempdir = tempfile.tempdir, private
+        try:
+            return gym.make(f"pointmaze-{maze}-v0")
+        finally:
+            tempfile.tempdir = before
 
 
 def make_task_env(env_id: str, task_id: int) -> gym.Env:
