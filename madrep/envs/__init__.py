@@ -7,7 +7,8 @@ heavy is imported until an env is made)::
     graph = madrep.envs.exact_mad("NineRooms0-v0")           # StateGraph with all-pairs d_MAD
 
 Grid worlds accept ``random_start``, ``max_steps``, ``goal`` (None: reward-free, no termination),
-``jitter`` and ``obs_mode`` ("vector" | "image").
+``jitter`` and ``obs_mode`` ("vector" | "image"). ``MontezumaRoom1-v0`` (ale-py, imported only when
+made) is the first room of Montezuma's Revenge observed through RAM (``madrep.envs.montezuma``).
 """
 from __future__ import annotations
 
@@ -22,13 +23,17 @@ from .continuous import CONTINUOUS_WORLDS
 from .goal_tasks import GOAL_TASKS
 from .grid import GridSpec, GridWorld
 from .mad import StateGraph, all_pairs_mad, grid_state_graph
+from .montezuma import MontezumaRoom1
 from .worlds import WORLDS
+
+# Worlds that are not grids but give the agents an integer info["state"] (ale_py is imported only on make).
+STATE_WORLDS = {"MontezumaRoom1-v0": MontezumaRoom1}
 
 NAMESPACE = "madrep"
 
 __all__ = [
     "CONTINUOUS_WORLDS", "GridSpec", "GridWorld", "StateGraph", "all_pairs_mad", "grid_state_graph", "make", "list_envs",
-    "exact_mad", "describe_env", "is_discrete_world", "register_envs", "env_ids", "full_id", "make_env", "is_madrep_env",
+    "exact_mad", "describe_env", "is_discrete_world", "provides_state", "STATE_WORLDS", "register_envs", "env_ids", "full_id", "make_env", "is_madrep_env",
 ]
 
 
@@ -36,6 +41,7 @@ def _descriptions() -> dict[str, str]:
     out = {name: cls.SPEC.description for name, cls in WORLDS.items()}
     out.update({name: desc for name, (_, _, desc) in GOAL_TASKS.items()})
     out.update({name: cls.DESCRIPTION for name, cls in CONTINUOUS_WORLDS.items()})
+    out.update({name: cls.DESCRIPTION for name, cls in STATE_WORLDS.items()})
     return out
 
 
@@ -49,7 +55,7 @@ def register_envs() -> None:
         env_id = f"{NAMESPACE}/{name}"
         if env_id not in gym.registry:
             gym.register(id=env_id, entry_point=entry, max_episode_steps=steps)
-    for name, cls in CONTINUOUS_WORLDS.items():
+    for name, cls in {**CONTINUOUS_WORLDS, **STATE_WORLDS}.items():
         env_id = f"{NAMESPACE}/{name}"
         if env_id not in gym.registry:
             gym.register(id=env_id, entry_point=f"{cls.__module__}:{cls.__name__}")
@@ -57,13 +63,13 @@ def register_envs() -> None:
 
 def env_ids() -> list[str]:
     """Every registered madrep env id, without the namespace."""
-    return list(WORLDS) + list(GOAL_TASKS) + list(CONTINUOUS_WORLDS)
+    return list(WORLDS) + list(GOAL_TASKS) + list(CONTINUOUS_WORLDS) + list(STATE_WORLDS)
 
 
 def full_id(env_id: str) -> str:
     """``madrep/<name>`` for a madrep env name (with or without the namespace); BadInput if unknown."""
     name = env_id.split("/", 1)[1] if env_id.startswith(NAMESPACE + "/") else env_id
-    if name not in WORLDS and name not in GOAL_TASKS and name not in CONTINUOUS_WORLDS:
+    if name not in WORLDS and name not in GOAL_TASKS and name not in CONTINUOUS_WORLDS and name not in STATE_WORLDS:
         raise BadInput(f"unknown env {env_id!r}; known: {', '.join(env_ids())}")
     return f"{NAMESPACE}/{name}"
 
@@ -77,6 +83,13 @@ def list_envs() -> list[tuple[str, str]]:
 def is_discrete_world(env_id: str) -> bool:
     """Whether ``env_id`` is a finite grid world with an exact state graph."""
     return full_id(env_id).split("/", 1)[1] in WORLDS
+
+
+def provides_state(env_id: str) -> bool:
+    """Whether ``env_id``'s ``info["state"]`` is the integer state vector the agents read: the grid
+    worlds and the :data:`STATE_WORLDS` (MontezumaRoom1-v0: (x, y, has_key) from RAM)."""
+    name = full_id(env_id).split("/", 1)[1]
+    return name in WORLDS or name in STATE_WORLDS
 
 
 def make(env_id: str, **kwargs: Any) -> gym.Env:
@@ -104,7 +117,7 @@ def make_env(env_id: str, env_kwargs: dict | None = None, max_steps: int | None 
     kwargs = dict(env_kwargs or {})
     if is_madrep_env(env_id):
         if max_steps is not None:
-            kwargs["max_steps" if is_discrete_world(env_id) else "max_episode_steps"] = max_steps
+            kwargs["max_steps" if provides_state(env_id) else "max_episode_steps"] = max_steps
         return make(env_id, **kwargs)
     try:
         spec = gym.spec(env_id)
@@ -130,6 +143,8 @@ def describe_env(env_id: str, **kwargs: Any) -> list[tuple[str, str]]:
                  ("random_action_prob", str(inner.grid_spec.random_action_prob)),
                  ("stay_prob", str(inner.grid_spec.stay_prob)), ("n_states", str(graph.n_states)),
                  ("max_finite_mad", str(int(graph.distances[np.isfinite(graph.distances)].max())))]
+    elif hasattr(inner, "describe"):
+        rows += inner.describe()
     else:
         rows += [("max_episode_steps", str(env.spec.max_episode_steps)),
                  ("goal", str(getattr(inner, "goal_observation", None)))]

@@ -29,11 +29,11 @@ GRAPH = "option_graph.json"
 
 
 def make_world(env_id: str, env_kwargs: dict | None = None):
-    """The GridWorld itself (no gym wrappers: the agents step it directly)."""
-    from madrep.envs import is_discrete_world, make
+    """The GridWorld (or MontezumaRoom1) itself (no gym wrappers: the agents step it directly)."""
+    from madrep.envs import make, provides_state
 
-    if not is_discrete_world(env_id):
-        raise BadInput(f"--env {env_id}: the agents need a grid world (madrep envs list)")
+    if not provides_state(env_id):
+        raise BadInput(f"--env {env_id}: the agents need a grid world or MontezumaRoom1-v0 (madrep envs list)")
     return make(env_id, **dict(env_kwargs or {})).unwrapped
 
 
