@@ -80,6 +80,15 @@ def test_walking_right_moves_x_then_the_fall_costs_a_life(env):
     assert len(steps) == 9 and term and not trunc and r == 0.0 and info["lives"] == 4 and info["state"][1] == 192
 
 
+def test_walking_into_the_skull_costs_a_life(env):
+    env.reset(seed=0)
+    play(env, route()[:60])  # the key route as far as the floor below the right ladder
+    steps = play(env, [LEFT] * 20)
+    obs, r, term, trunc, info = steps[-1]
+    assert [int(s[4]["state"][1]) for s in steps] == [148] * len(steps)  # on the floor all along
+    assert len(steps) == 11 and term and r == 0.0 and info["lives"] == 4 and info["state"][0] == 92
+
+
 def test_middle_ladder_lowers_y(env):
     env.reset(seed=0)
     steps = play(env, [DOWN] * 9)

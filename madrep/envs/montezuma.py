@@ -16,7 +16,8 @@ RAM[43]    player y, *bottom to top*, 148..252 seen in the room: 235 on the star
            192 on the conveyor and on the two lower ledges, 148 on the floor; climbing down a
            ladder lowers it 4 per agent step, a jump raises it (at most +17)
 RAM[58]    lives left: 5 at the start (ALE's ``lives()`` is RAM[58] + 1); it drops by one on
-           the frame a fatal fall lands (walking right off the start platform)
+           the frame a fatal fall lands (walking right off the start platform) and on the
+           agent step the rolling skull is touched (walking left along the floor into it)
 RAM[65]    inventory bit mask: 0 at the start, 0x02 once the room's key is picked up (ALE's
            score +100 on the same frame; RAM[66], the room's object mask, goes 15 → 14). Using
            the key on a door clears the bit again (0x20 is another item, from later rooms)
