@@ -87,7 +87,10 @@ def test_eval_agents_report(four_rooms_runs, tmp_path):
     assert (tmp_path / "p" / "curves.png").stat().st_size > 1000
     one = tmp_path / "one.json"
     assert main(["eval", "agents", str(q.path), "--report", str(one)]) == 0
-    assert json.loads(one.read_text())["n_seeds"] == 1  # one agent: flat report
+    alone = json.loads(one.read_text())
+    assert alone["n_seeds"] == 1  # one agent: flat report
+    # q never got a return above 0 here: the threshold (0.9 x the best return) is undefined, nothing reached it
+    assert alone["final_mean_return"] == 0.0 and alone["n_seeds_reached"] == 0 and alone["steps_to_threshold"] == 4000
 
 
 def test_train_partition_run_and_one_loader(tmp_path):

@@ -5,7 +5,8 @@ the thesis), plotted against env steps; seeds are shown as mean ± std. Per agen
 
 * ``steps_to_threshold``: mean over seeds of the first env step at which the running mean reaches
   ``threshold`` × the largest return any episode of the compared runs got (a seed that never
-  reaches it counts as its full budget); ``n_seeds_reached`` counts the seeds that did;
+  reaches it counts as its full budget); ``n_seeds_reached`` counts the seeds that did (none when no
+  episode got a positive return: the threshold is then undefined);
 * ``final_mean_return``: mean over seeds of the mean return of the last ``window`` episodes;
 * ``mean_path_length``: mean length of the successful episodes among those last episodes;
 * ``greedy_path_length`` / ``n_greedy_solved``: the final greedy policy's path where it solves the task;
@@ -44,7 +45,7 @@ def running_mean(x: np.ndarray, window: int) -> np.ndarray:
 def steps_to_threshold(run: AgentRun, level: float, window: int) -> int | None:
     """First env step whose running mean over a full window (or the whole run, if shorter) reaches ``level``."""
     r = run.curve["return"]
-    if len(r) == 0:
+    if len(r) == 0 or level <= 0:  # no episode of the compared runs got a positive return: nothing was reached
         return None
     rm = running_mean(r, window)
     full = np.arange(1, len(r) + 1) >= min(window, len(r))
@@ -59,7 +60,7 @@ def _agent_report(runs: list[AgentRun], level: float, window: int) -> dict[str, 
         ret, length = r.curve["return"][-window:], r.curve["length"][-window:]
         finals.append(float(ret.mean()) if len(ret) else 0.0)
         ok = ret >= level - 1e-12
-        if ok.any():
+        if ok.any() and level > 0:
             paths.append(float(length[ok].mean()))
         if r.summary.get("greedy_length") is not None and r.summary.get("greedy_return", 0) >= level - 1e-12 and level > 0:
             greedy.append(float(r.summary["greedy_length"]))
