@@ -6,8 +6,10 @@
 One decision = sample N action sequences, unroll all N·H latent steps in one batched pass per depth,
 score them, pick the best first action. ``--batch B`` plans for B episodes at once (as the evaluators
 do) and reports decisions per second over all of them. ``--box 2 --search bins|shooting|cem`` times the
-planner on a 2-D box action (the OGBench point mazes' continuous actions) instead of 4 discrete ones. Prints the machine's load average beside the
-figure, since the 2-core development machine is shared.
+planner on a 2-D box action (the OGBench point mazes' continuous actions) instead of 4 discrete ones.
+``--waypoints K`` (trained runs only: the landmarks come from the embedding's dataset) adds the subgoal
+choice on the waypoint graph to every decision. Prints the machine's load average beside the figure,
+since the 2-core development machine is shared.
 """
 from __future__ import annotations
 
@@ -23,7 +25,7 @@ def _planner(args):
     from madrep.algorithms.plan_dist import PlanDist, PlanDistConfig, load_planner
 
     cfg = PlanDistConfig(n_sequences=args.n_sequences, horizon=args.horizon, search=args.search, bins=args.bins,
-                         cem_iters=args.cem_iters, elites=args.elites)
+                         cem_iters=args.cem_iters, elites=args.elites, waypoints=args.waypoints)
     if args.embedding:
         return load_planner(args.embedding, args.dynamics, cfg, seed=0)
     from madrep.data.actions import ActionSpec
@@ -67,13 +69,24 @@ def main() -> None:
     p.add_argument("--bins", type=int, default=5)
     p.add_argument("--cem-iters", type=int, default=3)
     p.add_argument("--elites", type=int, default=32)
+    p.add_argument("--waypoints", type=int, default=0, help="trained runs: K landmarks of the waypoint graph (default 0: off)")
     args = p.parse_args()
     torch.set_num_threads(args.threads)
+    if args.waypoints and not args.embedding:
+        p.error("--waypoints needs --embedding and --dynamics (trained runs)")
     planner = _planner(args)
+    wp = planner.waypoints
+
+    def decide(z, zg):
+        return planner.plan(z, zg if wp is None else wp.subgoals(z, zg))
+
     rng = np.random.default_rng(0)
     D = planner.dynamics.model.latent_dim
-    print(f"Plan-Dist N={args.n_sequences} H={args.horizon} latent={D} actions={'box %d, search %s' % (args.box, args.search) if args.box else '4 discrete'} "
-          f"dynamics={planner.dynamics.model.hidden[0].out_features}x{len(planner.dynamics.model.hidden)} threads={args.threads}")
+    spec = planner.dynamics.action_spec
+    actions = f"{spec.n} discrete" if spec.discrete else f"box {len(spec.low)}, search {args.search}"
+    print(f"Plan-Dist N={args.n_sequences} H={args.horizon} latent={D} actions={actions} "
+          f"dynamics={planner.dynamics.model.hidden[0].out_features}x{len(planner.dynamics.model.hidden)} threads={args.threads}"
+          + (f" waypoints={args.waypoints}" if wp is not None else ""))
     for B in args.batch:
         if args.embedding:
             obs = rng.integers(1, 41, size=(B, 2)).astype(np.float32)
@@ -82,13 +95,13 @@ def main() -> None:
         else:
             z, zg = torch.randn(B, D), torch.randn(B, D)
         for _ in range(3):
-            planner.plan(z, zg)  # warm-up (allocates the scratch buffers)
+            decide(z, zg)  # warm-up (allocates the scratch buffers; one Dijkstra per goal with --waypoints)
         reps = max(1, args.decisions // B)
         rates = []
         for _ in range(args.repeats):
             t0 = time.perf_counter()
             for _ in range(reps):
-                planner.plan(z, zg)
+                decide(z, zg)
             rates.append(reps * B / (time.perf_counter() - t0))
         med = float(np.median(rates))
         print(f"batch {B:3d}: {med:8.1f} decisions/s median of {args.repeats} (range {min(rates):.0f}-{max(rates):.0f}; "
