@@ -14,10 +14,14 @@ from madrep.atomic import atomic_path
 
 
 def pyplot():
-    """matplotlib.pyplot on the Agg backend (files only; never a window): the one plotting preamble."""
+    """matplotlib.pyplot on the Agg backend (files only; never a window): the one plotting preamble.
+
+    A notebook's inline backend is left as it is (madrep closes the figures it saves, so none is shown
+    twice): forcing Agg there would stop the notebook's own figures from showing."""
     import matplotlib
 
-    matplotlib.use("Agg", force=True)
+    if "inline" not in str(dict.__getitem__(matplotlib.rcParams, "backend")).lower():  # raw value: resolves nothing
+        matplotlib.use("Agg", force=True)
     import matplotlib.pyplot as plt
 
     return plt
