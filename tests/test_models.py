@@ -81,3 +81,25 @@ def test_build_mlp_and_cnn():
     assert enc(torch.zeros(4, 3, 12, 12, dtype=torch.uint8)).shape == (4, 16)
     cnn = build_mad_net({"obs_shape": [12, 12, 3], "encoder": "cnn", "dim": 16, "hidden": 32, "head": "l1"})
     assert cnn(torch.zeros(2, 12, 12, 3), torch.ones(2, 12, 12, 3)).shape == (2,)
+
+
+def test_iqe_head_union_lengths_and_quasimetric():
+    """IQE (Wang & Isola 2022): each component is the length of a union of intervals, reduced by max-mean."""
+    from madrep.models.heads import IQEHead, interval_union_length, make_head
+
+    x = torch.tensor([[0.0, 1.0, 5.0], [0.0, 0.0, 0.0]])
+    y = torch.tensor([[2.0, 3.0, 4.0], [-1.0, -2.0, -3.0]])
+    # [0, 2] u [1, 3] = [0, 3] (length 3), [5, 4] is empty; nothing is above x in the second row
+    assert interval_union_length(x, y).tolist() == [3.0, 0.0]
+    h = IQEHead(4, components=2, alpha=0.5)
+    zs, zg = torch.tensor([0.0, 0.0, 0.0, 0.0]), torch.tensor([1.0, 2.0, 0.0, -1.0])
+    # components: [0,1] u [0,2] = 2 and 0 -> 0.5 * 2 + 0.5 * mean(2, 0) = 1.5; backwards: 0 and 1 -> 0.75
+    assert h(zs, zg).item() == pytest.approx(1.5) and h(zg, zs).item() == pytest.approx(0.75)
+    g = torch.Generator().manual_seed(0)
+    a, b, c = (torch.randn(500, 64, generator=g) for _ in range(3))
+    head = make_head("iqe", 64, groups=0, alpha=0.75)
+    assert head.k == 4 and torch.all(head(a, a) == 0)
+    assert torch.all(head(a, c) <= head(a, b) + head(b, c) + 1e-5)  # the triangle inequality, by construction
+    assert (head(a, b) - head(b, a)).abs().mean() > 0.1  # asymmetric
+    with pytest.raises(ValueError, match="not divisible"):
+        IQEHead(10, components=3)

@@ -1,4 +1,4 @@
-"""Distance heads d(z_s, z_g) on embeddings: norms, Wide Norms, the max-mean quasimetric.
+"""Distance heads d(z_s, z_g) on embeddings: norms, Wide Norms, the max-mean and interval quasimetrics.
 
 Every head satisfies d(z, z) = 0 and the triangle inequality d(x, z) <= d(x, y) + d(y, z) by
 construction, so a learned embedding only has to get the *values* right (thesis §7.1.2-7.1.3).
@@ -87,6 +87,50 @@ class MaxMeanHead(nn.Module):
         return maxmean(r, self.alpha).sum(-1)
 
 
+def interval_union_length(x: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
+    """Length of the union of the intervals [x_j, y_j] (empty where y_j <= x_j) over the last dimension.
+
+    The 2m end points are sorted; a start adds one to a coverage count, an end takes one away, and
+    every gap between neighbouring points that the count covers is summed. Piecewise linear in x and
+    y, so gradients flow through the gathered end points."""
+    valid = (x < y).to(x.dtype)
+    p, order = torch.cat([x, y], -1).sort(-1)
+    cover = torch.cat([valid, -valid], -1).gather(-1, order).cumsum(-1)[..., :-1]
+    return ((p[..., 1:] - p[..., :-1]) * (cover > 0.5)).sum(-1)
+
+
+class IQEHead(nn.Module):
+    """Interval quasimetric embedding (Wang & Isola 2022; QRL's head): the embedding is split into k
+    components of m coordinates; component i measures the length of the union of the intervals
+    [x_ij, max(x_ij, y_ij)], and d(x, y) = maxmean_i of those lengths.
+
+    Each component is a quasimetric (a union length is subadditive and zero on x = y), so d keeps the
+    triangle inequality; unlike the per-coordinate relu of max-mean, one component can express
+    distances that add up along different coordinates, which fits sharply asymmetric MADs better
+    (MountainCar: ``madrep/train/README_API.md``).
+    """
+
+    symmetric = False
+
+    def __init__(self, dim: int, components: int, alpha: float = 0.5) -> None:
+        super().__init__()
+        if components < 1 or dim % components:
+            raise ValueError(f"dim {dim} is not divisible into {components} IQE components")
+        self.dim, self.k, self.alpha = dim, int(components), float(alpha)
+
+    def forward(self, zs: torch.Tensor, zg: torch.Tensor) -> torch.Tensor:
+        x, y = torch.broadcast_tensors(zs, zg)
+        shape = (*x.shape[:-1], self.k, self.dim // self.k)
+        return maxmean(interval_union_length(x.reshape(shape), y.reshape(shape)), self.alpha)
+
+
+def iqe_components(dim: int, groups: int) -> int:
+    """IQE components: ``groups`` when it divides ``dim``, else components of 16 coordinates (QRL's size)."""
+    if groups > 1 and dim % groups == 0:
+        return groups
+    return max(1, dim // 16) if dim % 16 == 0 else 1
+
+
 # name -> factory(dim, groups, alpha). A new head is one entry here (and a module above).
 HEAD_FACTORIES: dict[str, Callable[[int, int, float], nn.Module]] = {
     "maxmean": lambda dim, groups, alpha: MaxMeanHead(dim, alpha=alpha, groups=groups if dim % groups == 0 else 1),
@@ -94,12 +138,13 @@ HEAD_FACTORIES: dict[str, Callable[[int, int, float], nn.Module]] = {
     "l2": lambda dim, groups, alpha: LpHead(dim, 2.0),
     "widenorm": lambda dim, groups, alpha: WideNormHead(dim, asymmetric=True, alpha=alpha),
     "widenorm-sym": lambda dim, groups, alpha: WideNormHead(dim, asymmetric=False, alpha=alpha),
+    "iqe": lambda dim, groups, alpha: IQEHead(dim, iqe_components(dim, groups), alpha=alpha),
 }
 HEADS = tuple(HEAD_FACTORIES)
 
 
 def make_head(name: str, dim: int, *, groups: int, alpha: float) -> nn.Module:
-    """Build a head by name: maxmean | l1 | l2 | widenorm (asymmetric) | widenorm-sym.
+    """Build a head by name: maxmean | l1 | l2 | widenorm (asymmetric) | widenorm-sym | iqe.
 
     ``groups`` / ``alpha`` configure the max-mean quasimetric (and alpha the Wide Norm reduction);
     their defaults are ``EmbeddingConfig``'s.
