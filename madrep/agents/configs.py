@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 from madrep.config import option
 
-AGENTS = ("q", "skill-smdp", "hrl", "hrl-transfer", "ddqn-per", "sil")
+AGENTS = ("q", "skill-smdp", "hrl", "hrl-transfer", "ddqn-per", "sil", "sil-exp", "invariant-hrl")
 
 
 @dataclass
@@ -21,9 +21,14 @@ class AgentConfig:
     option transitions deterministic); workers = one DDQN-PER per option o_{z,z'} with reward
     r(s, a, s') + 1[g(s') = z'], terminating when g(s') != z (§6.1.2).
     ddqn-per: the flat baseline with the workers' hyper-parameters (Table 6.2: "same as worker").
+    sil / sil-exp: A2C + SIL loss (eq. 2.38); sil-exp adds the count bonus β/√N(s) (§5.3.1).
+    invariant-hrl (ch. 5, Algs 5.1-5.3): regions f(x, y) = (⌊x/d⌋, ⌊y/d⌋); manager = SMDP
+    Q-learning over (region, task state); workers = SIL (loss 5.3) on the option rewards of
+    eq. 5.1 + β/√N(s), failed options relabelled in hindsight; --controllability adds ρ = G/K (eq. 5.2).
     """
 
-    agent: str = option("hrl", "Agent: q (flat tabular Q-learning) | skill-smdp (ch. 7) | hrl | hrl-transfer (ch. 6) | ddqn-per | sil (flat).", choices=AGENTS)
+    agent: str = option("hrl", "Agent: q (flat tabular Q-learning) | skill-smdp (ch. 7) | hrl | hrl-transfer (ch. 6) | ddqn-per | sil (flat) | "
+                        "sil-exp (SIL + count bonus, §5.3.1) | invariant-hrl (ch. 5).", choices=AGENTS)
     steps: int = option(20_000, "Environment steps (the thesis runs 100000 iterations).", minimum=1)
     seed: int = option(0, "Seed: same seed, same result on CPU.")
     partition: str = option("", "hrl: a train-partition or train-compression run giving g(obs) -> region, or 'known' for the world's own rooms / has-key flag (an oracle).")
@@ -53,7 +58,7 @@ class AgentConfig:
     pretrain_env: str = option("NineRooms0-v0", "hrl-transfer: reward-free world the options are pretrained on.")
     pretrain_steps: int = option(20_000, "hrl-transfer: pretraining steps (manager explores only).", minimum=0)
     tasks: str = option("NineRooms1-v0,NineRooms2-v0", "hrl-transfer: tasks solved before --env, in order; the SMDP and workers carry over, manager values reset per task.")
-    task_steps: int = option(0, "hrl-transfer: env steps on each earlier task (0: --steps).", minimum=0)
+    task_steps: int = option(0, "hrl-transfer / --transfer: env steps on each earlier task (0: --steps).", minimum=0)
     # skill-smdp (§7.2, §7.4)
     threshold: float = option(12.0, "skill-smdp: centroid threshold d_t (Algorithm 7.1) in learned-distance units (loss 7.11 on random-walk data "
                               "overestimates MAD about 2x at mad_gamma 0.9: d_t 12 ~ 6 true steps on EmptyGridWorld).", minimum=0.0)
@@ -68,3 +73,16 @@ class AgentConfig:
     sil_batch: int = option(512, "sil: SIL batch size (Table 5.1).", minimum=1)
     sil_value_weight: float = option(0.01, "sil: SIL value-loss weight beta^sil (Table 5.1).", minimum=0.0)
     sil_buffer: int = option(10_000, "sil: SIL replay capacity (Table 5.1).", minimum=1)
+    # sil-exp / invariant-hrl (ch. 5, Table 5.1)
+    count_beta: float = option(0.2, "sil-exp / invariant-hrl workers: beta of the count-based bonus beta/sqrt(N(s)) (Table 5.1).", minimum=0.0)
+    cell: int = option(4, "invariant-hrl: d of the oracle compression f(x, y) = (floor(x/d), floor(y/d)) of the location obs[0:2] (Fig. 5.2); "
+                       "the rest of the observation is the task state.", minimum=1)
+    option_limit: int = option(100, "invariant-hrl: time limit of one option in env steps (§5.1.3: 100; a time-out pays -0.1).", minimum=1)
+    inv_eps: tuple[float, ...] = option((0.05, 0.005), "invariant-hrl: manager epsilon-greedy, linear from the first to the second value over --steps (Table 5.1).")
+    inv_sil_updates: int = option(4, "invariant-hrl: SIL updates of a worker each time its option ends (Table 5.1: HRL M in [1, 4]).", minimum=0)
+    controllability: bool = option(False, "invariant-hrl: add rho = G/K (eq. 5.2) to a region option's success reward, G the successes among the "
+                                   "K options run after it (HRL-CO).")
+    controllability_k: int = option(10, "invariant-hrl: horizon K of eq. 5.2 (the thesis: 10).", minimum=1)
+    transfer: str = option("", "invariant-hrl / sil-exp: worlds learned first, in order, --task-steps each (0: --steps), with the same --env-kwargs "
+                           "(Fig. 5.6); then --env with regions and region options kept, manager and task options reset (invariant-hrl), "
+                           "or with the replay cleared (sil-exp).")

@@ -14,6 +14,10 @@ priority ((R − V(s))_+ + ε)^ϑ (prioritized replay, importance weights with �
 
 The network is the workers' (Table 6.2: "same as worker"): the MLP torso (CNN for images) with a
 policy and a value head.
+
+SIL-EXP (thesis §5.3.1) is the same agent learning from r + β/√N(s') (``bonus=β``: count-based
+exploration, Strehl and Littman 2008; N counts visits of each observation); the curves keep the
+env reward. ``new_task()`` clears the replay (and the counts) between tasks (Fig. 5.6).
 """
 from __future__ import annotations
 
@@ -33,6 +37,48 @@ def sil_loss(logp_a: torch.Tensor, value: torch.Tensor, ret: torch.Tensor, weigh
     adv = (ret - value).clamp_min(0.0)
     loss = (weights * (-logp_a * adv.detach() + value_weight * 0.5 * adv.square())).mean()
     return loss, adv.detach()
+
+
+def count_bonus(counts: np.ndarray | int, beta: float) -> np.ndarray:
+    """§5.3.1 (Strehl and Littman 2008): the count-based exploration bonus r_exp(s) = β / √N(s)."""
+    return beta / np.sqrt(np.maximum(np.asarray(counts, dtype=np.float64), 1.0))
+
+
+class VisitCounts:
+    """N(s) per observation (exact bytes), incremented on every arrival; ``visit(obs)`` returns β/√N(s)."""
+
+    def __init__(self, beta: float) -> None:
+        self.beta, self.n = float(beta), {}
+
+    def visit(self, obs: np.ndarray) -> float:
+        k = obs.tobytes()
+        c = self.n[k] = self.n.get(k, 0) + 1
+        return float(count_bonus(c, self.beta))
+
+
+def discounted_returns(rewards: np.ndarray, gamma: float, bootstrap: float = 0.0) -> np.ndarray:
+    """R_t = Σ_{k ≥ t} γ^{k−t} r_k + γ^{T−t} · bootstrap for a trajectory of T rewards (vectorised)."""
+    r = np.asarray(rewards, dtype=np.float64)
+    t = len(r)
+    if t == 0:
+        return np.zeros(0, np.float32)
+    g = gamma ** np.arange(t, dtype=np.float64)
+    tail = np.cumsum((r * g)[::-1])[::-1] / g
+    return (tail + bootstrap * gamma ** (t - np.arange(t))).astype(np.float32)
+
+
+def n_step_returns(rewards: np.ndarray, values_next: np.ndarray, gamma: float, n: int, bootstrap: float) -> np.ndarray:
+    """A2C's n-step returns R_t = Σ_{k<n} γ^k r_{t+k} + γ^n V(s_{t+n}) over one trajectory (vectorised);
+    ``values_next[t]`` = V(s_{t+1}); the last n steps bootstrap from ``bootstrap`` (0 at a terminal)."""
+    r = np.asarray(rewards, dtype=np.float64)
+    t = len(r)
+    full = discounted_returns(r, gamma, bootstrap).astype(np.float64)
+    idx = np.arange(t)
+    cut = idx + n < t
+    out = full.copy()
+    j = idx[cut] + n  # R_t = G_t − γ^n G_{t+n} + γ^n V(s_{t+n})
+    out[cut] = full[cut] - gamma ** n * full[j] + gamma ** n * np.asarray(values_next, np.float64)[j - 1]
+    return out.astype(np.float32)
 
 
 class ActorCritic(nn.Module):
@@ -57,19 +103,31 @@ class ActorCritic(nn.Module):
 class SILAgent:
     """A2C + SIL with prioritized replay of past good returns."""
 
-    def __init__(self, net: ActorCritic, cfg: Any, obs_space: Any, seed: int) -> None:
-        self.net, self.cfg = net, cfg
+    def __init__(self, net: ActorCritic, cfg: Any, obs_space: Any, seed: int, bonus: float = 0.0) -> None:
+        self.net, self.cfg, self.obs_space = net, cfg, obs_space
         self.opt = torch.optim.Adam(net.parameters(), lr=cfg.sil_lr, foreach=True)
-        self.buffer = PrioritizedReplayBuffer(cfg.sil_buffer, tuple(obs_space.shape), obs_dtype=obs_space.dtype, alpha=cfg.per_alpha,
-                                              beta0=cfg.per_beta, beta_steps=max(1, cfg.steps))
+        self.buffer = self._new_buffer()
         self.rng = np.random.default_rng([seed, 17])
         self.n_actions = int(net.pi.out_features)
+        self.bonus = float(bonus)
+        self.counts = VisitCounts(self.bonus)
+
+    def _new_buffer(self) -> PrioritizedReplayBuffer:
+        cfg, space = self.cfg, self.obs_space
+        return PrioritizedReplayBuffer(cfg.sil_buffer, tuple(space.shape), obs_dtype=space.dtype, alpha=cfg.per_alpha,
+                                       beta0=cfg.per_beta, beta_steps=max(1, cfg.steps))
 
     @classmethod
-    def create(cls, env: Any, cfg: Any, seed: int) -> "SILAgent":
+    def create(cls, env: Any, cfg: Any, seed: int, bonus: float = 0.0) -> "SILAgent":
+        """SIL (``bonus`` 0) or SIL-EXP (``bonus`` = β of the count-based reward β/√N(s'))."""
         with seeded(seed):
             net = ActorCritic(env.observation_space, int(env.action_space.n), tuple(cfg.hidden))
-        return cls(net, cfg, env.observation_space, seed)
+        return cls(net, cfg, env.observation_space, seed, bonus)
+
+    def new_task(self) -> None:
+        """Transfer (Fig. 5.6): clear the replay and the visit counts, keep the network."""
+        self.buffer = self._new_buffer()
+        self.counts = VisitCounts(self.bonus)
 
     @torch.no_grad()
     def act(self, obs: np.ndarray, greedy: bool = False) -> int:
@@ -109,21 +167,20 @@ class SILAgent:
         self.opt.step()
 
     def _store_episode(self, obs: list, actions: list, rewards: list) -> None:
-        g, out = 0.0, np.zeros(len(rewards), np.float32)
-        for t in range(len(rewards) - 1, -1, -1):
-            g = rewards[t] + self.cfg.gamma * g
-            out[t] = g
-        if out.max() > 0:  # (R − V)_+ can only be positive where some return was (values start near 0)
+        out = discounted_returns(np.asarray(rewards), self.cfg.gamma)
+        if len(out) and out.max() > 0:  # (R − V)_+ can only be positive where some return was (values start near 0)
             self.buffer.add(np.stack(obs), np.asarray(actions, np.int64), out, np.stack(obs), np.zeros(len(out), np.float32))
 
     def learn(self, env: Any, steps: int, on_episode: Callable[[int, float, int], None] | None = None, *, seed: int = 0) -> None:
         cfg = self.cfg
         obs, _ = env.reset(seed=seed)
-        ep_obs, ep_act, ep_rew = [], [], []
+        ep_obs, ep_act, ep_rew, ep_env = [], [], [], []
         roll_o, roll_a, roll_r, roll_d = [], [], [], []
         for step in range(1, steps + 1):
             a = self.act(obs)
-            obs2, r, term, trunc, _ = env.step(a)
+            obs2, r_env, term, trunc, _ = env.step(a)
+            r = r_env + self.counts.visit(obs2) if self.bonus else r_env  # SIL-EXP: r + β/√N(s')
+            ep_env.append(r_env)
             for lst, v in ((ep_obs, obs), (ep_act, a), (ep_rew, r), (roll_o, obs), (roll_a, a), (roll_r, r), (roll_d, term)):
                 lst.append(v)
             obs = obs2
@@ -131,10 +188,7 @@ class SILAgent:
             if len(roll_r) >= cfg.sil_n_steps or done:
                 with torch.no_grad():
                     boot = 0.0 if term else float(self.net(torch.as_tensor(obs[None]))[1][0])
-                rets = np.zeros(len(roll_r), np.float32)
-                for t in range(len(roll_r) - 1, -1, -1):
-                    boot = roll_r[t] + cfg.gamma * boot
-                    rets[t] = boot
+                rets = discounted_returns(np.asarray(roll_r), cfg.gamma, boot)
                 self.update(np.stack(roll_o), np.asarray(roll_a, np.int64), rets)
                 for _ in range(cfg.sil_updates):
                     self.sil_update()
@@ -142,9 +196,9 @@ class SILAgent:
             if done:
                 self._store_episode(ep_obs, ep_act, ep_rew)
                 if on_episode is not None:
-                    on_episode(step, float(np.sum(ep_rew)), len(ep_rew))
+                    on_episode(step, float(np.sum(ep_env)), len(ep_env))
                 obs, _ = env.reset()
-                ep_obs, ep_act, ep_rew = [], [], []
+                ep_obs, ep_act, ep_rew, ep_env = [], [], [], []
 
     def greedy_episode(self, env: Any, seed: int | None = None) -> tuple[float, int]:
         obs, _ = env.reset(seed=seed)

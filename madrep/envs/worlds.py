@@ -2,13 +2,17 @@
 
 Coordinates are 1-indexed on the interior, as in the thesis: a 25×25 world has cells (1..25, 1..25)
 inside its outer wall. Each class takes the keyword arguments of :class:`GridWorld`
-(``random_start``, ``max_steps``, ``goal``, ``jitter``, ``obs_mode``, ``render_mode``).
+(``random_start``, ``max_steps``, ``goal``, ``jitter``, ``obs_mode``, ``render_mode``);
+KeyDoorTreasure1/2 also take ``sparse`` (reward only at the treasure, thesis §5.3).
 """
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Sequence
 
 import numpy as np
+
+from madrep.errors import BadInput
 
 from .grid import GridSpec, GridWorld
 
@@ -242,20 +246,30 @@ class FourRooms(_World):
                     description="Sutton four rooms, 80% move / 20% stay, +1 at goal (11,11)")
 
 
-class KeyDoorTreasure1(_World):
+class _KeyDoorTreasure(_World):
+    """Key-door-treasure (§5.3): ``sparse=True`` pays only the treasure (+1), ``sparse=False`` (default) +1 for every object."""
+
+    def __init__(self, sparse: bool = False, **kwargs) -> None:
+        if not isinstance(sparse, (bool, np.bool_)):
+            raise BadInput(f"env_kwargs: sparse must be true or false, got {sparse!r}")
+        self.sparse = bool(sparse)
+        GridWorld.__init__(self, replace(self.SPEC, item_reward=0.0) if sparse else self.SPEC, **kwargs)
+
+
+class KeyDoorTreasure1(_KeyDoorTreasure):
     """Key-door-treasure-1: key in the door's room; 20 % random actions, 300 steps, obs (x, y, inventory) (§5.4)."""
 
     SPEC = GridSpec(put(KEY_DOOR_TREASURE, {(10, 2): "K"}), items=((10, 2), (9, 7), (10, 10)), goal=(10, 10),
                     random_action_prob=0.2, max_steps=300, item_reward=1.0, regions="rooms",
-                    description="key in the door's room, door, treasure; 20% random actions, 300 steps")
+                    description="key in the door's room, door, treasure; 20% random actions, 300 steps; sparse=true: reward only at the treasure")
 
 
-class KeyDoorTreasure2(_World):
+class KeyDoorTreasure2(_KeyDoorTreasure):
     """Key-door-treasure-2: key in another room than the door; otherwise as -1 (§5.4)."""
 
     SPEC = GridSpec(put(KEY_DOOR_TREASURE, {(2, 10): "K"}), items=((2, 10), (9, 7), (10, 10)), goal=(10, 10),
                     random_action_prob=0.2, max_steps=300, item_reward=1.0, regions="rooms",
-                    description="key in a different room from the door; 20% random actions, 300 steps")
+                    description="key in a different room from the door; 20% random actions, 300 steps; sparse=true: reward only at the treasure")
 
 
 class GridWorld40(_World):

@@ -72,10 +72,14 @@ def build_agent(name: str, env: Any, cfg: AgentConfig, seed: int, regions: Any =
         from madrep.agents.hrl.manager import HRLAgent
 
         return HRLAgent.create(env, regions, cfg, seed)
-    if name == "sil":
+    if name in ("sil", "sil-exp"):
         from madrep.agents.sil import SILAgent
 
-        return SILAgent.create(env, cfg, seed)
+        return SILAgent.create(env, cfg, seed, bonus=cfg.count_beta if name == "sil-exp" else 0.0)
+    if name == "invariant-hrl":
+        from madrep.agents.hrl.invariant import InvariantHRL
+
+        return InvariantHRL.create(env, cfg, seed)
     if name == "skill-smdp":
         from madrep.agents.skill_smdp import SkillSMDP
 
@@ -103,6 +107,8 @@ def train_agent(env_id: str, out: str | os.PathLike, config: AgentConfig | None 
     check_config(cfg)
     if cfg.agent in ("hrl", "hrl-transfer") and not cfg.partition:
         raise BadInput("--partition: hrl needs a partition run (train-partition / train-compression) or 'known'")
+    if cfg.transfer and cfg.agent not in ("invariant-hrl", "sil-exp"):
+        raise BadInput(f"--transfer: only invariant-hrl and sil-exp transfer this way, not {cfg.agent} (hrl-transfer: --tasks)")
     set_threads(cfg.threads)
     seed_everything(cfg.seed)
     env = make_world(env_id, env_kwargs)
@@ -120,9 +126,11 @@ def train_agent(env_id: str, out: str | os.PathLike, config: AgentConfig | None 
     if cfg.agent == "hrl-transfer":
         extra = _transfer_phases(agent, cfg, env_kwargs, env_id)
         agent.new_task(regions)
+    elif cfg.transfer:
+        extra = _earlier_tasks(agent, cfg, env_kwargs, env_id)
     agent.learn(env, cfg.steps, on_episode, seed=cfg.seed)
     wall = time.perf_counter() - t0
-    total = cfg.steps + (extra.get("pretrain_steps", 0) + extra.get("task_steps", 0) if cfg.agent == "hrl-transfer" else 0)
+    total = cfg.steps + extra.get("pretrain_steps", 0) + extra.get("task_steps", 0)
     g_ret, g_len = final_evaluation(agent, make_world(env_id, env_kwargs), cfg.seed + 1)
     with atomic_path(run / CURVE) as tmp, open(tmp, "w", newline="") as f:
         w = csv.writer(f)
@@ -169,4 +177,20 @@ def _transfer_phases(agent: Any, cfg: AgentConfig, env_kwargs: dict | None, env_
         agent.learn(make_world(task.strip()), cfg.task_steps or cfg.steps, lambda s, r, n: ep.append(r), seed=cfg.seed + 2000 + i)
         out[f"task_{task.strip()}_mean_return"] = round(float(np.mean(ep)), 4) if ep else 0.0
         out["task_steps"] = out.get("task_steps", 0) + (cfg.task_steps or cfg.steps)
+    return out
+
+
+def _earlier_tasks(agent: Any, cfg: AgentConfig, env_kwargs: dict | None, env_id: str) -> dict[str, Any]:
+    """Transfer of ch. 5 (Fig. 5.6): learn the ``--transfer`` worlds in order, then ``agent.new_task()``
+    before each next one (invariant-hrl: manager and task options reset; sil-exp: replay cleared)."""
+    out: dict[str, Any] = {"task_steps": 0}
+    shape = make_world(env_id, env_kwargs).observation_space.shape
+    for i, task in enumerate(t.strip() for t in cfg.transfer.split(",") if t.strip()):
+        world = make_world(task, env_kwargs)
+        check_obs_shape(world.observation_space.shape, shape, task, env_id)
+        ep: list[float] = []
+        agent.learn(world, cfg.task_steps or cfg.steps, lambda s, r, n: ep.append(r), seed=cfg.seed + 2000 + i)
+        agent.new_task()
+        out[f"task_{task}_mean_return_last_100"] = round(float(np.mean(ep[-100:])), 4) if ep else 0.0
+        out["task_steps"] += cfg.task_steps or cfg.steps
     return out

@@ -1,0 +1,280 @@
+"""InvariantHRL (thesis ch. 5, Algorithms 5.1–5.3): an SMDP over a compression of the invariant state.
+
+OGBench-style: ``InvariantHRL.create(env, config, seed)``, ``agent.learn(env, steps, on_episode)``
+(act, discover, update inside), ``agent.act(obs)`` for the greedy hierarchical policy,
+``agent.new_task()`` for transfer (Fig. 5.6).
+
+Abstract state x = (z, s): z = f(x, y) = (⌊x/d⌋, ⌊y/d⌋) of the location (the invariant part, obs[0:2];
+Fig. 5.2, d = ``--cell``; the thesis writes the sum ⌊x/d⌋ + ⌊y/d⌋, which merges diagonal cells, and
+draws a grid), s = the task state, the rest of the observation (the inventory). Options:
+
+    o_z^e         exploration option of region z: uniform random actions (§5.1.4)
+    o_{z,z'}      region option: reach the neighbour z' from z, in any task state (§5.1.2)
+    o_z^{s,s'}    task option: change the task state s -> s' inside z (§5.1.5)
+
+An option runs until x changes, the episode ends or ``option_limit`` steps pass (Alg. 5.3).
+Discovery (Alg. 5.1, 5.2): a new region z' adds o_{z'}^e; the first transition z -> z' adds o_{z,z'};
+the first change s -> s' inside z adds o_z^{s,s'}. The manager (Alg. 5.2, §5.2.1) is SMDP Q-learning
+over x with ε-greedy choice (ε linear over the run, Table 5.1: 0.05 -> 0.005; ties at random):
+
+    Q(x, o) ← Q(x, o) + α [R + γ^k (1 − term) max_o' Q(x', o') − Q(x, o)],   R = Σ_{t<k} γ^t r_t
+
+with α = ``q_lr``, γ = ``q_gamma`` per env step, r the env reward, k the option's duration. Workers:
+``invariant_workers`` (SIL, loss 5.3, eqs. 5.1, 5.2, count bonus, hindsight relabelling).
+"""
+from __future__ import annotations
+
+from typing import Any, Callable, Hashable
+
+import numpy as np
+
+from madrep.agents.sil import VisitCounts
+
+from .invariant_workers import CUT, NEUTRAL, SUCCESS, TIMEOUT, WRONG, SILWorkers, Trajectory, controllability
+
+Region = tuple[int, ...]
+TaskState = tuple[int, ...]
+EXPLORE, REGION, TASK = "explore", "region", "task"
+
+
+def grid_region(obs: np.ndarray, d: int) -> Region:
+    """Fig. 5.2: the oracle compression f(x, y) = (⌊x/d⌋, ⌊y/d⌋) of the location obs[0:2]."""
+    return (int(obs[0] // d), int(obs[1] // d))
+
+
+def abstract_state(obs: np.ndarray, d: int) -> tuple[Region, TaskState]:
+    """x = (z, s): the region of the location and the task state (the rest of the observation, rounded)."""
+    return grid_region(obs, d), tuple(int(round(float(v))) for v in obs[2:])
+
+
+class InvariantSMDP:
+    """The discovered task SMDP (Alg. 5.1, 5.2): regions Z, options O ∪ O^T and what applies where."""
+
+    def __init__(self) -> None:
+        self.regions: list[Region] = []
+        self.kind: list[str] = []  # per option id
+        self.src: list[Region] = []
+        self.dst: list[Hashable] = []  # z' (region option), s' (task option), None (exploration)
+        self.from_task: list[TaskState | None] = []
+        self.explore_of: dict[Region, int] = {}
+        self.region_opt: dict[tuple[Region, Region], int] = {}
+        self.task_opt: dict[tuple[Region, TaskState, TaskState], int] = {}
+        self.of_region: dict[Region, list[int]] = {}
+        self.of_task: dict[tuple[Region, TaskState], list[int]] = {}
+
+    def _new(self, kind: str, z: Region, target: Hashable, s: TaskState | None) -> int:
+        self.kind.append(kind)
+        self.src.append(z)
+        self.dst.append(target)
+        self.from_task.append(s)
+        return len(self.kind) - 1
+
+    def add_region(self, z: Region) -> bool:
+        """Z ← Z ∪ {z}, O ← O ∪ {o_z^e} when z is new; whether it was."""
+        if z in self.explore_of:
+            return False
+        self.regions.append(z)
+        self.explore_of[z] = self._new(EXPLORE, z, None, None)
+        self.of_region[z] = []
+        return True
+
+    def add_region_option(self, z: Region, z2: Region) -> tuple[int, bool]:
+        k = self.region_opt.get((z, z2))
+        if k is not None:
+            return k, False
+        k = self.region_opt[(z, z2)] = self._new(REGION, z, z2, None)
+        self.of_region[z].append(k)
+        return k, True
+
+    def add_task_option(self, z: Region, s: TaskState, s2: TaskState) -> tuple[int, bool]:
+        k = self.task_opt.get((z, s, s2))
+        if k is not None:
+            return k, False
+        k = self.task_opt[(z, s, s2)] = self._new(TASK, z, s2, s)
+        self.of_task.setdefault((z, s), []).append(k)
+        return k, True
+
+    def available(self, z: Region, s: TaskState) -> list[int]:
+        """The options applicable in x = (z, s): o_z^e, every o_{z,z'}, every o_z^{s,s'}."""
+        return [self.explore_of[z], *self.of_region[z], *self.of_task.get((z, s), ())]
+
+    def drop_task_options(self) -> list[int]:
+        """Forget O^T (a new task has new task options); returns their ids."""
+        gone = list(self.task_opt.values())
+        self.task_opt, self.of_task = {}, {}
+        return gone
+
+    def graph(self) -> dict[str, Any]:
+        live = set(self.explore_of.values()) | set(self.region_opt.values()) | set(self.task_opt.values())
+        return {
+            "regions": [{"id": i, "key": list(z)} for i, z in enumerate(self.regions)],
+            "options": [{"id": k, "kind": self.kind[k], "from": list(self.src[k]), "task_from": None if self.from_task[k] is None else list(self.from_task[k]),
+                         "to": None if self.dst[k] is None else list(self.dst[k])} for k in sorted(live)],
+            "edges": sorted([list(a), list(b)] for a, b in self.region_opt),
+        }
+
+
+class InvariantHRL:
+    """Manager (SMDP Q-learning over (region, task state)) and SIL workers, one per option."""
+
+    def __init__(self, env: Any, cfg: Any, seed: int) -> None:
+        self.cfg, self.d = cfg, int(cfg.cell)
+        self.n_actions = int(env.action_space.n)
+        self.smdp = InvariantSMDP()
+        self.workers = SILWorkers(env.observation_space, self.n_actions, cfg, seed)
+        self.rng = np.random.default_rng([seed, 51])
+        self.q: dict[tuple, dict[int, float]] = {}
+        self.counts = VisitCounts(cfg.count_beta)
+        self.pending: list[tuple[int, Trajectory, list[bool]]] = []  # eq. 5.2: successes await K more options
+        self.eps = float(cfg.inv_eps[0])
+
+    @classmethod
+    def create(cls, env: Any, cfg: Any, seed: int) -> "InvariantHRL":
+        return cls(env, cfg, seed)
+
+    def new_task(self) -> None:
+        """Transfer (§5.3.2): keep Z, the region options and their workers; reset the manager and O^T."""
+        self.workers.drop(self.smdp.drop_task_options())
+        self.q, self.pending = {}, []
+        self.counts = VisitCounts(self.cfg.count_beta)
+
+    # ------------------------------------------------------------------ manager
+    def _values(self, x: tuple, opts: list[int]) -> np.ndarray:
+        qx = self.q.get(x, {})
+        return np.array([qx.get(o, 0.0) for o in opts])
+
+    def get_option(self, x: tuple, greedy: bool = False) -> int:
+        """GETOPTION: ε-greedy over the options applicable in x on Q (ties at random)."""
+        opts = self.smdp.available(*x)
+        if not greedy and self.rng.random() < self.eps:
+            return opts[int(self.rng.integers(len(opts)))]
+        v = self._values(x, opts)
+        best = np.flatnonzero(v >= v.max() - 1e-12)
+        return opts[int(best[self.rng.integers(len(best))])] if len(best) > 1 else opts[int(best[0])]
+
+    def update_manager(self, x: tuple, o: int, ret: float, discount: float, x2: tuple, terminated: bool) -> None:
+        """UPDATEPOLICY: the SMDP Q-learning step of the module docstring."""
+        nxt = 0.0 if terminated else float(self._values(x2, self.smdp.available(*x2)).max())
+        qx = self.q.setdefault(x, {})
+        old = qx.get(o, 0.0)
+        qx[o] = old + self.cfg.q_lr * (ret + discount * nxt - old)
+
+    # ------------------------------------------------------------------ options
+    def _act(self, o: int, obs: np.ndarray, greedy: bool = False) -> int:
+        if self.smdp.kind[o] == EXPLORE:
+            return int(self.rng.integers(self.n_actions))
+        return self.workers.act(o, obs, greedy)
+
+    def _outcome(self, o: int, x: tuple, x2: tuple, terminated: bool, timed_out: bool) -> str:
+        kind, (z, s), (z2, s2) = self.smdp.kind[o], x, x2
+        if x2 == x:
+            return WRONG if terminated else (TIMEOUT if timed_out else CUT)
+        if kind == EXPLORE:
+            return SUCCESS
+        if kind == REGION:
+            return SUCCESS if z2 == self.smdp.dst[o] else (WRONG if z2 != z else NEUTRAL)
+        return SUCCESS if s2 == self.smdp.dst[o] else WRONG
+
+    def _discover(self, x: tuple, x2: tuple) -> int | None:
+        """Alg. 5.1 lines 5-10 and Alg. 5.2 lines 8-13; the option whose subtask this transition solved."""
+        (z, s), (z2, s2) = x, x2
+        if z2 != z:
+            self.smdp.add_region(z2)
+            k, new = self.smdp.add_region_option(z, z2)
+        elif s2 != s:
+            k, new = self.smdp.add_task_option(z, s, s2)
+        else:
+            return None
+        if new:
+            self.workers.add(k)
+        return k
+
+    def end_option(self, o: int, traj: Trajectory, x: tuple, x2: tuple, ret: float, discount: float, terminated: bool, timed_out: bool) -> str:
+        """The end of RUNOPTION: discover, update the manager, update / relabel the workers, eq. 5.2."""
+        outcome = self._outcome(o, x, x2, terminated, timed_out)
+        reached = self._discover(x, x2)
+        self.update_manager(x, o, ret, discount, x2, terminated)
+        for p in self.pending:
+            p[2].append(outcome == SUCCESS)
+        kind = self.smdp.kind[o]
+        if kind != EXPLORE:
+            if self.cfg.controllability and kind == REGION and outcome == SUCCESS:
+                self.pending.append((o, traj, []))
+            else:
+                self.workers.finish(o, traj, outcome)
+        if reached is not None and reached != o:
+            self.workers.relabel(reached, traj)
+        self._resolve(self.cfg.controllability_k)
+        return outcome
+
+    def _resolve(self, k: int) -> None:
+        """Finish the successful region options that have K later options counted (all of them when k = 0)."""
+        keep = []
+        for o, traj, flags in self.pending:
+            if len(flags) >= k or k == 0:
+                if o in self.workers.agents:
+                    self.workers.finish(o, traj, SUCCESS, controllability(flags, self.cfg.controllability_k))
+            else:
+                keep.append((o, traj, flags))
+        self.pending = keep
+
+    # ------------------------------------------------------------------ learning
+    def learn(self, env: Any, steps: int, on_episode: Callable[[int, float, int], None] | None = None, *, seed: int = 0) -> None:
+        """Algorithms 5.1-5.3 for ``steps`` env steps; ``on_episode(step, return, length)`` after every episode."""
+        cfg, gamma = self.cfg, self.cfg.q_gamma
+        eps0, eps1 = float(cfg.inv_eps[0]), float(cfg.inv_eps[-1])
+        obs, _ = env.reset(seed=seed)
+        x = abstract_state(obs, self.d)
+        self.smdp.add_region(x[0])
+        o, ep_ret, ep_len = None, 0.0, 0
+        for step in range(1, steps + 1):
+            if o is None:
+                self.eps = eps0 + (eps1 - eps0) * (step - 1) / max(1, steps - 1)
+                o, traj, ret, disc = self.get_option(x), Trajectory(), 0.0, 1.0
+            a = self._act(o, obs)
+            obs2, r, term, trunc, _ = env.step(a)
+            traj.add(obs, a, self.counts.visit(obs2), obs2)
+            ret, disc = ret + disc * r, disc * gamma
+            ep_ret, ep_len = ep_ret + r, ep_len + 1
+            x2 = abstract_state(obs2, self.d)
+            if x2 != x or term or trunc or len(traj) >= cfg.option_limit:
+                self.end_option(o, traj, x, x2, ret, disc, term, len(traj) >= cfg.option_limit)
+                o = None
+            obs, x = obs2, x2
+            if term or trunc:
+                self._resolve(0)
+                if on_episode is not None:
+                    on_episode(step, ep_ret, ep_len)
+                obs, _ = env.reset()
+                x = abstract_state(obs, self.d)
+                self.smdp.add_region(x[0])
+                o, ep_ret, ep_len = None, 0.0, 0
+
+    # ------------------------------------------------------------------ greedy policy
+    def act(self, obs: np.ndarray, option: int | None = None) -> tuple[int, int]:
+        """The greedy hierarchical policy: (action, running option); pass the option back until it ends."""
+        x = abstract_state(obs, self.d)
+        if x[0] not in self.smdp.explore_of:
+            return int(self.rng.integers(self.n_actions)), -1
+        if option is None or option < 0:
+            option = self.get_option(x, greedy=True)
+        return self._act(option, obs, greedy=self.rng.random() >= 0.05), option
+
+    def greedy_episode(self, env: Any, seed: int | None = None) -> tuple[float, int]:
+        """One episode of the greedy manager and workers (5 % random worker actions, as SIL): (return, length)."""
+        obs, _ = env.reset(seed=seed)
+        total, n, o, t_opt = 0.0, 0, None, 0
+        x = abstract_state(obs, self.d)
+        while True:
+            a, o = self.act(obs, o)
+            obs, r, term, trunc, _ = env.step(a)
+            total, n, t_opt = total + r, n + 1, t_opt + 1
+            if term or trunc:
+                return total, n
+            x2 = abstract_state(obs, self.d)
+            if x2 != x or t_opt >= self.cfg.option_limit:
+                o, t_opt = None, 0
+            x = x2
+
+    def option_graph(self) -> dict[str, Any]:
+        return self.smdp.graph()

@@ -1,0 +1,118 @@
+"""InvariantHRL workers (thesis §5.2.2, Algorithm 5.3): one SIL agent per option, eqs. 5.1 and 5.2.
+
+Every option o_{z,z'} (reach region z') and o_z^{s,s'} (change the task state s -> s' in region z)
+has its own actor-critic (Table 5.1: FC(64)-FC(64)) trained with loss 5.3,
+
+    L(θ, ψ) = L(η̂_θ) + α H^π + L(V̂_ψ)
+
+i.e. ``madrep.agents.sil.SILAgent``: one A2C step on the option's own trajectory (n-step returns,
+n = ``sil_n_steps``) when the option ends, then M = ``inv_sil_updates`` SIL steps (eq. 2.38) over its
+prioritized replay of successful trajectories. The per-step reward of the option MDP is the
+count-based bonus β/√N(s') (§5.3.1) and, at the option's last step, eq. 5.1 (+ ρ of eq. 5.2 with
+``--controllability``). Hindsight relabelling: a trajectory that ended in (z', s) or (z, s') is a
+success of o_{z,z'} / o_z^{s,s'} whichever option ran, and goes into that option's SIL replay.
+"""
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+import numpy as np
+import torch
+
+from madrep.agents.common import seeded
+from madrep.agents.sil import ActorCritic, SILAgent, discounted_returns, n_step_returns
+
+SUCCESS, WRONG, TIMEOUT, NEUTRAL, CUT = "success", "wrong", "timeout", "neutral", "cut"
+TERMINAL_OUTCOMES = (SUCCESS, WRONG, TIMEOUT, NEUTRAL)  # the option MDP ends; CUT (episode truncated) bootstraps
+
+
+def option_reward(outcome: str) -> float:
+    """Eq. 5.1: r_{z,z'} = +1 when the option terminates in its target (region z' or task state s'),
+    −0.1 when it terminates elsewhere (another neighbour region, another task state, the episode's
+    end) or after its time limit of 100 steps (§5.1.3); 0 when the task state changed under a region
+    option (NEUTRAL) or the episode was truncated (CUT)."""
+    return {SUCCESS: 1.0, WRONG: -0.1, TIMEOUT: -0.1}.get(outcome, 0.0)
+
+
+def controllability(successes: Sequence[bool], k: int = 10) -> float:
+    """Eq. 5.2: ρ = G / K, the controllability bonus of a region option o_{z,z'} that succeeded.
+
+    ``successes``: whether each option selected after o_{z,z'} terminated successfully, in order;
+    only the first K (= ``k``, the thesis: 10) count. G is the number of successes among them and
+    K the number of options that actually followed (fewer than ``k`` when the episode ended first);
+    ρ = 0 when none followed.
+    """
+    s = np.asarray(list(successes)[:k], dtype=bool)
+    return float(s.sum() / len(s)) if len(s) else 0.0
+
+
+class Trajectory:
+    """The buffer B of Algorithm 5.3: one option's (s, a, bonus) steps and its last next state."""
+
+    __slots__ = ("obs", "actions", "bonus", "last_obs")
+
+    def __init__(self) -> None:
+        self.obs: list[np.ndarray] = []
+        self.actions: list[int] = []
+        self.bonus: list[float] = []
+        self.last_obs: np.ndarray | None = None
+
+    def add(self, obs: np.ndarray, action: int, bonus: float, next_obs: np.ndarray) -> None:
+        self.obs.append(obs)
+        self.actions.append(action)
+        self.bonus.append(bonus)
+        self.last_obs = next_obs
+
+    def __len__(self) -> int:
+        return len(self.actions)
+
+
+class SILWorkers:
+    """The SIL agent of every (non-exploration) option, keyed by option id."""
+
+    def __init__(self, obs_space: Any, n_actions: int, cfg: Any, seed: int) -> None:
+        self.obs_space, self.n_actions, self.cfg, self.seed = obs_space, int(n_actions), cfg, int(seed)
+        self.agents: dict[int, SILAgent] = {}
+        self.n_updates = 0
+
+    def add(self, option: int) -> None:
+        with seeded(self.seed * 100_003 + option):
+            net = ActorCritic(self.obs_space, self.n_actions, tuple(self.cfg.hidden))
+        self.agents[option] = SILAgent(net, self.cfg, self.obs_space, self.seed * 100_003 + option)
+
+    def drop(self, options: Sequence[int]) -> None:
+        for o in options:
+            self.agents.pop(o, None)
+
+    def act(self, option: int, obs: np.ndarray, greedy: bool = False) -> int:
+        return self.agents[option].act(obs, greedy)
+
+    def _rewards(self, traj: Trajectory, outcome: str, rho: float) -> np.ndarray:
+        r = np.asarray(traj.bonus, dtype=np.float64)
+        r[-1] += option_reward(outcome) + (rho if outcome == SUCCESS else 0.0)
+        return r
+
+    def finish(self, option: int, traj: Trajectory, outcome: str, rho: float = 0.0) -> None:
+        """UPDATEWORKER(B): one A2C step on the trajectory, store it when it succeeded, M SIL steps."""
+        agent, cfg = self.agents[option], self.cfg
+        obs = np.stack(traj.obs)
+        r = self._rewards(traj, outcome, rho)
+        with torch.no_grad():
+            v_next = agent.net(torch.as_tensor(np.concatenate([obs[1:], traj.last_obs[None]])))[1].numpy()
+        boot = 0.0 if outcome in TERMINAL_OUTCOMES else float(v_next[-1])
+        actions = np.asarray(traj.actions, np.int64)
+        agent.update(obs, actions, n_step_returns(r, v_next, cfg.gamma, cfg.sil_n_steps, boot))
+        if outcome == SUCCESS:
+            self._store(agent, obs, actions, r)
+        for _ in range(cfg.inv_sil_updates):
+            agent.sil_update()
+        self.n_updates += 1 + cfg.inv_sil_updates
+
+    def relabel(self, option: int, traj: Trajectory) -> None:
+        """Hindsight: ``traj`` reached the target of ``option``; store it as that option's success."""
+        obs = np.stack(traj.obs)
+        self._store(self.agents[option], obs, np.asarray(traj.actions, np.int64), self._rewards(traj, SUCCESS, 0.0))
+
+    def _store(self, agent: SILAgent, obs: np.ndarray, actions: np.ndarray, rewards: np.ndarray) -> None:
+        ret = discounted_returns(rewards, self.cfg.gamma)
+        agent.buffer.add(obs, actions, ret, obs, np.zeros(len(ret), np.float32))
