@@ -1,8 +1,10 @@
 #!/usr/bin/env bash
 # Thesis Figs 6.5, 6.6 (HRL / HRL-TRANSFER vs DDQN-PER on KeyDoor, NineRooms2, NineRooms3) and Figs 7.4, 7.5
 # (Skill-SMDP vs FLAT on EmptyGridWorld, KeyDoorGridWorld), at the budgets set below (the thesis: 100000 steps x 5 seeds).
-# Usage: bash benchmarks/hrl_experiments.sh [OUT_DIR] [GROUP ...]   groups: partitions keydoor nine3 ch7 nine2 sil
-# Budgets: SEEDS_KD, STEPS_KD, SEEDS_NR, STEPS_NR (NineRooms3), STEPS_TASK, STEPS_PRE, SEEDS_NR2, STEPS_NR2, SEEDS_CH7, STEPS_EMPTY, STEPS_KDGW.
+# Ch. 5 (group ch5): Figs 5.3, 5.4 (KeyDoorTreasure1/2 x {all objects, sparse} x {invariant-hrl, sil, sil-exp}) and
+# Fig. 5.6 (transfer KeyDoorTreasure1 -> 2: invariant-hrl keeping regions and options, sil-exp with its replay cleared).
+# Usage: bash benchmarks/hrl_experiments.sh [OUT_DIR] [GROUP ...]   groups: partitions keydoor nine3 ch7 nine2 sil ch5
+# Budgets: STEPS_CH5, SEEDS_CH5, SEEDS_CH5_SPARSE1 (KeyDoorTreasure1 sparse invariant-hrl), SEEDS_CH5_BASE1, SEEDS_CH5_TR, SEEDS_KD, STEPS_KD, SEEDS_NR, STEPS_NR (NineRooms3), STEPS_TASK, STEPS_PRE, SEEDS_NR2, STEPS_NR2, SEEDS_CH7, STEPS_EMPTY, STEPS_KDGW.
 set -euo pipefail
 OUT=${1:-runs/hrl}; shift || true
 GROUPS_=${*:-partitions keydoor nine3 ch7 nine2 sil}
@@ -11,6 +13,7 @@ mkdir -p "$OUT"
 SEEDS_KD=${SEEDS_KD:-5}; STEPS_KD=${STEPS_KD:-6000}
 SEEDS_NR=${SEEDS_NR:-3}; STEPS_NR=${STEPS_NR:-15000}; STEPS_TASK=${STEPS_TASK:-3000}; STEPS_PRE=${STEPS_PRE:-5000}
 SEEDS_NR2=${SEEDS_NR2:-2}; STEPS_NR2=${STEPS_NR2:-10000}
+STEPS_CH5=${STEPS_CH5:-20000}; SEEDS_CH5=${SEEDS_CH5:-2}; SEEDS_CH5_SPARSE1=${SEEDS_CH5_SPARSE1:-5}; SEEDS_CH5_BASE1=${SEEDS_CH5_BASE1:-3}; SEEDS_CH5_TR=${SEEDS_CH5_TR:-2}
 SEEDS_CH7=${SEEDS_CH7:-2}; STEPS_EMPTY=${STEPS_EMPTY:-15000}; STEPS_KDGW=${STEPS_KDGW:-10000}
 
 agent() {  # agent env seed steps out [options...]
@@ -52,5 +55,20 @@ sil)  # the SIL baseline of Figs 6.5, 6.6 (then every comparison again, with it)
   $M eval agents "$OUT"/kd-hrl-? "$OUT"/kd-ddqn-? "$OUT"/kd-sil-? --report "$OUT/keydoor.json" --plots "$OUT/plots-keydoor"
   $M eval agents "$OUT"/nr3-hrl-? "$OUT"/nr3-ddqn-? "$OUT"/nr3-transfer-? "$OUT"/nr3-sil-? --report "$OUT/nine3.json" --plots "$OUT/plots-nine3"
   $M eval agents "$OUT"/nr2-hrl-? "$OUT"/nr2-ddqn-? "$OUT"/nr2-sil-? --report "$OUT/nine2.json" --plots "$OUT/plots-nine2" ;;
+ch5)  # Figs 5.3, 5.4, 5.6
+  for w in 1 2; do for sp in true false; do
+    tag=kdt$w-$([ $sp = true ] && echo sparse || echo dense)
+    ni=$SEEDS_CH5; nb=$SEEDS_CH5
+    if [ $w = 1 ] && [ $sp = true ]; then ni=$SEEDS_CH5_SPARSE1; nb=$SEEDS_CH5_BASE1; fi
+    for s in $(seq 0 $((ni - 1))); do agent invariant-hrl KeyDoorTreasure$w-v0 $s $STEPS_CH5 "$OUT/$tag-inv-$s" --env-kwargs "{\"sparse\": $sp}"; done
+    for a in sil sil-exp; do for s in $(seq 0 $((nb - 1))); do agent $a KeyDoorTreasure$w-v0 $s $STEPS_CH5 "$OUT/$tag-$a-$s" --env-kwargs "{\"sparse\": $sp}"; done; done
+    $M eval agents "$OUT/$tag"-inv-? "$OUT/$tag"-sil-? "$OUT/$tag"-sil-exp-? --window 20 --report "$OUT/$tag.json" --plots "$OUT/plots-$tag"
+  done; done
+  for s in $(seq 0 $((SEEDS_CH5_TR - 1))); do  # transfer: KeyDoorTreasure1 first, then KeyDoorTreasure2 (all objects rewarded)
+    agent invariant-hrl KeyDoorTreasure2-v0 $s $STEPS_CH5 "$OUT/tr-inv-$s" --transfer KeyDoorTreasure1-v0 --task-steps $STEPS_CH5
+    agent sil-exp KeyDoorTreasure2-v0 $s $STEPS_CH5 "$OUT/tr-sil-exp-$s" --transfer KeyDoorTreasure1-v0 --task-steps $STEPS_CH5
+  done
+  $M eval agents "$OUT"/tr-inv-? "$OUT"/kdt2-dense-inv-? --window 20 --report "$OUT/transfer-inv.json" --plots "$OUT/plots-transfer-inv"
+  $M eval agents "$OUT"/tr-sil-exp-? "$OUT"/kdt2-dense-sil-exp-? --window 20 --report "$OUT/transfer-sil-exp.json" --plots "$OUT/plots-transfer-sil-exp" ;;
 *) echo "unknown group $g" >&2; exit 2 ;;
 esac; done

@@ -354,7 +354,9 @@ def load_agent_run(run_dir: str | os.PathLike) -> AgentRun:
         curve = {k: np.array([float(r[k]) for r in rows], dtype=np.float64) for k in ("step", "episode", "return", "length")}
         graph = json.loads((run.path / "option_graph.json").read_text())
         conf = cfg["config"]
-        return AgentRun(run.path, str(conf["agent"]), str(cfg["env_id"]), int(conf["seed"]), int(conf["steps"]), curve,
+        name = str(conf["agent"]) + ("-co" if conf.get("controllability") and conf["agent"] == "invariant-hrl" else "")
+        name += "+transfer" if conf.get("transfer") else ""  # ch. 5 labels: HRL-CO, transfer vs from scratch (Figs 5.5, 5.6)
+        return AgentRun(run.path, name, str(cfg["env_id"]), int(conf["seed"]), int(conf["steps"]), curve,
                         run.read_summary(), graph)
     except FileNotFoundError as e:
         raise RunDirError(f"{e.filename}: missing from the agent run") from None

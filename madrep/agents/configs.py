@@ -75,11 +75,13 @@ class AgentConfig:
     sil_buffer: int = option(10_000, "sil: SIL replay capacity (Table 5.1).", minimum=1)
     # sil-exp / invariant-hrl (ch. 5, Table 5.1)
     count_beta: float = option(0.2, "sil-exp / invariant-hrl workers: beta of the count-based bonus beta/sqrt(N(s)) (Table 5.1).", minimum=0.0)
-    cell: int = option(4, "invariant-hrl: d of the oracle compression f(x, y) = (floor(x/d), floor(y/d)) of the location obs[0:2] (Fig. 5.2); "
-                       "the rest of the observation is the task state.", minimum=1)
+    cell: int = option(6, "invariant-hrl: d of the oracle compression f(x, y) = (floor(x/d), floor(y/d)) of the location obs[0:2] (Fig. 5.2); "
+                       "the rest of the observation is the task state (6: the four rooms of KeyDoorTreasure, 2 x 2 regions).", minimum=1)
     option_limit: int = option(100, "invariant-hrl: time limit of one option in env steps (§5.1.3: 100; a time-out pays -0.1).", minimum=1)
     inv_eps: tuple[float, ...] = option((0.05, 0.005), "invariant-hrl: manager epsilon-greedy, linear from the first to the second value over --steps (Table 5.1).")
-    inv_sil_updates: int = option(4, "invariant-hrl: SIL updates of a worker each time its option ends (Table 5.1: HRL M in [1, 4]).", minimum=0)
+    inv_q_lr: float = option(0.5, "invariant-hrl: step size alpha of the manager's SMDP Q-learning (not in Table 5.1; 0.1 propagated the sparse "
+                             "treasure too slowly at 30k steps).", minimum=1e-9)
+    inv_sil_updates: int = option(1, "invariant-hrl: SIL updates of a worker each time its option ends (Table 5.1: HRL M in [1, 4]).", minimum=0)
     controllability: bool = option(False, "invariant-hrl: add rho = G/K (eq. 5.2) to a region option's success reward, G the successes among the "
                                    "K options run after it (HRL-CO).")
     controllability_k: int = option(10, "invariant-hrl: horizon K of eq. 5.2 (the thesis: 10).", minimum=1)

@@ -29,9 +29,10 @@ def train_agent_cmd(
     quiet: Quiet = False,
     config: AgentConfig = None,
 ) -> None:
-    """Train an online agent (hrl, hrl-transfer, skill-smdp, ddqn-per, q); write curve.csv, option_graph.json, summary.json.
+    """Train an online agent (hrl, hrl-transfer, skill-smdp, ddqn-per, q, sil, sil-exp, invariant-hrl); write curve.csv, option_graph.json, summary.json.
 
-    Example: madrep train-agent --agent hrl --env NineRooms3-v0 --partition runs/comp9 --steps 100000 --seed 0 --out runs/hrl3-s0
+    Example: madrep train-agent --agent hrl --env NineRooms3-v0 --partition runs/comp9 --steps 100000 --seed 0 --out runs/hrl3-s0;
+    ch. 5: madrep train-agent --agent invariant-hrl --env KeyDoorTreasure1-v0 --env-kwargs '{"sparse": true}' --cell 6 --out runs/inv1
     """
     from madrep.train.agent import train_agent
     from madrep.tables import format_table

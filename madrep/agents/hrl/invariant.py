@@ -19,7 +19,7 @@ over x with ε-greedy choice (ε linear over the run, Table 5.1: 0.05 -> 0.005; 
 
     Q(x, o) ← Q(x, o) + α [R + γ^k (1 − term) max_o' Q(x', o') − Q(x, o)],   R = Σ_{t<k} γ^t r_t
 
-with α = ``q_lr``, γ = ``q_gamma`` per env step, r the env reward, k the option's duration. Workers:
+with α = ``inv_q_lr``, γ = ``q_gamma`` per env step, r the env reward, k the option's duration. Workers:
 ``invariant_workers`` (SIL, loss 5.3, eqs. 5.1, 5.2, count bonus, hindsight relabelling).
 """
 from __future__ import annotations
@@ -157,7 +157,7 @@ class InvariantHRL:
         nxt = 0.0 if terminated else float(self._values(x2, self.smdp.available(*x2)).max())
         qx = self.q.setdefault(x, {})
         old = qx.get(o, 0.0)
-        qx[o] = old + self.cfg.q_lr * (ret + discount * nxt - old)
+        qx[o] = old + self.cfg.inv_q_lr * (ret + discount * nxt - old)
 
     # ------------------------------------------------------------------ options
     def _act(self, o: int, obs: np.ndarray, greedy: bool = False) -> int:

@@ -1,0 +1,173 @@
+"""InvariantHRL (thesis ch. 5): region / option discovery, eqs. 5.1 and 5.2, the count bonus, SIL-EXP, sparse worlds."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from madrep.agents.configs import AgentConfig
+
+# a 5x5 room split by a wall at x = 3 (rows 1-2): with d = 3 the regions are (0,0) x,y in 1..2,
+# (1,0) x 3..5 y 1..2, (0,1) x 1..2 y 3..5, (1,1) x 3..5 y 3..5; (0,0) and (1,0) do not touch
+HAND = ("#######",
+        "#S.#..#",
+        "#..#..#",
+        "#.....#",
+        "#.....#",
+        "#....K#",
+        "#######")
+
+
+def hand_world(**kw):
+    from madrep.envs.grid import GridWorld
+    from madrep.envs.layout import GridSpec
+
+    return GridWorld(GridSpec(HAND, items=((5, 5),), max_steps=100, item_reward=1.0, **kw))
+
+
+def light(**kw) -> AgentConfig:
+    return AgentConfig(**{"agent": "invariant-hrl", "steps": 3000, "cell": 3, "hidden": (32, 32), "sil_batch": 64, "inv_sil_updates": 1, **kw})
+
+
+def test_grid_compression_and_abstract_state():
+    from madrep.agents.hrl.invariant import abstract_state, grid_region
+
+    assert grid_region(np.array([7.0, 2.0, 1.0]), 4) == (1, 0)
+    assert abstract_state(np.array([10.0, 10.0, 2.0], np.float32), 4) == ((2, 2), (2,))
+    assert abstract_state(np.array([3.0, 5.0]), 3) == ((1, 1), ())
+
+
+def test_region_and_option_discovery_on_a_hand_made_grid():
+    from madrep.agents.hrl.invariant import InvariantHRL
+
+    env = hand_world()
+    agent = InvariantHRL.create(env, light(), 0)
+    agent.learn(env, 3000, None, seed=0)
+    m = agent.smdp
+    assert sorted(m.regions) == [(0, 0), (0, 1), (1, 0), (1, 1)]
+    assert sorted(m.region_opt) == [((0, 0), (0, 1)), ((0, 1), (0, 0)), ((0, 1), (1, 1)), ((1, 0), (1, 1)), ((1, 1), (0, 1)), ((1, 1), (1, 0))]
+    assert sorted(m.task_opt) == [((1, 1), (0,), (1,))]  # picking up the key at (5, 5), inside region (1, 1)
+    assert sorted(m.explore_of) == sorted(m.regions)
+    assert set(agent.workers.agents) == set(m.region_opt.values()) | set(m.task_opt.values())  # one SIL worker per option
+    assert m.available((1, 1), (0,)) == [m.explore_of[(1, 1)], *m.of_region[(1, 1)], m.task_opt[((1, 1), (0,), (1,))]]
+    assert len(m.available((1, 1), (1,))) == 3  # the task option applies only in task state (0,)
+    g = agent.option_graph()
+    assert len(g["regions"]) == 4 and len(g["options"]) == 4 + 6 + 1 and len(g["edges"]) == 6
+    agent.new_task()  # transfer: regions and region options stay, task options and the manager go
+    assert len(m.region_opt) == 6 and not m.task_opt and not agent.q and len(agent.workers.agents) == 6
+
+
+def test_option_reward_and_controllability_by_hand():
+    from madrep.agents.hrl.invariant_workers import SUCCESS, TIMEOUT, WRONG, controllability, option_reward
+
+    assert [option_reward(o) for o in (SUCCESS, WRONG, TIMEOUT, "neutral", "cut")] == [1.0, -0.1, -0.1, 0.0, 0.0]  # eq. 5.1
+    assert controllability([True, False, True, True]) == 0.75  # eq. 5.2: G = 3 of K = 4
+    assert controllability([True] * 7 + [False] * 3 + [True] * 5, k=10) == 0.7  # only the first K = 10 count
+    assert controllability([]) == 0.0
+
+
+def test_controllability_on_a_scripted_option_sequence():
+    """eq. 5.2 inside the agent: a successful region option is finished K options later with ρ = G / K."""
+    from madrep.agents.hrl.invariant import InvariantHRL
+    from madrep.agents.hrl.invariant_workers import Trajectory
+
+    env = hand_world()
+    agent = InvariantHRL.create(env, light(controllability=True, controllability_k=3), 0)
+    done: list[tuple[int, str, float]] = []
+    agent.workers.finish = lambda o, traj, outcome, rho=0.0: done.append((o, outcome, round(rho, 6)))
+    agent.workers.relabel = lambda o, traj: None
+
+    def traj() -> Trajectory:
+        t = Trajectory()
+        t.add(np.zeros(3, np.float32), 0, 0.0, np.zeros(3, np.float32))
+        return t
+
+    A, B, C = ((0, 0), (0,)), ((0, 1), (0,)), ((1, 1), (0,))
+    m = agent.smdp
+    m.add_region(A[0])
+    agent.end_option(m.explore_of[A[0]], traj(), A, B, 0.0, 1.0, False, False)  # discovers o_{A,B}
+    agent.end_option(m.explore_of[B[0]], traj(), B, A, 0.0, 1.0, False, False)  # discovers o_{B,A}
+    ab, ba = m.region_opt[(A[0], B[0])], m.region_opt[(B[0], A[0])]
+    assert agent.end_option(ab, traj(), A, B, 0.0, 1.0, False, False) == "success"  # pending: needs 3 more options
+    assert agent.end_option(ba, traj(), B, A, 0.0, 1.0, False, False) == "success"  # 1st after o_{A,B}: success
+    assert agent.end_option(ab, traj(), A, C, 0.0, 1.0, False, False) == "wrong"  # 2nd: lands in C, not B
+    assert done == [(ab, "wrong", 0.0)]
+    assert agent.end_option(m.explore_of[C[0]], traj(), C, C, 0.0, 1.0, False, True) == "timeout"  # 3rd: time-out
+    assert done[-1] == (ab, "success", round(1 / 3, 6))  # G = 1 of K = 3
+    agent._resolve(0)  # episode end: o_{B,A} had 2 options after it, both failed
+    assert done[-1] == (ba, "success", 0.0) and not agent.pending
+
+
+def test_manager_smdp_q_learning_step():
+    from madrep.agents.hrl.invariant import InvariantHRL
+
+    env = hand_world()
+    agent = InvariantHRL.create(env, light(inv_q_lr=0.5), 0)
+    A, B = ((0, 0), (0,)), ((0, 1), (0,))
+    agent.smdp.add_region(A[0])
+    agent.smdp.add_region(B[0])
+    eb = agent.smdp.explore_of[B[0]]
+    agent.q[B] = {eb: 2.0}
+    agent.update_manager(A, 0, 1.0, 0.9 ** 3, B, False)  # Q ← 0 + 0.5 (1 + γ^3 · 2 − 0)
+    assert agent.q[A][0] == pytest.approx(0.5 * (1 + 0.729 * 2))
+    agent.update_manager(A, 0, 1.0, 0.9 ** 3, B, True)  # terminal: no bootstrap
+    assert agent.q[A][0] == pytest.approx(0.5 * (1 + 0.729 * 2) + 0.5 * (1 - 0.5 * (1 + 0.729 * 2)))
+
+
+def test_count_bonus_values():
+    from madrep.agents.hrl.invariant_workers import SILWorkers, Trajectory
+    from madrep.agents.sil import VisitCounts, count_bonus
+
+    assert count_bonus(np.array([1, 4, 25]), 0.2) == pytest.approx([0.2, 0.1, 0.04])  # β / √N(s)
+    c = VisitCounts(0.2)
+    a, b = np.array([1.0, 1.0, 0.0], np.float32), np.array([2.0, 1.0, 0.0], np.float32)
+    assert [c.visit(a), c.visit(a), c.visit(b), c.visit(a)] == pytest.approx([0.2, 0.2 / np.sqrt(2), 0.2, 0.2 / np.sqrt(3)])
+    t = Trajectory()
+    for bonus in (0.2, 0.1):
+        t.add(a, 0, bonus, b)
+    w = SILWorkers(hand_world().observation_space, 4, light(), 0)
+    assert w._rewards(t, "success", 0.5).tolist() == pytest.approx([0.2, 0.1 + 1.0 + 0.5])  # bonus + eq. 5.1 + ρ
+    assert w._rewards(t, "timeout", 0.5).tolist() == pytest.approx([0.2, 0.1 - 0.1])
+
+
+def test_returns_are_the_loops():
+    from madrep.agents.sil import discounted_returns, n_step_returns
+
+    r, v = np.array([0.0, 0.0, 1.0, 0.0, 2.0]), np.array([0.1, 0.2, 0.3, 0.4, 0.5])
+    assert discounted_returns(r, 0.9, 0.5) == pytest.approx([2.417445, 2.68605, 2.9845, 2.205, 2.45], rel=1e-5)
+    assert n_step_returns(r, v, 0.9, 2, 0.7) == pytest.approx([0.162, 1.143, 1.324, 2.367, 2.63], rel=1e-5)
+
+
+def test_sparse_key_door_treasure():
+    import madrep.envs as E
+    from madrep.errors import BadInput
+
+    for sparse, item in ((False, 1.0), (True, 0.0)):
+        env = E.make("KeyDoorTreasure1-v0", sparse=sparse).unwrapped
+        assert env.move(np.array([9, 2, 0]), np.int64(3))[1] == item  # the key
+        assert env.move(np.array([10, 9, 2]), np.int64(1))[1] == 1.0  # the treasure, always
+    with pytest.raises(BadInput, match="sparse must be true or false"):
+        E.make("KeyDoorTreasure2-v0", sparse="yes")
+
+
+TINY = ("#########",  # key, door, treasure: the door opens with the key, the treasure ends the episode
+        "#S..#...#",
+        "#...D...#",
+        "#K..#..T#",
+        "#########")
+
+
+def test_invariant_hrl_reaches_the_treasure_of_a_tiny_sparse_task():
+    from madrep.agents.hrl.invariant import InvariantHRL
+    from madrep.agents.sil import SILAgent
+    from madrep.envs.grid import GridWorld
+    from madrep.envs.layout import GridSpec
+
+    spec = GridSpec(TINY, items=((1, 3), (4, 2), (7, 3)), goal=(7, 3), max_steps=100)  # sparse: +1 at the treasure only
+    out = {}
+    for name, make in (("hrl", lambda e, c: InvariantHRL.create(e, c, 0)), ("sil", lambda e, c: SILAgent.create(e, c, 0))):
+        env = GridWorld(spec)
+        rets: list[float] = []
+        make(env, light(cell=2, steps=4000)).learn(env, 4000, lambda s, r, n: rets.append(r), seed=0)
+        out[name] = np.array(rets)
+    assert out["hrl"].sum() >= 10 and out["hrl"][-10:].mean() >= 0.5
+    assert out["hrl"].sum() > out["sil"].sum()
