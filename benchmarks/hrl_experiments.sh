@@ -4,7 +4,8 @@
 # Ch. 5 (group ch5): Figs 5.3, 5.4 (KeyDoorTreasure1/2 x {all objects, sparse} x {invariant-hrl, sil, sil-exp}) and
 # Fig. 5.6 (transfer KeyDoorTreasure1 -> 2: invariant-hrl keeping regions and options, sil-exp with its replay cleared).
 # Usage: bash benchmarks/hrl_experiments.sh [OUT_DIR] [GROUP ...]   groups: partitions keydoor nine3 ch7 nine2 sil ch5
-# Budgets: STEPS_CH5, SEEDS_CH5, SEEDS_CH5_SPARSE1 (KeyDoorTreasure1 sparse invariant-hrl), SEEDS_CH5_BASE1, SEEDS_CH5_TR, SEEDS_KD, STEPS_KD, SEEDS_NR, STEPS_NR (NineRooms3), STEPS_TASK, STEPS_PRE, SEEDS_NR2, STEPS_NR2, SEEDS_CH7, STEPS_EMPTY, STEPS_KDGW.
+# Budgets: STEPS_CH5, STEPS_CH5_SPARSE1, SEEDS_CH5_SPARSE1, SEEDS_CH5_BASE1, SEEDS_CH5_INV, SEEDS_CH5_BASE, SEEDS_CH5_TR_INV, SEEDS_CH5_TR_BASE,
+# SKIP_DONE=1 (keep runs that have a summary.json), SEEDS_KD, STEPS_KD, SEEDS_NR, STEPS_NR (NineRooms3), STEPS_TASK, STEPS_PRE, SEEDS_NR2, STEPS_NR2, SEEDS_CH7, STEPS_EMPTY, STEPS_KDGW.
 set -euo pipefail
 OUT=${1:-runs/hrl}; shift || true
 GROUPS_=${*:-partitions keydoor nine3 ch7 nine2 sil}
@@ -13,12 +14,14 @@ mkdir -p "$OUT"
 SEEDS_KD=${SEEDS_KD:-5}; STEPS_KD=${STEPS_KD:-6000}
 SEEDS_NR=${SEEDS_NR:-3}; STEPS_NR=${STEPS_NR:-15000}; STEPS_TASK=${STEPS_TASK:-3000}; STEPS_PRE=${STEPS_PRE:-5000}
 SEEDS_NR2=${SEEDS_NR2:-2}; STEPS_NR2=${STEPS_NR2:-10000}
-STEPS_CH5=${STEPS_CH5:-20000}; SEEDS_CH5=${SEEDS_CH5:-2}; SEEDS_CH5_SPARSE1=${SEEDS_CH5_SPARSE1:-5}; SEEDS_CH5_BASE1=${SEEDS_CH5_BASE1:-3}; SEEDS_CH5_TR=${SEEDS_CH5_TR:-2}
+STEPS_CH5=${STEPS_CH5:-15000}; STEPS_CH5_SPARSE1=${STEPS_CH5_SPARSE1:-20000}; SEEDS_CH5_SPARSE1=${SEEDS_CH5_SPARSE1:-5}; SEEDS_CH5_BASE1=${SEEDS_CH5_BASE1:-2}
+SEEDS_CH5_INV=${SEEDS_CH5_INV:-2}; SEEDS_CH5_BASE=${SEEDS_CH5_BASE:-1}; SEEDS_CH5_TR_INV=${SEEDS_CH5_TR_INV:-2}; SEEDS_CH5_TR_BASE=${SEEDS_CH5_TR_BASE:-1}
 SEEDS_CH7=${SEEDS_CH7:-2}; STEPS_EMPTY=${STEPS_EMPTY:-15000}; STEPS_KDGW=${STEPS_KDGW:-10000}
 
 agent() {  # agent env seed steps out [options...]
   local a=$1 e=$2 s=$3 n=$4 o=$5; shift 5
   local t0=$(date +%s)
+  if [ "${SKIP_DONE:-0}" = 1 ] && [ -f "$o/summary.json" ]; then echo "kept $o"; return; fi
   $M train-agent --agent "$a" --env "$e" --seed "$s" --steps "$n" --out "$o" --overwrite -q "$@" > "$o.log"
   echo "$(date -u +%H:%M:%S) $a $e seed $s steps $n: $(( $(date +%s) - t0 )) s"
 }
@@ -55,20 +58,21 @@ sil)  # the SIL baseline of Figs 6.5, 6.6 (then every comparison again, with it)
   $M eval agents "$OUT"/kd-hrl-? "$OUT"/kd-ddqn-? "$OUT"/kd-sil-? --report "$OUT/keydoor.json" --plots "$OUT/plots-keydoor"
   $M eval agents "$OUT"/nr3-hrl-? "$OUT"/nr3-ddqn-? "$OUT"/nr3-transfer-? "$OUT"/nr3-sil-? --report "$OUT/nine3.json" --plots "$OUT/plots-nine3"
   $M eval agents "$OUT"/nr2-hrl-? "$OUT"/nr2-ddqn-? "$OUT"/nr2-sil-? --report "$OUT/nine2.json" --plots "$OUT/plots-nine2" ;;
-ch5)  # Figs 5.3, 5.4, 5.6
+ch5)  # Figs 5.3, 5.4 (KeyDoorTreasure1 sparse at STEPS_CH5_SPARSE1, the rest at STEPS_CH5), 5.6
   for w in 1 2; do for sp in true false; do
     tag=kdt$w-$([ $sp = true ] && echo sparse || echo dense)
-    ni=$SEEDS_CH5; nb=$SEEDS_CH5
-    if [ $w = 1 ] && [ $sp = true ]; then ni=$SEEDS_CH5_SPARSE1; nb=$SEEDS_CH5_BASE1; fi
-    for s in $(seq 0 $((ni - 1))); do agent invariant-hrl KeyDoorTreasure$w-v0 $s $STEPS_CH5 "$OUT/$tag-inv-$s" --env-kwargs "{\"sparse\": $sp}"; done
-    for a in sil sil-exp; do for s in $(seq 0 $((nb - 1))); do agent $a KeyDoorTreasure$w-v0 $s $STEPS_CH5 "$OUT/$tag-$a-$s" --env-kwargs "{\"sparse\": $sp}"; done; done
-    $M eval agents "$OUT/$tag"-inv-? "$OUT/$tag"-sil-? "$OUT/$tag"-sil-exp-? --window 20 --report "$OUT/$tag.json" --plots "$OUT/plots-$tag"
+    ni=$SEEDS_CH5_INV; nb=$SEEDS_CH5_BASE; n=$STEPS_CH5
+    if [ $w = 1 ] && [ $sp = true ]; then ni=$SEEDS_CH5_SPARSE1; nb=$SEEDS_CH5_BASE1; n=$STEPS_CH5_SPARSE1; fi
+    for s in $(seq 0 $((ni - 1))); do agent invariant-hrl KeyDoorTreasure$w-v0 $s $n "$OUT/$tag-inv-$s" --env-kwargs "{\"sparse\": $sp}"; done
+    for a in sil sil-exp; do for s in $(seq 0 $((nb - 1))); do agent $a KeyDoorTreasure$w-v0 $s $n "$OUT/$tag-$a-$s" --env-kwargs "{\"sparse\": $sp}"; done; done
+    $M eval agents "$OUT/$tag"-inv-? "$OUT/$tag"-sil-? "$OUT/$tag"-sil-exp-? --window 20 --report "$OUT/$tag.json" --plots "$OUT/plots-$tag" > "$OUT/$tag.txt"
   done; done
-  for s in $(seq 0 $((SEEDS_CH5_TR - 1))); do  # transfer: KeyDoorTreasure1 first, then KeyDoorTreasure2 (all objects rewarded)
-    agent invariant-hrl KeyDoorTreasure2-v0 $s $STEPS_CH5 "$OUT/tr-inv-$s" --transfer KeyDoorTreasure1-v0 --task-steps $STEPS_CH5
-    agent sil-exp KeyDoorTreasure2-v0 $s $STEPS_CH5 "$OUT/tr-sil-exp-$s" --transfer KeyDoorTreasure1-v0 --task-steps $STEPS_CH5
-  done
-  $M eval agents "$OUT"/tr-inv-? "$OUT"/kdt2-dense-inv-? --window 20 --report "$OUT/transfer-inv.json" --plots "$OUT/plots-transfer-inv"
-  $M eval agents "$OUT"/tr-sil-exp-? "$OUT"/kdt2-dense-sil-exp-? --window 20 --report "$OUT/transfer-sil-exp.json" --plots "$OUT/plots-transfer-sil-exp" ;;
+  # transfer (Fig. 5.6, all objects rewarded): KeyDoorTreasure1 first, then KeyDoorTreasure2; from scratch = the kdt2-dense runs
+  for s in $(seq 0 $((SEEDS_CH5_TR_INV - 1))); do
+    agent invariant-hrl KeyDoorTreasure2-v0 $s $STEPS_CH5 "$OUT/tr-inv-$s" --transfer KeyDoorTreasure1-v0 --task-steps $STEPS_CH5; done
+  for s in $(seq 0 $((SEEDS_CH5_TR_BASE - 1))); do
+    agent sil-exp KeyDoorTreasure2-v0 $s $STEPS_CH5 "$OUT/tr-sil-exp-$s" --transfer KeyDoorTreasure1-v0 --task-steps $STEPS_CH5; done
+  $M eval agents "$OUT"/tr-inv-? "$OUT"/kdt2-dense-inv-? "$OUT"/tr-sil-exp-? "$OUT"/kdt2-dense-sil-exp-? --window 20 --report "$OUT/transfer.json" \
+      --plots "$OUT/plots-transfer" > "$OUT/transfer.txt" ;;
 *) echo "unknown group $g" >&2; exit 2 ;;
 esac; done

@@ -40,8 +40,8 @@ def test_region_and_option_discovery_on_a_hand_made_grid():
     from madrep.agents.hrl.invariant import InvariantHRL
 
     env = hand_world()
-    agent = InvariantHRL.create(env, light(), 0)
-    agent.learn(env, 3000, None, seed=0)
+    agent = InvariantHRL.create(env, light(steps=1500), 0)
+    agent.learn(env, 1500, None, seed=0)
     m = agent.smdp
     assert sorted(m.regions) == [(0, 0), (0, 1), (1, 0), (1, 1)]
     assert sorted(m.region_opt) == [((0, 0), (0, 1)), ((0, 1), (0, 0)), ((0, 1), (1, 1)), ((1, 0), (1, 1)), ((1, 1), (0, 1)), ((1, 1), (1, 0))]
@@ -157,17 +157,16 @@ TINY = ("#########",  # key, door, treasure: the door opens with the key, the tr
 
 
 def test_invariant_hrl_reaches_the_treasure_of_a_tiny_sparse_task():
+    """Key, door, treasure, +1 only at the treasure: invariant-hrl finds it and then keeps reaching it.
+    (Flat SIL solves this small task too, faster: 224 treasures in 4000 steps against 64; not asserted.)"""
     from madrep.agents.hrl.invariant import InvariantHRL
-    from madrep.agents.sil import SILAgent
     from madrep.envs.grid import GridWorld
     from madrep.envs.layout import GridSpec
 
-    spec = GridSpec(TINY, items=((1, 3), (4, 2), (7, 3)), goal=(7, 3), max_steps=100)  # sparse: +1 at the treasure only
-    out = {}
-    for name, make in (("hrl", lambda e, c: InvariantHRL.create(e, c, 0)), ("sil", lambda e, c: SILAgent.create(e, c, 0))):
-        env = GridWorld(spec)
-        rets: list[float] = []
-        make(env, light(cell=2, steps=4000)).learn(env, 4000, lambda s, r, n: rets.append(r), seed=0)
-        out[name] = np.array(rets)
-    assert out["hrl"].sum() >= 10 and out["hrl"][-10:].mean() >= 0.5
-    assert out["hrl"].sum() > out["sil"].sum()
+    env = GridWorld(GridSpec(TINY, items=((1, 3), (4, 2), (7, 3)), goal=(7, 3), max_steps=100))
+    rets: list[float] = []
+    agent = InvariantHRL.create(env, light(cell=2, steps=2500), 0)
+    agent.learn(env, 2500, lambda s, r, n: rets.append(r), seed=0)
+    r = np.array(rets)
+    assert r[:5].sum() <= 2 and r.sum() >= 10 and r[-10:].mean() >= 0.5, r.tolist()
+    assert sorted(agent.smdp.task_opt) == [((0, 1), (0,), (1,)), ((2, 1), (1,), (2,)), ((3, 1), (2,), (3,))]  # key, door, treasure

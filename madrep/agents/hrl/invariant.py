@@ -19,7 +19,9 @@ over x with ε-greedy choice (ε linear over the run, Table 5.1: 0.05 -> 0.005; 
 
     Q(x, o) ← Q(x, o) + α [R + γ^k (1 − term) max_o' Q(x', o') − Q(x, o)],   R = Σ_{t<k} γ^t r_t
 
-with α = ``inv_q_lr``, γ = ``q_gamma`` per env step, r the env reward, k the option's duration. Workers:
+with α = ``inv_q_lr``, γ = ``q_gamma`` per env step, r the env reward, k the option's duration; a
+transition that solved another option's subtask (x' = (z', s) or (z, s')) also updates that option
+(hindsight at the manager, as at the workers). Workers:
 ``invariant_workers`` (SIL, loss 5.3, eqs. 5.1, 5.2, count bonus, hindsight relabelling).
 """
 from __future__ import annotations
@@ -194,6 +196,8 @@ class InvariantHRL:
         outcome = self._outcome(o, x, x2, terminated, timed_out)
         reached = self._discover(x, x2)
         self.update_manager(x, o, ret, discount, x2, terminated)
+        if reached is not None and reached != o:  # the same SMDP transition, relabelled: the option whose subtask it solved
+            self.update_manager(x, reached, ret, discount, x2, terminated)
         for p in self.pending:
             p[2].append(outcome == SUCCESS)
         kind = self.smdp.kind[o]
@@ -252,16 +256,18 @@ class InvariantHRL:
 
     # ------------------------------------------------------------------ greedy policy
     def act(self, obs: np.ndarray, option: int | None = None) -> tuple[int, int]:
-        """The greedy hierarchical policy: (action, running option); pass the option back until it ends."""
+        """The final hierarchical policy: greedy manager, workers sampling their policies (an argmax worker
+        can push into a wall until its time-out, and the greedy manager then picks it again); returns
+        (action, running option): pass the option back until the abstract state changes."""
         x = abstract_state(obs, self.d)
         if x[0] not in self.smdp.explore_of:
             return int(self.rng.integers(self.n_actions)), -1
         if option is None or option < 0:
             option = self.get_option(x, greedy=True)
-        return self._act(option, obs, greedy=self.rng.random() >= 0.05), option
+        return self._act(option, obs), option
 
     def greedy_episode(self, env: Any, seed: int | None = None) -> tuple[float, int]:
-        """One episode of the greedy manager and workers (5 % random worker actions, as SIL): (return, length)."""
+        """One episode of :meth:`act`: (return, length)."""
         obs, _ = env.reset(seed=seed)
         total, n, o, t_opt = 0.0, 0, None, 0
         x = abstract_state(obs, self.d)

@@ -6,8 +6,8 @@ has its own actor-critic (Table 5.1: FC(64)-FC(64)) trained with loss 5.3,
     L(θ, ψ) = L(η̂_θ) + α H^π + L(V̂_ψ)
 
 i.e. ``madrep.agents.sil.SILAgent``: one A2C step on the option's own trajectory (n-step returns,
-n = ``sil_n_steps``) when the option ends, then M = ``inv_sil_updates`` SIL steps (eq. 2.38) over its
-prioritized replay of successful trajectories. The per-step reward of the option MDP is the
+n = ``sil_n_steps``) when the option ends (Alg. 5.3: UPDATEWORKER(B)), then M = ``inv_sil_updates`` SIL
+steps (eq. 2.38) per n steps of the trajectory over its prioritized replay of successful trajectories. The per-step reward of the option MDP is the
 count-based bonus β/√N(s') (§5.3.1) and, at the option's last step, eq. 5.1 (+ ρ of eq. 5.2 with
 ``--controllability``). Hindsight relabelling: a trajectory that ended in (z', s) or (z, s') is a
 success of o_{z,z'} / o_z^{s,s'} whichever option ran, and goes into that option's SIL replay.
@@ -104,9 +104,10 @@ class SILWorkers:
         agent.update(obs, actions, n_step_returns(r, v_next, cfg.gamma, cfg.sil_n_steps, boot))
         if outcome == SUCCESS:
             self._store(agent, obs, actions, r)
-        for _ in range(cfg.inv_sil_updates):
+        m = cfg.inv_sil_updates * -(-len(traj) // cfg.sil_n_steps)  # M SIL steps per n env steps, as flat SIL
+        for _ in range(m):
             agent.sil_update()
-        self.n_updates += 1 + cfg.inv_sil_updates
+        self.n_updates += 1 + m
 
     def relabel(self, option: int, traj: Trajectory) -> None:
         """Hindsight: ``traj`` reached the target of ``option``; store it as that option's success."""
