@@ -1,6 +1,6 @@
 """Environment steps per second of every train-agent agent (one torch thread).
 
-Usage: python benchmarks/bench_agents.py [--steps N] [--partition RUN]
+Usage: python benchmarks/bench_agents.py [--steps N] [--partition RUN] [--only AGENT,...]
 Without --partition the HRL agent uses the world's known rooms (``--partition known``); the cost
 of a learned partition is one network call per distinct observation (memoised).
 """
@@ -14,17 +14,22 @@ import torch
 from madrep.agents.configs import AgentConfig
 from madrep.train.agent import build_agent, make_world, region_function
 
-CASES = [("q", "EmptyGridWorld-v0"), ("skill-smdp", "EmptyGridWorld-v0"), ("ddqn-per", "NineRooms3-v0"), ("hrl", "NineRooms3-v0")]
+CASES = [("q", "EmptyGridWorld-v0"), ("skill-smdp", "EmptyGridWorld-v0"), ("ddqn-per", "NineRooms3-v0"), ("hrl", "NineRooms3-v0"),
+         ("sil", "KeyDoorTreasure1-v0"), ("sil-exp", "KeyDoorTreasure1-v0"), ("invariant-hrl", "KeyDoorTreasure1-v0")]
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--steps", type=int, default=3000)
     ap.add_argument("--partition", default="known")
+    ap.add_argument("--only", default="", help="comma-separated agents (default: all)")
     args = ap.parse_args()
+    only = {a for a in args.only.split(",") if a}
     torch.set_num_threads(1)
     print(f"{'agent':12s} {'env':20s} {'steps':>7s} {'env steps/s':>12s}")
     for name, env_id in CASES:
+        if only and name not in only:
+            continue
         env = make_world(env_id)
         steps = args.steps * (10 if name == "q" else 1)
         cfg = AgentConfig(agent=name, steps=steps, partition=args.partition)

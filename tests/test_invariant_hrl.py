@@ -3,8 +3,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import torch
 
 from madrep.agents.configs import AgentConfig
+
+torch.set_num_threads(1)  # small MLPs: one thread is fastest (and the machine is shared)
 
 # a 5x5 room split by a wall at x = 3 (rows 1-2): with d = 3 the regions are (0,0) x,y in 1..2,
 # (1,0) x 3..5 y 1..2, (0,1) x 1..2 y 3..5, (1,1) x 3..5 y 3..5; (0,0) and (1,0) do not touch
@@ -40,7 +43,7 @@ def test_region_and_option_discovery_on_a_hand_made_grid():
     from madrep.agents.hrl.invariant import InvariantHRL
 
     env = hand_world()
-    agent = InvariantHRL.create(env, light(steps=1500), 0)
+    agent = InvariantHRL.create(env, light(steps=1500, inv_sil_updates=0), 0)  # discovery only: no SIL steps
     agent.learn(env, 1500, None, seed=0)
     m = agent.smdp
     assert sorted(m.regions) == [(0, 0), (0, 1), (1, 0), (1, 1)]
@@ -157,16 +160,19 @@ TINY = ("#########",  # key, door, treasure: the door opens with the key, the tr
 
 
 def test_invariant_hrl_reaches_the_treasure_of_a_tiny_sparse_task():
-    """Key, door, treasure, +1 only at the treasure: invariant-hrl finds it and then keeps reaching it.
-    (Flat SIL solves this small task too, faster: 224 treasures in 4000 steps against 64; not asserted.)"""
+    """Key, door, treasure, +1 only at the treasure (cell 2: the key is a task option of region (0, 1), the
+    door is entered with a region change, the treasure is a task option of region (3, 1)); in 1500 steps
+    invariant-hrl goes from a random walk over options to the treasure on every one of its last 10 episodes.
+    (Flat SIL solves this small task too: 224 treasures in 4000 steps against invariant-hrl's 64; not asserted.)"""
     from madrep.agents.hrl.invariant import InvariantHRL
     from madrep.envs.grid import GridWorld
     from madrep.envs.layout import GridSpec
 
     env = GridWorld(GridSpec(TINY, items=((1, 3), (4, 2), (7, 3)), goal=(7, 3), max_steps=100))
-    rets: list[float] = []
-    agent = InvariantHRL.create(env, light(cell=2, steps=2500), 0)
-    agent.learn(env, 2500, lambda s, r, n: rets.append(r), seed=0)
-    r = np.array(rets)
-    assert r[:5].sum() <= 2 and r.sum() >= 10 and r[-10:].mean() >= 0.5, r.tolist()
-    assert sorted(agent.smdp.task_opt) == [((0, 1), (0,), (1,)), ((2, 1), (1,), (2,)), ((3, 1), (2,), (3,))]  # key, door, treasure
+    rets, lens = [], []
+    agent = InvariantHRL.create(env, light(cell=2, steps=1500), 0)
+    agent.learn(env, 1500, lambda s, r, n: (rets.append(r), lens.append(n)), seed=0)
+    r, n = np.array(rets), np.array(lens)
+    assert r[:10].mean() <= 0.6 and r[-10:].mean() >= 0.9, r.tolist()
+    assert n[-10:].mean() < 0.75 * n[:10].mean(), n.tolist()
+    assert sorted(agent.smdp.task_opt) == [((0, 1), (0,), (1,)), ((3, 1), (2,), (3,))]
