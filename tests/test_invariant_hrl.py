@@ -176,3 +176,26 @@ def test_invariant_hrl_reaches_the_treasure_of_a_tiny_sparse_task():
     assert r[:10].mean() <= 0.6 and r[-10:].mean() >= 0.9, r.tolist()
     assert n[-10:].mean() < 0.75 * n[:10].mean(), n.tolist()
     assert sorted(agent.smdp.task_opt) == [((0, 1), (0,), (1,)), ((3, 1), (2,), (3,))]
+
+
+def test_train_agent_runs_invariant_hrl_with_transfer_and_sil_exp(tmp_path, capsys):
+    from _partition_helpers import one_line_error
+
+    from madrep.eval.agents import evaluate_agents
+    from madrep.load import load_agent_run
+    from madrep.train.agent import train_agent
+
+    cfg = dict(steps=600, seed=0, hidden=(32, 32), sil_batch=64)
+    a = train_agent("KeyDoorTreasure2-v0", tmp_path / "inv", AgentConfig(agent="invariant-hrl", transfer="KeyDoorTreasure1-v0", task_steps=300,
+                                                                       controllability=True, **cfg), env_kwargs={"sparse": True})
+    b = train_agent("KeyDoorTreasure1-v0", tmp_path / "exp", AgentConfig(agent="sil-exp", **cfg), env_kwargs={"sparse": True})
+    ra, rb = load_agent_run(a.path), load_agent_run(b.path)
+    assert ra.agent == "invariant-hrl-co+transfer" and rb.agent == "sil-exp"
+    assert ra.summary["total_env_steps"] == 900 and ra.summary["task_steps"] == 300 and len(ra.curve["step"]) == 2  # 300-step episodes
+    kinds = {o["kind"] for o in ra.option_graph["options"]}
+    assert "explore" in kinds and "region" in kinds and ra.summary["n_regions"] >= 2
+    rep = evaluate_agents([str(a.path), str(b.path)], None)
+    assert set(rep) == {"invariant-hrl-co+transfer@KeyDoorTreasure2-v0", "sil-exp@KeyDoorTreasure1-v0"}
+    err = one_line_error(capsys, ["train-agent", "--agent", "sil", "--transfer", "KeyDoorTreasure1-v0", "--env", "KeyDoorTreasure2-v0",
+                                  "--steps", "10", "--out", str(tmp_path / "x")])
+    assert "--transfer" in err
