@@ -81,7 +81,7 @@ class AgentConfig:
     inv_eps: tuple[float, ...] = option((0.05, 0.005), "invariant-hrl: manager epsilon-greedy, linear from the first to the second value over --steps (Table 5.1).")
     inv_q_lr: float = option(0.5, "invariant-hrl: step size alpha of the manager's SMDP Q-learning (not in Table 5.1; 0.1 propagated the sparse "
                              "treasure too slowly at 30k steps).", minimum=1e-9)
-    inv_sil_updates: int = option(1, "invariant-hrl: SIL updates of a worker each time its option ends (Table 5.1: HRL M in [1, 4]).", minimum=0)
+    inv_sil_updates: int = option(4, "invariant-hrl: SIL updates of a worker per sil_n_steps steps of its option, run when the option ends (Table 5.1: HRL M in [1, 4]).", minimum=0)
     controllability: bool = option(False, "invariant-hrl: add rho = G/K (eq. 5.2) to a region option's success reward, G the successes among the "
                                    "K options run after it (HRL-CO).")
     controllability_k: int = option(10, "invariant-hrl: horizon K of eq. 5.2 (the thesis: 10).", minimum=1)

@@ -101,7 +101,9 @@ class SILWorkers:
             v_next = agent.net(torch.as_tensor(np.concatenate([obs[1:], traj.last_obs[None]])))[1].numpy()
         boot = 0.0 if outcome in TERMINAL_OUTCOMES else float(v_next[-1])
         actions = np.asarray(traj.actions, np.int64)
-        agent.update(obs, actions, n_step_returns(r, v_next, cfg.gamma, cfg.sil_n_steps, boot))
+        rets = n_step_returns(r, v_next, cfg.gamma, cfg.sil_n_steps, boot)
+        for i in range(0, len(rets), cfg.sil_n_steps):  # one A2C step per n steps (Table 5.1), as flat SIL
+            agent.update(obs[i:i + cfg.sil_n_steps], actions[i:i + cfg.sil_n_steps], rets[i:i + cfg.sil_n_steps])
         if outcome == SUCCESS:
             self._store(agent, obs, actions, r)
         m = cfg.inv_sil_updates * -(-len(traj) // cfg.sil_n_steps)  # M SIL steps per n env steps, as flat SIL
