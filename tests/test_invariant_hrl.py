@@ -185,7 +185,7 @@ def test_train_agent_runs_invariant_hrl_with_transfer_and_sil_exp(tmp_path, caps
     from madrep.load import load_agent_run
     from madrep.train.agent import train_agent
 
-    cfg = dict(steps=600, seed=0, hidden=(32, 32), sil_batch=64)
+    cfg = dict(steps=600, seed=0, hidden=(32, 32), sil_batch=64, inv_sil_updates=1)
     a = train_agent("KeyDoorTreasure2-v0", tmp_path / "inv", AgentConfig(agent="invariant-hrl", transfer="KeyDoorTreasure1-v0", task_steps=300,
                                                                        controllability=True, **cfg), env_kwargs={"sparse": True})
     b = train_agent("KeyDoorTreasure1-v0", tmp_path / "exp", AgentConfig(agent="sil-exp", **cfg), env_kwargs={"sparse": True})
