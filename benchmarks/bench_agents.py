@@ -9,22 +9,25 @@ from __future__ import annotations
 import argparse
 import time
 
-import torch
-
 from madrep.agents.configs import AgentConfig
+from madrep.runs import set_threads
 from madrep.train.agent import build_agent, make_world, region_function
 
-CASES = [("q", "EmptyGridWorld-v0"), ("skill-smdp", "EmptyGridWorld-v0"), ("ddqn-per", "NineRooms3-v0"), ("hrl", "NineRooms3-v0")]
+CASES = [("q", "EmptyGridWorld-v0"), ("skill-smdp", "EmptyGridWorld-v0"), ("ddqn-per", "NineRooms3-v0"), ("hrl", "NineRooms3-v0"),
+         ("sil", "NineRooms3-v0")]
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--steps", type=int, default=3000)
     ap.add_argument("--partition", default="known")
+    ap.add_argument("--agents", default="", help="comma-separated subset of the agents")
     args = ap.parse_args()
-    torch.set_num_threads(1)
+    set_threads(1)  # torch and numpy BLAS
     print(f"{'agent':12s} {'env':20s} {'steps':>7s} {'env steps/s':>12s}")
     for name, env_id in CASES:
+        if args.agents and name not in args.agents.split(","):
+            continue
         env = make_world(env_id)
         steps = args.steps * (10 if name == "q" else 1)
         cfg = AgentConfig(agent=name, steps=steps, partition=args.partition)

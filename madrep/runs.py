@@ -50,11 +50,19 @@ def seed_everything(seed: int) -> np.random.Generator:
 
 
 def set_threads(n: int | None) -> None:
-    """Set torch's intra-op threads (1 is fastest for small MLPs on a 2-core machine)."""
+    """Set torch's intra-op threads and numpy's BLAS threads (1 is fastest for small MLPs on a 2-core
+    machine: a (200, 64) @ (64, 64) float32 matmul took 16 ms with OpenBLAS's 2 threads on the loaded
+    machine, 0.09 ms with 1)."""
     import torch
 
     if n:
         torch.set_num_threads(int(n))
+        try:
+            from threadpoolctl import threadpool_limits
+
+            threadpool_limits(int(n))
+        except ImportError:  # pragma: no cover - threadpoolctl comes with scikit-learn
+            pass
 
 
 def package_versions() -> dict[str, str]:

@@ -191,3 +191,51 @@ def test_ddpg_improves_on_pendulum():
     acts = np.concatenate([e["actions"] for e in episodes])
     assert acts.dtype == np.float32 and acts.shape[1] == 1 and np.abs(acts).max() <= 2.0
     assert returns[-4:].mean() - returns[:4].mean() >= 300, returns
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.one_of(st.just(0.0), st.floats(1e-6, 100.0)), min_size=1, max_size=300), st.integers(0, 2**31 - 1))
+def test_blocksum_matches_cumsum_search_and_keeps_sums(values, seed):
+    from madrep.agents.replay import BlockSum
+
+    values = np.array(values)
+    tree = BlockSum(len(values), block=8)
+    tree.update(np.arange(len(values)), values)
+    np.testing.assert_allclose(tree.total, values.sum(), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(tree.sums, np.pad(values, (0, tree.n_blocks * 8 - len(values))).reshape(-1, 8).sum(1), rtol=1e-12)
+    assert tree.min == pytest.approx(values.min())
+    if not (values > 0).any():
+        return
+    rng = np.random.default_rng(seed)
+    mass = rng.random(500) * values.sum()
+    expected = np.searchsorted(np.cumsum(values), mass, side="right")
+    got = tree.find(mass)
+    assert np.all(values[got] > 0)
+    assert np.mean(got == np.minimum(expected, len(values) - 1)) > 0.99
+    tree.update(np.array([0, 0]), np.array([5.0, 7.0]))  # duplicates: the last wins
+    assert tree.leaves(np.array([0]))[0] == 7.0 and tree.total == pytest.approx(values[1:].sum() + 7.0)
+
+
+def test_numpy_ddqn_update_equals_torch_ddqn():
+    """The numpy worker network takes the same Adam / Polyak DDQN-PER steps as DDQNAgent (float rounding apart)."""
+    import copy
+
+    from madrep.agents.common import ObsScale, mlp, seeded
+    from madrep.agents.numpy_q import NumpyDDQN, NumpyMLP
+
+    cfg = DDQNConfig(hidden=(16, 16), lr=1e-2, gamma=0.95, tau=0.05, max_grad_norm=0.0)
+    with seeded(0):
+        q = torch.nn.Sequential(ObsScale(np.zeros(2), np.full(2, 20.0)), *mlp(2, cfg.hidden, 4))
+    ta = DDQNAgent(q, copy.deepcopy(q).requires_grad_(False), torch.optim.Adam(q.parameters(), lr=cfg.lr), cfg, 4, np.random.default_rng(0))
+    na = NumpyDDQN(NumpyMLP.from_torch(q), cfg, 4, np.random.default_rng(0))
+    rng = np.random.default_rng(1)
+    for _ in range(50):
+        b = {"obs": rng.uniform(0, 20, (32, 2)).astype(np.float32), "next_obs": rng.uniform(0, 20, (32, 2)).astype(np.float32),
+             "actions": rng.integers(4, size=32), "rewards": (rng.random(32) < 0.3).astype(np.float32),
+             "terminated": (rng.random(32) < 0.1).astype(np.float32), "weights": rng.uniform(0.2, 1, 32).astype(np.float32)}
+        i1, i2 = ta.update(b), na.update(b)
+        np.testing.assert_allclose(i1["td_errors"], i2["td_errors"], atol=1e-4)
+    x = rng.uniform(0, 20, (20, 2)).astype(np.float32)
+    with torch.no_grad():
+        np.testing.assert_allclose(ta.q(torch.as_tensor(x)).numpy(), na.q_values(x), atol=1e-4)
+        np.testing.assert_allclose(ta.q_target(torch.as_tensor(x)).numpy(), na.net.forward(x, na.target_layers)[0], atol=1e-4)

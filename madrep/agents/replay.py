@@ -1,8 +1,8 @@
 """Replay memories: uniform and prioritized (Schaul et al. 2015; thesis eqs. 2.24–2.27).
 
 Both store flat numpy arrays in a ring; ``add`` and ``sample`` work on whole batches. The
-prioritized buffer keeps its priorities in a :class:`SumTree` whose ``update`` and ``sample`` are
-vectorised over the batch (one numpy pass per tree level, no loop per sample).
+prioritized buffer keeps its priorities in a :class:`BlockSum` (a two-level sum tree; the binary
+:class:`SumTree` is kept too), both vectorised over the batch (no loop per sample).
 """
 from __future__ import annotations
 
@@ -100,6 +100,80 @@ class SumTree:
         return self.find(np.minimum(mass, np.nextafter(total, 0)))
 
 
+class BlockSum:
+    """Sums of non-negative leaves in blocks of ``block`` (a two-level sum tree): :class:`SumTree`'s
+    interface (``update``, ``sample``, ``find``, ``total``, ``min``, ``leaves``) in a constant number of
+    numpy calls, where the tree needs several per level (16 levels for 5e4 slots).
+
+    An update rewrites the leaves and re-sums only the touched blocks; a search finds the block by
+    ``searchsorted`` on the block sums' cumulative sum, then the leaf by a cumulative sum inside
+    the block.
+    """
+
+    def __init__(self, capacity: int, block: int | None = None) -> None:
+        if capacity < 1:
+            raise ValueError("BlockSum capacity must be >= 1")
+        if block is None:  # cost ~ capacity / block (block sums) + batch * block (one block per draw): block ~ sqrt(capacity / 100)
+            block = 1 << int(np.clip(np.ceil(np.log2(np.sqrt(capacity / 100.0) + 1)), 3, 10))
+        self.capacity, self.block = int(capacity), int(block)
+        self.n_blocks = -(-self.capacity // self.block)
+        self.values = np.zeros(self.n_blocks * self.block, dtype=np.float64)
+        self.rows = self.values.reshape(self.n_blocks, self.block)
+        self.sums = np.zeros(self.n_blocks, dtype=np.float64)
+        self.mins = np.full(self.n_blocks, np.inf, dtype=np.float64)
+        self.min_values = np.full(self.n_blocks * self.block, np.inf, dtype=np.float64)  # inf where never written
+        self.min_rows = self.min_values.reshape(self.n_blocks, self.block)
+
+    @property
+    def total(self) -> float:
+        return float(self.sums.sum())
+
+    @property
+    def min(self) -> float:
+        """Smallest value among the leaves set so far (inf when none is)."""
+        return float(self.mins.min())
+
+    def leaves(self, idx: np.ndarray | None = None) -> np.ndarray:
+        leaves = self.values[: self.capacity]
+        return leaves.copy() if idx is None else leaves[np.asarray(idx)]
+
+    def update(self, idx: np.ndarray, values: np.ndarray) -> None:
+        """Set leaves ``idx`` to ``values`` (duplicates: last wins) and re-sum their blocks."""
+        idx = np.asarray(idx, dtype=np.int64).ravel()
+        values = np.asarray(values, dtype=np.float64)
+        if not (values.min() >= 0 and np.isfinite(values.max())):
+            raise ValueError("BlockSum values must be finite and non-negative")
+        self.values[idx] = values
+        self.min_values[idx] = values
+        blocks = idx // self.block if len(idx) == 1 else np.unique(idx // self.block)
+        self.sums[blocks] = self.rows[blocks].sum(axis=1)
+        self.mins[blocks] = self.min_rows[blocks].min(axis=1)
+
+    def find(self, mass: np.ndarray) -> np.ndarray:
+        """Leaf index whose cumulative-sum interval holds each ``mass`` in [0, total); never an empty leaf."""
+        mass = np.asarray(mass, dtype=np.float64)
+        csum = np.cumsum(self.sums)
+        b = np.minimum(np.searchsorted(csum, mass, side="right"), self.n_blocks - 1)
+        b = np.where(self.sums[b] > 0, b, np.flatnonzero(self.sums > 0)[-1])  # mass at the very top (round-off)
+        within = mass - (csum[b] - self.sums[b])
+        rows = self.rows[b]
+        j = (np.cumsum(rows, axis=1) <= within[:, None]).sum(axis=1)
+        j = np.minimum(j, self.block - 1)
+        bad = rows[np.arange(len(b)), j] <= 0  # round-off past the block's last non-empty leaf
+        if bad.any():
+            last = self.block - 1 - np.argmax(rows[bad][:, ::-1] > 0, axis=1)
+            j[bad] = last
+        return np.minimum(b * self.block + j, self.capacity - 1)
+
+    def sample(self, n: int, rng: np.random.Generator, *, stratified: bool = True) -> np.ndarray:
+        """``n`` leaf indices drawn with probability proportional to their value."""
+        total = self.total
+        if total <= 0:
+            raise ValueError("cannot sample from an empty BlockSum")
+        mass = (np.arange(n) + rng.random(n)) * (total / n) if stratified else rng.random(n) * total
+        return self.find(np.minimum(mass, np.nextafter(total, 0)))
+
+
 class ReplayBuffer:
     """Uniform experience replay over transitions (s, a, r, s', terminated)."""
 
@@ -185,7 +259,7 @@ class PrioritizedReplayBuffer(ReplayBuffer):
                  beta0: float = 0.4, beta_steps: int = 100_000, eps: float = 1e-6) -> None:
         super().__init__(capacity, obs_shape, action_shape, action_dtype, obs_dtype)
         self.alpha, self.beta0, self.beta_steps, self.eps = float(alpha), float(beta0), int(beta_steps), float(eps)
-        self.tree = SumTree(self.capacity)
+        self.tree = BlockSum(self.capacity)
         self.max_priority = 1.0
         self.n_sampled = 0
 

@@ -17,6 +17,7 @@ from torch import nn
 
 from madrep.agents.common import ObsScale, mlp, seeded
 from madrep.agents.ddqn import DDQNAgent, DDQNConfig
+from madrep.agents.numpy_q import NumpyDDQN, NumpyMLP
 from madrep.agents.replay import PrioritizedReplayBuffer, ReplayBuffer
 
 
@@ -41,14 +42,16 @@ class TableCNN(nn.Module):
         return self.head(self.conv(x.float() / 255.0))
 
 
-def make_q_agent(seed: int, obs_space: Any, n_actions: int, cfg: DDQNConfig) -> DDQNAgent:
-    """A DDQN agent with an MLP (vector observations, scaled to [-1, 1]) or Table 6.1's CNN (images)."""
+def make_q_agent(seed: int, obs_space: Any, n_actions: int, cfg: DDQNConfig) -> DDQNAgent | NumpyDDQN:
+    """A DDQN agent with an MLP (vector observations, scaled to [-1, 1]; in numpy, ``NumpyDDQN``, the
+    same update ~10x faster) or Table 6.1's CNN (images; torch)."""
     shape = tuple(obs_space.shape)
     with seeded(seed):
         if len(shape) == 3:
             q: nn.Module = TableCNN(shape, n_actions)
         else:
             q = nn.Sequential(ObsScale(obs_space.low, obs_space.high), *mlp(int(np.prod(shape)), cfg.hidden, n_actions))
+            return NumpyDDQN(NumpyMLP.from_torch(q), cfg, n_actions, np.random.default_rng(seed))
     q_target = copy.deepcopy(q).requires_grad_(False)
     opt = torch.optim.Adam(q.parameters(), lr=cfg.lr, foreach=True)
     return DDQNAgent(q, q_target, opt, cfg, n_actions, np.random.default_rng(seed))
@@ -85,8 +88,15 @@ class Worker:
         eps = EVAL_EPS if greedy else self.explore.eps
         if self.rng.random() < eps:
             return int(self.rng.integers(self.agent.n_actions))
-        with torch.no_grad():
-            return int(self.agent.q(torch.as_tensor(np.asarray(obs)[None])).argmax(1)[0])
+        return int(greedy_action(self.agent, obs))
+
+
+def greedy_action(agent: DDQNAgent | NumpyDDQN, obs: np.ndarray) -> int:
+    """argmax_a Q(obs, a) of a numpy or torch DDQN learner."""
+    if isinstance(agent, NumpyDDQN):
+        return int(agent.q_values(np.asarray(obs)[None])[0].argmax())
+    with torch.no_grad():
+        return int(agent.q(torch.as_tensor(np.asarray(obs)[None])).argmax(1)[0])
 
 
 class OptionWorkers:
