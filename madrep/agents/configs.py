@@ -48,7 +48,11 @@ class AgentConfig:
     manager_gamma: float = option(0.95, "Manager discount per option (Table 6.1).", minimum=0.0, below=1.0)
     manager_eps_decay: float = option(0.995, "Manager epsilon decay per option choice (Table 6.1).", minimum=0.0)
     manager_eps_min: float = option(0.05, "Smallest manager epsilon (Table 5.1).", minimum=0.0)
-    option_steps: int = option(50, "Budget of env steps of one option (exploration and region transitions).", minimum=1)
+    worker_updates: str = option("region", "hrl: which workers take a DDQN-PER step after each env step: 'region' (every option of the current "
+                                 "region; each holds the transition, hindsight relabelled, §6.2.2) or 'active' (only the running option's, "
+                                 "TRAINOPTION of Alg. 6.1 read literally; exploration trains one option of the region).", choices=("region", "active"))
+    option_steps: int = option(20, "Budget of env steps of one option (exploration and region transitions; the thesis sets none: 50 let one "
+                               "exploration option eat a 40-step KeyDoor episode, 20 measured faster on NineRooms2/3).", minimum=1)
     # hrl-transfer (§6.2.3)
     pretrain_env: str = option("NineRooms0-v0", "hrl-transfer: reward-free world the options are pretrained on.")
     pretrain_steps: int = option(20_000, "hrl-transfer: pretraining steps (manager explores only).", minimum=0)

@@ -5,10 +5,13 @@ OGBench-style: ``HRLAgent.create(env, regions, config, seed)``, ``agent.learn(en
 
 Each env step: the running option o picks an action (the exploration option o_z^e acts uniformly
 at random; o_{z,z'} ε-greedily with its worker), the transition is stored for every option of z
-(hindsight relabelled) and one worker takes a DDQN-PER step. An option ends when the region
-changes, after ``option_steps`` steps, or with the episode; its return R (the sum of env rewards
-while it ran) is one sample of eq. 6.3, and so is the segment for o_{z,z'} of the region z' it
-actually reached. A new region adds its exploration option; a new region transition z -> z' adds
+(hindsight relabelled) and every worker of z takes a DDQN-PER step (``worker_updates="region"``;
+"active": only o's). An option ends when the region changes, after ``option_steps`` steps, or with
+the episode. Its return R (the sum of env rewards while it ran) is one sample of eq. 6.3 for the
+option o_{z,z'} of the region transition z -> z' it actually made (the deterministic model of
+§6.2.2 credits a transition's reward to that transition only: an o_{z,z'} that stumbled onto the
+goal must not look like a rewarding way into z'), and of o_z^e when o was the exploration option
+(its value has no continuation). A new region adds its exploration option; a new region transition z -> z' adds
 o_{z,z'} and its worker; a terminal state is a region of its own (§6.2.2). After every option the
 manager re-plans by value iteration and picks the next option ε-greedily (ties broken at random).
 """
@@ -99,14 +102,19 @@ class HRLAgent:
             t_opt += 1
             ep_ret += r
             ep_len += 1
-            if z2 != z:
+            explore = smdp.dst[o] == EXPLORE
+            if z2 != z:  # R is a sample of the option of the transition z -> z2 made (eq. 6.3), and of o_z^e if it ran
                 k = self._link(z, z2)
+                smdp.record(k, ret)
+                if explore:
+                    smdp.record(o, ret)
+            elif explore and (t_opt >= cfg.option_steps or term or trunc):
                 smdp.record(o, ret)
-                if k != o:
-                    smdp.record(k, ret)
-            elif t_opt >= cfg.option_steps or term or trunc:
-                smdp.record(o, ret)
-            self.workers.train(o if smdp.dst[o] != EXPLORE else self._any_option(z))
+            if cfg.worker_updates == "region":  # every option of z holds this transition (relabelled): all learn from it
+                for k in self.workers.options_in(z):
+                    self.workers.train(k)
+            else:
+                self.workers.train(o if smdp.dst[o] != EXPLORE else self._any_option(z))
             if z2 != z or t_opt >= cfg.option_steps or term or trunc:
                 o = None
                 self.q = smdp.plan(cfg.manager_gamma)
