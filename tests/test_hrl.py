@@ -57,13 +57,26 @@ def four_rooms_runs(tmp_path_factory):
 
 
 def test_option_graph_matches_region_adjacency(four_rooms_runs):
+    """Exploring (the manager's ε = 1, as in HRL-TRANSFER's pretraining), the discovered graph is the rooms' adjacency;
+    the run that solves the task (fixture) finds a subset of it."""
+    from madrep.train.agent import build_agent, make_world, region_function
+
+    env = make_world("FourRooms-v0", {"random_start": True})  # episodes start in every room
+    cfg = AgentConfig(agent="hrl", partition="known", steps=2000, seed=0, batch_size=32, hidden=(32, 32))
+    agent = build_agent("hrl", env, cfg, 0, region_function("known", env)[0])
+    agent.explore_only = True
+    agent.learn(env, 2000, seed=0)
     hrl, _ = four_rooms_runs
-    graph = json.loads((hrl.path / "option_graph.json").read_text())
-    keys = {r["id"]: r["key"] for r in graph["regions"]}
-    term = {r["id"] for r in graph["regions"] if r["terminal"]}
-    found = {(keys[a], keys[b]) for a, b in graph["edges"] if b not in term}
-    assert found == _region_adjacency("FourRooms-v0")  # the 8 directed doorways of the four rooms
-    assert len(found) == 8 and len(term) == 1
+    solved = json.loads((hrl.path / "option_graph.json").read_text())
+    for graph, exact in ((agent.option_graph(), True), (solved, False)):
+        keys = {r["id"]: r["key"] for r in graph["regions"]}
+        term = {r["id"] for r in graph["regions"] if r["terminal"]}
+        found = {(keys[a], keys[b]) for a, b in graph["edges"] if b not in term}
+        if exact:
+            assert found == _region_adjacency("FourRooms-v0")  # the 8 directed doorways of the four rooms
+            assert len(found) == 8
+        else:
+            assert found <= _region_adjacency("FourRooms-v0") and len(found) >= 6 and len(term) == 1
 
 
 def test_hrl_solves_four_rooms_where_flat_q_learning_does_not(four_rooms_runs):

@@ -93,7 +93,7 @@ class NumpyDDQN:
         return self.net.forward(obs)[0]
 
     def update(self, batch: dict[str, np.ndarray]) -> dict:
-        """One Adam step on the IS-weighted Huber TD loss (eq. 6.4, 6.5); returns ``td_errors`` for PER."""
+        """One Adam step on the IS-weighted Huber TD loss (eqs. 6.4, 6.5; Polyak eq. 6.6); returns ``td_errors`` for PER."""
         cfg, net = self.config, self.net
         obs, next_obs = batch["obs"], batch["next_obs"]
         n = len(obs)
