@@ -9,26 +9,25 @@ from __future__ import annotations
 import argparse
 import time
 
-import torch
-
 from madrep.agents.configs import AgentConfig
+from madrep.runs import set_threads
 from madrep.train.agent import build_agent, make_world, region_function
 
 CASES = [("q", "EmptyGridWorld-v0"), ("skill-smdp", "EmptyGridWorld-v0"), ("ddqn-per", "NineRooms3-v0"), ("hrl", "NineRooms3-v0"),
-         ("sil", "KeyDoorTreasure1-v0"), ("sil-exp", "KeyDoorTreasure1-v0"), ("invariant-hrl", "KeyDoorTreasure1-v0")]
+         ("sil", "NineRooms3-v0"), ("sil", "KeyDoorTreasure1-v0"), ("sil-exp", "KeyDoorTreasure1-v0"),
+         ("invariant-hrl", "KeyDoorTreasure1-v0")]
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--steps", type=int, default=3000)
     ap.add_argument("--partition", default="known")
-    ap.add_argument("--only", default="", help="comma-separated agents (default: all)")
+    ap.add_argument("--agents", "--only", dest="agents", default="", help="comma-separated subset of the agents (default: all)")
     args = ap.parse_args()
-    only = {a for a in args.only.split(",") if a}
-    torch.set_num_threads(1)
-    print(f"{'agent':12s} {'env':20s} {'steps':>7s} {'env steps/s':>12s}")
+    set_threads(1)  # torch and numpy BLAS
+    print(f"{'agent':14s} {'env':20s} {'steps':>7s} {'env steps/s':>12s}")
     for name, env_id in CASES:
-        if only and name not in only:
+        if args.agents and name not in args.agents.split(","):
             continue
         env = make_world(env_id)
         steps = args.steps * (10 if name == "q" else 1)
@@ -38,7 +37,7 @@ def main() -> None:
         t0 = time.perf_counter()
         agent.learn(env, steps, None, seed=0)
         dt = time.perf_counter() - t0
-        print(f"{name:12s} {env_id:20s} {steps:7d} {steps / dt:12.1f}")
+        print(f"{name:14s} {env_id:20s} {steps:7d} {steps / dt:12.1f}")
 
 
 if __name__ == "__main__":
