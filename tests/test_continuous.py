@@ -259,8 +259,8 @@ def test_collect_cli_point_maze_navigate_and_mountaincar_random_start(tmp_path):
 
 def test_min_time_learns_mountaincar_from_random_starts(tmp_path):
     """auto picks min-time on MountainCar (full state, drift-dominated moves, discrete actions); on a tiny
-    budget it lands far above td-regression (measured on these data: Pearson 0.70 with its IQE head, 0.56 with the
-    max-mean head, td-regression -0.28)."""
+    budget it lands far above td-regression (measured on these data: Pearson 0.56 with its max-mean head, 0.70 with
+    --head iqe, td-regression -0.28)."""
     from madrep.collect.mountaincar import mountaincar_random_starts
     from madrep.envs.mountaincar_truth import forward_min_time
 
@@ -268,7 +268,7 @@ def test_min_time_learns_mountaincar_from_random_starts(tmp_path):
     run = train_embedding(ds, tmp_path / "mc", EmbeddingConfig(steps=600, eval_every=600, min_time_sources=48, min_time_model_steps=800),
                           progress=False)
     s = json.loads((run.path / "summary.json").read_text())
-    assert s["objective"] == "min-time" and s["head"] == "iqe"
+    assert s["objective"] == "min-time" and s["head"] == "maxmean"
     info = json.loads((run.path / "config.json").read_text())
     assert "min_time" in json.dumps(info)
     emb = madrep.load_embedding(run.path)
@@ -276,7 +276,7 @@ def test_min_time_learns_mountaincar_from_random_starts(tmp_path):
     o = ds.observations
     src, dst = o[rng.choice(len(o), 60, replace=False)], o[rng.choice(len(o), 20, replace=False)]
     m = mad_metrics(emb.distance(src[:, None], dst[None]), forward_min_time(src, dst, refine=4))
-    assert m["pearson"] >= 0.62, m
+    assert m["pearson"] >= 0.45, m
 
 
 def test_min_time_refuses_continuous_actions(tmp_path):

@@ -95,13 +95,13 @@ class MinTime(Objective):
 
     L = E_(k,j)[(d(s_k, s_j) - t_kj)^2 / t_kj^power] (+ max(0, d_far - d)^2 / d_far where no path),
     t_kj = least steps from source observation s_k until the model's search enters the box of
-    half-width ``min_time_box`` steps around s_j. Head: the interval quasimetric ``iqe`` (the dynamics
-    are one-way; on MountainCar IQE fits these targets far better than max-mean: DDQN data 0.903 vs
-    0.798, random starts 0.712 vs 0.541, ``madrep/train/README_API.md``).
+    half-width ``min_time_box`` steps around s_j. Head: max-mean (the dynamics are one-way). ``--head
+    iqe`` fits these targets better (MountainCar DDQN data 0.876 vs 0.798) but plans worse and slower
+    on them (Plan-Dist 16 / 20 vs 20 / 20), ``madrep/train/README_API.md``.
     """
 
     name = "min-time"
-    default_head = "iqe"
+    default_head = "maxmean"
 
     def setup(self, net: Any) -> dict[str, Any]:
         c, ds = self.config, self.dataset
