@@ -90,7 +90,18 @@ def test_ogbench_pointmaze_notebook(tmp_path, monkeypatch):
     assert re.search(r"^trajectories 2\s+reached \d", out, re.M)
 
 
-@pytest.mark.parametrize("name", ["goal_reaching", "mad_embeddings", "partitions", "ogbench_pointmaze"])
+def test_hrl_notebook(tmp_path, monkeypatch):
+    out = _execute("hrl", tmp_path, monkeypatch)
+    assert out.startswith("quick {'seeds': 1,")
+    rows = re.findall(rf"^(Fig\. \d\.\d): .*?\s(\S+)\s+steps_to_threshold\s+{NUM}\s+reached (\d)/(\d)\s+final_mean_return {NUM}", out, re.M)
+    assert [(f, a) for f, a, *_ in rows] == [("Fig. 5.3", "invariant-hrl"), ("Fig. 5.3", "sil"), ("Fig. 6.6", "hrl"),
+                                             ("Fig. 6.6", "ddqn-per"), ("Fig. 7.4", "skill-smdp"), ("Fig. 7.4", "q")]
+    for _, _, steps, reached, seeds, final in rows:
+        assert 0 < float(steps) <= 1500 and int(reached) <= int(seeds) == 1 and 0.0 <= float(final) <= 1.0
+    assert len(re.findall(r"highest final return: \S", out)) == 3
+
+
+@pytest.mark.parametrize("name", ["goal_reaching", "mad_embeddings", "partitions", "ogbench_pointmaze", "hrl"])
 def test_notebook_run_folder_default_ignores_the_working_directory(name, tmp_path, monkeypatch):
     """Without MADREP_RUNS, runs go to <repo root>/runs/notebooks/<notebook>/<mode>, from any working directory."""
     monkeypatch.delenv("MADREP_RUNS", raising=False)
