@@ -133,6 +133,8 @@ DatasetArg = Annotated[str, typer.Argument(help=DATASET_HELP, show_default=False
 Out = Annotated[str, typer.Option("--out", help=OUT_HELP, show_default=False, callback=lambda v: check_destination(v))]
 Overwrite = Annotated[bool, typer.Option("--overwrite", help=OVERWRITE_HELP)]
 Quiet = Annotated[bool, typer.Option("--quiet", "-q", help=QUIET_HELP)]
+# commands with no long work take -q too, so that a script can pass it to every command
+NoProgress = Annotated[bool, typer.Option("--quiet", "-q", help="Accepted on every command; this one draws no progress bar.")]
 EnvKwargs = Annotated[Optional[str], typer.Option("--env-kwargs", help="JSON object of keyword arguments for the env, e.g. '{\"random_start\": true}'. Default: none.")]
 Device = Annotated[str, typer.Option("--device", help=DEVICE_HELP)]  # commands without a config dataclass
 Report = Annotated[Optional[str], typer.Option("--report", help="Also write the figures as flat JSON to this path. Default: none.",

@@ -7,7 +7,7 @@ import typer
 
 from madrep.agents.configs import AgentConfig
 from madrep.cli import app, eval_app
-from madrep.cli._options import EnvKwargs, Out, Overwrite, Quiet, Report, check_plots, config_options, json_object, trainer_command
+from madrep.cli._options import EnvKwargs, NoProgress, Out, Overwrite, Quiet, Report, check_plots, config_options, json_object, trainer_command
 from madrep.eval.agents import AgentEvalConfig
 from madrep.train.configs import PartitionConfig
 
@@ -48,6 +48,7 @@ def eval_agents_cmd(
     runs: List[str] = typer.Argument(..., help="train-agent runs (several seeds, one or more agents).", show_default=False),
     report: Report = None,
     plots: Optional[str] = typer.Option(None, "--plots", callback=check_plots, help="Directory for curves.png (running mean ± std over seeds; Figs 6.5, 6.6, 7.4, 7.5). Default: none."),
+    quiet: NoProgress = False,
     config: AgentEvalConfig = None,
 ) -> None:
     """Aggregate agent runs over seeds: steps to the threshold, final return, path lengths (flat report for one agent)."""

@@ -6,13 +6,14 @@ from typing import Optional
 import typer
 
 from madrep.cli import datasets_app
-from madrep.cli._options import DatasetArg, Quiet, Report, progress_bar
+from madrep.cli._options import DatasetArg, NoProgress, Quiet, Report, progress_bar
 
 
 @datasets_app.command("show")
 def show(
     dataset: DatasetArg,
     report: Report = None,
+    quiet: NoProgress = False,
 ) -> None:
     """Summarise a dataset like thesis Table 8.1: trajectories, steps, collecting policy, avg/max return."""
     from madrep.atomic import write_report
@@ -27,6 +28,7 @@ def show(
 @datasets_app.command("validate")
 def validate(
     dataset: DatasetArg,
+    quiet: NoProgress = False,
 ) -> None:
     """Check a dataset; print "ok" (exit 0) or one line naming the file, field and problem (exit 2)."""
     from madrep.data import load_dataset

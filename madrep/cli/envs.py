@@ -6,12 +6,14 @@ from typing import Optional
 import typer
 
 from madrep.cli import app
+from madrep.cli._options import NoProgress
 
 
 @app.command("envs")
 def envs(
     env_id: Optional[str] = typer.Argument(None, help="Describe this env (spaces, horizon, start, goal, number of states). Default: list all envs."),
     discrete: bool = typer.Option(False, "--discrete", help="List only the grid worlds with an exact state graph (exact MAD). Default: all envs."),
+    quiet: NoProgress = False,
 ) -> None:
     """List every madrep environment id (gymnasium namespace madrep/) with a one-line description."""
     from madrep.envs import describe_env, is_discrete_world, list_envs, provides_state

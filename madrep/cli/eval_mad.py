@@ -7,7 +7,7 @@ import typer
 
 from madrep.cli import eval_app
 from madrep.eval.mad import MadEvalConfig
-from madrep.cli._options import config_options, EnvKwargs, Report, json_object, check_plots
+from madrep.cli._options import config_options, EnvKwargs, NoProgress, Report, json_object, check_plots
 
 
 @eval_app.command("mad")
@@ -19,6 +19,7 @@ def eval_mad_cmd(
     report: Report = None,
     plots: Optional[str] = typer.Option(None, "--plots", callback=check_plots, help="Directory for PNG plots: scatter.png (predicted vs exact), heatmap.png (distance from a state), projection.png (2-D PCA of the embedding). Default: none."),
     dataset: Optional[str] = typer.Option(None, "--dataset", help="Held-out dataset whose trajectory pairs are checked against the upper bound d_MAD <= d_TD. Default: a fresh 100-episode random-walk rollout of --env."),
+    quiet: NoProgress = False,
     config: MadEvalConfig = None,
 ) -> None:
     """Pearson, Spearman, ratio CV, MSE, mean/max absolute error, upper-bound violation rate and asymmetry.

@@ -7,7 +7,7 @@ from typing import Optional
 import typer
 
 from madrep.cli import app, eval_app
-from madrep.cli._options import Device, EnvKwargs, Quiet, Report, config_options, json_object, progress_bar, trainer_command, check_plots
+from madrep.cli._options import Device, EnvKwargs, NoProgress, Quiet, Report, config_options, json_object, progress_bar, trainer_command, check_plots
 from madrep.errors import BadInput
 from madrep.runs import check_obs_shape
 from madrep.eval.bottleneck import BottleneckConfig
@@ -34,6 +34,7 @@ def eval_partition_cmd(
     report: Report = None,
     device: Device = "auto",
     plots: Optional[str] = typer.Option(None, "--plots", callback=check_plots, help="Directory for regions.png, the region map: with --env over the grid, one panel per inventory value (Fig. 6.1, 6.2); without, over the 2-D box of --dataset's observations (MountainCar position x velocity, Fig. 6.7). Default: none."),
+    quiet: NoProgress = False,
 ) -> None:
     """Evaluate a state partition: number of regions, max subMDP size M (Def. 2), exit states |E| (Def. 4),
     strong connectivity (Def. 5), candidate equivalent subMDPs (Def. 3), agreement with the known rooms."""
@@ -75,6 +76,7 @@ def eval_bottleneck_cmd(
     env_kwargs: EnvKwargs = None,
     report: Report = None,
     plots: Optional[str] = typer.Option(None, "--plots", callback=check_plots, help="Directory for bottleneck.png, the heat map of the score with the top-k marked (Fig. 7.2). Default: none."),
+    quiet: NoProgress = False,
     config: BottleneckConfig = None,
 ) -> None:
     """Bottleneck states by MAD centrality (eq. 7.15) of a learned embedding; with --env, compared with
