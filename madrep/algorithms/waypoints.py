@@ -54,8 +54,8 @@ class WaypointGraph:
 
     def __post_init__(self) -> None:
         K = len(self.landmarks)
-        rows = [self.embedding.distance_t(self.landmarks[i:i + 256, None], self.landmarks[None]).cpu().numpy()
-                for i in range(0, K, 256)]
+        rows = [self.embedding.distance_t(self.landmarks[i:i + 64, None], self.landmarks[None]).cpu().numpy()
+                for i in range(0, K, 64)]  # 64 rows at a time: the (rows, K, dim) difference stays ~30 MB at K = 2000
         d = np.concatenate(rows).astype(np.float64)  # (K, K): d(w_i -> w_j)
         np.fill_diagonal(d, np.inf)
         keep = d <= self.radius
