@@ -7,6 +7,8 @@ from typing import Iterator, Sequence
 import torch
 from torch import nn
 
+EVAL_EPS = 0.05  # ε of the "greedy" evaluation of neural policies (walls can trap a purely greedy network)
+
 
 def mlp(in_dim: int, hidden: Sequence[int], out_dim: int, activation: type[nn.Module] = nn.ReLU) -> nn.Sequential:
     """A plain multi-layer perceptron ``in_dim -> hidden... -> out_dim``."""

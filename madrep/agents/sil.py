@@ -28,7 +28,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from madrep.agents.common import ObsScale, mlp, seeded
+from madrep.agents.common import EVAL_EPS, ObsScale, mlp, seeded
 from madrep.agents.replay import PrioritizedReplayBuffer
 
 
@@ -175,13 +175,13 @@ class SILAgent:
         cfg = self.cfg
         obs, _ = env.reset(seed=seed)
         ep_obs, ep_act, ep_rew, ep_env = [], [], [], []
-        roll_o, roll_a, roll_r, roll_d = [], [], [], []
+        roll_o, roll_a, roll_r = [], [], []
         for step in range(1, steps + 1):
             a = self.act(obs)
             obs2, r_env, term, trunc, _ = env.step(a)
             r = r_env + self.counts.visit(obs2) if self.bonus else r_env  # SIL-EXP: r + β/√N(s')
             ep_env.append(r_env)
-            for lst, v in ((ep_obs, obs), (ep_act, a), (ep_rew, r), (roll_o, obs), (roll_a, a), (roll_r, r), (roll_d, term)):
+            for lst, v in ((ep_obs, obs), (ep_act, a), (ep_rew, r), (roll_o, obs), (roll_a, a), (roll_r, r)):
                 lst.append(v)
             obs = obs2
             done = term or trunc
@@ -192,7 +192,7 @@ class SILAgent:
                 self.update(np.stack(roll_o), np.asarray(roll_a, np.int64), rets)
                 for _ in range(cfg.sil_updates):
                     self.sil_update()
-                roll_o, roll_a, roll_r, roll_d = [], [], [], []
+                roll_o, roll_a, roll_r = [], [], []
             if done:
                 self._store_episode(ep_obs, ep_act, ep_rew)
                 if on_episode is not None:
@@ -204,7 +204,7 @@ class SILAgent:
         obs, _ = env.reset(seed=seed)
         total, n = 0.0, 0
         while True:
-            obs, r, term, trunc, _ = env.step(self.act(obs, greedy=self.rng.random() >= 0.05))
+            obs, r, term, trunc, _ = env.step(self.act(obs, greedy=self.rng.random() >= EVAL_EPS))
             total, n = total + r, n + 1
             if term or trunc:
                 return total, n

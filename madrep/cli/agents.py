@@ -22,11 +22,11 @@ trainer_command(app, "train-partition", PartitionConfig, "madrep.train.partition
 @app.command("train-agent")
 @config_options(AgentConfig)
 def train_agent_cmd(
-    env: str = typer.Option(..., "--env", help="Grid world id, e.g. NineRooms3-v0, KeyDoor-v0, EmptyGridWorld-v0, KeyDoorGridWorld-v0.", show_default=False),
+    env: str = typer.Option(..., "--env", help="A grid world, e.g. NineRooms3-v0, KeyDoor-v0, EmptyGridWorld-v0, KeyDoorGridWorld-v0, KeyDoorTreasure1-v0, or madrep/MontezumaRoom1-v0 (any env whose steps report info['state']).", show_default=False),
     out: Out = ...,
     env_kwargs: EnvKwargs = None,
     overwrite: Overwrite = False,
-    quiet: Quiet = False,
+    quiet: NoProgress = False,
     config: AgentConfig = None,
 ) -> None:
     """Train an online agent (hrl, hrl-transfer, skill-smdp, ddqn-per, q, sil, sil-exp, invariant-hrl); write curve.csv, option_graph.json, summary.json.

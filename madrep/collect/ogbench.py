@@ -78,7 +78,6 @@ def collect_ogbench(env_id: str, episodes: int | None = None, steps: int | None 
     import mujoco
     from tqdm import tqdm
 
-
     maze, kind, _ = parse_id(env_id)
     if kind is None:
         raise BadInput(f"--env {env_id}: name the dataset type (pointmaze-{maze}-navigate-v0 or pointmaze-{maze}-stitch-v0)")

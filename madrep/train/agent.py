@@ -1,11 +1,11 @@
-"""``train-agent``: one online agent on one grid world, written as a run directory.
+"""``train-agent``: one online agent on one grid world (or MontezumaRoom1), written as a run directory.
 
 The run holds ``curve.csv`` (step, episode, return, length: one row per finished episode, step =
 env steps so far), ``option_graph.json`` (the learned SMDP: regions, options, edges; empty for
 flat agents) and ``summary.json`` (the greedy policy's return and path length at the end, wall
 time and env steps per second)::
 
-    run = train_agent("hrl", "NineRooms3-v0", "runs/hrl3", AgentConfig(partition="runs/part9", steps=100_000))
+    run = train_agent("NineRooms3-v0", "runs/hrl3", AgentConfig(agent="hrl", partition="runs/part9", steps=100_000))
 """
 from __future__ import annotations
 
@@ -101,7 +101,7 @@ def shortest_path_length(env_id: str, env_kwargs: dict | None = None) -> int | N
 
 
 def train_agent(env_id: str, out: str | os.PathLike, config: AgentConfig | None = None, *, env_kwargs: dict | None = None,
-                overwrite: bool = False, progress: bool = False) -> RunDir:
+                overwrite: bool = False) -> RunDir:
     """Train ``config.agent`` on ``env_id`` for ``config.steps`` env steps; write an ``agent`` run at ``out``."""
     cfg = config or AgentConfig()
     check_config(cfg)

@@ -30,6 +30,7 @@ from typing import Any, Callable, Hashable
 
 import numpy as np
 
+from madrep.agents.flat import greedy_random_ties
 from madrep.agents.sil import VisitCounts
 
 from .invariant_workers import CUT, NEUTRAL, SUCCESS, TIMEOUT, WRONG, SILWorkers, Trajectory, controllability
@@ -150,9 +151,7 @@ class InvariantHRL:
         opts = self.smdp.available(*x)
         if not greedy and self.rng.random() < self.eps:
             return opts[int(self.rng.integers(len(opts)))]
-        v = self._values(x, opts)
-        best = np.flatnonzero(v >= v.max() - 1e-12)
-        return opts[int(best[self.rng.integers(len(best))])] if len(best) > 1 else opts[int(best[0])]
+        return opts[greedy_random_ties(self._values(x, opts), self.rng)]
 
     def update_manager(self, x: tuple, o: int, ret: float, discount: float, x2: tuple, terminated: bool) -> None:
         """UPDATEPOLICY: the SMDP Q-learning step of the module docstring."""

@@ -15,13 +15,10 @@ import numpy as np
 import torch
 from torch import nn
 
-from madrep.agents.common import ObsScale, mlp, seeded
+from madrep.agents.common import EVAL_EPS, ObsScale, mlp, seeded
 from madrep.agents.ddqn import DDQNAgent, DDQNConfig
 from madrep.agents.numpy_q import NumpyDDQN, NumpyMLP
 from madrep.agents.replay import PrioritizedReplayBuffer, ReplayBuffer
-
-
-EVAL_EPS = 0.05  # ε of the "greedy" evaluation of DDQN policies (walls can trap a purely greedy network)
 
 
 def option_reward(env_reward: np.ndarray, next_region: np.ndarray, target: int) -> np.ndarray:
