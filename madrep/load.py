@@ -299,7 +299,7 @@ class RegionFunction:
 def load_partition(run_dir: str | os.PathLike) -> RegionFunction:
     """One loader for every saved partition: a ``train-partition`` (MAD centroids) or a
     ``train-compression`` run, as ``g(obs) -> region``."""
-    from madrep.algorithms.partition import distance_matrix, nearest_centroid
+    from madrep.algorithms.partition import nearest_centroid
 
     run = RunDir.open(run_dir)
     cfg = run.read_config()

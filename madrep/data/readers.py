@@ -276,7 +276,7 @@ class _Grow:
 
 
 def _read_episodes(path: Path, meta: dict[str, Any], *, jpeg: bool) -> Dataset:
-    """One pass over ``episode_<i>`` groups: open, check shapes, preallocate, copy each into its slice.
+    """One pass over ``episode_<i>`` groups: open, check shapes, read each field into a growing buffer (``_Grow``).
 
     Uses h5py's low-level API (``h5d.open`` / ``DatasetID.read``): HDF5's per-object overhead is
     what costs time with many episodes, so each dataset is opened exactly once.

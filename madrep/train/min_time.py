@@ -196,7 +196,7 @@ class MinTime(Objective):
         h = batch // 2
         k, j = self.rng.integers(len(self.sources), size=batch), self.rng.integers(len(self.obs_cell), size=batch)
         t = np.concatenate([self.forward[k[:h], j[:h]], self.backward[k[h:], j[h:]]]).astype(np.float32)
-        t = torch.as_tensor(np.where(t < UNREACHED, t / self.target_scale, np.inf), dtype=torch.float32)
+        t = model.tensor(np.where(t < UNREACHED, t / self.target_scale, np.inf))  # on the training device
         i = np.concatenate([self.sources[k[:h]], j[h:]])
         g = np.concatenate([j[:h], self.goals[k[h:]]])
         return loss_graph(model.dist(i, g), t, self.d_far, self.config.graph_power), {}

@@ -224,7 +224,7 @@ def resolve_auto(config: "EmbeddingConfig", facts: DataFacts) -> str:
                    the gripper distance, qrl 0.79).
     """
     if not facts.repeats and facts.groups is None:
-        if facts.dataset.discrete_actions and facts.dataset.observations[0].size <= config.min_time_max_dim \
+        if facts.dataset.discrete_actions and facts.dataset.actions.ndim == 1 and facts.dataset.observations[0].size <= config.min_time_max_dim \
                 and facts.drift >= config.stitch_max_drift:
             return "min-time"
         if facts.dataset.observations[0].size <= config.stitch_max_dim and facts.dataset.n_steps >= config.stitch_min_steps \
