@@ -312,3 +312,9 @@ def test_cli_unknown_env_exits_2():
     assert proc.returncode == 2
     assert len(proc.stderr.strip().splitlines()) == 1
     assert proc.stderr.startswith("madrep: error: unknown env 'Nope-v0'; known:")
+
+
+def test_cli_usage_error_names_the_subcommand_under_python_m():
+    proc = subprocess.run([sys.executable, "-m", "madrep", "eval", "mad", "--bogus"], capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert proc.stderr.strip() == "madrep: error: No such option: --bogus (see madrep eval mad --help)"

@@ -67,7 +67,11 @@ def main(argv: list[str] | None = None) -> int:
             Abort = ()  # type: ignore[assignment]
         if isinstance(e, ClickException):
             msg = " ".join(e.format_message().split())
-            cmd = " ".join(getattr(getattr(e, "ctx", None), "command_path", "madrep").split()[1:]) or ""
+            names, ctx = [], getattr(e, "ctx", None)
+            while ctx is not None and ctx.parent is not None:  # the subcommand names, whatever started madrep
+                names.append(ctx.info_name)
+                ctx = ctx.parent
+            cmd = " ".join(reversed(names))
             hint = f" (see madrep {cmd} --help)".replace("  ", " ") if cmd else " (see madrep --help)"
             print(f"madrep: error: {msg}{hint}", file=sys.stderr)
             return 2
