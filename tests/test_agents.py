@@ -239,3 +239,30 @@ def test_numpy_ddqn_update_equals_torch_ddqn():
     with torch.no_grad():
         np.testing.assert_allclose(ta.q(torch.as_tensor(x)).numpy(), na.q_values(x), atol=1e-4)
         np.testing.assert_allclose(ta.q_target(torch.as_tensor(x)).numpy(), na.net.forward(x, na.target_layers)[0], atol=1e-4)
+
+
+def test_blocksum_scalar_and_empty_updates():
+    """A scalar index/priority sets one leaf; an empty batch changes nothing (BlockSum and PER)."""
+    from madrep.agents.replay import BlockSum
+
+    tree = BlockSum(20, block=4)
+    tree.update(np.arange(20), np.arange(20, dtype=float))
+    tree.update(5, 2.5)  # scalar index, scalar priority
+    tree.update(np.int64(6), np.float32(0.5))
+    assert tree.leaves(np.array([5, 6])).tolist() == [2.5, 0.5]
+    assert tree.total == pytest.approx(190 - 5 - 6 + 2.5 + 0.5) and tree.sums[1] == pytest.approx(4 + 2.5 + 0.5 + 7)
+    tree.update(np.array([1, 2]), 9.0)  # one value for several leaves
+    assert tree.leaves(np.array([1, 2])).tolist() == [9.0, 9.0] and tree.sums[0] == pytest.approx(0 + 9 + 9 + 3)
+    before = (tree.values.copy(), tree.sums.copy(), tree.mins.copy())
+    tree.update(np.array([], dtype=np.int64), np.array([]))
+    tree.update([], [])
+    for a, b in zip(before, (tree.values, tree.sums, tree.mins)):
+        np.testing.assert_array_equal(a, b)
+    with pytest.raises(ValueError):
+        tree.update(3, -1.0)
+    buf = PrioritizedReplayBuffer(8, (2,))
+    buf.add(np.zeros((3, 2)), np.zeros(3, dtype=np.int64), np.zeros(3), np.zeros((3, 2)), np.zeros(3))
+    buf.update_priorities(np.array([], dtype=np.int64), np.array([]))
+    assert buf.max_priority == 1.0 and buf.tree.total == pytest.approx(3.0)
+    buf.update_priorities(1, 3.0)  # scalar TD error: p = (3 + 1e-6) ** 0.6
+    assert buf.tree.leaves(np.array([1]))[0] == pytest.approx(3.0 ** 0.6) and buf.max_priority == pytest.approx(3.0 ** 0.6)

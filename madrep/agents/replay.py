@@ -138,9 +138,15 @@ class BlockSum:
         return leaves.copy() if idx is None else leaves[np.asarray(idx)]
 
     def update(self, idx: np.ndarray, values: np.ndarray) -> None:
-        """Set leaves ``idx`` to ``values`` (duplicates: last wins) and re-sum their blocks."""
+        """Set leaves ``idx`` to ``values`` (duplicates: last wins) and re-sum their blocks.
+
+        ``idx`` and ``values`` may be scalars (one leaf) or a scalar value for many leaves; an
+        empty batch is a no-op.
+        """
         idx = np.asarray(idx, dtype=np.int64).ravel()
-        values = np.asarray(values, dtype=np.float64)
+        values = np.broadcast_to(np.asarray(values, dtype=np.float64).ravel(), idx.shape)
+        if len(idx) == 0:
+            return
         if not (values.min() >= 0 and np.isfinite(values.max())):
             raise ValueError("BlockSum values must be finite and non-negative")
         self.values[idx] = values
@@ -286,6 +292,7 @@ class PrioritizedReplayBuffer(ReplayBuffer):
 
     def update_priorities(self, idx: np.ndarray, td_errors: np.ndarray) -> None:
         """Re-prioritise sampled transitions from their new TD errors (eq. 2.26)."""
-        p = per_priority(td_errors, self.eps, self.alpha)
+        p = per_priority(td_errors, self.eps, self.alpha).ravel()
         self.tree.update(idx, p)
-        self.max_priority = max(self.max_priority, float(p.max()))
+        if p.size:
+            self.max_priority = max(self.max_priority, float(p.max()))
