@@ -89,6 +89,26 @@ def test_observation_ids_hash_exact_repeats():
     assert ids[0] == ids[2] != ids[1] and len(first) == 3
 
 
+def test_observation_ids_key_path_equals_byte_path():
+    """Rows of <= 8 bytes (uint64 keys, one sort) get the same ids and first indices as the byte-string path."""
+    from madrep.data.samplers import _byte_ids
+
+    rng = np.random.default_rng(0)
+    cases = [rng.integers(0, 7, (500, 2)).astype(np.float32),  # many repeats
+             np.array([[0.0, 1], [-0.0, 1], [np.nan, 2], [np.nan, 2], [-1, 3], [1e30, -1e-30], [0, 1]], np.float32),
+             rng.integers(-3, 3, (300, 1)).astype(np.float32),  # 4-byte rows
+             rng.integers(0, 4, (300, 3)).astype(np.uint8),  # 3-byte rows
+             rng.integers(0, 50, (2000, 2)).astype(np.float32)]
+    for obs in cases:
+        ids, first = observation_ids(obs)
+        ref_ids, ref_first = _byte_ids(np.ascontiguousarray(obs.reshape(len(obs), -1)))
+        assert np.array_equal(ids, ref_ids) and np.array_equal(first, ref_first)
+        assert ids.dtype == first.dtype == np.int64 and np.array_equal(ids[first], np.arange(len(first)))
+    ids, first = observation_ids(cases[1])
+    # memcmp order of the little-endian bytes: 0.0 (00 00 00 00) < -0.0 (.. 80) < -1 (00 00 80 bf) < NaN (00 00 c0 7f) < 1e30 (ca ..)
+    assert ids.tolist() == [0, 1, 3, 3, 2, 4, 0] and first.tolist() == [0, 1, 4, 2, 5]
+
+
 def test_transition_graph_is_exact_mad_on_a_covered_world():
     env = worlds.OneWayMaze(random_start=True, max_steps=100, goal=None)
     ds = grid_random_walks(env, 200, seed=0)

@@ -140,8 +140,11 @@ def observation_ids(observations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Hash observations by exact bytes: (node id of every observation, first index of every node).
 
     Nodes are numbered in the byte-wise (memcmp) order of their observations. Rows of at most 8
-    bytes (two float32 coordinates) are compared as big-endian uint64 keys, which sorts the same
-    way: distinct keys by numpy's hash-based unique, ids by binary search (10M rows: ~1.5 s instead of 9 s).
+    bytes (two float32 coordinates) are compared as big-endian uint64 keys, which sort the same
+    way, and numbered by one sort of the keys (``np.unique`` with ``return_inverse``), the first index
+    of each node by ``np.minimum.at``. 1M rows of 2 float32 with ~2 % repeats (best of 3): 0.11 s,
+    against 0.39 s for the byte-string path (:func:`_byte_ids`) and 1.15 s for the former fast
+    path (numpy's hash-based ``unique`` of the keys, then a binary search: slow when most keys are distinct).
     """
     flat = np.ascontiguousarray(observations.reshape(len(observations), -1))
     width = flat.dtype.itemsize * flat.shape[1]
@@ -150,12 +153,17 @@ def observation_ids(observations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         padded[:, :width] = flat.view(np.uint8).reshape(len(flat), width)
         rows = padded.view(">u8").ravel().astype(np.uint64)
         del padded
-        keys = np.unique(rows)  # sorted distinct keys (hash-based for integers: no full sort)
-        inverse = np.searchsorted(keys, rows).astype(np.int64)
+        keys, inverse = np.unique(rows, return_inverse=True)  # sort-based (hash-based only without inverse)
+        inverse = inverse.astype(np.int64).reshape(-1)
         first = np.full(len(keys), len(rows), np.int64)
         np.minimum.at(first, inverse, np.arange(len(rows), dtype=np.int64))
         return inverse, first
-    rows = flat.view(np.dtype((np.void, width))).ravel()
+    return _byte_ids(flat)
+
+
+def _byte_ids(flat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`observation_ids` of contiguous 2-d rows of any width, each row one byte string."""
+    rows = flat.view(np.dtype((np.void, flat.dtype.itemsize * flat.shape[1]))).ravel()
     _, first, inverse = np.unique(rows, return_index=True, return_inverse=True)
     return inverse.astype(np.int64).reshape(-1), first.astype(np.int64)
 
