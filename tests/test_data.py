@@ -88,6 +88,29 @@ def test_minari_and_hdf5_round_trip_bit_for_bit(tmp_path, minari_root, obs, acti
         assert f["episode_2"].attrs["total_steps"] == ds.episode_lengths[2]
 
 
+def test_episode_reader_reads_into_buffers_sized_from_total_steps(tmp_path, minari_root):
+    """Episode groups are read straight into one buffer per field of total_steps (+ episodes) rows: the
+    arrays returned are those buffers (no copy); a wrong or missing total_steps reads the same bits."""
+    ds = make_dataset(n_episodes=40)
+    n, e = ds.n_steps, ds.n_episodes
+    p = write_dataset(ds, tmp_path / "eps.hdf5", format="hdf5", layout="episodes")
+    back = load_dataset(p)
+    assert_same(ds, back)
+    for k, rows in [("observations", n + e), ("actions", n), ("rewards", n), ("terminations", n), ("truncations", n)]:
+        assert getattr(back, k).base is not None and getattr(back, k).base.shape[0] == rows, k
+    for wrong in (3, 10 * n, None):  # too small (regrown), too large (compact copy), absent (estimated)
+        with h5py.File(p, "a") as f:
+            if wrong is None:
+                del f.attrs["total_steps"]
+            else:
+                f.attrs["total_steps"] = wrong
+        assert_same(ds, load_dataset(p))
+    m = write_dataset(ds, "madrep/eps-v0", flat_companion=False)  # Minari's metadata.json total_steps
+    back = load_dataset(m)
+    assert_same(ds, back)
+    assert back.actions.base.shape[0] == n and back.observations.base.shape[0] == n + e
+
+
 def test_minari_reads_what_madrep_writes(minari_root):
     import minari
 

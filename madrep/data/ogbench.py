@@ -83,15 +83,15 @@ def read_npz(path: Path) -> Dataset:
         step_rows = np.flatnonzero(mask)
     n = int(offsets[-1])
     last = offsets[1:] - 1
-    rewards = arrays["rewards"][step_rows].astype(np.float64) if "rewards" in arrays else np.zeros(n)
+    rewards = arrays["rewards"][step_rows].astype(np.float64, copy=False) if "rewards" in arrays else np.zeros(n)
     if "terminations" in arrays:
-        terminations = arrays["terminations"][step_rows].astype(bool)
+        terminations = arrays["terminations"][step_rows].astype(bool, copy=False)
     else:
         terminations = np.zeros(n, dtype=bool)
     if "truncations" in arrays:
-        truncations = arrays["truncations"][step_rows].astype(bool)
+        truncations = arrays["truncations"][step_rows].astype(bool, copy=False)
     elif "timeouts" in arrays:
-        truncations = arrays["timeouts"][step_rows].astype(bool)
+        truncations = arrays["timeouts"][step_rows].astype(bool, copy=False)
     else:
         truncations = np.zeros(n, dtype=bool)
         truncations[last] = ~terminations[last]

@@ -167,7 +167,8 @@ def _read_minari(data_dir: Path, *, use_flat: bool = True, mmap: bool | None = N
     if arrays is not None:
         meta["_file"] = str(data_dir / FLAT_FILE)
         return Dataset(**arrays, metadata=meta)
-    return _read_episodes(data_dir / "main_data.hdf5", meta, jpeg=bool(raw.get("jpeg_encoding", True)))
+    return _read_episodes(data_dir / "main_data.hdf5", meta, jpeg=bool(raw.get("jpeg_encoding", True)),
+                          total_steps=raw.get("total_steps"))
 
 
 def _read_hdf5_file(path: Path, mmap: bool | None = None) -> Dataset:
@@ -186,11 +187,10 @@ def _read_hdf5_file(path: Path, mmap: bool | None = None) -> Dataset:
                     raise DatasetError(f"{path}: madrep_layout {layout!r} is not one this madrep reads ({FLAT_LAYOUT})")
                 meta["_file"] = str(path)
                 return Dataset(**flat_arrays(f, path, mmap), metadata=meta)
-    except DatasetError:
-        raise
+            total_steps = f.attrs.get("total_steps")
     except READ_ERRORS as e:
         raise DatasetError(f"{path}: unreadable HDF5 file ({first_line(e)})") from None
-    return _read_episodes(path, meta, jpeg=bool(extra.get("jpeg_encoding", False)))
+    return _read_episodes(path, meta, jpeg=bool(extra.get("jpeg_encoding", False)), total_steps=total_steps)
 
 
 def _episode_names(f: Any, path: Path) -> list[str]:
@@ -253,31 +253,46 @@ def _read_into(d: Any, out: np.ndarray) -> None:
 
 
 class _Grow:
-    """Rows appended episode after episode into one buffer, sized from the first episode x the number of
-    episodes and grown by half when short: no list of per-episode arrays and no final concatenation
-    (which held every field twice; 3.2x the arrays' size at peak on 20 000 episodes)."""
+    """Rows appended episode after episode into one buffer: no list of per-episode arrays and no final
+    concatenation (which held every field twice; 3.2x the arrays' size at peak on 20 000 episodes).
 
-    def __init__(self, n_episodes: int) -> None:
-        self.n_episodes, self.buf, self.n = n_episodes, None, 0
+    The buffer has ``rows`` rows when the file says how many (``total_steps``), else the first
+    episode's length x the number of episodes; it grows by half when short. :meth:`slot` hands out
+    the next rows to read an episode's field straight into (one copy from the file, no temporary).
+    """
 
-    def append(self, a: np.ndarray) -> None:
+    def __init__(self, n_episodes: int, rows: int | None = None) -> None:
+        self.n_episodes, self.rows, self.buf, self.n = n_episodes, rows, None, 0
+
+    def slot(self, shape: tuple[int, ...], dtype: Any) -> np.ndarray:
+        """The next ``shape[0]`` rows of the buffer (a contiguous view), for the caller to fill."""
+        k = shape[0]
         if self.buf is None:
-            self.buf = np.empty((max(len(a), 1) * self.n_episodes + 16, *a.shape[1:]), a.dtype)
-        if self.n + len(a) > len(self.buf):
-            grown = np.empty((max(int(len(self.buf) * 1.5), self.n + len(a)), *self.buf.shape[1:]), self.buf.dtype)
+            estimate = max(k, 1) * self.n_episodes + 16
+            try:
+                self.buf = np.empty((max(estimate if self.rows is None else self.rows, k), *shape[1:]), dtype)
+            except MemoryError:  # a total_steps far too large (damaged file): estimate instead
+                self.buf = np.empty((max(estimate, k), *shape[1:]), dtype)
+        if self.n + k > len(self.buf):
+            grown = np.empty((max(int(len(self.buf) * 1.5), self.n + k), *self.buf.shape[1:]), self.buf.dtype)
             grown[: self.n] = self.buf[: self.n]
             self.buf = grown
-        self.buf[self.n : self.n + len(a)] = a
-        self.n += len(a)
+        self.n += k
+        return self.buf[self.n - k : self.n]
 
-    def result(self) -> np.ndarray:
+    def append(self, a: np.ndarray) -> None:
+        self.slot(a.shape, a.dtype)[...] = a
+
+    def result(self, *, compact: bool = True) -> np.ndarray:
+        """The rows filled so far; a compact copy when they use under 3/4 of the buffer (unless not ``compact``)."""
         out = self.buf[: self.n]
-        return out.copy() if self.n < 0.75 * len(self.buf) else out
+        return out.copy() if compact and self.n < 0.75 * len(self.buf) else out
 
 
-def _read_episodes(path: Path, meta: dict[str, Any], *, jpeg: bool) -> Dataset:
+def _read_episodes(path: Path, meta: dict[str, Any], *, jpeg: bool, total_steps: Any = None) -> Dataset:
     """One pass over ``episode_<i>`` groups: open, check shapes, read each field into a growing buffer (``_Grow``).
 
+    The file's ``total_steps``, when it has one, sizes the buffers exactly (a wrong one costs a regrowth or a copy).
     Uses h5py's low-level API (``h5d.open`` / ``DatasetID.read``): HDF5's per-object overhead is
     what costs time with many episodes, so each dataset is opened exactly once.
     """
@@ -315,7 +330,10 @@ def _read_episodes(path: Path, meta: dict[str, Any], *, jpeg: bool) -> Dataset:
             fid = f.id
             lengths = np.empty(len(names), dtype=np.int64)
             first: list[tuple[Any, tuple[int, ...]]] = []
-            parts = [_Grow(len(names)) for _ in paths]  # each field's rows, episode after episode
+            known = isinstance(total_steps, (int, np.integer)) and not isinstance(total_steps, bool) and total_steps >= 0
+            n_steps = int(total_steps) if known else None  # else the buffers are estimated
+            n_rows = [None if n_steps is None else n_steps + (len(names) if rel.startswith("observations") else 0) for rel in paths]
+            parts = [_Grow(len(names), rows) for rows in n_rows]  # each field's rows, episode after episode
             for e, ep in enumerate(names):
                 row = []
                 for rel in paths:
@@ -331,7 +349,9 @@ def _read_episodes(path: Path, meta: dict[str, Any], *, jpeg: bool) -> Dataset:
                 t = shapes[0][0] if shapes[0] else 0
                 lengths[e] = t
                 for rel, d, sh, (dt0, sh0) in zip(paths, row, shapes, first):
-                    rows = sh[0] if sh else 0
+                    if not sh:
+                        raise DatasetError(f"{name}: {ep}/{rel}: a scalar, expected one row per step")
+                    rows = sh[0]
                     want = t + 1 if rel.startswith("observations") else t
                     if rel in ("rewards", "terminations", "truncations") and len(sh) != 1:
                         raise DatasetError(f"{name}: {ep}/{rel}: shape {sh}, expected ({t},) (one per step, as actions)")
@@ -347,9 +367,7 @@ def _read_episodes(path: Path, meta: dict[str, Any], *, jpeg: bool) -> Dataset:
                     if jpeg_obs and i == 4:
                         parts[i].append(_decode_jpeg(f[f"{ep}/observations"]))
                     else:
-                        buf = np.empty(sh, dtype=d.dtype)
-                        _read_into(d, buf)
-                        parts[i].append(buf)
+                        _read_into(d, parts[i].slot(sh, d.dtype))
                 del row
             offsets = np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64)
             n_ep = len(names)
@@ -364,7 +382,7 @@ def _read_episodes(path: Path, meta: dict[str, Any], *, jpeg: bool) -> Dataset:
                 cols = np.concatenate([[0], np.cumsum(widths)])
                 observations = np.empty((int(offsets[-1]) + n_ep, sum(widths)), dtype=dtype)
                 for i, leaf in enumerate(parts):
-                    observations[:, cols[i] : cols[i + 1]] = leaf.result().reshape(len(observations), -1)
+                    observations[:, cols[i] : cols[i + 1]] = leaf.result(compact=False).reshape(len(observations), -1)
                 meta["obs_keys"] = [k for k, _ in leaves0]
                 meta["obs_key_slices"] = {k: [int(cols[i]), int(cols[i + 1])] for i, (k, _) in enumerate(leaves0)}
                 meta["source_observation_space"] = meta.get("observation_space")
@@ -372,8 +390,6 @@ def _read_episodes(path: Path, meta: dict[str, Any], *, jpeg: bool) -> Dataset:
             else:
                 observations = parts[0].result()
             del parts
-    except DatasetError:
-        raise
     except READ_ERRORS as e:
         raise DatasetError(f"{name}: unreadable HDF5 file ({first_line(e)})") from None
     meta["_file"] = name
