@@ -279,6 +279,29 @@ def test_min_time_learns_mountaincar_from_random_starts(tmp_path):
     assert m["pearson"] >= 0.45, m
 
 
+def test_min_time_step_model_uses_its_own_generator():
+    """The step model is initialised and trained from local generators: the global torch RNG is left as it
+    was, the same seed gives the same model, and its initial weights are nn.Linear's default ones under
+    torch.manual_seed(seed) (what it drew from the global generator before)."""
+    from madrep.train.min_time import fit_step_model, step_net
+
+    rng = np.random.default_rng(0)
+    x, a = rng.normal(size=(200, 2)), rng.integers(0, 3, 200)
+    dx = 0.1 * x + 0.05 * (a[:, None] - 1)
+    torch.manual_seed(123)
+    state = torch.get_rng_state().clone()
+    p1 = fit_step_model(x, a, dx, 3, steps=30, seed=5, hidden=16, batch=64)
+    assert torch.equal(torch.get_rng_state(), state)
+    p2 = fit_step_model(x, a, dx, 3, steps=30, seed=5, hidden=16, batch=64)
+    p3 = fit_step_model(x, a, dx, 3, steps=30, seed=6, hidden=16, batch=64)
+    assert np.array_equal(p1(x, 1), p2(x, 1)) and np.abs(p1(x, 1) - p3(x, 1)).max() > 1e-4
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(5)
+        ref = torch.nn.Sequential(torch.nn.Linear(5, 16), torch.nn.ReLU(), torch.nn.Linear(16, 16), torch.nn.ReLU(), torch.nn.Linear(16, 2))
+    for w, r in zip(step_net(2, 3, 16, 5).state_dict().values(), ref.state_dict().values()):
+        assert torch.equal(w, r)
+
+
 def test_min_time_refuses_continuous_actions(tmp_path):
     from madrep.data import Dataset
     from madrep.errors import BadInput

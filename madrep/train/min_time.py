@@ -15,6 +15,7 @@ in the region the model was fitted on. Measurements: ``madrep/train/README_API.m
 """
 from __future__ import annotations
 
+import math
 from typing import Any, Callable
 
 import numpy as np
@@ -37,12 +38,10 @@ def fit_step_model(x: np.ndarray, a: np.ndarray, dx: np.ndarray, n_actions: int,
     """MLP (x, one-hot a) -> dx, on standardised inputs and outputs (Adam, cosine-decayed lr 1e-3);
     returns ``predict(states, action) -> dx`` on numpy arrays."""
     g = torch.Generator().manual_seed(int(seed))
-    torch.manual_seed(int(seed))
     mu, sd = x.mean(0), x.std(0) + 1e-9
     dmu, dsd = dx.mean(0), dx.std(0) + 1e-9
     d = x.shape[1]
-    net = torch.nn.Sequential(torch.nn.Linear(d + n_actions, hidden), torch.nn.ReLU(), torch.nn.Linear(hidden, hidden),
-                              torch.nn.ReLU(), torch.nn.Linear(hidden, d))
+    net = step_net(d, n_actions, hidden, seed)
     X = torch.cat([torch.as_tensor((x - mu) / sd, dtype=torch.float32),
                    torch.nn.functional.one_hot(torch.as_tensor(a, dtype=torch.int64), n_actions).float()], 1)
     Y = torch.as_tensor((dx - dmu) / dsd, dtype=torch.float32)
@@ -63,6 +62,20 @@ def fit_step_model(x: np.ndarray, a: np.ndarray, dx: np.ndarray, n_actions: int,
         return net(inp).numpy().astype(np.float64) * dsd + dmu
 
     return predict
+
+
+def step_net(d: int, n_actions: int, hidden: int, seed: int) -> torch.nn.Sequential:
+    """The step model's MLP, initialised from its own ``torch.Generator`` seeded with ``seed`` (the global
+    generator is left alone): the same draws, in the same order, as ``nn.Linear``'s default
+    initialisation under ``torch.manual_seed(seed)``, so the same weights."""
+    gen = torch.Generator().manual_seed(int(seed))
+    layers = [torch.nn.utils.skip_init(torch.nn.Linear, i, o) for i, o in ((d + n_actions, hidden), (hidden, hidden), (hidden, d))]
+    with torch.no_grad():
+        for lin in layers:  # nn.Linear.reset_parameters with the local generator
+            torch.nn.init.kaiming_uniform_(lin.weight, a=math.sqrt(5), generator=gen)
+            bound = 1.0 / math.sqrt(lin.in_features)
+            torch.nn.init.uniform_(lin.bias, -bound, bound, generator=gen)
+    return torch.nn.Sequential(layers[0], torch.nn.ReLU(), layers[1], torch.nn.ReLU(), layers[2])
 
 
 class TabulatedStep:
