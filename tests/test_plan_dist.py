@@ -145,6 +145,42 @@ def test_cli_waypoints_from_the_embeddings_dataset_and_a_named_one(runs, tmp_pat
     assert rc == 2 and len(err.splitlines()) == 1 and "--waypoints 1" in err
 
 
+def test_waypoint_data_of_another_env_or_empty_is_refused(runs, tmp_path, capsys):
+    """--waypoint-data refuses (exit 2, one line naming the file) a dataset of another env_id than the embedding's
+    own dataset when both are known, and an empty one; the same env_id (or an unknown one) is accepted."""
+    import h5py
+
+    from madrep.algorithms.plan_dist import waypoint_graph
+    from madrep.data import Dataset, write_dataset
+    from madrep.errors import BadInput
+    from madrep.load import load_embedding
+
+    rng = np.random.default_rng(0)
+    obs = rng.integers(0, 8, (11, 2)).astype(np.float32)
+    tiny = Dataset(obs, rng.integers(0, 4, 10), np.zeros(10), np.zeros(10, bool), np.r_[np.zeros(9, bool), True], np.array([0, 10]))
+    other = write_dataset(tiny, tmp_path / "other.hdf5", format="hdf5", env_id="madrep/FourRooms-v0")
+    same = write_dataset(tiny, tmp_path / "same.hdf5", format="hdf5", env_id="madrep/GridWorld40-v0")
+    empty = tmp_path / "empty.hdf5"
+    with h5py.File(empty, "w") as f:  # flat layout, 0 episodes
+        f.attrs["madrep_layout"], f.attrs["madrep_metadata"] = "flat-v1", "{}"
+        for k, v in {"observations": np.zeros((0, 2), np.float32), "actions": np.zeros(0, np.int64), "rewards": np.zeros(0),
+                     "terminations": np.zeros(0, bool), "truncations": np.zeros(0, bool), "step_offsets": np.zeros(1, np.int64)}.items():
+            f[k] = v
+    emb = load_embedding(runs["emb"])
+    emb.config = {**emb.config, "dataset": {**emb.config["dataset"], "env_id": "madrep/GridWorld40-v0"}}
+    with pytest.raises(BadInput, match=r"other\.hdf5: --waypoint-data: env_id madrep/FourRooms-v0, but embedding .* madrep/GridWorld40-v0"):
+        waypoint_graph(emb, PlanDistConfig(waypoints=5, waypoint_data=str(other)))
+    assert len(waypoint_graph(emb, PlanDistConfig(waypoints=5, waypoint_data=str(same))).landmarks) == 5
+    with pytest.raises(BadInput, match=r"empty\.hdf5: --waypoint-data: empty dataset"):
+        waypoint_graph(emb, PlanDistConfig(waypoints=5, waypoint_data=str(empty)))
+    capsys.readouterr()
+    rc, _ = _plan_cli(runs, tmp_path, "e", "--waypoints", "5", "--waypoint-data", str(empty))
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and len(err.splitlines()) == 1 and "empty.hdf5" in err
+    # the fixture's run records no env_id for its dataset: any env_id is then accepted
+    assert len(waypoint_graph(load_embedding(runs["emb"]), PlanDistConfig(waypoints=4, waypoint_data=str(other))).landmarks) == 4
+
+
 def test_plan_dist_with_waypoints_still_reaches_goals_on_small_grid(runs):
     cfg = PlanDistConfig(n_sequences=256, horizon=6, waypoints=40, waypoint_radius=3.0)
     planner = load_planner(runs["emb"], runs["dyn"], cfg, seed=0)

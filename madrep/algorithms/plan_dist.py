@@ -194,11 +194,17 @@ def waypoint_graph(embedding: Embedding, cfg: PlanDistConfig, seed: int = 0) -> 
     from madrep.data import load_dataset
     from madrep.runs import check_obs_shape
 
-    source = cfg.waypoint_data or str((embedding.config.get("dataset") or {}).get("source") or "")
+    trained_on = embedding.config.get("dataset") or {}
+    source = cfg.waypoint_data or str(trained_on.get("source") or "")
     if not source:
         raise BadInput(f"--waypoint-data: {embedding.path} records no dataset; name the dataset the landmarks come from")
     if not cfg.waypoint_data and not os.path.exists(source):
         raise BadInput(f"--waypoint-data: {embedding.path} was trained on {source}, which is gone; name a dataset")
     ds = load_dataset(source, validate=False)
+    if len(ds.observations) == 0:
+        raise BadInput(f"{source}: --waypoint-data: empty dataset, no observations to draw landmarks from")
     check_obs_shape(ds.obs_shape, embedding.obs_shape, source, f"embedding {embedding.path}")
+    env_id, want = ds.metadata.get("env_id"), trained_on.get("env_id")
+    if env_id and want and env_id != want:
+        raise BadInput(f"{source}: --waypoint-data: env_id {env_id}, but embedding {embedding.path} was trained on {want} data")
     return WaypointGraph.from_observations(embedding, ds.observations, cfg.waypoints, cfg.waypoint_radius, seed)
