@@ -175,6 +175,27 @@ def test_diverging_training_stops_with_one_line(tmp_path, grid_data):
         train_embedding(ds, tmp_path / "div", EmbeddingConfig(steps=200, lr=1e12, lr_decay=False, objective="thesis-ch7"), progress=False)
 
 
+def test_divergence_is_read_at_logging_and_names_the_first_bad_step(tmp_path, grid_data, monkeypatch):
+    """The loss is not read every step (no device sync per step): a non-finite loss is found at the next
+    logging or checkpoint step, reported with the step it first appeared at, before anything is saved."""
+    from madrep.train.objectives import TDDiscounted
+
+    ds, _ = grid_data
+    orig = TDDiscounted.loss
+
+    def loss(self, model, batch, step):
+        value, logged = orig(self, model, batch, step)
+        return (value * float("nan") if step in (7, 8) else value), logged
+
+    monkeypatch.setattr(TDDiscounted, "loss", loss)
+    cfg = EmbeddingConfig(objective="td-discounted", steps=40, eval_every=20, checkpoint_every=10)
+    with pytest.raises(BadInput, match=r"training diverged: loss is nan at step 7 \(try a smaller --lr\)"):
+        train_embedding(ds, tmp_path / "d", cfg, progress=False)
+    assert not any((tmp_path / "d" / f).exists() for f in ("checkpoint.pt", "model.safetensors", "summary.json"))
+    metrics = tmp_path / "d" / "metrics.csv"  # step 20 never logged
+    assert not metrics.exists() or metrics.read_text().count("\n") <= 1
+
+
 def test_jittered_observations_two_rooms(tmp_path):
     """No observation repeats; the embedding is queried at noise-free cell centres it never saw."""
     layout = worlds.put(worlds.open_layout(11, 8), {(6, y): "#" for y in range(1, 9) if y != 4})

@@ -245,33 +245,44 @@ def train_embedding(
     setup_s = t0 - t_start  # pair samplers, graphs, observation groups
     t_last, step_last = t0, start_step
     eval_time = 0.0  # excluded from time_s / train_time_s
-    loss_sum, loss_n = 0.0, 0
+    # the loss sum and the first non-finite step stay on the device: read (a sync on CUDA) only at logging,
+    # checkpoints and the end, before anything is evaluated or saved
+    loss_sum, loss_n = torch.zeros((), dtype=torch.float64, device=device), 0
+    diverged = torch.full((), -1, dtype=torch.int64, device=device)
+    diverged_loss = torch.zeros((), device=device)
+
+    def check_finite() -> None:
+        if int(diverged) >= 0:
+            raise BadInput(f"training diverged: loss is {float(diverged_loss)} at step {int(diverged)} (try a smaller --lr)")
+
     last_metrics: dict[str, float] = {}
-    logged: dict[str, float] = {}
+    logged: dict[str, Any] = {}
     b = config.batch
     for step in range(start_step + 1, config.steps + 1):
         loss, logged = step_fn(step)
-        if not torch.isfinite(loss):
-            raise BadInput(f"training diverged: loss is {loss.item()} at step {step} (try a smaller --lr)")
+        first = (diverged < 0) & ~torch.isfinite(loss)
+        diverged = torch.where(first, step, diverged)
+        diverged_loss = torch.where(first, loss.detach(), diverged_loss)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
         sched.step()
-        loss_sum += float(loss.detach())  # a sync point on CUDA, once per step
+        loss_sum += loss.detach()  # float64 on the device, as a Python float sum of the float32 losses
         loss_n += 1
         bar.update(1)
 
         if step % config.eval_every == 0 or step == config.steps:
+            check_finite()
             now = time.perf_counter()
             dt = max(now - t_last, 1e-9)
             row: dict[str, Any] = {
                 "step": step,
                 "time_s": elapsed + (now - t0) - eval_time,
-                "loss": dist.mean(loss_sum / max(loss_n, 1), device),
+                "loss": dist.mean(float(loss_sum) / max(loss_n, 1), device),
                 "steps_per_s": (step - step_last) / dt,
                 "pairs_per_s": (step - step_last) * b * objective.pairs_per_step * dist.world_size / dt,
                 "lr": sched.get_last_lr()[0],
-                **logged,
+                **{k: float(v) for k, v in logged.items()},  # the last step's (tensors: read here, not every step)
             }
             if evaluator is not None and dist.is_main:
                 te = time.perf_counter()
@@ -280,14 +291,17 @@ def train_embedding(
                 row.update({k: last_metrics[k] for k in ("pearson", "spearman", "ratio_cv", "mse")})
                 bar.set_postfix(pearson=f"{last_metrics['pearson']:.3f}", ratio_cv=f"{last_metrics['ratio_cv']:.3f}")
             run.log_metrics(row)
-            loss_sum, loss_n = 0.0, 0
+            loss_sum, loss_n = torch.zeros_like(loss_sum), 0
             t_last, step_last = time.perf_counter(), step
         if step % config.checkpoint_every == 0 and step < config.steps:
+            check_finite()
             save_checkpoint(step)
         if stop_at_step is not None and step >= stop_at_step:
             bar.close()
+            check_finite()
             return run
     bar.close()
+    check_finite()
     elapsed += time.perf_counter() - t0 - eval_time
     objective.finalize(net)  # e.g. stitch: back from scaled training targets to steps
     sha = run.save_weights(state_dict_cpu(net))

@@ -150,7 +150,8 @@ class Objective:
         """Called once after the last step, before the weights are saved (e.g. undo a target scaling)."""
 
     def loss(self, model: PairModel, batch: int, step: int) -> tuple[torch.Tensor, dict[str, float]]:
-        """The loss of one step of ``batch`` pairs, and scalars to log with the metrics."""
+        """The loss of one step of ``batch`` pairs, and scalars to log with the metrics (floats, or 0-d
+        tensors, which the trainer reads only at logging steps: no device sync per step)."""
         raise NotImplementedError
 
     def state_dict(self) -> dict[str, Any]:
@@ -374,7 +375,7 @@ class QRL(Objective):
         self.lam_opt.zero_grad(set_to_none=True)
         lam_loss.backward()
         self.lam_opt.step()
-        return loss, {"lagrange": float(torch.nn.functional.softplus(self.lagrange.detach()))}
+        return loss, {"lagrange": torch.nn.functional.softplus(self.lagrange.detach())}  # a tensor: read when logged
 
     def state_dict(self) -> dict[str, Any]:
         return {"lam_opt": self.lam_opt.state_dict(), "lagrange": self.lagrange.detach().clone()}
