@@ -172,3 +172,27 @@ def test_agent_bad_input_is_one_line(tmp_path, capsys):
 
     assert "grid world" in one_line_error(capsys, ["train-agent", "--agent", "q", "--env", "MountainCarGoal-v0", "--steps", "10", "--out", str(tmp_path / "m")])
     assert "no such run directory" in one_line_error(capsys, ["eval", "agents", str(tmp_path / "missing")])
+
+
+def test_train_agent_builds_the_world_twice(tmp_path, monkeypatch):
+    """train_agent builds --env once for training and once, fresh, for the final evaluation (and the exact
+    shortest path); transfer worlds once each; results as before (q, seed 0, 300 steps: 3 episodes of 100)."""
+    import madrep.train.agent as agent_mod
+
+    built: list[str] = []
+    make = agent_mod.make_world
+
+    def counting(env_id, env_kwargs=None):
+        built.append(env_id)
+        return make(env_id, env_kwargs)
+
+    monkeypatch.setattr(agent_mod, "make_world", counting)
+    run = agent_mod.train_agent("KeyDoorGridWorld-v0", tmp_path / "q", AgentConfig(agent="q", steps=300, seed=0))
+    assert built == ["KeyDoorGridWorld-v0"] * 2
+    s = json.loads((run.path / "summary.json").read_text())
+    assert (s["episodes"], s["shortest_path_length"], s["greedy_return"]) == (3, 21, 0.0)
+    built.clear()
+    agent_mod.train_agent("NineRooms1-v0", tmp_path / "t", AgentConfig(agent="hrl-transfer", partition="known", steps=200, seed=0,
+                                                                   pretrain_env="NineRooms0-v0", pretrain_steps=100,
+                                                                   tasks="NineRooms2-v0", task_steps=100))
+    assert sorted(built) == ["NineRooms0-v0", "NineRooms1-v0", "NineRooms1-v0", "NineRooms2-v0"]

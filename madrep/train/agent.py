@@ -87,11 +87,11 @@ def build_agent(name: str, env: Any, cfg: AgentConfig, seed: int, regions: Any =
     raise BadInput(f"--agent: unknown agent {name!r}")
 
 
-def shortest_path_length(env_id: str, env_kwargs: dict | None = None) -> int | None:
-    """Exact MAD from the start state to the goal (None without a fixed start and goal)."""
+def shortest_path_length(env: Any, env_id: str, env_kwargs: dict | None = None) -> int | None:
+    """Exact MAD from the start state to the goal of the world ``env`` (``make_world(env_id, env_kwargs)``,
+    not yet reset: a reset may sample another goal); None without a fixed start and goal."""
     from madrep.envs import exact_mad
 
-    env = make_world(env_id, env_kwargs)
     goal = env.goal_state()
     if goal is None or env.random_start:
         return None
@@ -123,15 +123,18 @@ def train_agent(env_id: str, out: str | os.PathLike, config: AgentConfig | None 
     agent = build_agent(cfg.agent, env, cfg, cfg.seed, regions)
     t0 = time.perf_counter()
     extra: dict[str, Any] = {}
+    shape = env.observation_space.shape
     if cfg.agent == "hrl-transfer":
-        extra = _transfer_phases(agent, cfg, env_kwargs, env_id)
+        extra = _transfer_phases(agent, cfg, shape, env_id)
         agent.new_task(regions)
     elif cfg.transfer:
-        extra = _earlier_tasks(agent, cfg, env_kwargs, env_id)
+        extra = _earlier_tasks(agent, cfg, env_kwargs, shape, env_id)
     agent.learn(env, cfg.steps, on_episode, seed=cfg.seed)
     wall = time.perf_counter() - t0
     total = cfg.steps + extra.get("pretrain_steps", 0) + extra.get("task_steps", 0)
-    g_ret, g_len = final_evaluation(agent, make_world(env_id, env_kwargs), cfg.seed + 1)
+    eval_env = make_world(env_id, env_kwargs)  # the one other build: a fresh world for the evaluation (env holds the last episode)
+    shortest = shortest_path_length(eval_env, env_id, env_kwargs)
+    g_ret, g_len = final_evaluation(agent, eval_env, cfg.seed + 1)
     with atomic_path(run / CURVE) as tmp, open(tmp, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["step", "episode", "return", "length"])
@@ -142,7 +145,7 @@ def train_agent(env_id: str, out: str | os.PathLike, config: AgentConfig | None 
     summary = {
         "agent": cfg.agent, "env_id": env_id, "steps": cfg.steps, "episodes": len(rows),
         "mean_return_last_100": round(float(rets[-100:].mean()), 6) if len(rets) else 0.0,
-        "greedy_return": g_ret, "greedy_length": g_len, "shortest_path_length": shortest_path_length(env_id, env_kwargs),
+        "greedy_return": g_ret, "greedy_length": g_len, "shortest_path_length": shortest,
         "n_regions": len(graph["regions"]), "n_options": len(graph["options"]),
         "wall_s": round(wall, 2), "total_env_steps": total, "env_steps_per_s": round(total / max(wall, 1e-9), 1), **extra,
     }
@@ -159,13 +162,13 @@ def final_evaluation(agent: Any, env: Any, seed: int, episodes: int = 5) -> tupl
     return round(float(rets.mean()), 4), (round(float(np.mean(ok)), 2) if ok else None)
 
 
-def _transfer_phases(agent: Any, cfg: AgentConfig, env_kwargs: dict | None, env_id: str) -> dict[str, Any]:
+def _transfer_phases(agent: Any, cfg: AgentConfig, shape: tuple[int, ...], env_id: str) -> dict[str, Any]:
     """HRL-TRANSFER (§6.2.3): options pretrained on a reward-free world (manager explores only), then
     the earlier tasks in order; the SMDP graph and workers carry over, manager values reset per task."""
     out: dict[str, Any] = {}
     if cfg.pretrain_steps:
         pre = make_world(cfg.pretrain_env)
-        check_obs_shape(pre.observation_space.shape, make_world(env_id, env_kwargs).observation_space.shape, cfg.pretrain_env, env_id)
+        check_obs_shape(pre.observation_space.shape, shape, cfg.pretrain_env, env_id)
         agent.explore_only = True
         agent.learn(pre, cfg.pretrain_steps, None, seed=cfg.seed + 1000)
         agent.explore_only = False
@@ -180,11 +183,10 @@ def _transfer_phases(agent: Any, cfg: AgentConfig, env_kwargs: dict | None, env_
     return out
 
 
-def _earlier_tasks(agent: Any, cfg: AgentConfig, env_kwargs: dict | None, env_id: str) -> dict[str, Any]:
+def _earlier_tasks(agent: Any, cfg: AgentConfig, env_kwargs: dict | None, shape: tuple[int, ...], env_id: str) -> dict[str, Any]:
     """Transfer of ch. 5 (Fig. 5.6): learn the ``--transfer`` worlds in order, then ``agent.new_task()``
     before each next one (invariant-hrl: manager and task options reset; sil-exp: replay cleared)."""
     out: dict[str, Any] = {"task_steps": 0}
-    shape = make_world(env_id, env_kwargs).observation_space.shape
     for i, task in enumerate(t.strip() for t in cfg.transfer.split(",") if t.strip()):
         world = make_world(task, env_kwargs)
         check_obs_shape(world.observation_space.shape, shape, task, env_id)
