@@ -266,3 +266,30 @@ def test_blocksum_scalar_and_empty_updates():
     assert buf.max_priority == 1.0 and buf.tree.total == pytest.approx(3.0)
     buf.update_priorities(1, 3.0)  # scalar TD error: p = (3 + 1e-6) ** 0.6
     assert buf.tree.leaves(np.array([1]))[0] == pytest.approx(3.0 ** 0.6) and buf.max_priority == pytest.approx(3.0 ** 0.6)
+
+
+def test_run_episode_and_option_policy_on_a_counting_env():
+    """The shared greedy-episode loop: return and length of one episode; options end when the abstract
+    state changes or after ``limit`` steps, and are chosen again (None passed) only then."""
+    from madrep.agents.common import option_policy, run_episode
+
+    class Count:  # obs = t; reward t after each step; ends after 7 steps (truncated)
+        def reset(self, seed=None):
+            self.t = 0
+            return self.t, {"state": 0}
+
+        def step(self, a):
+            self.t += 1
+            return self.t, float(a), False, self.t >= 7, {"state": self.t}
+
+    assert run_episode(Count(), lambda obs, info: 2) == (14.0, 7)
+    calls = []
+
+    def act(obs, key, o):
+        calls.append((obs, key, o))
+        return 1, (obs if o is None else o)  # a new option is named by the step it started at
+
+    ret, n = run_episode(Count(), option_policy(act, lambda obs, info: obs // 3, limit=2), seed=0)
+    assert (ret, n) == (7.0, 7)
+    # keys 0,0,0,1,1,1,2: option 0 runs 2 steps (limit), 2 ends with the key change at 3, 3 runs to its limit, 5 ...
+    assert calls == [(0, 0, None), (1, 0, 0), (2, 0, None), (3, 1, None), (4, 1, 3), (5, 1, None), (6, 2, None)]

@@ -1,8 +1,9 @@
-"""Pieces shared by the agents: small MLPs, target-network updates, seeded construction."""
+"""Pieces shared by the agents: small MLPs, target-network updates, seeded construction, the greedy
+evaluation episode."""
 from __future__ import annotations
 
 import contextlib
-from typing import Iterator, Sequence
+from typing import Any, Callable, Hashable, Iterator, Sequence
 
 import torch
 from torch import nn
@@ -35,6 +36,39 @@ def seeded(seed: int) -> Iterator[None]:
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(int(seed))
         yield
+
+
+def run_episode(env: Any, act: Callable[[Any, dict], int], seed: int | None = None) -> tuple[float, int]:
+    """One episode from ``env.reset(seed=seed)`` with ``act(obs, info) -> action`` (the agents'
+    ``greedy_episode``): (return, length)."""
+    obs, info = env.reset(seed=seed)
+    total, n = 0.0, 0
+    while True:
+        obs, r, term, trunc, info = env.step(act(obs, info))
+        total, n = total + r, n + 1
+        if term or trunc:
+            return total, n
+
+
+def option_policy(act: Callable[[Any, Hashable, Any], tuple[int, Any]], place: Callable[[Any, dict], Hashable],
+                  limit: int) -> Callable[[Any, dict], int]:
+    """``act(obs, info) -> action`` for :func:`run_episode` of a two-level policy (one per episode):
+    ``act(obs, key, option) -> (action, option)`` runs ``option`` (None: choose one) in the abstract
+    state ``key = place(obs, info)``; the option ends when the key changes or after ``limit`` steps."""
+    run: dict[str, Any] = {}
+
+    def step(obs: Any, info: dict) -> int:
+        key = place(obs, info)
+        if not run:
+            run.update(key=key, option=None, t=0)
+        elif key != run["key"] or run["t"] >= limit:
+            run.update(option=None, t=0)
+        run["key"] = key
+        a, run["option"] = act(obs, key, run["option"])
+        run["t"] += 1
+        return a
+
+    return step
 
 
 class ObsScale(nn.Module):

@@ -10,6 +10,8 @@ from typing import Any, Callable
 
 import numpy as np
 
+from madrep.agents.common import run_episode
+
 OnEpisode = Callable[[int, float, int], None]
 
 
@@ -62,13 +64,7 @@ class TabularQ:
                 s, ep_ret, ep_len = self.encode(info["state"]), 0.0, 0
 
     def greedy_episode(self, env: Any, seed: int | None = None) -> tuple[float, int]:
-        _, info = env.reset(seed=seed)
-        total, n = 0.0, 0
-        while True:
-            _, r, term, trunc, info = env.step(self.act(self.encode(info["state"]), greedy=True))
-            total, n = total + r, n + 1
-            if term or trunc:
-                return total, n
+        return run_episode(env, lambda obs, info: self.act(self.encode(info["state"]), greedy=True), seed)
 
     def option_graph(self) -> dict[str, Any]:
         return {"regions": [], "options": [], "edges": []}
@@ -113,13 +109,7 @@ class DDQNPer:
                 ep_ret, ep_len = 0.0, 0
 
     def greedy_episode(self, env: Any, seed: int | None = None) -> tuple[float, int]:
-        obs, _ = env.reset(seed=seed)
-        total, n = 0.0, 0
-        while True:
-            obs, r, term, trunc, _ = env.step(self.worker.act(obs, greedy=True))
-            total, n = total + r, n + 1
-            if term or trunc:
-                return total, n
+        return run_episode(env, lambda obs, info: self.worker.act(obs, greedy=True), seed)
 
     def option_graph(self) -> dict[str, Any]:
         return {"regions": [], "options": [], "edges": []}

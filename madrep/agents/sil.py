@@ -28,7 +28,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from madrep.agents.common import EVAL_EPS, ObsScale, mlp, seeded
+from madrep.agents.common import EVAL_EPS, ObsScale, mlp, run_episode, seeded
 from madrep.agents.replay import PrioritizedReplayBuffer
 
 
@@ -201,13 +201,8 @@ class SILAgent:
                 ep_obs, ep_act, ep_rew, ep_env = [], [], [], []
 
     def greedy_episode(self, env: Any, seed: int | None = None) -> tuple[float, int]:
-        obs, _ = env.reset(seed=seed)
-        total, n = 0.0, 0
-        while True:
-            obs, r, term, trunc, _ = env.step(self.act(obs, greedy=self.rng.random() >= EVAL_EPS))
-            total, n = total + r, n + 1
-            if term or trunc:
-                return total, n
+        """One episode of the ε-greedy (EVAL_EPS) policy: (return, length)."""
+        return run_episode(env, lambda obs, info: self.act(obs, greedy=self.rng.random() >= EVAL_EPS), seed)
 
     def option_graph(self) -> dict[str, Any]:
         return {"regions": [], "options": [], "edges": []}

@@ -23,7 +23,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from madrep.agents.common import ObsScale, mlp, seeded, soft_update
+from madrep.agents.common import ObsScale, mlp, run_episode, seeded, soft_update
 from madrep.agents.ddqn import ddqn_target
 from madrep.agents.flat import greedy_random_ties
 from madrep.models.encoders import default_bins
@@ -260,23 +260,21 @@ class SkillSMDP:
                 episode, col, ep_ret = [obs], None, 0.0
 
     def greedy_episode(self, env: Any, seed: int | None = None) -> tuple[float, int]:
-        """The greedy SMDP policy: (return, primitive steps)."""
-        obs, info = env.reset(seed=seed)
-        total, n = 0.0, 0
-        while True:
+        """The greedy SMDP policy: (return, primitive steps). A column runs until its option reaches its
+        region (a primitive action: one step) or ``option_steps`` pass."""
+        run: dict[str, int] = {}  # the running column, its option (< 0: a primitive action) and its steps
+
+        def act(obs: np.ndarray, info: dict) -> int:
             code = int(env.encode(info["state"]))
-            region = self.region(code, obs)
-            col = self._choose(code, region, True)
-            k, t = col - self.n_actions, 0
-            while True:
-                a = col if k < 0 else self.option_action(obs, self.opt_dst[k])
-                obs, r, term, trunc, info = env.step(a)
-                total, n, t = total + r, n + 1, t + 1
-                if term or trunc:
-                    return total, n
-                c2 = int(env.encode(info["state"]))
-                if k < 0 or self.region(c2, obs) == self.opt_dst[k] or t >= self.cfg.option_steps:
-                    break
+            if run and (run["k"] < 0 or self.region(code, obs) == self.opt_dst[run["k"]] or run["t"] >= self.cfg.option_steps):
+                run.clear()
+            if not run:
+                col = self._choose(code, self.region(code, obs), True)
+                run.update(col=col, k=col - self.n_actions, t=0)
+            run["t"] += 1
+            return run["col"] if run["k"] < 0 else self.option_action(obs, self.opt_dst[run["k"]])
+
+        return run_episode(env, act, seed)
 
     def option_graph(self) -> dict[str, Any]:
         return {"regions": [{"id": i, "centroid": c.tolist()} for i, c in enumerate(self.centroids)],

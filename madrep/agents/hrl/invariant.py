@@ -30,6 +30,7 @@ from typing import Any, Callable, Hashable
 
 import numpy as np
 
+from madrep.agents.common import option_policy, run_episode
 from madrep.agents.flat import greedy_random_ties
 from madrep.agents.sil import VisitCounts
 
@@ -266,20 +267,9 @@ class InvariantHRL:
         return self._act(option, obs), option
 
     def greedy_episode(self, env: Any, seed: int | None = None) -> tuple[float, int]:
-        """One episode of :meth:`act`: (return, length)."""
-        obs, _ = env.reset(seed=seed)
-        total, n, o, t_opt = 0.0, 0, None, 0
-        x = abstract_state(obs, self.d)
-        while True:
-            a, o = self.act(obs, o)
-            obs, r, term, trunc, _ = env.step(a)
-            total, n, t_opt = total + r, n + 1, t_opt + 1
-            if term or trunc:
-                return total, n
-            x2 = abstract_state(obs, self.d)
-            if x2 != x or t_opt >= self.cfg.option_limit:
-                o, t_opt = None, 0
-            x = x2
+        """One episode of :meth:`act`, the option passed back until the abstract state changes: (return, length)."""
+        policy = option_policy(lambda obs, x, o: self.act(obs, o), lambda obs, info: abstract_state(obs, self.d), self.cfg.option_limit)
+        return run_episode(env, policy, seed)
 
     def option_graph(self) -> dict[str, Any]:
         return self.smdp.graph()

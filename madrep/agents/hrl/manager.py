@@ -21,6 +21,8 @@ from typing import Any, Callable, Hashable
 
 import numpy as np
 
+from madrep.agents.common import option_policy, run_episode
+
 from .smdp import EXPLORE, TaskSMDP
 from .workers import EpsilonGreedy, OptionWorkers
 
@@ -133,29 +135,15 @@ class HRLAgent:
 
     # ------------------------------------------------------------------ greedy policy
     def greedy_episode(self, env: Any, seed: int | None = None) -> tuple[float, int]:
-        """One episode of the greedy manager and greedy workers: (return, length)."""
-        obs, info = env.reset(seed=seed)
-        key, _ = region_key(self.regions, obs, info["state"], False)
-        z = self.smdp.index.get(key)
-        total, n, o, t_opt = 0.0, 0, None, 0
-        while True:
+        """One episode of the greedy manager and greedy workers (random actions in a region without options): (return, length)."""
+        def act(obs: np.ndarray, z: int | None, o: int | None) -> tuple[int, int | None]:
             if z is None or not self.smdp.options_of[z]:
-                a = int(self.rng.integers(self.workers.n_actions))
-            else:
-                if o is None:
-                    o, t_opt = self.choose(z, greedy=True), 0
-                a = self._act(o, obs, True)
-            obs, r, term, trunc, info = env.step(a)
-            total += r
-            n += 1
-            t_opt += 1
-            if term or trunc:
-                return total, n
-            key2, _ = region_key(self.regions, obs, info["state"], False)
-            z2 = self.smdp.index.get(key2)
-            if z2 != z or t_opt >= self.cfg.option_steps:
-                o = None
-            z = z2
+                return int(self.rng.integers(self.workers.n_actions)), o
+            o = self.choose(z, greedy=True) if o is None else o
+            return self._act(o, obs, True), o
+
+        place = lambda obs, info: self.smdp.index.get(region_key(self.regions, obs, info["state"], False)[0])  # noqa: E731
+        return run_episode(env, option_policy(act, place, self.cfg.option_steps), seed)
 
     def option_graph(self) -> dict[str, Any]:
         return self.smdp.graph()
