@@ -37,4 +37,4 @@ class PlanDistConfig:
                             "--waypoint-radius: this escapes dead ends where the long learned distance dips.", minimum=0)
     waypoint_radius: float = option(15.0, "--waypoints: r, the longest learned distance trusted as one edge (and the distance at "
                                     "which the planner aims at the goal itself).", minimum=1e-6)
-    waypoint_data: str = option("", "--waypoints: dataset the landmarks are drawn from (default: the embedding run's own dataset).")
+    waypoint_data: str = option("", "--waypoints: dataset the landmarks are drawn from (default: the embedding run's own dataset); not empty, and of the same env_id as that one where both record it.")
