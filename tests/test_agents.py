@@ -239,3 +239,57 @@ def test_numpy_ddqn_update_equals_torch_ddqn():
     with torch.no_grad():
         np.testing.assert_allclose(ta.q(torch.as_tensor(x)).numpy(), na.q_values(x), atol=1e-4)
         np.testing.assert_allclose(ta.q_target(torch.as_tensor(x)).numpy(), na.net.forward(x, na.target_layers)[0], atol=1e-4)
+
+
+def test_blocksum_scalar_and_empty_updates():
+    """A scalar index/priority sets one leaf; an empty batch changes nothing (BlockSum and PER)."""
+    from madrep.agents.replay import BlockSum
+
+    tree = BlockSum(20, block=4)
+    tree.update(np.arange(20), np.arange(20, dtype=float))
+    tree.update(5, 2.5)  # scalar index, scalar priority
+    tree.update(np.int64(6), np.float32(0.5))
+    assert tree.leaves(np.array([5, 6])).tolist() == [2.5, 0.5]
+    assert tree.total == pytest.approx(190 - 5 - 6 + 2.5 + 0.5) and tree.sums[1] == pytest.approx(4 + 2.5 + 0.5 + 7)
+    tree.update(np.array([1, 2]), 9.0)  # one value for several leaves
+    assert tree.leaves(np.array([1, 2])).tolist() == [9.0, 9.0] and tree.sums[0] == pytest.approx(0 + 9 + 9 + 3)
+    before = (tree.values.copy(), tree.sums.copy(), tree.mins.copy())
+    tree.update(np.array([], dtype=np.int64), np.array([]))
+    tree.update([], [])
+    for a, b in zip(before, (tree.values, tree.sums, tree.mins)):
+        np.testing.assert_array_equal(a, b)
+    with pytest.raises(ValueError):
+        tree.update(3, -1.0)
+    buf = PrioritizedReplayBuffer(8, (2,))
+    buf.add(np.zeros((3, 2)), np.zeros(3, dtype=np.int64), np.zeros(3), np.zeros((3, 2)), np.zeros(3))
+    buf.update_priorities(np.array([], dtype=np.int64), np.array([]))
+    assert buf.max_priority == 1.0 and buf.tree.total == pytest.approx(3.0)
+    buf.update_priorities(1, 3.0)  # scalar TD error: p = (3 + 1e-6) ** 0.6
+    assert buf.tree.leaves(np.array([1]))[0] == pytest.approx(3.0 ** 0.6) and buf.max_priority == pytest.approx(3.0 ** 0.6)
+
+
+def test_run_episode_and_option_policy_on_a_counting_env():
+    """The shared greedy-episode loop: return and length of one episode; options end when the abstract
+    state changes or after ``limit`` steps, and are chosen again (None passed) only then."""
+    from madrep.agents.common import option_policy, run_episode
+
+    class Count:  # obs = t; reward t after each step; ends after 7 steps (truncated)
+        def reset(self, seed=None):
+            self.t = 0
+            return self.t, {"state": 0}
+
+        def step(self, a):
+            self.t += 1
+            return self.t, float(a), False, self.t >= 7, {"state": self.t}
+
+    assert run_episode(Count(), lambda obs, info: 2) == (14.0, 7)
+    calls = []
+
+    def act(obs, key, o):
+        calls.append((obs, key, o))
+        return 1, (obs if o is None else o)  # a new option is named by the step it started at
+
+    ret, n = run_episode(Count(), option_policy(act, lambda obs, info: obs // 3, limit=2), seed=0)
+    assert (ret, n) == (7.0, 7)
+    # keys 0,0,0,1,1,1,2: option 0 runs 2 steps (limit), 2 ends with the key change at 3, 3 runs to its limit, 5 ...
+    assert calls == [(0, 0, None), (1, 0, 0), (2, 0, None), (3, 1, None), (4, 1, 3), (5, 1, None), (6, 2, None)]
