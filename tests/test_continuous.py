@@ -260,15 +260,17 @@ def test_collect_cli_point_maze_navigate_and_mountaincar_random_start(tmp_path):
 def test_min_time_learns_mountaincar_from_random_starts(tmp_path):
     """auto picks min-time on MountainCar (full state, drift-dominated moves, discrete actions); on a tiny
     budget it lands far above td-regression (measured on these data: Pearson 0.56 with its max-mean head, 0.70 with
-    --head iqe, td-regression -0.28)."""
+    --head iqe, td-regression -0.28). With the tables capped at 48 x 3000 entries the targets go to 3000 random
+    columns of the 25 016 observations (Pearson 0.62)."""
     from madrep.collect.mountaincar import mountaincar_random_starts
     from madrep.envs.mountaincar_truth import forward_min_time
 
     ds = mountaincar_random_starts(300, steps=100, seed=0)
-    run = train_embedding(ds, tmp_path / "mc", EmbeddingConfig(steps=600, eval_every=600, min_time_sources=48, min_time_model_steps=800),
-                          progress=False)
+    run = train_embedding(ds, tmp_path / "mc", EmbeddingConfig(steps=600, eval_every=600, min_time_sources=48, min_time_model_steps=800,
+                                                                 graph_max_entries=48 * 3000), progress=False)
     s = json.loads((run.path / "summary.json").read_text())
     assert s["objective"] == "min-time" and s["head"] == "maxmean"
+    assert (s["min_time"]["sources"], s["min_time"]["columns"]) == (48, 3000)
     info = json.loads((run.path / "config.json").read_text())
     assert "min_time" in json.dumps(info)
     emb = madrep.load_embedding(run.path)

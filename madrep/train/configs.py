@@ -97,7 +97,7 @@ class EmbeddingConfig:
     stitch_max_drift: float = option(0.7, "auto: stitch only when the observation predicts less than this fraction of the one-step move (R^2; MountainCar 0.84-0.95, point mazes <= 0.5).", minimum=0.0, cli=False)
     stitch_min_core: float = option(0.5, "auto: stitch only when the graph's largest strongly connected component holds this fraction of the observations.", minimum=0.0, cli=False)
     min_time_box: float = option(1.0, "min-time: half-width of a goal's box, in steps (per-coordinate RMS displacement of one transition).", minimum=0.1)
-    min_time_sources: int = option(256, "min-time: source observations searched forward from, and as many goals searched backward from (fewer on large datasets: each table keeps at most 16M uint16 entries).", minimum=1)
+    min_time_sources: int = option(256, "min-time: source observations searched forward from, and as many goals searched backward from. Each uint16 target table keeps at most 16M entries: on large datasets the targets go to a random subset of 16M / sources observations.", minimum=1)
     min_time_support: float = option(3.0, "min-time: the search expands only cells within this many steps of an observation.", minimum=0.0)
     min_time_refine: float = option(4.0, "min-time: cells of the search are the box half-width / this a side.", minimum=1.0, cli=False)
     min_time_max_cells: int = option(400_000, "min-time: most cells of the search grid (cells grow until there are no more).", minimum=1, cli=False)

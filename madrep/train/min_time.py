@@ -137,8 +137,11 @@ class MinTime(Objective):
             cell = cell * 1.25
         shape = tuple(int(v) for v in np.ceil((high - low) / cell))
         alive = self._alive(x, so, ds.terminations, low, cell, shape)
-        self.obs_cell = cell_index(x, low, cell, np.asarray(shape))
-        k = min(c.min_time_sources, len(obs), max(16, c.graph_max_entries // len(obs)))  # two uint16 tables
+        # two uint16 tables (sources x columns): on large datasets the columns are a random subset of the observations
+        k = min(c.min_time_sources, len(obs))
+        n_cols = min(len(obs), max(1, c.graph_max_entries // k))
+        self.columns = np.arange(len(obs)) if n_cols == len(obs) else np.sort(self.rng.choice(len(obs), n_cols, replace=False))
+        self.obs_cell = cell_index(x[self.columns], low, cell, np.asarray(shape))
         width = int(round(2 * c.min_time_box / cell[0])) | 1  # odd window covering the goal box
         # forward: from sources s_k, the first time the search enters the box of every observation
         fwd = TabulatedStep(fit_step_model(x[so], act, x[so + 1] - x[so], n_actions, c.min_time_model_steps, c.seed),
@@ -156,12 +159,12 @@ class MinTime(Objective):
         self.target_scale = max(top / 100.0, 1e-6)
         self.d_far = (top + 1.0) / self.target_scale
         return {"min_time": {"cells": list(shape), "cell_steps": cell.tolist(), "alive_fraction": float(alive.mean()),
-                             "sources": int(k), "goals": int(k), "largest": top,
+                             "sources": int(k), "goals": int(k), "columns": int(n_cols), "largest": top,
                              "reachable_fraction": float(np.mean(self.forward < UNREACHED))}, "target_scale": self.target_scale}
 
     def _search(self, starts: np.ndarray, search: np.ndarray | None, step: "TabulatedStep", n_actions: int, low: np.ndarray,
                 cell: np.ndarray, shape: tuple[int, ...], alive: np.ndarray, width: int, chunk: int = 64) -> np.ndarray:
-        """(searches, observations) uint16 first times (UNREACHED: never), least over a ``width``-cell window."""
+        """(searches, columns) uint16 first times (UNREACHED: never), least over a ``width``-cell window."""
         from scipy.ndimage import minimum_filter
 
         sid = np.arange(len(starts)) if search is None else search
@@ -210,6 +213,7 @@ class MinTime(Objective):
         k, j = self.rng.integers(len(self.sources), size=batch), self.rng.integers(len(self.obs_cell), size=batch)
         t = np.concatenate([self.forward[k[:h], j[:h]], self.backward[k[h:], j[h:]]]).astype(np.float32)
         t = model.tensor(np.where(t < UNREACHED, t / self.target_scale, np.inf))  # on the training device
+        j = self.columns[j]
         i = np.concatenate([self.sources[k[:h]], j[h:]])
         g = np.concatenate([j[:h], self.goals[k[h:]]])
         return loss_graph(model.dist(i, g), t, self.d_far, self.config.graph_power), {}
