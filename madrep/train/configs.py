@@ -60,7 +60,8 @@ class EmbeddingConfig:
                             "(eqs. 7.11, 7.12).", choices=lambda: _objective_names())
     head: str = option("", "Distance head: maxmean (asymmetric max-mean quasimetric) | l1 | l2 (symmetric norms) | widenorm "
                        "(asymmetric Wide Norm) | widenorm-sym | iqe (interval quasimetric, Wang & Isola 2022; --head-groups components, "
-                       "default 16 coordinates each). '': the objective's own (maxmean; l1 for td-regression and "
+                       "default 16 coordinates each) | mlp (a learned pair critic on (z_s, z_g), not a quasimetric: for truths that are not, "
+                       "e.g. MountainCar). '': the objective's own (maxmean; l1 for td-regression and "
                        "td-discounted; thesis-ch7-wide always uses widenorm).", choices=lambda: ("", *_heads()))
     dim: int = option(64, "Embedding dimension (thesis §8.2.2).", minimum=1)
     head_groups: int = option(0, "maxmean head: the embedding is split into this many max-mean groups, summed (0: the "
