@@ -196,3 +196,21 @@ def test_train_agent_builds_the_world_twice(tmp_path, monkeypatch):
                                                                    pretrain_env="NineRooms0-v0", pretrain_steps=100,
                                                                    tasks="NineRooms2-v0", task_steps=100))
     assert sorted(built) == ["NineRooms0-v0", "NineRooms1-v0", "NineRooms1-v0", "NineRooms2-v0"]
+
+
+def test_manager_epsilon_decays_per_env_step():
+    """Table 6.1's manager decay 0.995 is applied once per iteration of Alg. 6.1 (env step) by default, down to
+    0.005 (Table 5.1's last manager epsilon); 'option' decays it once per option choice instead."""
+    from madrep.train.agent import build_agent, make_world, region_function
+
+    env = make_world("FourRooms-v0")
+    for per in ("step", "option"):
+        cfg = AgentConfig(agent="hrl", partition="known", steps=300, seed=0, batch_size=16, hidden=(16,), manager_eps_per=per)
+        agent = build_agent("hrl", env, cfg, 0, region_function("known", env)[0])
+        chosen = []
+        choose = agent.choose
+        agent.choose = lambda z, greedy=False: chosen.append(z) or choose(z, greedy)  # noqa: E731
+        agent.learn(env, 300, seed=0)
+        n = 300 if per == "step" else len(chosen)
+        assert agent.manager_eps.eps == pytest.approx(max(0.005, 0.995 ** n))
+        assert per == "option" or len(chosen) < 300  # options run for several steps: the per-step decay is the faster one

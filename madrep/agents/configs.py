@@ -51,8 +51,11 @@ class AgentConfig:
     learning_starts: int = option(100, "Transitions a worker holds before it trains.", minimum=1)
     # manager (Table 6.1)
     manager_gamma: float = option(0.95, "Manager discount per option (Table 6.1).", minimum=0.0, below=1.0)
-    manager_eps_decay: float = option(0.995, "Manager epsilon decay per option choice (Table 6.1).", minimum=0.0)
-    manager_eps_min: float = option(0.05, "Smallest manager epsilon (Table 5.1).", minimum=0.0)
+    manager_eps_decay: float = option(0.995, "Manager epsilon decay (Table 6.1), per --manager-eps-per unit.", minimum=0.0)
+    manager_eps_per: str = option("step", "hrl: the manager's epsilon decays once per env step, i.e. per iteration of Algorithm 6.1 (the unit of "
+                                  "the thesis' budgets and of the workers' decay), or once per option choice ('option', the earlier default).",
+                                  choices=("step", "option"))
+    manager_eps_min: float = option(0.005, "Smallest manager epsilon (Table 6.1 gives none; Table 5.1's manager epsilon ends at 0.005).", minimum=0.0)
     worker_updates: str = option("region", "hrl: which workers take a DDQN-PER step after each env step: 'region' (every option of the current "
                                  "region; each holds the transition, hindsight relabelled, §6.2.2) or 'active' (only the running option's, "
                                  "TRAINOPTION of Alg. 6.1 read literally; exploration trains one option of the region).", choices=("region", "active"))

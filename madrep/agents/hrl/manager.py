@@ -13,7 +13,10 @@ option o_{z,z'} of the region transition z -> z' it actually made (the determini
 goal must not look like a rewarding way into z'), and of o_z^e when o was the exploration option
 (its value has no continuation). A new region adds its exploration option; a new region transition z -> z' adds
 o_{z,z'} and its worker; a terminal state is a region of its own (§6.2.2). After every option the
-manager re-plans by value iteration and picks the next option ε-greedily (ties broken at random).
+manager re-plans by value iteration and picks the next option ε-greedily (ties broken at random); its ε
+decays once per iteration of Algorithm 6.1, i.e. per env step (``manager_eps_per="step"``, the default), like
+the workers' ε of Table 6.1 (before the first reward every option value is 0, so the greedy choice is
+uniform over the region's options and exploration does not depend on ε until a reward has been seen).
 """
 from __future__ import annotations
 
@@ -71,7 +74,12 @@ class HRLAgent:
     def choose(self, z: int, greedy: bool = False) -> int:
         """GETOPTION: ε-greedy over the options of region z on the value-iteration Q (random ties)."""
         opts = self.smdp.options_of[z]
-        eps = 0.0 if greedy else (1.0 if self.explore_only else self.manager_eps.step())
+        if greedy:
+            eps = 0.0
+        elif self.explore_only:
+            eps = 1.0
+        else:  # --manager-eps-per step: ε decays once per iteration of Alg. 6.1 (one env step), in learn(); option: here
+            eps = self.manager_eps.step() if self.cfg.manager_eps_per == "option" else self.manager_eps.eps
         if self.rng.random() < eps:
             return int(opts[self.rng.integers(len(opts))])
         q = self.q[opts] if len(self.q) >= self.smdp.n_options else np.zeros(len(opts))
@@ -97,6 +105,8 @@ class HRLAgent:
                 o, ret, t_opt = self.choose(z), 0.0, 0
             a = self._act(o, obs, False)
             obs2, r, term, trunc, info = env.step(a)
+            if cfg.manager_eps_per == "step":
+                self.manager_eps.step()
             key2, is_term = region_key(self.regions, obs2, info["state"], term)
             z2 = self._region(key2, is_term)
             self.workers.store(z, obs, a, r, obs2, z2, term)
