@@ -261,7 +261,7 @@ def test_min_time_learns_mountaincar_from_random_starts(tmp_path):
     """auto picks min-time on MountainCar (full state, drift-dominated moves, discrete actions); on a tiny
     budget it lands far above td-regression (measured on these data: Pearson 0.56 with its max-mean head, 0.70 with
     --head iqe, td-regression -0.28). With the tables capped at 48 x 3000 entries the targets go to 3000 random
-    columns of the 25 016 observations (Pearson 0.62)."""
+    columns of the 25 016 observations (Pearson 0.61)."""
     from madrep.collect.mountaincar import mountaincar_random_starts
     from madrep.envs.mountaincar_truth import forward_min_time
 

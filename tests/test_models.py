@@ -103,31 +103,3 @@ def test_iqe_head_union_lengths_and_quasimetric():
     assert (head(a, b) - head(b, a)).abs().mean() > 0.1  # asymmetric
     with pytest.raises(ValueError, match="not divisible"):
         IQEHead(10, components=3)
-
-
-def test_mlp_head_fits_a_non_quasimetric_and_scales_its_output():
-    """The pair MLP head learns a distance that breaks the triangle inequality (no quasimetric head can),
-    and scale_output (what min-time's finalize calls) multiplies every distance."""
-    from madrep.models.heads import PairMLPHead
-    from madrep.train.objectives import scale_encoder_output
-
-    torch.manual_seed(0)
-    z = torch.eye(3)  # three points; target d(0,1) = d(1,2) = 1 but d(0,2) = 5 > 1 + 1
-    i, j = torch.tensor([0, 1, 0, 0, 1, 2]), torch.tensor([1, 2, 2, 0, 1, 2])
-    t = torch.tensor([1.0, 1.0, 5.0, 0.0, 0.0, 0.0])
-    head = PairMLPHead(3, hidden=32)
-    opt = torch.optim.Adam(head.parameters(), 1e-2)
-    for _ in range(500):
-        loss = ((head(z[i], z[j]) - t) ** 2).mean()
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-    d = head(z[i], z[j]).detach()
-    assert torch.allclose(d, t, atol=0.1), d
-    assert d[2] > d[0] + d[1] + 2.5  # the triangle inequality broken, as the targets ask
-    net = build_mad_net({"encoder": "mlp", "obs_shape": [2], "dim": 4, "hidden": 8, "layers": 1, "bins": 0, "head": "mlp",
-                         "head_groups": 1, "head_alpha": 0.5, "live": [True, True]})
-    x = torch.randn(5, 2)
-    before = net(x, x.flip(0)).detach()
-    scale_encoder_output(net, 3.0)
-    assert torch.allclose(net(x, x.flip(0)), 3.0 * before) and "head.out_scale" in net.state_dict()

@@ -1,9 +1,8 @@
 """Distance heads d(z_s, z_g) on embeddings: norms, Wide Norms, the max-mean and interval quasimetrics.
 
-Every head but ``mlp`` satisfies d(z, z) = 0 and the triangle inequality d(x, z) <= d(x, y) + d(y, z)
-by construction, so a learned embedding only has to get the *values* right (thesis §7.1.2-7.1.3).
-``mlp`` (``PairMLPHead``) gives both up, for truths that are not quasimetrics. ``forward(zs, zg)`` is
-the *directed* estimate of the MAD from s to g.
+Every head satisfies d(z, z) = 0 and the triangle inequality d(x, z) <= d(x, y) + d(y, z) by
+construction, so a learned embedding only has to get the *values* right (thesis §7.1.2-7.1.3).
+``forward(zs, zg)`` is the *directed* estimate of the MAD from s to g.
 """
 from __future__ import annotations
 
@@ -125,36 +124,6 @@ class IQEHead(nn.Module):
         return maxmean(interval_union_length(x.reshape(shape), y.reshape(shape)), self.alpha)
 
 
-MLP_HEAD_HIDDEN = 256  # hidden width of the pair MLP head
-
-
-class PairMLPHead(nn.Module):
-    """A learned pair critic d(x, y) = c * softplus(f([x, y, y - x])), f an MLP of two hidden layers.
-
-    Not a quasimetric: d(z, z) = 0 and the triangle inequality are learned, not built in. It fits
-    distances that are not quasimetrics, e.g. MountainCar's minimum time into a goal's box, where a
-    point inside the box can be a whole swing further from the next goal than the box's centre
-    (``madrep/train/README_API.md``). ``c`` starts at 10 (targets of the regression objectives are at
-    most ~100) and ``scale_output`` multiplies it, as scaling the encoder does for the homogeneous heads.
-    """
-
-    symmetric = False
-
-    def __init__(self, dim: int, hidden: int = MLP_HEAD_HIDDEN) -> None:
-        super().__init__()
-        self.dim = dim
-        self.f = nn.Sequential(nn.Linear(3 * dim, hidden), nn.ReLU(), nn.Linear(hidden, hidden), nn.ReLU(), nn.Linear(hidden, 1))
-        self.register_buffer("out_scale", torch.tensor(10.0))
-
-    def forward(self, zs: torch.Tensor, zg: torch.Tensor) -> torch.Tensor:
-        x, y = torch.broadcast_tensors(zs, zg)
-        return self.out_scale * F.softplus(self.f(torch.cat([x, y, y - x], -1))).squeeze(-1)
-
-    @torch.no_grad()
-    def scale_output(self, k: float) -> None:
-        self.out_scale.mul_(k)
-
-
 def iqe_components(dim: int, groups: int) -> int:
     """IQE components: ``groups`` when it divides ``dim``, else components of 16 coordinates (QRL's size)."""
     if groups > 1 and dim % groups == 0:
@@ -170,13 +139,12 @@ HEAD_FACTORIES: dict[str, Callable[[int, int, float], nn.Module]] = {
     "widenorm": lambda dim, groups, alpha: WideNormHead(dim, asymmetric=True, alpha=alpha),
     "widenorm-sym": lambda dim, groups, alpha: WideNormHead(dim, asymmetric=False, alpha=alpha),
     "iqe": lambda dim, groups, alpha: IQEHead(dim, iqe_components(dim, groups), alpha=alpha),
-    "mlp": lambda dim, groups, alpha: PairMLPHead(dim),
 }
 HEADS = tuple(HEAD_FACTORIES)
 
 
 def make_head(name: str, dim: int, *, groups: int, alpha: float) -> nn.Module:
-    """Build a head by name: maxmean | l1 | l2 | widenorm (asymmetric) | widenorm-sym | iqe | mlp.
+    """Build a head by name: maxmean | l1 | l2 | widenorm (asymmetric) | widenorm-sym | iqe.
 
     ``groups`` / ``alpha`` configure the max-mean quasimetric (and alpha the Wide Norm reduction);
     their defaults are ``EmbeddingConfig``'s.

@@ -60,8 +60,7 @@ class EmbeddingConfig:
                             "(eqs. 7.11, 7.12).", choices=lambda: _objective_names())
     head: str = option("", "Distance head: maxmean (asymmetric max-mean quasimetric) | l1 | l2 (symmetric norms) | widenorm "
                        "(asymmetric Wide Norm) | widenorm-sym | iqe (interval quasimetric, Wang & Isola 2022; --head-groups components, "
-                       "default 16 coordinates each) | mlp (a learned pair critic on (z_s, z_g), not a quasimetric: for truths that are not, "
-                       "e.g. MountainCar). '': the objective's own (maxmean; l1 for td-regression and "
+                       "default 16 coordinates each). '': the objective's own (maxmean; l1 for td-regression and "
                        "td-discounted; thesis-ch7-wide always uses widenorm).", choices=lambda: ("", *_heads()))
     dim: int = option(64, "Embedding dimension (thesis §8.2.2).", minimum=1)
     head_groups: int = option(0, "maxmean head: the embedding is split into this many max-mean groups, summed (0: the "
@@ -98,7 +97,9 @@ class EmbeddingConfig:
     stitch_max_drift: float = option(0.7, "auto: stitch only when the observation predicts less than this fraction of the one-step move (R^2; MountainCar 0.84-0.95, point mazes <= 0.5).", minimum=0.0, cli=False)
     stitch_min_core: float = option(0.5, "auto: stitch only when the graph's largest strongly connected component holds this fraction of the observations.", minimum=0.0, cli=False)
     min_time_box: float = option(1.0, "min-time: half-width of a goal's box, in steps (per-coordinate RMS displacement of one transition).", minimum=0.1)
-    min_time_sources: int = option(256, "min-time: source observations searched forward from, and as many goals searched backward from. Each uint16 target table keeps at most 16M entries: on large datasets the targets go to a random subset of 16M / sources observations.", minimum=1)
+    min_time_sources: int = option(1024, "min-time: source observations searched forward from, and as many goals searched backward from. Each uint16 target table keeps at most 16M entries: on large datasets the targets go to a random subset of 16M / sources observations.", minimum=1)
+    min_time_power: float = option(0.5, "min-time: loss (d - t)^2 / t^power (0.5: long times weigh more than with the graph objective's 1; "
+                                   "MountainCar DDQN data 0.941 against 0.903 with --head iqe --dim 256 --hidden 256).", minimum=0.0, cli=False)
     min_time_support: float = option(3.0, "min-time: the search expands only cells within this many steps of an observation.", minimum=0.0)
     min_time_refine: float = option(4.0, "min-time: cells of the search are the box half-width / this a side.", minimum=1.0, cli=False)
     min_time_max_cells: int = option(400_000, "min-time: most cells of the search grid (cells grow until there are no more).", minimum=1, cli=False)

@@ -106,11 +106,12 @@ class TabulatedStep:
 class MinTime(Objective):
     """Regression to minimum-time distances of a learned step model (module docstring).
 
-    L = E_(k,j)[(d(s_k, s_j) - t_kj)^2 / t_kj^power] (+ max(0, d_far - d)^2 / d_far where no path),
+    L = E_(k,j)[(d(s_k, s_j) - t_kj)^2 / t_kj^p] (+ max(0, d_far - d)^2 / d_far where no path),
     t_kj = least steps from source observation s_k until the model's search enters the box of
-    half-width ``min_time_box`` steps around s_j. Head: max-mean (the dynamics are one-way). ``--head
-    iqe`` fits these targets better (MountainCar DDQN data 0.876 vs 0.798) but plans worse and slower
-    on them (Plan-Dist 16 / 20 vs 20 / 20), ``madrep/train/README_API.md``.
+    half-width ``min_time_box`` steps around s_j, p = ``min_time_power`` (0.5). Head: max-mean (the
+    dynamics are one-way). ``--head iqe --dim 256 --hidden 256`` fits these targets better (MountainCar
+    DDQN data 0.946 vs 0.880) but planned worse and slower on them (Plan-Dist 16 / 20 vs 20 / 20),
+    ``madrep/train/README_API.md``.
     """
 
     name = "min-time"
@@ -216,7 +217,7 @@ class MinTime(Objective):
         j = self.columns[j]
         i = np.concatenate([self.sources[k[:h]], j[h:]])
         g = np.concatenate([j[:h], self.goals[k[h:]]])
-        return loss_graph(model.dist(i, g), t, self.d_far, self.config.graph_power), {}
+        return loss_graph(model.dist(i, g), t, self.d_far, self.config.min_time_power), {}
 
     def finalize(self, net: Any) -> None:
         scale_encoder_output(net, self.target_scale)

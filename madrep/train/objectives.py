@@ -165,11 +165,7 @@ class Objective:
 @torch.no_grad()
 def scale_encoder_output(net: Any, k: float) -> None:
     """Multiply the encoder's last linear layer by ``k`` (targets were divided by it while training), so
-    distances come out in steps: the max-mean, Lp, Wide Norm and IQE heads are positively homogeneous;
-    a head that is not (``mlp``) scales its own output."""
-    if hasattr(net.head, "scale_output"):
-        net.head.scale_output(k)
-        return
+    distances come out in steps: the max-mean, Lp and Wide Norm heads are positively homogeneous."""
     last = [m for m in net.encoder.modules() if isinstance(m, torch.nn.Linear)][-1]
     last.weight.mul_(k)
     last.bias.mul_(k)
