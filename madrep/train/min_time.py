@@ -15,12 +15,12 @@ in the region the model was fitted on. Measurements: ``madrep/train/README_API.m
 """
 from __future__ import annotations
 
-import math
 from typing import Any, Callable
 
 import numpy as np
 import torch
 
+from madrep.agents.common import seeded
 from madrep.algorithms.min_time import cell_index, forward_search, grid_points
 from madrep.data.neighbours import step_scale
 from madrep.errors import BadInput
@@ -65,17 +65,10 @@ def fit_step_model(x: np.ndarray, a: np.ndarray, dx: np.ndarray, n_actions: int,
 
 
 def step_net(d: int, n_actions: int, hidden: int, seed: int) -> torch.nn.Sequential:
-    """The step model's MLP, initialised from its own ``torch.Generator`` seeded with ``seed`` (the global
-    generator is left alone): the same draws, in the same order, as ``nn.Linear``'s default
-    initialisation under ``torch.manual_seed(seed)``, so the same weights."""
-    gen = torch.Generator().manual_seed(int(seed))
-    layers = [torch.nn.utils.skip_init(torch.nn.Linear, i, o) for i, o in ((d + n_actions, hidden), (hidden, hidden), (hidden, d))]
-    with torch.no_grad():
-        for lin in layers:  # nn.Linear.reset_parameters with the local generator
-            torch.nn.init.kaiming_uniform_(lin.weight, a=math.sqrt(5), generator=gen)
-            bound = 1.0 / math.sqrt(lin.in_features)
-            torch.nn.init.uniform_(lin.bias, -bound, bound, generator=gen)
-    return torch.nn.Sequential(layers[0], torch.nn.ReLU(), layers[1], torch.nn.ReLU(), layers[2])
+    """The step model's MLP, built under ``torch.manual_seed(seed)`` with the global generator left as it was."""
+    with seeded(seed):
+        return torch.nn.Sequential(torch.nn.Linear(d + n_actions, hidden), torch.nn.ReLU(), torch.nn.Linear(hidden, hidden),
+                                   torch.nn.ReLU(), torch.nn.Linear(hidden, d))
 
 
 class TabulatedStep:
@@ -144,7 +137,7 @@ class MinTime(Objective):
         self.columns = np.arange(len(obs)) if n_cols == len(obs) else np.sort(self.rng.choice(len(obs), n_cols, replace=False))
         self.obs_cell = cell_index(x[self.columns], low, cell, np.asarray(shape))
         width = int(round(2 * c.min_time_box / cell[0])) | 1  # odd window covering the goal box
-        # forward: from sources s_k, the first time the search enters the box of every observation
+        # forward: from sources s_k, the first time the search enters the box of every column observation
         fwd = TabulatedStep(fit_step_model(x[so], act, x[so + 1] - x[so], n_actions, c.min_time_model_steps, c.seed),
                             n_actions, low, high, c.min_time_table)
         self.sources = np.sort(self.rng.choice(len(obs), k, replace=False))
