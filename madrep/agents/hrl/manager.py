@@ -126,7 +126,7 @@ class HRLAgent:
                 for k in self.workers.options_in(z):
                     self.workers.train(k)
             else:
-                self.workers.train(o if smdp.dst[o] != EXPLORE else self._any_option(z))
+                self.workers.train(self._any_option(z) if explore else o)
             if z2 != z or t_opt >= cfg.option_steps or term or trunc:
                 o = None
                 self.q = smdp.plan(cfg.manager_gamma)
