@@ -172,10 +172,19 @@ class RunDir:
                                   "--overwrite replaces only madrep runs, choose another --out")
             for name in (CONFIG, METRICS, SUMMARY, WEIGHTS, CHECKPOINT):
                 (run.path / name).unlink(missing_ok=True)
+        run._made_dir = not run.path.exists()
         run.path.mkdir(parents=True, exist_ok=True)
         record.update({"command": command_line(), "versions": package_versions(), "created": time.strftime("%Y-%m-%dT%H:%M:%S%z")})
         write_json(run.path / CONFIG, record)
         return run
+
+    def discard(self) -> None:
+        """Undo a ``create`` whose run was refused before it started (bad input found in set-up): remove the
+        files madrep wrote there, and the directory itself if ``create`` made it and it is now empty."""
+        for name in (CONFIG, METRICS, CHECKPOINT):
+            (self.path / name).unlink(missing_ok=True)
+        if getattr(self, "_made_dir", False) and not any(self.path.iterdir()):
+            self.path.rmdir()
 
     def log_metrics(self, row: Mapping[str, Any]) -> None:
         """Append one row to metrics.csv (flushed; a crash loses at most the current row)."""

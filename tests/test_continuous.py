@@ -279,6 +279,10 @@ def test_min_time_learns_mountaincar_from_random_starts(tmp_path):
     src, dst = o[rng.choice(len(o), 60, replace=False)], o[rng.choice(len(o), 20, replace=False)]
     m = mad_metrics(emb.distance(src[:, None], dst[None]), forward_min_time(src, dst, refine=4))
     assert m["pearson"] >= 0.45, m
+    from madrep.eval.mad import MadEvalConfig, evaluate_mad
+
+    r = evaluate_mad(run.path, "MountainCar-v0", None, MadEvalConfig(grid_sources=24, grid_goals=6), dataset=ds)
+    assert (r["protocol"], r["n_src"], r["n_dst"]) == ("dataset", 24, 6) and r["pearson"] > 0.3, r
 
 
 def test_min_time_step_model_uses_its_own_generator():
@@ -314,7 +318,11 @@ def test_min_time_refuses_continuous_actions(tmp_path):
                  step_offsets=np.array([0, 10, 20]))
     with pytest.raises(BadInput, match="min-time needs one discrete action"):
         train_embedding(ds, tmp_path / "r", EmbeddingConfig(objective="min-time", steps=5), progress=False)
-    assert not (tmp_path / "r" / "summary.json").exists()
+    assert not (tmp_path / "r").exists()  # the refused run leaves nothing behind: no config.json, no folder
+    (tmp_path / "mine").mkdir()  # a folder the user made stays, empty
+    with pytest.raises(BadInput, match="min-time needs one discrete action"):
+        train_embedding(ds, tmp_path / "mine", EmbeddingConfig(objective="min-time", steps=5), progress=False)
+    assert (tmp_path / "mine").is_dir() and not any((tmp_path / "mine").iterdir())
 
 
 @pytest.mark.parametrize("kw", [{"truth_refine": ["a"]}, {"truth_refine": 5}, {"truth_refine": [0]}, {"truth_tol": -1}])

@@ -12,7 +12,7 @@ Ground truths (``continuous_truth``):
   convergence check (``madrep.envs.mountaincar_truth``).
 
 Protocols (``at``): ``centres``, every ordered pair of free-cell centres (Steccanella et al. 2025;
-point mazes and the one-way world), or ``dataset``, a grid of ``n_src`` x ``n_dst`` observations of
+point mazes and the one-way world), or ``dataset``, a grid of ``grid_sources`` x ``grid_goals`` observations of
 ``--dataset`` (the only protocol for MountainCar, whose states have no cells).
 
 ``mse`` and the absolute errors are in truth units after dividing the prediction by one fitted scale,
@@ -49,11 +49,12 @@ def stitch_reference(dataset: Any, run_config: dict[str, Any], seed: int) -> Any
 def _dataset_grid(dataset: Any, n_src: int, n_dst: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
     rng = np.random.default_rng(seed)
     obs = dataset.observations.reshape(len(dataset.observations), -1)
-    return obs[rng.choice(len(obs), n_src, replace=False)], obs[rng.choice(len(obs), n_dst, replace=False)]
+    return (obs[rng.choice(len(obs), min(n_src, len(obs)), replace=False)],
+            obs[rng.choice(len(obs), min(n_dst, len(obs)), replace=False)])  # at most every observation
 
 
 def evaluate_continuous(emb: Any, env_id: str, env_kwargs: dict[str, Any] | None, config: Any = None, *,
-                        dataset: Any | None = None, n_src: int = 400, n_dst: int = 50) -> dict[str, Any]:
+                        dataset: Any | None = None) -> dict[str, Any]:
     """Learned / Euclidean / reference metrics of ``emb`` against a continuous world's truth (flat dict).
 
     ``config`` is a :class:`madrep.eval.mad.MadEvalConfig` (its ``at``, ``reference`` and ``seed``)."""
@@ -63,6 +64,7 @@ def evaluate_continuous(emb: Any, env_id: str, env_kwargs: dict[str, Any] | None
     cfg = config or MadEvalConfig()
     check_config(cfg)
     at, reference, seed = cfg.at, cfg.reference, cfg.seed
+    n_src, n_dst = cfg.grid_sources, cfg.grid_goals
     truth = continuous_truth(env_id, env_kwargs)
     if at == "auto":
         at = "dataset" if truth.observations is None else "centres"

@@ -101,6 +101,9 @@ class Follower(RunDir):
     def log_metrics(self, row: Any) -> None:
         pass
 
+    def discard(self) -> None:
+        pass
+
     def truncate_metrics(self, after_step: int, step_key: str = "step") -> None:
         pass
 

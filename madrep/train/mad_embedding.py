@@ -195,7 +195,12 @@ def train_embedding(
             model = PairModel(net, obs, net.encoder.net, flat, device)
     else:
         model = PairModel(net, dataset.observations, net.encoder, None, device)
-    info = objective.setup(net)
+    try:
+        info = objective.setup(net)
+    except BadInput:  # refused before training: leave no half-made run behind
+        if not resume:
+            run.discard()
+        raise
     distributed.rank_stream(rng, config.seed, dist)
     step_fn = distributed.wrap(_Step(net, objective, model, device, config.amp), dist, device)
 
