@@ -332,3 +332,19 @@ def test_mountaincar_truth_options_are_checked(kw):
 
     with pytest.raises(BadInput, match="--env-kwargs: truth_"):
         continuous_truth("MountainCar-v0", kw)
+
+
+def test_min_time_spread_sample_covers_the_corners():
+    """spread_sample: k distinct sorted rows; spread 0 is the plain random draw it replaced; with spread 0.5
+    half are farthest-point samples, so the sparse corners of a density-weighted cloud are all covered."""
+    from madrep.train.min_time import spread_sample
+
+    rng = np.random.default_rng(0)
+    x = np.concatenate([rng.normal(0, 1, (5000, 2)), np.array([[9.0, 9.0], [-9.0, 9.0], [9.0, -9.0], [-9.0, -9.0]])])
+    plain = spread_sample(x, 64, np.random.default_rng(3), 0.0)
+    assert np.array_equal(plain, np.sort(np.random.default_rng(3).choice(len(x), 64, replace=False)))
+    s = spread_sample(x, 64, np.random.default_rng(3), 0.5)
+    assert len(s) == 64 and len(np.unique(s)) == 64 and np.all(np.diff(s) > 0)
+    assert set(range(5000, 5004)) <= set(s.tolist())  # every corner point is among the farthest-point half
+    assert not set(range(5000, 5004)) <= set(plain.tolist())
+    assert np.array_equal(s, spread_sample(x, 64, np.random.default_rng(3), 0.5))  # seeded

@@ -71,6 +71,16 @@ def step_net(d: int, n_actions: int, hidden: int, seed: int) -> torch.nn.Sequent
                                    torch.nn.ReLU(), torch.nn.Linear(hidden, d))
 
 
+def spread_sample(x: np.ndarray, k: int, rng: np.random.Generator, spread: float) -> np.ndarray:
+    """k distinct sorted row indices of x: round(spread * k) farthest-point samples (Euclidean in x), the rest at random."""
+    from madrep.algorithms.waypoints import farthest_points
+
+    n_far = int(round(spread * k))
+    far = farthest_points(torch.as_tensor(x, dtype=torch.float32), n_far, seed=int(rng.integers(1 << 31))).numpy() if n_far else np.zeros(0, np.int64)
+    rest = np.setdiff1d(np.arange(len(x)), far)
+    return np.sort(np.concatenate([far, rng.choice(rest, k - len(far), replace=False)]))
+
+
 class TabulatedStep:
     """x -> x + f(x, a) with f read bilinearly (multilinearly) from the model's values on a grid."""
 
@@ -115,6 +125,8 @@ class MinTime(Objective):
         if not ds.discrete_actions or ds.actions.ndim != 1:
             raise BadInput(f"{ds.source or 'dataset'}: --objective min-time needs one discrete action per step "
                            f"(this dataset's actions are {ds.actions.dtype} of shape {ds.actions.shape[1:]})")
+        if c.min_time_spread > 1:
+            raise BadInput(f"--min-time-spread: a fraction of the sources, at most 1 (got {c.min_time_spread})")
         if int(np.prod(ds.obs_shape)) > MAX_DIM:
             raise BadInput(f"{ds.source or 'dataset'}: --objective min-time searches a grid over the observation: at most "
                            f"{MAX_DIM} coordinates, this one has {int(np.prod(ds.obs_shape))}")
@@ -140,12 +152,12 @@ class MinTime(Objective):
         # forward: from sources s_k, the first time the search enters the box of every column observation
         fwd = TabulatedStep(fit_step_model(x[so], act, x[so + 1] - x[so], n_actions, c.min_time_model_steps, c.seed),
                             n_actions, low, high, c.min_time_table)
-        self.sources = np.sort(self.rng.choice(len(obs), k, replace=False))
+        self.sources = spread_sample(x, k, self.rng, c.min_time_spread)
         self.forward = self._search(x[self.sources], None, fwd, n_actions, low, cell, shape, alive, width)
         # backward (a model of the step taken back): from the box of goals g_k, the first time every observation is met
         bwd = TabulatedStep(fit_step_model(x[so + 1], act, x[so] - x[so + 1], n_actions, c.min_time_model_steps, c.seed + 1),
                             n_actions, low, high, c.min_time_table)
-        self.goals = np.sort(self.rng.choice(len(obs), k, replace=False))
+        self.goals = spread_sample(x, k, self.rng, c.min_time_spread)
         box = self._box_starts(x[self.goals], low, cell, width)
         self.backward = self._search(*box, bwd, n_actions, low, cell, shape, alive, 1)
         reach = np.concatenate([self.forward[self.forward < UNREACHED], self.backward[self.backward < UNREACHED]])
