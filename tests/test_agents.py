@@ -216,16 +216,21 @@ def test_blocksum_matches_cumsum_search_and_keeps_sums(values, seed):
     assert tree.leaves(np.array([0]))[0] == 7.0 and tree.total == pytest.approx(values[1:].sum() + 7.0)
 
 
-def test_numpy_ddqn_update_equals_torch_ddqn():
-    """The numpy worker network takes the same Adam / Polyak DDQN-PER steps as DDQNAgent (float rounding apart)."""
+@pytest.mark.parametrize("bins", [0, 8])
+def test_numpy_ddqn_update_equals_torch_ddqn(bins):
+    """The numpy worker network takes the same Adam / Polyak DDQN-PER steps as DDQNAgent (float rounding apart),
+    on the scaled coordinates and on the radial-basis InputFeatures (--input-bins)."""
     import copy
 
     from madrep.agents.common import ObsScale, mlp, seeded
     from madrep.agents.numpy_q import NumpyDDQN, NumpyMLP
+    from madrep.models.encoders import InputFeatures
 
     cfg = DDQNConfig(hidden=(16, 16), lr=1e-2, gamma=0.95, tau=0.05, max_grad_norm=0.0)
+    first = (InputFeatures(torch.zeros(2), torch.full((2,), 20.0), torch.full((2,), 10.0), torch.full((2,), 10.0), bins=bins) if bins
+             else ObsScale(np.zeros(2), np.full(2, 20.0)))
     with seeded(0):
-        q = torch.nn.Sequential(ObsScale(np.zeros(2), np.full(2, 20.0)), *mlp(2, cfg.hidden, 4))
+        q = torch.nn.Sequential(first, *mlp(2 + 2 * bins, cfg.hidden, 4))
     ta = DDQNAgent(q, copy.deepcopy(q).requires_grad_(False), torch.optim.Adam(q.parameters(), lr=cfg.lr), cfg, 4, np.random.default_rng(0))
     na = NumpyDDQN(NumpyMLP.from_torch(q), cfg, 4, np.random.default_rng(0))
     rng = np.random.default_rng(1)
@@ -293,3 +298,17 @@ def test_run_episode_and_option_policy_on_a_counting_env():
     assert (ret, n) == (7.0, 7)
     # keys 0,0,0,1,1,1,2: option 0 runs 2 steps (limit), 2 ends with the key change at 3, 3 runs to its limit, 5 ...
     assert calls == [(0, 0, None), (1, 0, 0), (2, 0, None), (3, 1, None), (4, 1, 3), (5, 1, None), (6, 2, None)]
+
+
+def test_input_features_numpy_equals_torch_and_hand_values():
+    """input_features (the map of InputFeatures) gives the same numbers on numpy arrays as the torch module:
+    box [0, 4], 5 bins -> centres 0..4, width 1; x = 1 -> [(1 - 2) / 2, e^-1/2, 1, e^-1/2, e^-2, e^-9/2]."""
+    from madrep.models.encoders import InputFeatures, input_features
+
+    f = InputFeatures(torch.zeros(1), torch.full((1,), 4.0), torch.full((1,), 2.0), torch.full((1,), 2.0), bins=5)
+    x = np.array([[1.0], [3.5]], np.float32)
+    a = f.arrays()
+    got = input_features(x, a["mean"], a["std"], a["live"], (a["centres"], a["width"]), np)
+    e = np.exp
+    assert got[0] == pytest.approx([-0.5, e(-0.5), 1.0, e(-0.5), e(-2.0), e(-4.5)], rel=1e-6)
+    np.testing.assert_allclose(got, f(torch.as_tensor(x)).numpy(), rtol=1e-6)

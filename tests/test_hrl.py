@@ -214,3 +214,31 @@ def test_manager_epsilon_decays_per_env_step():
         n = 300 if per == "step" else len(chosen)
         assert agent.manager_eps.eps == pytest.approx(max(0.005, 0.995 ** n))
         assert per == "option" or len(chosen) < 300  # options run for several steps: the per-step decay is the faster one
+
+
+def test_manager_ties_toward_the_least_visited_region():
+    """--manager-ties visits: among equal-valued options the one into the region with the fewest env steps wins
+    (the exploration option counts its own region); a better-valued option still wins; greedy play ignores counts."""
+    from madrep.agents.hrl.manager import HRLAgent, least_visited
+    from madrep.agents.hrl.smdp import EXPLORE, TaskSMDP
+
+    src, dst = [0, 0, 0, 1], [EXPLORE, 1, 2, EXPLORE]
+    assert least_visited(np.array([0, 1, 2]), src, dst, np.array([5, 3, 9])).tolist() == [1]  # o_{0,1}: region 1 has 3 steps
+    assert least_visited(np.array([0, 1, 2]), src, dst, np.array([2, 3])).tolist() == [2]  # region 2 never visited: 0
+    assert least_visited(np.array([0, 2]), src, dst, np.array([4, 0, 4])).tolist() == [0, 1]  # a tie stays a tie (random)
+
+    m = TaskSMDP()
+    for key in (0, 1, 2):
+        m.region(key)
+    k1, k2 = m.link(0, 1)[0], m.link(0, 2)[0]
+    cfg = AgentConfig(agent="hrl", partition="known", manager_ties="visits")
+    agent = HRLAgent(m, None, None, cfg, seed=0)
+    agent.manager_eps.eps = 0.0
+    agent.q, agent.visits = np.zeros(m.n_options), np.array([10, 2, 7])
+    assert {agent.choose(0) for _ in range(20)} == {k1}
+    agent.visits = np.array([1, 2, 7])
+    assert {agent.choose(0) for _ in range(20)} == {0}  # o_0^e: the start region itself is the least visited
+    agent.q[k2] = 0.5
+    assert {agent.choose(0) for _ in range(20)} == {k2}
+    agent.q[k2] = 0.0
+    assert len({agent.choose(0, greedy=True) for _ in range(50)}) == 3  # greedy: random ties, as before

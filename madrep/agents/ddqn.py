@@ -53,6 +53,7 @@ class DDQNConfig:
     per_beta0: float = 0.4  # β at the start, annealed linearly to 1 ...
     per_beta_steps: int = 20_000  # ... over this many sampled batches
     per_eps: float = 1e-6  # ε: keeps every priority positive
+    bins: int = 0  # radial-basis input features per coordinate of vector observations (0: raw; the numpy MLP of agents.hrl.workers)
 
     def to_dict(self) -> dict:
         return asdict(self)

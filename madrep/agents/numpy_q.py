@@ -15,11 +15,18 @@ from typing import Any
 
 import numpy as np
 
+from madrep.models.encoders import input_features
+
 
 class NumpyMLP:
-    """obs -> (obs − center) / scale -> [Linear, ReLU]* -> Linear, all weights in one float32 vector."""
+    """obs -> (obs − center) / scale -> [Linear, ReLU]* -> Linear, all weights in one float32 vector.
 
-    def __init__(self, weights: list[tuple[np.ndarray, np.ndarray]], center: np.ndarray, scale: np.ndarray) -> None:
+    With ``features`` (the buffers of an :class:`madrep.models.encoders.InputFeatures`) the input map is
+    its radial-basis expansion instead (:func:`madrep.models.encoders.input_features`, the same code).
+    """
+
+    def __init__(self, weights: list[tuple[np.ndarray, np.ndarray]], center: np.ndarray, scale: np.ndarray,
+                 features: dict | None = None) -> None:
         shapes = [(w.shape, b.shape) for w, b in weights]
         n = sum(w.size + b.size for w, b in weights)
         self.theta = np.zeros(n, dtype=np.float32)
@@ -30,6 +37,7 @@ class NumpyMLP:
         self.shapes = shapes
         self.center = np.asarray(center, dtype=np.float32)
         self.inv_scale = (1.0 / np.asarray(scale, dtype=np.float64)).astype(np.float32)
+        self.features = features
 
     @staticmethod
     def views(flat: np.ndarray, shapes: list) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -43,17 +51,26 @@ class NumpyMLP:
 
     @classmethod
     def from_torch(cls, net: Any) -> "NumpyMLP":
-        """Copy an ``nn.Sequential(ObsScale, Linear, ReLU, ..., Linear)``'s weights."""
+        """Copy an ``nn.Sequential(ObsScale or InputFeatures, Linear, ReLU, ..., Linear)``'s weights."""
         from torch import nn
 
+        from madrep.models.encoders import InputFeatures
+
         mods = list(net)
-        scale = mods[0]
         weights = [(m.weight.detach().numpy().T.copy(), m.bias.detach().numpy().copy()) for m in mods if isinstance(m, nn.Linear)]
-        return cls(weights, scale.center.numpy(), scale.scale.numpy())
+        if isinstance(mods[0], InputFeatures):
+            f = mods[0].arrays()
+            return cls(weights, f["mean"], f["std"], features=f)
+        return cls(weights, mods[0].center.numpy(), mods[0].scale.numpy())
 
     def forward(self, obs: np.ndarray, layers: list | None = None) -> tuple[np.ndarray, list[np.ndarray]]:
         """Q values (B, A) and the inputs of every layer (for the backward pass)."""
-        x = (np.asarray(obs, dtype=np.float32).reshape(len(obs), -1) - self.center) * self.inv_scale
+        x = np.asarray(obs, dtype=np.float32).reshape(len(obs), -1)
+        if self.features is None:
+            x = (x - self.center) * self.inv_scale
+        else:
+            f = self.features
+            x = input_features(x, f["mean"], f["std"], f["live"], (f["centres"], f["width"]) if "centres" in f else None, np)
         acts = [x]
         layers = self.layers if layers is None else layers
         for w, b in layers[:-1]:

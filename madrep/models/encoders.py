@@ -37,14 +37,25 @@ class InputFeatures(nn.Module):
         self.out_dim = int(mean.numel()) + (int(live.sum()) * self.bins if self.bins > 1 else 0)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        x = x.float()
-        feats = [(x - self.mean) / self.std]
-        if self.bins > 1:
-            u = (x[..., self.live, None] - self.centres) / self.width[:, None]
-            rbf = torch.exp(-0.5 * u.square())
-            # truncate the tails: tiny values would be denormal floats, which slow matmuls ~3x
-            feats.append(torch.where(rbf < 1e-4, torch.zeros_like(rbf), rbf).flatten(-2))
-        return torch.cat(feats, dim=-1)
+        rbf = (self.centres, self.width) if self.bins > 1 else None
+        return input_features(x.float(), self.mean, self.std, self.live, rbf, torch)
+
+    def arrays(self) -> dict:
+        """The buffers as numpy arrays, for :func:`input_features` with ``xp=numpy`` (the numpy Q-networks)."""
+        return {k: v.numpy().copy() for k, v in self.named_buffers()}
+
+
+def input_features(x, mean, std, live, rbf, xp):
+    """The map of :class:`InputFeatures` on torch tensors (``xp=torch``) or numpy arrays (``xp=numpy``):
+    [(x - mean) / std, rbf_b(x_i) for the live coordinates i], ``rbf = (centres, width)`` or None (no bins)."""
+    feats = [(x - mean) / std]
+    if rbf is not None:
+        centres, width = rbf
+        u = (x[..., live, None] - centres) / width[:, None]
+        r = xp.exp(-0.5 * (u * u))
+        # truncate the tails: tiny values would be denormal floats, which slow matmuls ~3x
+        feats.append(xp.where(r < 1e-4, xp.zeros_like(r), r).reshape(*r.shape[:-2], -1))
+    return xp.concatenate(feats, axis=-1)
 
 
 def mlp(n_in: int, hidden: int, layers: int, n_out: int, act: type[nn.Module] = nn.ReLU, batchnorm_last: bool = False) -> nn.Sequential:

@@ -13,7 +13,8 @@ option o_{z,z'} of the region transition z -> z' it actually made (the determini
 goal must not look like a rewarding way into z'), and of o_z^e when o was the exploration option
 (its value has no continuation). A new region adds its exploration option; a new region transition z -> z' adds
 o_{z,z'} and its worker; a terminal state is a region of its own (§6.2.2). After every option the
-manager re-plans by value iteration and picks the next option ε-greedily (ties broken at random); its ε
+manager re-plans by value iteration and picks the next option ε-greedily (ties broken at random, or, with
+``manager_ties="visits"``, toward the option whose target region the agent has spent fewest steps in); its ε
 decays once per iteration of Algorithm 6.1, i.e. per env step (``manager_eps_per="step"``, the default), like
 the workers' ε of Table 6.1 (before the first reward every option value is 0, so the greedy choice is
 uniform over the region's options and exploration does not depend on ε until a reward has been seen).
@@ -32,6 +33,15 @@ from .workers import EpsilonGreedy, OptionWorkers
 RegionOf = Callable[[np.ndarray, np.ndarray], Hashable]  # (obs, integer state) -> region key
 
 
+def least_visited(options: np.ndarray, src: list[int], dst: list[int], visits: np.ndarray) -> np.ndarray:
+    """Count-based tie-breaking (not in the thesis): the positions, among equal-valued ``options``, of those whose
+    target region (the own region for an exploration option) has the fewest env steps spent in it so far."""
+    d = np.asarray(dst)[options]
+    target = np.where(d == EXPLORE, np.asarray(src)[options], d)
+    n = np.concatenate([visits, np.zeros(max(0, int(target.max()) + 1 - len(visits)), visits.dtype)])[target]
+    return np.flatnonzero(n == n.min())
+
+
 def region_key(regions: RegionOf, obs: np.ndarray, state: np.ndarray, terminated: bool) -> tuple[Hashable, bool]:
     """g(s), or the terminal state itself as a region of its own (§6.2.2)."""
     if terminated:
@@ -47,6 +57,7 @@ class HRLAgent:
         self.rng = np.random.default_rng([seed, 3])
         self.manager_eps = EpsilonGreedy(cfg.manager_eps_decay, cfg.manager_eps_min)
         self.q = np.zeros(0)
+        self.visits = np.zeros(0, np.int64)  # env steps spent in each region (manager_ties="visits")
         self.explore_only = False
 
     @classmethod
@@ -57,6 +68,7 @@ class HRLAgent:
         """HRL-TRANSFER: keep the SMDP graph and the workers, reset the manager's values (§6.2.3)."""
         self.smdp.reset_values()
         self.manager_eps = EpsilonGreedy(self.cfg.manager_eps_decay, self.cfg.manager_eps_min)
+        self.visits = np.zeros(0, np.int64)
         self.q = self.smdp.plan(self.cfg.manager_gamma)
         if regions is not None:
             self.regions = regions
@@ -84,7 +96,14 @@ class HRLAgent:
             return int(opts[self.rng.integers(len(opts))])
         q = self.q[opts] if len(self.q) >= self.smdp.n_options else np.zeros(len(opts))
         best = np.flatnonzero(q >= q.max() - 1e-12)
+        if self.cfg.manager_ties == "visits" and len(best) > 1 and not greedy:
+            best = best[least_visited(np.asarray(opts)[best], self.smdp.src, self.smdp.dst, self.visits)]
         return int(opts[best[self.rng.integers(len(best))]])
+
+    def _visit(self, z: int) -> None:
+        if z >= len(self.visits):
+            self.visits = np.concatenate([self.visits, np.zeros(max(z + 1 - len(self.visits), 16), np.int64)])
+        self.visits[z] += 1
 
     def _act(self, o: int, obs: np.ndarray, greedy: bool) -> int:
         if self.smdp.dst[o] == EXPLORE:
@@ -109,6 +128,7 @@ class HRLAgent:
                 self.manager_eps.step()
             key2, is_term = region_key(self.regions, obs2, info["state"], term)
             z2 = self._region(key2, is_term)
+            self._visit(z2)
             self.workers.store(z, obs, a, r, obs2, z2, term)
             ret += r
             t_opt += 1

@@ -19,6 +19,7 @@ from madrep.agents.common import EVAL_EPS, ObsScale, mlp, seeded
 from madrep.agents.ddqn import DDQNAgent, DDQNConfig
 from madrep.agents.numpy_q import NumpyDDQN, NumpyMLP
 from madrep.agents.replay import PrioritizedReplayBuffer, ReplayBuffer
+from madrep.models.encoders import InputFeatures
 
 
 def option_reward(env_reward: np.ndarray, next_region: np.ndarray, target: int) -> np.ndarray:
@@ -40,14 +41,22 @@ class TableCNN(nn.Module):
 
 
 def make_q_agent(seed: int, obs_space: Any, n_actions: int, cfg: DDQNConfig) -> DDQNAgent | NumpyDDQN:
-    """A DDQN agent with an MLP (vector observations, scaled to [-1, 1]; in numpy, ``NumpyDDQN``, the
-    same update ~10x faster) or Table 6.1's CNN (images; torch)."""
+    """A DDQN agent with an MLP (vector observations, scaled to [-1, 1], with ``cfg.bins`` radial-basis
+    features per coordinate when > 1; in numpy, ``NumpyDDQN``, the same update ~10x faster) or Table 6.1's
+    CNN (images; torch)."""
     shape = tuple(obs_space.shape)
     with seeded(seed):
         if len(shape) == 3:
             q: nn.Module = TableCNN(shape, n_actions)
         else:
-            q = nn.Sequential(ObsScale(obs_space.low, obs_space.high), *mlp(int(np.prod(shape)), cfg.hidden, n_actions))
+            scale = ObsScale(obs_space.low, obs_space.high)
+            if cfg.bins > 1:  # radial-basis input features over the observation box (the encoders' InputFeatures)
+                lo, hi = torch.as_tensor(np.ravel(obs_space.low)), torch.as_tensor(np.ravel(obs_space.high))
+                first: nn.Module = InputFeatures(lo, hi, scale.center, scale.scale, bins=cfg.bins)
+                n_in = first.out_dim
+            else:
+                first, n_in = scale, int(np.prod(shape))
+            q = nn.Sequential(first, *mlp(n_in, cfg.hidden, n_actions))
             return NumpyDDQN(NumpyMLP.from_torch(q), cfg, n_actions, np.random.default_rng(seed))
     q_target = copy.deepcopy(q).requires_grad_(False)
     opt = torch.optim.Adam(q.parameters(), lr=cfg.lr, foreach=True)
@@ -58,7 +67,7 @@ def ddqn_config(cfg: Any) -> DDQNConfig:
     """The DDQN config of a worker (and of the flat DDQN-PER baseline) from an AgentConfig."""
     return DDQNConfig(hidden=tuple(cfg.hidden), lr=cfg.lr, gamma=cfg.gamma, batch_size=cfg.batch_size, buffer_size=cfg.buffer_size,
                       learning_starts=cfg.learning_starts, tau=cfg.tau, per=True, per_alpha=cfg.per_alpha, per_beta0=cfg.per_beta,
-                      per_beta_steps=max(1, cfg.steps), max_grad_norm=0.0)
+                      per_beta_steps=max(1, cfg.steps), max_grad_norm=0.0, bins=cfg.input_bins)
 
 
 class EpsilonGreedy:
