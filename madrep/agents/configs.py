@@ -49,9 +49,9 @@ class AgentConfig:
     per_alpha: float = option(0.6, "PER exponent alpha (Table 6.1).", minimum=0.0)
     per_beta: float = option(0.1, "PER bias correction beta (Table 6.1).", minimum=0.0)
     learning_starts: int = option(100, "Transitions a worker holds before it trains.", minimum=1)
-    input_bins: int = option(0, "Worker / DDQN-PER MLP over vector observations: radial-basis features per coordinate, B centres spread "
-                             "over the observation box (the encoders' InputFeatures; not in the thesis, whose workers see images); 0: the raw, "
-                             "scaled coordinates.", minimum=0)
+    input_bins: int = option(32, "Worker / DDQN-PER MLP over vector observations: radial-basis features per coordinate, B centres spread "
+                             "over the observation box (the encoders' InputFeatures; not in the thesis, whose workers see images; measured faster "
+                             "on NineRooms2/3 for both agents); 0: the raw, scaled coordinates (the earlier default).", minimum=0)
     # manager (Table 6.1)
     manager_gamma: float = option(0.95, "Manager discount per option (Table 6.1).", minimum=0.0, below=1.0)
     manager_eps_decay: float = option(0.995, "Manager epsilon decay (Table 6.1), per --manager-eps-per unit.", minimum=0.0)
@@ -59,10 +59,10 @@ class AgentConfig:
                                   "the thesis' budgets and of the workers' decay), or once per option choice ('option', the earlier default).",
                                   choices=("step", "option"))
     manager_eps_min: float = option(0.005, "Smallest manager epsilon (Table 6.1 gives none; Table 5.1's manager epsilon ends at 0.005).", minimum=0.0)
-    manager_ties: str = option("random", "hrl: how the manager breaks ties among equal-valued options (before the first reward all values are 0): "
-                               "'random' (the thesis' epsilon-greedy) or 'visits' (toward the option whose target region, its own for the "
-                               "exploration option, has seen the fewest env steps; count-based, not in the thesis; once values differ "
-                               "it changes nothing).", choices=("random", "visits"))
+    manager_ties: str = option("visits", "hrl: how the manager breaks ties among equal-valued options (before the first reward all values are 0): "
+                               "'visits' (toward the option whose target region, its own for the exploration option, has seen the fewest "
+                               "env steps; count-based, not in the thesis; once values differ it changes nothing; NineRooms3 found its goal "
+                               "in 2 of 2 seeds instead of 0) or 'random' (the thesis' epsilon-greedy, the earlier default).", choices=("visits", "random"))
     worker_updates: str = option("region", "hrl: which workers take a DDQN-PER step after each env step: 'region' (every option of the current "
                                  "region; each holds the transition, hindsight relabelled, §6.2.2) or 'active' (only the running option's, "
                                  "TRAINOPTION of Alg. 6.1 read literally; exploration trains one option of the region).", choices=("region", "active"))

@@ -68,7 +68,8 @@ class HRLAgent:
         """HRL-TRANSFER: keep the SMDP graph and the workers, reset the manager's values (§6.2.3)."""
         self.smdp.reset_values()
         self.manager_eps = EpsilonGreedy(self.cfg.manager_eps_decay, self.cfg.manager_eps_min)
-        self.visits = np.zeros(0, np.int64)
+        # the visit counts (manager_ties="visits") are of the world's regions, not of the task: they carry over. Reset,
+        # a region an earlier task ended in (its goal, a terminal region) would stay unvisited and win every tie.
         self.q = self.smdp.plan(self.cfg.manager_gamma)
         if regions is not None:
             self.regions = regions
