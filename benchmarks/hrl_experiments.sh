@@ -3,7 +3,8 @@
 # (Skill-SMDP vs FLAT on EmptyGridWorld, KeyDoorGridWorld), at the budgets set below (the thesis: 100000 steps x 5 seeds).
 # Ch. 5 (group ch5): Figs 5.3, 5.4 (KeyDoorTreasure1/2 x {all objects, sparse} x {invariant-hrl, sil, sil-exp}) and
 # Fig. 5.6 (transfer KeyDoorTreasure1 -> 2: invariant-hrl keeping regions and options, sil-exp with its replay cleared).
-# Usage: bash benchmarks/hrl_experiments.sh [OUT_DIR] [GROUP ...]   groups: partitions keydoor nine3 ch7 nine2 sil ch5
+# Usage: bash benchmarks/hrl_experiments.sh [OUT_DIR] [GROUP ...]   groups: partitions keydoor nine3 ch7 nine2 sil ch5 raw
+# (raw: DDQN-PER on the raw scaled (x, y), --input-bins 0, on NineRooms2/3; the others run the defaults, radial-basis inputs)
 # Budgets: STEPS_CH5, STEPS_CH5_SPARSE1, SEEDS_CH5_SPARSE1, SEEDS_CH5_BASE1, SEEDS_CH5_INV, SEEDS_CH5_BASE, SEEDS_CH5_TR_INV, SEEDS_CH5_TR_BASE,
 # SKIP_DONE=1 (keep runs that have a summary.json), SEEDS_KD, STEPS_KD, SEEDS_NR, STEPS_NR (NineRooms3), STEPS_TASK, STEPS_PRE, SEEDS_NR2, STEPS_NR2, SEEDS_CH7, STEPS_EMPTY, STEPS_KDGW.
 set -euo pipefail
@@ -51,6 +52,11 @@ nine2)  # Fig. 6.6 middle
   for s in $(seq 0 $((SEEDS_NR2 - 1))); do agent hrl NineRooms2-v0 $s $STEPS_NR2 "$OUT/nr2-hrl-$s" --partition "$OUT/comp-nine"; done
   for s in $(seq 0 $((SEEDS_NR2 - 1))); do agent ddqn-per NineRooms2-v0 $s $STEPS_NR2 "$OUT/nr2-ddqn-$s"; done
   $M eval agents "$OUT"/nr2-hrl-? "$OUT"/nr2-ddqn-? --report "$OUT/nine2.json" --plots "$OUT/plots-nine2" ;;
+raw)  # DDQN-PER without the radial-basis input features (--input-bins 0, the earlier default)
+  for s in $(seq 0 $((SEEDS_NR2 - 1))); do agent ddqn-per NineRooms2-v0 $s $STEPS_NR2 "$OUT/nr2-ddqn-raw-$s" --input-bins 0; done
+  for s in $(seq 0 $((SEEDS_NR - 1))); do agent ddqn-per NineRooms3-v0 $s $STEPS_NR "$OUT/nr3-ddqn-raw-$s" --input-bins 0; done
+  $M eval agents "$OUT"/nr2-ddqn-raw-? --report "$OUT/nine2-ddqn-raw.json"
+  $M eval agents "$OUT"/nr3-ddqn-raw-? --report "$OUT/nine3-ddqn-raw.json" ;;
 sil)  # the SIL baseline of Figs 6.5, 6.6 (then every comparison again, with it)
   for s in $(seq 0 $((SEEDS_KD - 1))); do agent sil KeyDoor-v0 $s $STEPS_KD "$OUT/kd-sil-$s"; done
   for s in $(seq 0 $((SEEDS_NR - 1))); do agent sil NineRooms3-v0 $s $STEPS_NR "$OUT/nr3-sil-$s"; done

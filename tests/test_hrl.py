@@ -242,3 +242,5 @@ def test_manager_ties_toward_the_least_visited_region():
     assert {agent.choose(0) for _ in range(20)} == {k2}
     agent.q[k2] = 0.0
     assert len({agent.choose(0, greedy=True) for _ in range(50)}) == 3  # greedy: random ties, as before
+    agent.new_task()  # HRL-TRANSFER: values reset, the counts of the world's regions kept
+    assert agent.visits.tolist() == [1, 2, 7] and agent.q.tolist() == [0.0] * m.n_options
