@@ -16,8 +16,9 @@ o_{z,z'} and its worker; a terminal state is a region of its own (§6.2.2). Afte
 manager re-plans by value iteration and picks the next option ε-greedily (ties broken at random, or, with
 ``manager_ties="visits"``, toward the option whose target region the agent has spent fewest steps in); its ε
 decays once per iteration of Algorithm 6.1, i.e. per env step (``manager_eps_per="step"``, the default), like
-the workers' ε of Table 6.1 (before the first reward every option value is 0, so the greedy choice is
-uniform over the region's options and exploration does not depend on ε until a reward has been seen).
+the workers' ε of Table 6.1 (before the first reward every option value is 0, so the greedy choice is the
+tie-break: uniform over the region's options with random ties, the thesis' random walk over options; toward the
+least-visited region with "visits", the default, which found NineRooms3's goal where the random walk did not).
 """
 from __future__ import annotations
 
