@@ -113,8 +113,8 @@ class MinTime(Objective):
     t_kj = least steps from source observation s_k until the model's search enters the box of
     half-width ``min_time_box`` steps around s_j, p = ``min_time_power`` (0.5). Head: max-mean (the
     dynamics are one-way). ``--head iqe --dim 256 --hidden 256`` fits these targets better (MountainCar
-    DDQN data 0.946 vs 0.880) and plans better (Plan-Dist 20 / 20 vs 19 / 20) but about 7x slower,
-    ``madrep/train/README_API.md``.
+    DDQN data 0.948 vs 0.883 over 400 x 400 observations) and plans better (Plan-Dist 20 / 20 vs
+    19 / 20) but about 7x slower, ``madrep/train/README_API.md``.
     """
 
     name = "min-time"
