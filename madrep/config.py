@@ -19,15 +19,15 @@ from madrep.errors import BadInput
 
 
 def option(default: Any, help: str, *, flag: str | None = None, cli: bool = True, minimum: float | None = None,
-           below: float | None = None, choices: Any = None) -> Any:
+           below: float | None = None, maximum: float | None = None, choices: Any = None) -> Any:
     """A config field: its default, its help (the field's docstring) and how the CLI shows it.
 
     ``flag``: the option's name on the command line (default ``--field-name``); ``cli=False``:
-    not a command-line option; ``minimum``: smallest valid value, ``below``: values must be smaller
-    (both checked by :func:`check_config`);
+    not a command-line option; ``minimum``: smallest valid value, ``below``: values must be smaller,
+    ``maximum``: largest valid value (all checked by :func:`check_config`);
     ``choices``: valid values (a sequence, or a zero-argument callable returning one).
     """
-    meta = {"help": help, "flag": flag, "cli": cli, "minimum": minimum, "below": below, "choices": choices}
+    meta = {"help": help, "flag": flag, "cli": cli, "minimum": minimum, "below": below, "maximum": maximum, "choices": choices}
     if isinstance(default, (list, dict)):
         return field(default_factory=lambda d=default: type(d)(d), metadata=meta)
     return field(default=default, metadata=meta)
@@ -74,8 +74,8 @@ def flag_of(f: dataclasses.Field) -> str:
 
 
 def check_config(config: Any) -> None:
-    """BadInput (one line naming the option) for a value below its ``minimum``, outside its
-    ``choices``, or a float that is not finite."""
+    """BadInput (one line naming the option) for a value below its ``minimum``, not below its ``below``,
+    above its ``maximum``, outside its ``choices``, or a float that is not finite."""
     for f in dataclasses.fields(config):
         v, name = getattr(config, f.name), flag_of(f)
         if isinstance(v, float) and not math.isfinite(v):
@@ -89,6 +89,9 @@ def check_config(config: Any) -> None:
         hi = f.metadata.get("below")
         if hi is not None and number and v >= hi:
             raise BadInput(f"{name}: must be below {hi:g}, got {v}")
+        top = f.metadata.get("maximum")
+        if top is not None and number and v > top:
+            raise BadInput(f"{name}: must be at most {top:g}, got {v}")
         choices = f.metadata.get("choices")
         if choices is not None:
             allowed = list(choices() if callable(choices) else choices)

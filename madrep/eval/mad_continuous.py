@@ -57,7 +57,7 @@ def evaluate_continuous(emb: Any, env_id: str, env_kwargs: dict[str, Any] | None
                         dataset: Any | None = None) -> dict[str, Any]:
     """Learned / Euclidean / reference metrics of ``emb`` against a continuous world's truth (flat dict).
 
-    ``config`` is a :class:`madrep.eval.mad.MadEvalConfig` (its ``at``, ``reference`` and ``seed``)."""
+    ``config`` is a :class:`madrep.eval.mad.MadEvalConfig` (its ``at``, ``reference``, ``seed`` and grid sizes)."""
     from madrep.config import check_config
     from madrep.eval.mad import MadEvalConfig
 

@@ -125,8 +125,6 @@ class MinTime(Objective):
         if not ds.discrete_actions or ds.actions.ndim != 1:
             raise BadInput(f"{ds.source or 'dataset'}: --objective min-time needs one discrete action per step "
                            f"(this dataset's actions are {ds.actions.dtype} of shape {ds.actions.shape[1:]})")
-        if c.min_time_spread > 1:
-            raise BadInput(f"--min-time-spread: a fraction of the sources, at most 1 (got {c.min_time_spread})")
         if int(np.prod(ds.obs_shape)) > MAX_DIM:
             raise BadInput(f"{ds.source or 'dataset'}: --objective min-time searches a grid over the observation: at most "
                            f"{MAX_DIM} coordinates, this one has {int(np.prod(ds.obs_shape))}")
