@@ -348,3 +348,26 @@ def test_min_time_spread_sample_covers_the_corners():
     assert set(range(5000, 5004)) <= set(s.tolist())  # every corner point is among the farthest-point half
     assert not set(range(5000, 5004)) <= set(plain.tolist())
     assert np.array_equal(s, spread_sample(x, 64, np.random.default_rng(3), 0.5))  # seeded
+
+
+def test_min_time_spread_is_a_fraction():
+    """--min-time-spread above 1 is refused by the config check (an inclusive maximum), before any run exists."""
+    from madrep.config import check_config
+    from madrep.errors import BadInput
+
+    check_config(EmbeddingConfig(min_time_spread=1.0))
+    with pytest.raises(BadInput, match=r"--min-time-spread: must be at most 1, got 1.5"):
+        check_config(EmbeddingConfig(min_time_spread=1.5))
+
+
+def test_mountaincar_truth_refuses_states_of_another_world():
+    """Observations outside MountainCar's (position, velocity) box (a point-maze dataset, say) are refused in one
+    line instead of failing inside the search (a goal there has no cell to enter)."""
+    from madrep.envs.truth import MountainCarTruth
+    from madrep.errors import BadInput
+
+    ok = np.array([[-0.5, 0.0], [0.2, 0.01]])
+    with pytest.raises(BadInput, match=r"goal observation \[9.4, 15.7\] is not a \(position, velocity\)"):
+        MountainCarTruth().matrix(ok, np.array([[9.4, 15.7]]))
+    with pytest.raises(BadInput, match="source observation"):
+        MountainCarTruth().matrix(np.zeros((2, 3)), ok)

@@ -26,8 +26,14 @@ class MountainCarTruth:
         self.info: dict[str, Any] = {}
 
     def matrix(self, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
-        from madrep.envs.mountaincar_truth import converged_truth
+        from madrep.envs.mountaincar_truth import HIGH, LOW, converged_truth
 
+        for name, a in (("source", src), ("goal", dst)):  # a goal outside the box has no cell for the search to enter
+            a = np.asarray(a, np.float64).reshape(len(a), -1)
+            bad = np.ones(len(a), bool) if a.shape[1] != 2 else np.any((a < LOW - 1e-6) | (a > HIGH + 1e-6), axis=1)
+            if bad.any():
+                raise BadInput(f"MountainCar-v0: {name} observation {np.round(a[bad][0], 4).tolist()} is not a (position, velocity) "
+                               "in [-1.2, 0.6] x [-0.07, 0.07]: is --dataset a MountainCar dataset?")
         d, self.info = converged_truth(src, dst, refine=self.refine, tol=self.tol)
         return d
 
