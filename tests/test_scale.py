@@ -196,3 +196,11 @@ def test_memory_mapped_training_matches_in_memory(tmp_path, data, monkeypatch):
     finally:
         del os.environ["MADREP_MMAP"]
     shutil.rmtree(tmp_path / "m")
+
+
+def test_rank_seeds_never_collide_across_seeds_and_ranks():
+    from madrep.train.distributed import Dist, rank_seed
+
+    assert rank_seed(7, Dist()) == 7  # one process: the seed itself
+    seeds = {rank_seed(s, Dist(rank=r, world_size=4)) for s in range(50) for r in range(4)}
+    assert len(seeds) == 200  # the old seed * 1000 + rank gave seed 0 rank 1 the stream of seed 1 rank 0

@@ -77,6 +77,12 @@ def start(dist: Dist, device: torch.device) -> None:
         torch.distributed.init_process_group(backend=backend, rank=dist.rank, world_size=dist.world_size)
 
 
+def rank_seed(seed: int, dist: Dist) -> int:
+    """The torch seed of this rank: ``seed`` itself on rank 0 (so a one-process run is unchanged),
+    else drawn from (seed, r), so no two (seed, rank) pairs share a stream."""
+    return int(seed) if dist.rank == 0 else int(np.random.default_rng([int(seed), dist.rank]).integers(1 << 62))
+
+
 def rank_stream(rng: np.random.Generator, seed: int, dist: Dist, step: int = 0) -> None:
     """Give rank r > 0 its own sample stream, in place (``rng`` is shared by the samplers): seeded
     by (seed, r), or (seed, r, step) when resuming at ``step`` without a saved state for rank r."""

@@ -107,7 +107,7 @@ def train_dynamics(dataset: Dataset, out: str | os.PathLike, config: DynamicsCon
     ddp = distributed.wrap(model, dist, device)
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     train_steps_t = torch.as_tensor(train_steps)
-    gen = torch.Generator().manual_seed(int(cfg.seed) if dist.rank == 0 else int(cfg.seed) * 1000 + dist.rank)  # each rank its own stream
+    gen = torch.Generator().manual_seed(distributed.rank_seed(cfg.seed, dist))  # each rank its own stream
     from tqdm import tqdm
 
     bar = tqdm(range(1, cfg.steps + 1), desc="train-dynamics", disable=not progress or not dist.is_main, leave=False)
