@@ -371,3 +371,21 @@ def test_mountaincar_truth_refuses_states_of_another_world():
         MountainCarTruth().matrix(ok, np.array([[9.4, 15.7]]))
     with pytest.raises(BadInput, match="source observation"):
         MountainCarTruth().matrix(np.zeros((2, 3)), ok)
+
+
+def test_gymnasium_robotics_mazes_leave_no_xml_in_the_temporary_directory(tmp_path, monkeypatch):
+    """gymnasium-robotics writes /tmp/ant_maze<time>.xml per maze env and keeps it; madrep's makers build in a private folder."""
+    import tempfile
+
+    from madrep.collect.pointmaze import make_point_maze
+    from madrep.envs import make_env
+    from madrep.envs.goal_tasks import import_robotics
+
+    import_robotics("envs.maze.point_maze", "PointMazeEnv")  # registers PointMaze_*-v3
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    envs = [make_env("PointMaze_Medium-v3"), make_point_maze("medium")]
+    for env in envs:
+        obs, _ = env.reset(seed=0)
+        env.step(np.zeros(2, np.float32))
+    assert list(tmp_path.iterdir()) == [] and tempfile.tempdir == str(tmp_path)
+    assert envs[0].observation_space["observation"].shape == (4,)

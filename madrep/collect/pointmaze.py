@@ -18,6 +18,7 @@ import numpy as np
 from madrep.data.dataset import Dataset
 from madrep.envs.pointmaze import as_maze_map, bfs_next_cell, cell_maze
 from madrep.errors import BadInput
+from madrep.tempfiles import private_tempdir
 
 POLICIES = ("navigate", "random")
 
@@ -27,7 +28,8 @@ def make_point_maze(maze: Any, seed: int | None = None, **kwargs: Any):
     from madrep.envs.goal_tasks import import_robotics
 
     PointMazeEnv = import_robotics("envs.maze.point_maze", "PointMazeEnv")
-    return PointMazeEnv(maze_map=as_maze_map(maze), continuing_task=True, reset_target=False, **kwargs)
+    with private_tempdir():  # gymnasium-robotics leaves /tmp/ant_maze<time>.xml per env otherwise
+        return PointMazeEnv(maze_map=as_maze_map(maze), continuing_task=True, reset_target=False, **kwargs)
 
 
 def collect_point_maze(maze: Any, policy: str, episodes: int, steps: int, *, seed: int = 0, noise: float = 0.5,

@@ -176,8 +176,11 @@ def _env_spec(env_id: str | None, env_kwargs: dict):
 def _env_spaces(spec) -> tuple[Any, Any]:
     import gymnasium as gym
 
+    from madrep.tempfiles import private_tempdir
+
     try:
-        env = gym.make(spec)
+        with private_tempdir():
+            env = gym.make(spec)
     except Exception:
         return None, None
     try:

@@ -18,6 +18,7 @@ import gymnasium as gym
 import numpy as np
 
 from madrep.errors import BadInput
+from madrep.tempfiles import private_tempdir
 
 from .continuous import CONTINUOUS_WORLDS
 from .goal_tasks import GOAL_TASKS
@@ -97,7 +98,8 @@ def make(env_id: str, **kwargs: Any) -> gym.Env:
     register_envs()
     fid = full_id(env_id)
     try:
-        return gym.make(fid, **kwargs)
+        with private_tempdir():  # some envs wrap gymnasium-robotics mazes, which leave an XML per env
+            return gym.make(fid, **kwargs)
     except TypeError as e:
         if "keyword argument" not in str(e):
             raise
@@ -124,7 +126,8 @@ def make_env(env_id: str, env_kwargs: dict | None = None, max_steps: int | None 
     except gym.error.Error as e:
         raise BadInput(f"--env: unknown environment {env_id!r} ({str(e).splitlines()[0]})") from None
     try:
-        return gym.make(spec, max_episode_steps=max_steps, **kwargs)
+        with private_tempdir():  # gymnasium-robotics' mazes leave /tmp/ant_maze<time>.xml per env otherwise
+            return gym.make(spec, max_episode_steps=max_steps, **kwargs)
     except TypeError as e:
         raise BadInput(f"--env-kwargs: bad keyword argument for env {env_id!r}: {e}") from None
 

@@ -20,6 +20,7 @@ import gymnasium as gym
 import numpy as np
 
 from madrep.errors import BadInput
+from madrep.tempfiles import private_tempdir
 
 from .pointmaze import LARGE_MAZE, MEDIUM_MAZE
 
@@ -145,21 +146,12 @@ class OGBenchGoalEnv(gym.Wrapper):
 
 
 def make_ogbench_env(maze: str) -> gym.Env:
-    """OGBench's own ``pointmaze-MAZE-v0``, leaving no file behind.
-
-    OGBench's ``MazeEnv`` writes its maze XML with ``tempfile.mkstemp`` and never deletes it (one file in
-    /tmp per env). Built here with the temporary directory pointed at a private folder, removed once
-    MuJoCo has read the model."""
-    import tempfile
-
+    """OGBench's own ``pointmaze-MAZE-v0``, leaving no file behind (its maze XML goes to a private
+    folder, :func:`madrep.tempfiles.private_tempdir`)."""
     import ogbench.locomaze  # noqa: F401  (registers pointmaze-*-v0)
 
-    with tempfile.TemporaryDirectory(prefix="madrep-ogbench-") as private:
-        before, tempfile.tempdir = tempfile.tempdir, private
-        try:
-            return gym.make(f"pointmaze-{maze}-v0")
-        finally:
-            tempfile.tempdir = before
+    with private_tempdir():
+        return gym.make(f"pointmaze-{maze}-v0")
 
 
 def make_task_env(env_id: str, task_id: int) -> gym.Env:
