@@ -270,7 +270,9 @@ def test_min_time_learns_mountaincar_from_random_starts(tmp_path):
                                                                  graph_max_entries=48 * 3000), progress=False)
     s = json.loads((run.path / "summary.json").read_text())
     assert s["objective"] == "min-time" and s["head"] == "maxmean"
-    assert (s["min_time"]["sources"], s["min_time"]["columns"]) == (48, 3000)
+    mt = s["min_time"]
+    assert (mt["sources"] + mt["dead_sources"], mt["goals"] + mt["dead_goals"], mt["columns"]) == (48, 48, 3000)
+    assert mt["sources"] >= 40 and mt["goals"] >= 40  # searches that die at once are dropped, the rest kept
     info = json.loads((run.path / "config.json").read_text())
     assert "min_time" in json.dumps(info)
     emb = madrep.load_embedding(run.path)
@@ -389,3 +391,14 @@ def test_gymnasium_robotics_mazes_leave_no_xml_in_the_temporary_directory(tmp_pa
         env.step(np.zeros(2, np.float32))
     assert list(tmp_path.iterdir()) == [] and tempfile.tempdir == str(tmp_path)
     assert envs[0].observation_space["observation"].shape == (4,)
+
+
+
+def test_min_time_drops_searches_that_die_at_once():
+    """A source whose search enters under half the columns (its step model left the searched cells at the
+    start) would teach "no path" from a state that has one: such rows are dropped."""
+    from madrep.train.min_time import UNREACHED, live_rows
+
+    u = UNREACHED
+    table = np.array([[3, 5, u, 7], [u, u, u, 0], [u, u, 4, 9], [1, 2, 3, 4]], np.uint16)
+    assert live_rows(table).tolist() == [True, False, True, True]

@@ -103,3 +103,31 @@ def test_iqe_head_union_lengths_and_quasimetric():
     assert (head(a, b) - head(b, a)).abs().mean() > 0.1  # asymmetric
     with pytest.raises(ValueError, match="not divisible"):
         IQEHead(10, components=3)
+
+
+def test_monotone_iqe_head_is_iqe_at_start_increasing_and_rescales_with_the_encoder():
+    """iqe-mono: d = u h(IQE / u), h piecewise linear with positive slopes; identity when created."""
+    from madrep.models.heads import IQEHead, MonotoneIQEHead
+
+    g = torch.Generator().manual_seed(3)
+    x, y = 20 * torch.randn(256, 32, generator=g), 20 * torch.randn(256, 32, generator=g)
+    h = MonotoneIQEHead(32, components=2, alpha=0.5)
+    with torch.no_grad():
+        iqe = IQEHead(32, components=2, alpha=0.5)(x, y)
+        assert torch.allclose(h(x, y), iqe, rtol=1e-5, atol=1e-4) and h(x, x).abs().max() < 1e-6
+        h.phi.copy_(torch.tensor([-2.0, 1.0, 3.0] * 4 + [0.0]))  # slopes softplus(phi): 0.127, 1.313, 3.049, ...
+        d = h(x, y)
+        order = torch.argsort(iqe)
+        assert torch.all(torch.diff(d[order]) >= -1e-4)  # increasing in the IQE distance
+        iqe_of = h.iqe
+        class Fixed(torch.nn.Module):
+            def forward(self, zs, zg):
+                return torch.tensor([4.0, 12.0, 200.0])  # one IQE distance per segment kind
+
+        h.iqe = Fixed()
+        # 4 in the first segment; 12 = 8 at slope 0.1269 + 4 at 1.3133; 200 = 8 per segment to 96, then 104 at slope ln 2
+        hand = [4 * 0.1269, 8 * 0.1269 + 4 * 1.3133, 8 * 4 * (0.1269 + 1.3133 + 3.0486) + 104 * 0.6931]
+        assert torch.allclose(h(x[:3], y[:3]), torch.tensor(hand), rtol=1e-3)
+        h.iqe = iqe_of
+        h.rescale(2.5)  # the encoder's output was multiplied by 2.5
+        assert torch.allclose(h(2.5 * x, 2.5 * y), 2.5 * d, rtol=1e-4, atol=1e-3)

@@ -1,7 +1,8 @@
 """Distance heads d(z_s, z_g) on embeddings: norms, Wide Norms, the max-mean and interval quasimetrics.
 
-Every head satisfies d(z, z) = 0 and the triangle inequality d(x, z) <= d(x, y) + d(y, z) by
-construction, so a learned embedding only has to get the *values* right (thesis §7.1.2-7.1.3).
+Every head satisfies d(z, z) = 0 and, except ``iqe-mono``, the triangle inequality
+d(x, z) <= d(x, y) + d(y, z) by construction, so a learned embedding only has to get the *values*
+right (thesis §7.1.2-7.1.3).
 ``forward(zs, zg)`` is the *directed* estimate of the MAD from s to g.
 """
 from __future__ import annotations
@@ -124,6 +125,39 @@ class IQEHead(nn.Module):
         return maxmean(interval_union_length(x.reshape(shape), y.reshape(shape)), self.alpha)
 
 
+class MonotoneIQEHead(nn.Module):
+    """IQE followed by a learned increasing map h: d(x, y) = u h(IQE(x, y) / u), h(0) = 0.
+
+    h is piecewise linear with knots every ``width`` units of the training scale and slopes
+    softplus(φ_k) > 0 (identity at the start), u the output unit (1 while training; ``rescale(k)``
+    sets it with the encoder, so distances come out in steps). d keeps d(x, x) = 0, d >= 0 and the
+    ranking of the IQE distances, but not the triangle inequality where h is convex: it is for MADs
+    that are not quasimetrics, such as MountainCar's time to enter a goal box, where a quasimetric
+    pulls long times down through shortcut intermediate states (``madrep/train/README_API.md``).
+    The knots (0, 8, ..., 96, then one open slope) cover the [0, 100] scale the min-time and
+    stitching objectives train at.
+    """
+
+    symmetric = False
+    KNOTS, WIDTH = 12, 8.0
+
+    def __init__(self, dim: int, components: int, alpha: float = 0.5) -> None:
+        super().__init__()
+        self.iqe = IQEHead(dim, components, alpha)
+        self.register_buffer("knots", torch.arange(self.KNOTS + 1, dtype=torch.float32) * self.WIDTH)
+        self.register_buffer("unit", torch.ones(()))
+        self.phi = nn.Parameter(torch.full((self.KNOTS + 1,), float(torch.log(torch.expm1(torch.ones(()))))))
+
+    def forward(self, zs: torch.Tensor, zg: torch.Tensor) -> torch.Tensor:
+        seg = (self.iqe(zs, zg)[..., None] / self.unit - self.knots).clamp_min(0.0)
+        seg = torch.cat([seg[..., :-1].clamp_max(self.WIDTH), seg[..., -1:]], -1)
+        return self.unit * (F.softplus(self.phi) * seg).sum(-1)
+
+    def rescale(self, k: float) -> None:
+        """The encoder's output was multiplied by ``k``: keep d = k h(IQE / k) in the new units."""
+        self.unit.mul_(k)
+
+
 def iqe_components(dim: int, groups: int) -> int:
     """IQE components: ``groups`` when it divides ``dim``, else components of 16 coordinates (QRL's size)."""
     if groups > 1 and dim % groups == 0:
@@ -139,12 +173,13 @@ HEAD_FACTORIES: dict[str, Callable[[int, int, float], nn.Module]] = {
     "widenorm": lambda dim, groups, alpha: WideNormHead(dim, asymmetric=True, alpha=alpha),
     "widenorm-sym": lambda dim, groups, alpha: WideNormHead(dim, asymmetric=False, alpha=alpha),
     "iqe": lambda dim, groups, alpha: IQEHead(dim, iqe_components(dim, groups), alpha=alpha),
+    "iqe-mono": lambda dim, groups, alpha: MonotoneIQEHead(dim, iqe_components(dim, groups), alpha=alpha),
 }
 HEADS = tuple(HEAD_FACTORIES)
 
 
 def make_head(name: str, dim: int, *, groups: int, alpha: float) -> nn.Module:
-    """Build a head by name: maxmean | l1 | l2 | widenorm (asymmetric) | widenorm-sym | iqe.
+    """Build a head by name: maxmean | l1 | l2 | widenorm (asymmetric) | widenorm-sym | iqe | iqe-mono.
 
     ``groups`` / ``alpha`` configure the max-mean quasimetric (and alpha the Wide Norm reduction);
     their defaults are ``EmbeddingConfig``'s.

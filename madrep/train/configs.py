@@ -60,12 +60,13 @@ class EmbeddingConfig:
                             "(eqs. 7.11, 7.12).", choices=lambda: _objective_names())
     head: str = option("", "Distance head: maxmean (asymmetric max-mean quasimetric) | l1 | l2 (symmetric norms) | widenorm "
                        "(asymmetric Wide Norm) | widenorm-sym | iqe (interval quasimetric, Wang & Isola 2022; --head-groups components, "
-                       "default 16 coordinates each). '': the objective's own (maxmean; l1 for td-regression and "
+                       "default 16 coordinates each) | iqe-mono (iqe through a learned increasing map: not a quasimetric; for box-tolerant "
+                       "MADs such as MountainCar's). '': the objective's own (maxmean; l1 for td-regression and "
                        "td-discounted; thesis-ch7-wide always uses widenorm).", choices=lambda: ("", *_heads()))
     dim: int = option(64, "Embedding dimension (thesis §8.2.2).", minimum=1)
     head_groups: int = option(0, "maxmean head: the embedding is split into this many max-mean groups, summed (0: the "
-                              "objective's own, 2 for graph, 1 otherwise); iqe head: its components (0: dim / 16).", minimum=0)
-    head_alpha: float = option(0.75, "maxmean / Wide Norm / iqe heads: alpha of the max-mean reduction.", minimum=0.0)
+                              "objective's own, 2 for graph, 1 otherwise); iqe / iqe-mono heads: their components (0: dim / 16).", minimum=0)
+    head_alpha: float = option(0.75, "maxmean / Wide Norm / iqe / iqe-mono heads: alpha of the max-mean reduction.", minimum=0.0)
     hidden: int = option(128, "Width of the MLP's hidden layers.", minimum=1)
     layers: int = option(2, "Number of hidden layers of the MLP.", minimum=1)
     bins: int = option(-1, "Radial-basis input bins per coordinate (-1: 32 for <= 4-D observations, 8 up to 16-D, none "

@@ -11,7 +11,9 @@ first time every cell is entered, and the least time over a goal's box is the ta
 model of the step taken back, searched from the boxes of sampled goal observations, gives the
 targets into them. Both are distilled into the embedding with the graph loss. The search only expands cells near the data (``min_time_support``
 steps from an observation) and not those nearer a terminal observation than any other, so it stays
-in the region the model was fitted on. Measurements: ``madrep/train/README_API.md``.
+in the region the model was fitted on. A search that dies at once (2-8 % of the MountainCar sources:
+the model steps out of those cells, next to a terminal state or the left wall) would teach "no path" from
+a state that has one; such rows are dropped. Measurements: ``madrep/train/README_API.md``.
 """
 from __future__ import annotations
 
@@ -31,6 +33,7 @@ from .objectives import Objective, PairModel, register, scale_encoder_output
 UNREACHED = np.iinfo(np.uint16).max  # target tables are uint16 steps; this marks "never reached"
 MAX_DIM = 4  # the search grid has (cells a side)^d cells
 TABLE_POINTS = 1 << 20  # most points the step model is tabulated on (256^2 in 2-D, 101^3 in 3-D)
+LIVE_SEARCH = 0.5  # a search that enters fewer than this share of the columns died at its start: its row is dropped
 
 
 def fit_step_model(x: np.ndarray, a: np.ndarray, dx: np.ndarray, n_actions: int, steps: int, seed: int,
@@ -105,6 +108,11 @@ class TabulatedStep:
         return x + out
 
 
+def live_rows(table: np.ndarray) -> np.ndarray:
+    """Rows of a (searches, columns) target table whose search entered at least ``LIVE_SEARCH`` of the columns."""
+    return (np.asarray(table) < UNREACHED).mean(1) >= LIVE_SEARCH
+
+
 @register
 class MinTime(Objective):
     """Regression to minimum-time distances of a learned step model (module docstring).
@@ -158,12 +166,20 @@ class MinTime(Objective):
         self.goals = spread_sample(x, k, self.rng, c.min_time_spread)
         box = self._box_starts(x[self.goals], low, cell, width)
         self.backward = self._search(*box, bwd, n_actions, low, cell, shape, alive, 1)
+        live_f, live_b = live_rows(self.forward), live_rows(self.backward)
+        if not live_f.any() or not live_b.any():
+            raise BadInput(f"{ds.source or 'dataset'}: --objective min-time: every search from the sampled "
+                           f"{'sources' if not live_f.any() else 'goals'} left the searched cells at once "
+                           f"(the step model does not stay near the data; try a larger --min-time-support)")
+        self.sources, self.forward = self.sources[live_f], self.forward[live_f]
+        self.goals, self.backward = self.goals[live_b], self.backward[live_b]
         reach = np.concatenate([self.forward[self.forward < UNREACHED], self.backward[self.backward < UNREACHED]])
         top = float(reach.max()) if len(reach) else 1.0
         self.target_scale = max(top / 100.0, 1e-6)
         self.d_far = (top + 1.0) / self.target_scale
         return {"min_time": {"cells": list(shape), "cell_steps": cell.tolist(), "alive_fraction": float(alive.mean()),
-                             "sources": int(k), "goals": int(k), "columns": int(n_cols), "largest": top,
+                             "sources": int(live_f.sum()), "goals": int(live_b.sum()), "dead_sources": int((~live_f).sum()),
+                             "dead_goals": int((~live_b).sum()), "columns": int(n_cols), "largest": top,
                              "reachable_fraction": float(np.mean(self.forward < UNREACHED))}, "target_scale": self.target_scale}
 
     def _search(self, starts: np.ndarray, search: np.ndarray | None, step: "TabulatedStep", n_actions: int, low: np.ndarray,
@@ -214,12 +230,13 @@ class MinTime(Objective):
     def loss(self, model: PairModel, batch: int, step: int) -> tuple[torch.Tensor, dict[str, float]]:
         """Half the pairs from a source s_k (forward targets), half to a goal g_k (backward targets)."""
         h = batch // 2
-        k, j = self.rng.integers(len(self.sources), size=batch), self.rng.integers(len(self.obs_cell), size=batch)
-        t = np.concatenate([self.forward[k[:h], j[:h]], self.backward[k[h:], j[h:]]]).astype(np.float32)
+        kf, kb = self.rng.integers(len(self.sources), size=h), self.rng.integers(len(self.goals), size=batch - h)
+        j = self.rng.integers(len(self.obs_cell), size=batch)
+        t = np.concatenate([self.forward[kf, j[:h]], self.backward[kb, j[h:]]]).astype(np.float32)
         t = model.tensor(np.where(t < UNREACHED, t / self.target_scale, np.inf))  # on the training device
         j = self.columns[j]
-        i = np.concatenate([self.sources[k[:h]], j[h:]])
-        g = np.concatenate([j[:h], self.goals[k[h:]]])
+        i = np.concatenate([self.sources[kf], j[h:]])
+        g = np.concatenate([j[:h], self.goals[kb]])
         return loss_graph(model.dist(i, g), t, self.d_far, self.config.min_time_power), {}
 
     def finalize(self, net: Any) -> None:

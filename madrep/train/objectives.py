@@ -165,10 +165,13 @@ class Objective:
 @torch.no_grad()
 def scale_encoder_output(net: Any, k: float) -> None:
     """Multiply the encoder's last linear layer by ``k`` (targets were divided by it while training), so
-    distances come out in steps: the max-mean, Lp and Wide Norm heads are positively homogeneous."""
+    distances come out in steps: the max-mean, IQE, Lp and Wide Norm heads are positively homogeneous;
+    a head that is not (``iqe-mono``) rescales itself too."""
     last = [m for m in net.encoder.modules() if isinstance(m, torch.nn.Linear)][-1]
     last.weight.mul_(k)
     last.bias.mul_(k)
+    if hasattr(net.head, "rescale"):
+        net.head.rescale(k)
 
 
 OBJECTIVES: dict[str, type[Objective]] = {}
