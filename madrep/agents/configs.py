@@ -74,9 +74,24 @@ class AgentConfig:
     tasks: str = option("NineRooms1-v0,NineRooms2-v0", "hrl-transfer: tasks solved before --env, in order; the SMDP and workers carry over, manager values reset per task.")
     task_steps: int = option(0, "hrl-transfer / --transfer: env steps on each earlier task (0: --steps).", minimum=0)
     # skill-smdp (§7.2, §7.4)
-    threshold: float = option(12.0, "skill-smdp: centroid threshold d_t (Algorithm 7.1) in learned-distance units (loss 7.11 on random-walk data "
-                              "overestimates MAD about 2x at mad_gamma 0.9: d_t 12 ~ 6 true steps on EmptyGridWorld).", minimum=0.0)
-    mad_updates: int = option(20, "skill-smdp: gradient steps of loss 7.11 on the growing dataset after every episode.", minimum=0)
+    threshold: float = option(6.0, "skill-smdp: centroid threshold d_t (Algorithm 7.1), in --threshold-unit units.", minimum=0.0)
+    threshold_unit: str = option("step", "skill-smdp: unit of --threshold: 'step' (the learned length of one step, the mean d_MAD(s_t, s_t+1) "
+                                 "over the dataset, re-measured after each retraining: loss 7.11 on random-walk data overestimates MAD, "
+                                 "about 2x at mad_gamma 0.9, and this calibrates d_t to it) or 'learned' (raw learned-distance units, the earlier "
+                                 "default, with --threshold 12).", choices=("step", "learned"))
+    refine: bool = option(True, "skill-smdp: Alg. 7.1's 'Refine C' after each retraining of d_MAD: visited states (in first-visit order) "
+                          "farther than d_t from every centroid under the retrained d_MAD join C.")
+    option_goal: str = option("centroid", "skill-smdp: where an option o_{c,c'} ends and what its reward (eq. 7.14) pays: 'region' (entering c''s region, "
+                              "the thesis) or 'centroid' (reaching the centroid state c' itself; eq. 7.14 with the centroid for its region).",
+                              choices=("region", "centroid"))
+    option_bins: int = option(32, "skill-smdp: radial-basis features per coordinate of (s, c) at the option network's input (as --input-bins "
+                              "for the workers); 0: the raw scaled coordinates (the earlier agent).", minimum=0)
+    train_every: int = option(100, "skill-smdp: env steps between training rounds (--mad-updates steps of d_MAD, Refine C, --option-updates "
+                              "steps of the options), each at the end of the episode in which they pass (1: after every episode, Alg. 7.1).", minimum=1)
+    option_updates: int = option(50, "skill-smdp: DDQN steps of the option network per training round (batch --option-batch); the earlier "
+                                 "agent took one step of --batch-size after every env step.", minimum=0)
+    option_batch: int = option(128, "skill-smdp: hindsight-relabelled transitions per DDQN step of the option network.", minimum=1)
+    mad_updates: int = option(20, "skill-smdp: gradient steps of loss 7.11 on the growing dataset per training round (--train-every).", minimum=0)
     mad_batch: int = option(128, "skill-smdp: pairs per MAD gradient step.", minimum=1)
     mad_gamma: float = option(0.9, "skill-smdp: gamma of the gamma^d_TD weight of loss 7.11 (0.9 keeps it closer to the shortest d_TD).", minimum=0.0, below=1.0 + 1e-9)
     # sil (Oh et al. 2018; Tables 5.1, 6.2)

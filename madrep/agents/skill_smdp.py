@@ -26,11 +26,11 @@ from torch import nn
 from madrep.agents.common import ObsScale, mlp, run_episode, seeded, soft_update
 from madrep.agents.ddqn import ddqn_target
 from madrep.agents.flat import greedy_random_ties
-from madrep.models.encoders import default_bins
-from madrep.models.madnet import build_mad_net
-from madrep.losses import loss_thesis_ch7
+from madrep.agents.online_mad import OnlineMAD
+from madrep.models.encoders import InputFeatures
 
 MAX_OPTIONS = 512
+MAX_CENTROIDS = 256
 
 
 def centroid_reward(next_region: np.ndarray, goal: np.ndarray) -> np.ndarray:
@@ -38,118 +38,120 @@ def centroid_reward(next_region: np.ndarray, goal: np.ndarray) -> np.ndarray:
     return np.where(np.asarray(next_region) == np.asarray(goal), 0.0, -1.0).astype(np.float32)
 
 
-class OnlineMAD:
-    """A Wide-Norm MAD network trained on the agent's growing trajectory dataset with loss 7.11."""
-
-    def __init__(self, obs_space: Any, capacity: int, cfg: Any, seed: int) -> None:
-        low, high = np.asarray(obs_space.low, np.float32).ravel(), np.asarray(obs_space.high, np.float32).ravel()
-        n = len(low)
-        stats = {"low": torch.as_tensor(low), "high": torch.as_tensor(high), "mean": torch.as_tensor((low + high) / 2),
-                 "std": torch.as_tensor(np.maximum((high - low) / 4, 1e-3))}
-        arch = {"obs_shape": [n], "encoder": "mlp", "dim": 16, "hidden": 64, "layers": 2, "bins": default_bins(n),
-                "head": "widenorm", "head_groups": 8, "head_alpha": 0.5}
-        with seeded(seed):
-            self.net = build_mad_net(arch, stats)
-        self.opt = torch.optim.Adam(self.net.parameters(), lr=1e-3, foreach=True)
-        self.obs = np.zeros((capacity, n), np.float32)
-        self.end = np.zeros(capacity, np.int64)  # index of the last observation of the episode holding each one
-        self.size, self.cfg, self.rng = 0, cfg, np.random.default_rng([seed, 11])
-
-    def add_episode(self, observations: np.ndarray) -> None:
-        k = min(len(observations), len(self.obs) - self.size)
-        self.obs[self.size : self.size + k] = observations[:k]
-        self.end[self.size : self.size + k] = self.size + k - 1
-        self.size += k
-
-    def train(self, updates: int) -> None:
-        """``updates`` Adam steps of loss 7.11: E[γ^{d_TD} (d − d_TD)²] + E[max(0, d(s, s') − 1)²]."""
-        anchors = np.flatnonzero(self.end[: self.size] > np.arange(self.size))
-        if len(anchors) == 0:
-            return
-        m, cfg = self.cfg.mad_batch, self.cfg
-        self.net.train()
-        for _ in range(updates):
-            i = anchors[self.rng.integers(len(anchors), size=m)]
-            k = 1 + (self.rng.random(m) * (self.end[i] - i)).astype(np.int64)
-            xs, xg, x1 = (torch.as_tensor(self.obs[j]) for j in (i, i + k, i + 1))
-            z = self.net.embed(torch.cat([xs, xg, x1]))
-            d = self.net.head(z[:m], z[m : 2 * m])
-            d1 = self.net.head(z[:m], z[2 * m :])
-            loss = loss_thesis_ch7(d, torch.as_tensor(k, dtype=torch.float32), d1, cfg.mad_gamma)
-            self.opt.zero_grad(set_to_none=True)
-            loss.backward()
-            self.opt.step()
-        self.net.eval()
-
-    @torch.no_grad()
-    def embed(self, obs: np.ndarray) -> torch.Tensor:
-        return self.net.embed(torch.as_tensor(np.asarray(obs, np.float32).reshape(-1, self.obs.shape[1])))
-
-    @torch.no_grad()
-    def from_centroids(self, zc: torch.Tensor, obs: np.ndarray) -> np.ndarray:
-        """D[c, s] = d_MAD(c, s) for centroid embeddings zc and observations ``obs``."""
-        return self.net.head(zc[:, None, :], self.embed(obs)[None, :, :]).numpy()
-
-
 class SkillSMDP:
-    """Online MAD, online centroids, centroid-conditioned DDQN options and SMDP Q-learning over A ∪ O."""
+    """Online MAD, online centroids, centroid-conditioned DDQN options and SMDP Q-learning over A ∪ O.
+
+    The world is tabular, so everything a step needs is a table lookup: d_MAD(c, s) and g(s, C) per
+    state id (recomputed for every visited state after each retraining of d_MAD, and for a new
+    state or a new centroid when it appears) and the options' greedy action per (state id, target
+    centroid) (recomputed after each training round of the option network).
+    """
 
     def __init__(self, env: Any, cfg: Any, seed: int) -> None:
         self.env, self.cfg = env, cfg
         self.n_actions = int(env.action_space.n)
         sp = env.observation_space
-        self.obs_dim = int(np.prod(sp.shape))
+        self.obs_dim, n_codes = int(np.prod(sp.shape)), int(env.n_codes)
         self.mad = OnlineMAD(sp, cfg.steps + cfg.steps // 2 + 1000, cfg, seed)
-        self.q = np.zeros((env.n_codes, self.n_actions + MAX_OPTIONS))
+        self.q = np.zeros((n_codes, self.n_actions + MAX_OPTIONS))
         self.rng = np.random.default_rng([seed, 13])
         self.eps = 1.0
         self.trained = False  # no centroid but the first before d_MAD has been trained once
+        self.unit = 1.0  # the learned length of one step (--threshold-unit step), re-measured after each retraining
         self.centroids: list[np.ndarray] = []
+        self.cent_code: list[int] = []  # state id of each centroid
+        # per state id: its observation, whether visited, d_MAD to each centroid, g(s, C), option actions per target
+        self.code_obs = np.zeros((n_codes, self.obs_dim), np.float32)
+        self.seen = np.zeros(n_codes, bool)
+        self.order: list[int] = []  # state ids in first-visit order (the order Refine C sweeps them)
+        self.dist = np.full((MAX_CENTROIDS, n_codes), np.inf)
+        self.dmin = np.full(n_codes, np.inf)
+        self.region_of = np.zeros(n_codes, np.int64)
+        self.pi = np.zeros((n_codes, MAX_CENTROIDS), np.int64)
+        self.z: torch.Tensor | None = None  # embeddings of the visited state ids (rows by code)
         self.zc: torch.Tensor | None = None
-        self.region_of: dict[int, int] = {}
         self.opt_src: list[int] = []
         self.opt_dst: list[int] = []
         self.pairs: dict[tuple[int, int], int] = {}
         self._avail: dict[int, np.ndarray] = {}
         with seeded(seed + 1):
-            net = nn.Sequential(ObsScale(np.tile(sp.low, 2), np.tile(sp.high, 2)), *mlp(2 * self.obs_dim, tuple(cfg.hidden), self.n_actions))
+            lo, hi = np.tile(np.ravel(sp.low), 2).astype(np.float32), np.tile(np.ravel(sp.high), 2).astype(np.float32)
+            scale = ObsScale(lo, hi)
+            first, n_in = scale, 2 * self.obs_dim
+            if cfg.option_bins > 1:  # radial-basis features of (s, c) over the observation box (the encoders' InputFeatures)
+                first = InputFeatures(torch.as_tensor(lo), torch.as_tensor(hi), scale.center, scale.scale, bins=cfg.option_bins)
+                n_in = first.out_dim
+            net = nn.Sequential(first, *mlp(n_in, tuple(cfg.hidden), self.n_actions))
         self.gq, self.gq_target = net, copy.deepcopy(net).requires_grad_(False)
         self.gq_opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, foreach=True)
         cap = cfg.buffer_size
-        self.b_obs = np.zeros((cap, self.obs_dim), np.float32)
-        self.b_next = np.zeros((cap, self.obs_dim), np.float32)
-        self.b_code = np.zeros(cap, np.int64)
-        self.b_act = np.zeros(cap, np.int64)
+        self.b_code, self.b_act, self.b_next = (np.zeros(cap, np.int64) for _ in range(3))
         self.b_size = self.b_pos = 0
+        self.option_runs = np.zeros(2, np.int64)  # options run to their end during learning, of which reached their target region
 
     @classmethod
     def create(cls, env: Any, cfg: Any, seed: int) -> "SkillSMDP":
         return cls(env, cfg, seed)
 
-    # ------------------------------------------------------------------ partition
+    # ------------------------------------------------------------------ partition (tables per state id)
+    @property
+    def threshold(self) -> float:
+        """d_t in the learned distance's units (``--threshold`` times the learned one-step length with --threshold-unit step)."""
+        return float(self.cfg.threshold) * (self.unit if self.cfg.threshold_unit == "step" else 1.0)
+
+    def _visit(self, code: int, obs: np.ndarray) -> None:
+        """A state id seen for the first time: its row of every table."""
+        self.seen[code] = True
+        self.order.append(code)
+        self.code_obs[code] = obs
+        z = self.mad.embed(obs)
+        self.z = z if self.z is None else torch.cat([self.z, z])
+        self._rows(np.array([code]), z)
+
+    def _rows(self, codes: np.ndarray, z: torch.Tensor) -> None:
+        n = len(self.centroids)
+        if n:
+            self.dist[:n, codes] = self.mad.distances(self.zc, z)
+            self.dmin[codes] = self.dist[:n, codes].min(0)
+            self.region_of[codes] = self.dist[:n, codes].argmin(0)  # eq. 7.13: the first nearest centroid
+            self.pi[codes, :n] = self._greedy_options(codes, np.arange(n))
+
     def _refresh(self) -> None:
-        self.zc = self.mad.embed(np.stack(self.centroids)) if self.centroids else None
-        self.region_of.clear()
+        """After retraining d_MAD: embeddings, distances and regions of every visited state; Refine C."""
+        codes = np.array(self.order)
+        self.z = self.mad.embed(self.code_obs[codes])
+        self.zc = self.mad.embed(np.stack(self.centroids))
+        if self.cfg.threshold_unit == "step":
+            self.unit = self.mad.one_step()
+        self._rows(codes, self.z)
+        if self.cfg.refine:  # Alg. 7.1 "Refine C": the visited states still farther than d_t from every centroid join C
+            while len(self.centroids) < MAX_CENTROIDS:
+                far = np.flatnonzero(self.dmin[codes] > self.threshold)
+                if len(far) == 0:
+                    break
+                self._add_centroid(int(codes[far[0]]))
 
-    def regions(self, codes: np.ndarray, obs: np.ndarray) -> np.ndarray:
-        """g(s, C) (eq. 7.13) of states given by code and observation, memoised per code."""
-        out = np.array([self.region_of.get(int(c), -1) for c in codes], dtype=np.int64)
-        miss = np.flatnonzero(out < 0)
-        if len(miss) and self.zc is not None:
-            out[miss] = np.argmin(self.mad.from_centroids(self.zc, obs[miss]), axis=0)
-            for c, r in zip(codes[miss], out[miss]):
-                self.region_of[int(c)] = int(r)
-        return np.maximum(out, 0)
+    def _add_centroid(self, code: int) -> None:
+        n = len(self.centroids)
+        self.centroids.append(self.code_obs[code].copy())
+        self.cent_code.append(code)
+        zc = self.mad.embed(self.code_obs[code])
+        self.zc = zc if self.zc is None else torch.cat([self.zc, zc])
+        codes = np.array(self.order)
+        d = self.mad.distances(zc, self.z)[0]
+        self.dist[n, codes] = d
+        self.region_of[codes] = np.where(d < self.dmin[codes], n, self.region_of[codes])
+        self.dmin[codes] = np.minimum(self.dmin[codes], d)
+        self.pi[codes, n] = self._greedy_options(codes, np.array([n]))[:, 0]
 
-    def region(self, code: int, obs: np.ndarray) -> int:
-        r = self.region_of.get(code)
-        return r if r is not None else int(self.regions(np.array([code]), obs[None])[0])
-
-    def maybe_centroid(self, obs: np.ndarray) -> None:
+    def maybe_centroid(self, code: int) -> None:
         """Algorithm 7.1: s joins C when d_MAD(c, s) > d_t for every centroid c (the first state always)."""
-        if not self.centroids or (self.zc is not None and self.trained and self.mad.from_centroids(self.zc, obs[None]).min() > self.cfg.threshold):
-            self.centroids.append(np.asarray(obs, np.float32).copy())
-            self._refresh()
+        if len(self.centroids) < MAX_CENTROIDS and (not self.centroids or (self.trained and self.dmin[code] > self.threshold)):
+            self._add_centroid(code)
+
+    def regions(self, codes: np.ndarray) -> np.ndarray:
+        """g(s, C) (eq. 7.13) of visited state ids."""
+        return self.region_of[np.asarray(codes)]
 
     def _link(self, c: int, c2: int) -> None:
         if (c, c2) not in self.pairs and len(self.opt_src) < MAX_OPTIONS:
@@ -167,39 +169,55 @@ class SkillSMDP:
         return cols
 
     # ------------------------------------------------------------------ options
-    def _store(self, obs: np.ndarray, a: int, obs2: np.ndarray, code2: int) -> None:
-        i = self.b_pos
-        self.b_obs[i], self.b_act[i], self.b_next[i], self.b_code[i] = obs, a, obs2, code2
-        self.b_pos = (i + 1) % len(self.b_obs)
-        self.b_size = min(self.b_size + 1, len(self.b_obs))
+    def reached(self, k: int, code: int, region: int) -> bool:
+        """Whether option k = o_{c,c'} has reached its goal: the region c' (§7.2.1, β(s) = 1 iff g(s, C) = c'), or
+        with ``--option-goal centroid`` the centroid state c' itself."""
+        c2 = self.opt_dst[k]
+        return code == self.cent_code[c2] if self.cfg.option_goal == "centroid" else region == c2
 
-    def train_options(self) -> None:
-        """One DDQN step of Q(s, c, ·) on hindsight-relabelled transitions (reward eq. 7.14)."""
+    @torch.no_grad()
+    def _greedy_options(self, codes: np.ndarray, targets: np.ndarray) -> np.ndarray:
+        """argmax_a Q(s, c, a) of the option network for every (state id, target centroid): (len(codes), len(targets))."""
+        cent = np.stack(self.centroids)[targets]
+        x = np.concatenate([np.repeat(self.code_obs[codes], len(targets), 0), np.tile(cent, (len(codes), 1))], 1)
+        return self.gq(torch.as_tensor(x)).argmax(1).numpy().reshape(len(codes), len(targets))
+
+    def train_options(self, updates: int) -> None:
+        """``updates`` DDQN steps of Q(s, c, ·) on hindsight-relabelled transitions (reward eq. 7.14), then
+        the option policies' table."""
         cfg, n = self.cfg, len(self.centroids)
         if self.b_size < cfg.learning_starts or n < 2:
             return
-        idx = self.rng.integers(self.b_size, size=cfg.batch_size)
-        reached = self.regions(self.b_code[idx], self.b_next[idx])
-        goal = np.where(self.rng.random(len(idx)) < 0.5, reached, self.rng.integers(n, size=len(idx)))
-        cent = np.stack(self.centroids)[goal]
-        r = torch.as_tensor(centroid_reward(reached, goal))
-        done = torch.as_tensor((reached == goal).astype(np.float32))
-        x = torch.as_tensor(np.concatenate([self.b_obs[idx], cent], 1))
-        x2 = torch.as_tensor(np.concatenate([self.b_next[idx], cent], 1))
-        q_all = self.gq(torch.cat([x, x2]))
-        with torch.no_grad():
-            y = ddqn_target(q_all[len(idx):], self.gq_target(x2), r, done, cfg.gamma)
-        q_sa = q_all[: len(idx)].gather(1, torch.as_tensor(self.b_act[idx])[:, None]).squeeze(1)
-        loss = torch.nn.functional.huber_loss(q_sa, y)
-        self.gq_opt.zero_grad(set_to_none=True)
-        loss.backward()
-        self.gq_opt.step()
-        soft_update(self.gq_target, self.gq, cfg.tau)
-
-    @torch.no_grad()
-    def option_action(self, obs: np.ndarray, target: int) -> int:
-        x = torch.as_tensor(np.concatenate([obs, self.centroids[target]])[None].astype(np.float32))
-        return int(self.gq(x).argmax(1)[0])
+        cent_all, cent_code = np.stack(self.centroids), np.asarray(self.cent_code)
+        which = np.full(len(self.seen), -1)
+        which[cent_code] = np.arange(n)  # the centroid a state id is, -1 for the others
+        hits = np.flatnonzero(which[self.b_next[: self.b_size]] >= 0) if cfg.option_goal == "centroid" else np.zeros(0, np.int64)
+        m = cfg.option_batch // 4 if len(hits) else 0
+        for _ in range(updates):
+            idx = self.rng.integers(self.b_size, size=cfg.option_batch)
+            idx[:m] = hits[self.rng.integers(len(hits), size=m)] if m else idx[:m]
+            code, code2 = self.b_code[idx], self.b_next[idx]
+            reached = self.region_of[code2]
+            if cfg.option_goal == "centroid":  # hindsight goal: the centroid s' is, else its region's; success only on c' itself
+                reached = np.where(which[code2] >= 0, which[code2], reached)
+            goal = np.where(self.rng.random(len(idx)) < 0.5, reached, self.rng.integers(n, size=len(idx)))
+            if cfg.option_goal == "centroid":
+                reached = np.where(code2 == cent_code[goal], goal, -1)
+            r = torch.as_tensor(centroid_reward(reached, goal))
+            done = torch.as_tensor((reached == goal).astype(np.float32))
+            x = torch.as_tensor(np.concatenate([self.code_obs[code], cent_all[goal]], 1))
+            x2 = torch.as_tensor(np.concatenate([self.code_obs[code2], cent_all[goal]], 1))
+            q_all = self.gq(torch.cat([x, x2]))
+            with torch.no_grad():
+                y = ddqn_target(q_all[len(idx):], self.gq_target(x2), r, done, cfg.gamma)
+            q_sa = q_all[: len(idx)].gather(1, torch.as_tensor(self.b_act[idx])[:, None]).squeeze(1)
+            loss = torch.nn.functional.huber_loss(q_sa, y)
+            self.gq_opt.zero_grad(set_to_none=True)
+            loss.backward()
+            self.gq_opt.step()
+            soft_update(self.gq_target, self.gq, cfg.tau)
+        codes = np.array(self.order)
+        self.pi[codes, :n] = self._greedy_options(codes, np.arange(n))
 
     # ------------------------------------------------------------------ SMDP Q-learning
     def _choose(self, code: int, region: int, greedy: bool) -> int:
@@ -211,28 +229,35 @@ class SkillSMDP:
     def _target(self, code: int, region: int) -> float:
         return float(self.q[code, self.available(region)].max())
 
-    def learn(self, env: Any, steps: int, on_episode: Any = None, *, seed: int = 0) -> None:
-        cfg, g, lr = self.cfg, self.cfg.q_gamma, self.cfg.q_lr
-        obs, info = env.reset(seed=seed)
+    def _observe(self, env: Any, obs: np.ndarray, info: dict) -> int:
         code = int(env.encode(info["state"]))
-        self.maybe_centroid(obs)
-        region = self.region(code, obs)
+        if not self.seen[code]:
+            self._visit(code, obs)
+        return code
+
+    def learn(self, env: Any, steps: int, on_episode: Any = None, *, seed: int = 0) -> None:
+        cfg, g, lr, na = self.cfg, self.cfg.q_gamma, self.cfg.q_lr, self.n_actions
+        obs, info = env.reset(seed=seed)
+        code = self._observe(env, obs, info)
+        self.maybe_centroid(code)
+        region = int(self.region_of[code])
         episode = [obs]
-        col, start, ret, disc, t_opt, ep_ret = None, None, 0.0, 1.0, 0, 0.0
+        col, start, ret, disc, t_opt, ep_ret, last = None, None, 0.0, 1.0, 0, 0.0, 0
         for step in range(1, steps + 1):
             if col is None:
                 col, start, ret, disc, t_opt = self._choose(code, region, False), code, 0.0, 1.0, 0
-            k = col - self.n_actions
-            a = col if k < 0 else self.option_action(obs, self.opt_dst[k])
+            k = col - na
+            a = col if k < 0 else int(self.pi[code, self.opt_dst[k]])
             obs2, r, term, trunc, info = env.step(a)
-            code2 = int(env.encode(info["state"]))
+            code2 = self._observe(env, obs2, info)
             episode.append(obs2)
-            self.maybe_centroid(obs2)
-            region2 = self.region(code2, obs2)
+            self.maybe_centroid(code2)
+            region2 = int(self.region_of[code2])
             if region2 != region:
                 self._link(region, region2)
-            self._store(obs, a, obs2, code2)
-            self.train_options()
+            i = self.b_pos
+            self.b_code[i], self.b_act[i], self.b_next[i] = code, a, code2
+            self.b_pos, self.b_size = (i + 1) % len(self.b_code), min(self.b_size + 1, len(self.b_code))
             boot = 0.0 if term else g * self._target(code2, region2)
             if k >= 0:  # intra-option update of the primitive action taken
                 self.q[code, a] += lr * (r + boot - self.q[code, a])
@@ -241,22 +266,26 @@ class SkillSMDP:
             t_opt += 1
             ep_ret += r
             self.eps = max(cfg.eps_min, self.eps * cfg.eps_decay)
-            ended = k < 0 or region2 == self.opt_dst[k] or t_opt >= cfg.option_steps or term or trunc
-            if ended:
+            if k < 0 or self.reached(k, code2, region2) or t_opt >= cfg.option_steps or term or trunc:
+                if k >= 0:
+                    self.option_runs += (1, self.reached(k, code2, region2))
                 cont = 0.0 if term else disc * self._target(code2, region2)
-                self.q[start, col] += lr * (ret + cont - self.q[start, col])
+                self.q[start, col] += lr * (ret + cont - self.q[start, col])  # SMDP update, γ^τ
                 col = None
             obs, code, region = obs2, code2, region2
             if term or trunc:
                 self.mad.add_episode(np.stack(episode))
-                self.mad.train(cfg.mad_updates)
-                self.trained = True
-                self._refresh()
+                if step - last >= cfg.train_every:  # Alg. 7.1: train d_MAD on D, refine C; then the options
+                    self.mad.train(cfg.mad_updates)
+                    self.trained = True
+                    self._refresh()
+                    self.train_options(cfg.option_updates)
+                    last = step
                 if on_episode is not None:
                     on_episode(step, ep_ret, len(episode) - 1)
                 obs, info = env.reset()
-                code = int(env.encode(info["state"]))
-                region = self.region(code, obs)
+                code = self._observe(env, obs, info)
+                region = int(self.region_of[code])
                 episode, col, ep_ret = [obs], None, 0.0
 
     def greedy_episode(self, env: Any, seed: int | None = None) -> tuple[float, int]:
@@ -265,14 +294,15 @@ class SkillSMDP:
         run: dict[str, int] = {}  # the running column, its option (< 0: a primitive action) and its steps
 
         def act(obs: np.ndarray, info: dict) -> int:
-            code = int(env.encode(info["state"]))
-            if run and (run["k"] < 0 or self.region(code, obs) == self.opt_dst[run["k"]] or run["t"] >= self.cfg.option_steps):
+            code = self._observe(env, obs, info)
+            region = int(self.region_of[code])
+            if run and (run["k"] < 0 or self.reached(run["k"], code, region) or run["t"] >= self.cfg.option_steps):
                 run.clear()
             if not run:
-                col = self._choose(code, self.region(code, obs), True)
+                col = self._choose(code, region, True)
                 run.update(col=col, k=col - self.n_actions, t=0)
             run["t"] += 1
-            return run["col"] if run["k"] < 0 else self.option_action(obs, self.opt_dst[run["k"]])
+            return run["col"] if run["k"] < 0 else int(self.pi[code, self.opt_dst[run["k"]]])
 
         return run_episode(env, act, seed)
 
