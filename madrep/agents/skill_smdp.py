@@ -16,15 +16,15 @@
 """
 from __future__ import annotations
 
-import copy
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
 import torch
 from torch import nn
 
-from madrep.agents.common import ObsScale, mlp, run_episode, seeded, soft_update
-from madrep.agents.ddqn import ddqn_target
+from madrep.agents.common import ObsScale, mlp, run_episode, seeded
+from madrep.agents.numpy_q import NumpyDDQN, NumpyMLP
 from madrep.agents.flat import greedy_random_ties
 from madrep.agents.online_mad import OnlineMAD
 from madrep.models.encoders import InputFeatures
@@ -36,6 +36,15 @@ MAX_CENTROIDS = 256
 def centroid_reward(next_region: np.ndarray, goal: np.ndarray) -> np.ndarray:
     """Eq. 7.14: r(s, a, s', c) = 0 if g(s', C) = c, −1 otherwise."""
     return np.where(np.asarray(next_region) == np.asarray(goal), 0.0, -1.0).astype(np.float32)
+
+
+def smdp_q_update(q: np.ndarray, s: int, col: int, ret: float, discount: float, v_next: float, lr: float) -> float:
+    """SMDP Q-learning (§7.2.1; Sutton, Precup & Singh 1999): Q(s, o) ← Q(s, o) + α [R + γ^τ max_b Q(s', b) − Q(s, o)],
+    R = Σ_{i<τ} γ^i r_i the option's discounted return, ``discount`` = γ^τ, ``v_next`` = max_b Q(s', b) (0 at a
+    terminal state); a primitive action is the τ = 1 case. Returns the TD error."""
+    td = ret + discount * v_next - q[s, col]
+    q[s, col] += lr * td
+    return float(td)
 
 
 class SkillSMDP:
@@ -74,16 +83,18 @@ class SkillSMDP:
         self.opt_dst: list[int] = []
         self.pairs: dict[tuple[int, int], int] = {}
         self._avail: dict[int, np.ndarray] = {}
-        with seeded(seed + 1):
-            lo, hi = np.tile(np.ravel(sp.low), 2).astype(np.float32), np.tile(np.ravel(sp.high), 2).astype(np.float32)
-            scale = ObsScale(lo, hi)
-            first, n_in = scale, 2 * self.obs_dim
-            if cfg.option_bins > 1:  # radial-basis features of (s, c) over the observation box (the encoders' InputFeatures)
-                first = InputFeatures(torch.as_tensor(lo), torch.as_tensor(hi), scale.center, scale.scale, bins=cfg.option_bins)
-                n_in = first.out_dim
-            net = nn.Sequential(first, *mlp(n_in, tuple(cfg.hidden), self.n_actions))
-        self.gq, self.gq_target = net, copy.deepcopy(net).requires_grad_(False)
-        self.gq_opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, foreach=True)
+        lo, hi = np.ravel(sp.low).astype(np.float32), np.ravel(sp.high).astype(np.float32)
+        scale = ObsScale(lo, hi)
+        self.features: nn.Module = scale  # fixed input map of one observation; the option network sees features(s) ++ features(c)
+        if cfg.option_bins > 1:  # radial-basis features over the observation box (the encoders' InputFeatures)
+            self.features = InputFeatures(torch.as_tensor(lo), torch.as_tensor(hi), scale.center, scale.scale, bins=cfg.option_bins)
+        n_feat = int(self.features(torch.zeros(1, self.obs_dim)).shape[1])
+        self.code_feat = np.zeros((n_codes, n_feat), np.float32)  # features per state id, computed once at the first visit
+        with seeded(seed + 1):  # torch's initialisation, then the numpy DDQN (the same update without torch's per-op overhead)
+            layers = [m for m in mlp(2 * n_feat, tuple(cfg.hidden), self.n_actions) if isinstance(m, nn.Linear)]
+        weights = [(m.weight.detach().numpy().T.copy(), m.bias.detach().numpy().copy()) for m in layers]
+        ddqn_cfg = SimpleNamespace(gamma=cfg.gamma, lr=cfg.lr, tau=cfg.tau, huber_delta=1.0, max_grad_norm=0.0, target_update_interval=1)
+        self.gq = NumpyDDQN(NumpyMLP(weights, np.zeros(2 * n_feat), np.ones(2 * n_feat)), ddqn_cfg, self.n_actions, self.rng)
         cap = cfg.buffer_size
         self.b_code, self.b_act, self.b_next = (np.zeros(cap, np.int64) for _ in range(3))
         self.b_size = self.b_pos = 0
@@ -104,6 +115,8 @@ class SkillSMDP:
         self.seen[code] = True
         self.order.append(code)
         self.code_obs[code] = obs
+        with torch.no_grad():
+            self.code_feat[code] = self.features(torch.as_tensor(np.asarray(obs, np.float32).reshape(1, -1)))[0].numpy()
         z = self.mad.embed(obs)
         self.z = z if self.z is None else torch.cat([self.z, z])
         self._rows(np.array([code]), z)
@@ -175,12 +188,14 @@ class SkillSMDP:
         c2 = self.opt_dst[k]
         return code == self.cent_code[c2] if self.cfg.option_goal == "centroid" else region == c2
 
-    @torch.no_grad()
     def _greedy_options(self, codes: np.ndarray, targets: np.ndarray) -> np.ndarray:
         """argmax_a Q(s, c, a) of the option network for every (state id, target centroid): (len(codes), len(targets))."""
-        cent = np.stack(self.centroids)[targets]
-        x = np.concatenate([np.repeat(self.code_obs[codes], len(targets), 0), np.tile(cent, (len(codes), 1))], 1)
-        return self.gq(torch.as_tensor(x)).argmax(1).numpy().reshape(len(codes), len(targets))
+        goal = np.tile(np.asarray(targets), len(codes))
+        return self.gq.q_values(self.option_input(np.repeat(codes, len(targets)), goal)).argmax(1).reshape(len(codes), len(targets))
+
+    def option_input(self, codes: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        """The option network's input for states ``codes`` and target centroids ``goal``: features(s) ++ features(c)."""
+        return np.concatenate([self.code_feat[codes], self.code_feat[np.asarray(self.cent_code)[goal]]], 1)
 
     def train_options(self, updates: int) -> None:
         """``updates`` DDQN steps of Q(s, c, ·) on hindsight-relabelled transitions (reward eq. 7.14), then
@@ -188,7 +203,7 @@ class SkillSMDP:
         cfg, n = self.cfg, len(self.centroids)
         if self.b_size < cfg.learning_starts or n < 2:
             return
-        cent_all, cent_code = np.stack(self.centroids), np.asarray(self.cent_code)
+        cent_code = np.asarray(self.cent_code)
         which = np.full(len(self.seen), -1)
         which[cent_code] = np.arange(n)  # the centroid a state id is, -1 for the others
         hits = np.flatnonzero(which[self.b_next[: self.b_size]] >= 0) if cfg.option_goal == "centroid" else np.zeros(0, np.int64)
@@ -203,19 +218,8 @@ class SkillSMDP:
             goal = np.where(self.rng.random(len(idx)) < 0.5, reached, self.rng.integers(n, size=len(idx)))
             if cfg.option_goal == "centroid":
                 reached = np.where(code2 == cent_code[goal], goal, -1)
-            r = torch.as_tensor(centroid_reward(reached, goal))
-            done = torch.as_tensor((reached == goal).astype(np.float32))
-            x = torch.as_tensor(np.concatenate([self.code_obs[code], cent_all[goal]], 1))
-            x2 = torch.as_tensor(np.concatenate([self.code_obs[code2], cent_all[goal]], 1))
-            q_all = self.gq(torch.cat([x, x2]))
-            with torch.no_grad():
-                y = ddqn_target(q_all[len(idx):], self.gq_target(x2), r, done, cfg.gamma)
-            q_sa = q_all[: len(idx)].gather(1, torch.as_tensor(self.b_act[idx])[:, None]).squeeze(1)
-            loss = torch.nn.functional.huber_loss(q_sa, y)
-            self.gq_opt.zero_grad(set_to_none=True)
-            loss.backward()
-            self.gq_opt.step()
-            soft_update(self.gq_target, self.gq, cfg.tau)
+            self.gq.update({"obs": self.option_input(code, goal), "next_obs": self.option_input(code2, goal), "actions": self.b_act[idx],
+                            "rewards": centroid_reward(reached, goal), "terminated": (reached == goal).astype(np.float32)})
         codes = np.array(self.order)
         self.pi[codes, :n] = self._greedy_options(codes, np.arange(n))
 
@@ -258,9 +262,9 @@ class SkillSMDP:
             i = self.b_pos
             self.b_code[i], self.b_act[i], self.b_next[i] = code, a, code2
             self.b_pos, self.b_size = (i + 1) % len(self.b_code), min(self.b_size + 1, len(self.b_code))
-            boot = 0.0 if term else g * self._target(code2, region2)
+            v2 = 0.0 if term else self._target(code2, region2)
             if k >= 0:  # intra-option update of the primitive action taken
-                self.q[code, a] += lr * (r + boot - self.q[code, a])
+                smdp_q_update(self.q, code, a, r, g, v2, lr)
             ret += disc * r
             disc *= g
             t_opt += 1
@@ -269,8 +273,7 @@ class SkillSMDP:
             if k < 0 or self.reached(k, code2, region2) or t_opt >= cfg.option_steps or term or trunc:
                 if k >= 0:
                     self.option_runs += (1, self.reached(k, code2, region2))
-                cont = 0.0 if term else disc * self._target(code2, region2)
-                self.q[start, col] += lr * (ret + cont - self.q[start, col])  # SMDP update, γ^τ
+                smdp_q_update(self.q, start, col, ret, disc, v2, lr)  # disc = γ^τ
                 col = None
             obs, code, region = obs2, code2, region2
             if term or trunc:

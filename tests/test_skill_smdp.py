@@ -1,0 +1,101 @@
+"""Skill-SMDP (thesis ch. 7): the tables per state id, Refine C, the calibrated threshold, option goals,
+training rounds, the SMDP update, reproducibility."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from madrep.agents.configs import AgentConfig
+
+
+def _agent(steps: int = 600, env_id: str = "KeyDoorGridWorld-v0", **kw):
+    from madrep.agents.skill_smdp import SkillSMDP
+    from madrep.runs import set_threads
+    from madrep.train.agent import make_world
+
+    set_threads(1)
+    cfg = AgentConfig(agent="skill-smdp", steps=steps, seed=0, learning_starts=50, option_updates=5, **kw)
+    env = make_world(env_id)
+    ag = SkillSMDP.create(env, cfg, 0)
+    episodes: list[tuple[int, float, int]] = []
+    ag.learn(env, steps, lambda s, r, n: episodes.append((s, r, n)), seed=0)
+    return ag, cfg, episodes
+
+
+def test_smdp_q_update_by_hand():
+    from madrep.agents.skill_smdp import smdp_q_update
+
+    q = np.zeros((2, 5))
+    q[0, 4] = 0.5
+    # an option of tau = 3 steps, rewards 0, 0, 1: R = 0.81, gamma^tau = 0.729, max Q(s') = 2
+    td = smdp_q_update(q, 0, 4, ret=0.81, discount=0.729, v_next=2.0, lr=0.1)
+    assert td == pytest.approx(0.81 + 1.458 - 0.5)
+    assert q[0, 4] == pytest.approx(0.5 + 0.1 * 1.768)
+    smdp_q_update(q, 1, 2, ret=1.0, discount=0.99, v_next=0.0, lr=0.5)  # a primitive action into a terminal state
+    assert q[1, 2] == pytest.approx(0.5)
+
+
+def test_tables_match_the_networks_and_refine_covers():
+    ag, cfg, _ = _agent()
+    codes = np.array(ag.order)
+    assert ag.seen.sum() == len(codes) == len(set(codes.tolist()))
+    n = len(ag.centroids)
+    assert n >= 2
+    d = ag.mad.distances(ag.mad.embed(np.stack(ag.centroids)), ag.mad.embed(ag.code_obs[codes]))
+    np.testing.assert_allclose(ag.dist[:n, codes], d, rtol=1e-5, atol=1e-5)
+    assert (ag.region_of[codes] == d.argmin(0)).all()  # eq. 7.13 from the table
+    # Refine C after the last retraining: no visited state is farther than d_t from every centroid
+    assert ag.dmin[codes].max() <= ag.threshold + 1e-9
+    # the option policies' table is the option network's greedy action
+    feat = ag.features(torch.as_tensor(ag.code_obs[codes])).detach().numpy()  # features(s) per visited state
+    fc = ag.features(torch.as_tensor(np.stack(ag.centroids))).detach().numpy()
+    x = np.concatenate([np.repeat(feat, n, 0), np.tile(fc, (len(codes), 1))], 1)
+    greedy = ag.gq.net.forward(x)[0].argmax(1).reshape(len(codes), n)
+    assert (ag.pi[codes, :n] == greedy).all()
+    # the centroids are visited states, each its own region
+    assert (ag.region_of[np.array(ag.cent_code)] == np.arange(n)).all()
+
+
+def test_threshold_unit_step_is_the_learned_step():
+    ag, cfg, _ = _agent(threshold=5.0)
+    assert cfg.threshold_unit == "step" and ag.unit != 1.0
+    assert ag.threshold == pytest.approx(5.0 * ag.unit)
+    # the unit is the mean learned d_MAD over the dataset's transitions (all of them: fewer than 1024 here)
+    i = np.flatnonzero(ag.mad.end[: ag.mad.size] > np.arange(ag.mad.size))
+    z0, z1 = ag.mad.embed(ag.mad.obs[i]), ag.mad.embed(ag.mad.obs[i + 1])
+    assert len(i) <= 1024 and ag.mad.one_step() == pytest.approx(float(ag.mad.net.head(z0, z1).mean()), rel=1e-5)
+    raw, _, _ = _agent(threshold=5.0, threshold_unit="learned")
+    assert raw.threshold == 5.0
+
+
+def test_option_goal_region_or_centroid():
+    ag, _, _ = _agent(300)
+    ag._link(0, 1)
+    k = ag.pairs[(0, 1)]
+    c1 = ag.cent_code[1]
+    other = next(c for c in ag.order if ag.region_of[c] == 1 and c != c1) if (ag.region_of[np.array(ag.order)] == 1).sum() > 1 else None
+    assert ag.reached(k, c1, 1)
+    if other is not None:
+        assert not ag.reached(k, other, 1)  # centroid goal: its region is not enough
+        ag.cfg.option_goal = "region"
+        assert ag.reached(k, other, 1) and not ag.reached(k, c1, 0)
+
+
+def test_training_rounds_every_n_steps(monkeypatch):
+    from madrep.agents.online_mad import OnlineMAD
+
+    calls: list[int] = []
+    orig = OnlineMAD.train
+    monkeypatch.setattr(OnlineMAD, "train", lambda self, updates: (calls.append(updates), orig(self, updates))[1])
+    _, _, eps = _agent(600, train_every=200, mad_updates=3)
+    assert len(eps) == 6 and calls == [3, 3, 3]  # 100-step episodes: a round after episodes 2, 4, 6
+    calls.clear()
+    _agent(600, train_every=1, mad_updates=2)
+    assert calls == [2] * 6  # Alg. 7.1: after every episode
+
+
+def test_same_seed_same_run():
+    a, _, ea = _agent(400)
+    b, _, eb = _agent(400)
+    assert ea == eb and a.cent_code == b.cent_code and np.array_equal(a.q, b.q) and a.option_runs.tolist() == b.option_runs.tolist()
