@@ -79,8 +79,10 @@ class AgentConfig:
                                  "over the dataset, re-measured after each retraining: loss 7.11 on random-walk data overestimates MAD, "
                                  "about 2x at mad_gamma 0.9, and this calibrates d_t to it) or 'learned' (raw learned-distance units, the earlier "
                                  "default, with --threshold 12).", choices=("step", "learned"))
-    refine: bool = option(True, "skill-smdp: Alg. 7.1's 'Refine C' after each retraining of d_MAD: visited states (in first-visit order) "
-                          "farther than d_t from every centroid under the retrained d_MAD join C.")
+    refine: str = option("add", "skill-smdp: Alg. 7.1's 'Refine C' after each retraining of d_MAD: 'add' (visited states, in first-visit "
+                         "order, farther than d_t from every centroid under the retrained d_MAD join C), 'farthest' (C re-chosen by farthest-first "
+                         "traversal of the visited states from the initial state, a d_t-cover whose centroids sit at the explored extremes; "
+                         "options re-derived from the stored region changes) or 'off'.", choices=("add", "farthest", "off"))
     option_goal: str = option("centroid", "skill-smdp: where an option o_{c,c'} ends and what its reward (eq. 7.14) pays: 'region' (entering c''s region, "
                               "the thesis) or 'centroid' (reaching the centroid state c' itself; eq. 7.14 with the centroid for its region).",
                               choices=("region", "centroid"))

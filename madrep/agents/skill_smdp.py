@@ -137,12 +137,55 @@ class SkillSMDP:
         if self.cfg.threshold_unit == "step":
             self.unit = self.mad.one_step()
         self._rows(codes, self.z)
-        if self.cfg.refine:  # Alg. 7.1 "Refine C": the visited states still farther than d_t from every centroid join C
+        if self.cfg.refine == "farthest":
+            self._rechoose(codes)
+        elif self.cfg.refine == "add":  # Alg. 7.1 "Refine C": the visited states still farther than d_t from every centroid join C
             while len(self.centroids) < MAX_CENTROIDS:
                 far = np.flatnonzero(self.dmin[codes] > self.threshold)
                 if len(far) == 0:
                     break
                 self._add_centroid(int(codes[far[0]]))
+
+    def _rechoose(self, codes: np.ndarray) -> None:
+        """Refine C under the retrained d_MAD: the earlier centroids, in order, stay when farther than d_t from the ones
+        kept; then farthest-first traversal (Gonzalez 1985): the visited state farthest from C joins it until every one
+        is within d_t. The option set O is re-derived from the stored transitions' region changes; options whose two
+        centroid states persist keep their Q values."""
+        na, n0 = self.n_actions, len(self.opt_src)
+        old = {(self.cent_code[a], self.cent_code[b]): k for (a, b), k in self.pairs.items()}
+        old_q = self.q[:, na : na + n0].copy()
+        pos = np.full(len(self.seen), -1)
+        pos[codes] = np.arange(len(codes))
+        new, rows = [], []
+        dmin = np.full(len(codes), np.inf)
+        for i, c in enumerate(self.cent_code):  # the earlier centroids first, in order, each kept when farther than d_t from the kept ones
+            if not new or dmin[pos[c]] > self.threshold:
+                new.append(c)
+                rows.append(self.dist[i, codes].copy())  # fresh: _rows ran on the retrained d_MAD
+                dmin = np.minimum(dmin, rows[-1])
+        while len(new) < MAX_CENTROIDS and dmin.max() > self.threshold:
+            c = int(codes[dmin.argmax()])
+            new.append(c)
+            rows.append(self.mad.distances(self.mad.embed(self.code_obs[c]), self.z)[0])
+            dmin = np.minimum(dmin, rows[-1])
+        n, d = len(new), np.stack(rows)
+        self.cent_code, self.centroids = new, [self.code_obs[c].copy() for c in new]
+        self.zc = self.mad.embed(self.code_obs[np.array(new)])
+        self.dist[:n, codes], self.dmin[codes], self.region_of[codes] = d, dmin, d.argmin(0)
+        src, dst = self.region_of[self.b_code[: self.b_size]], self.region_of[self.b_next[: self.b_size]]
+        moved = src != dst
+        pairs = np.unique(np.stack([src[moved], dst[moved]], 1), axis=0)[:MAX_OPTIONS] if moved.any() else np.zeros((0, 2), np.int64)
+        self.q[:, na:] = 0.0
+        self.pairs, self.opt_src, self.opt_dst = {}, [], []
+        self._avail.clear()
+        for a, b in pairs.tolist():
+            k = self.pairs[(a, b)] = len(self.opt_src)
+            self.opt_src.append(a)
+            self.opt_dst.append(b)
+            j = old.get((new[a], new[b]))
+            if j is not None:
+                self.q[:, na + k] = old_q[:, j]
+        self.pi[codes, :n] = self._greedy_options(codes, np.arange(n))
 
     def _add_centroid(self, code: int) -> None:
         n = len(self.centroids)
