@@ -6,7 +6,7 @@
 # Usage: bash benchmarks/hrl_experiments.sh [OUT_DIR] [GROUP ...]   groups: partitions keydoor nine3 ch7 nine2 sil ch5 raw
 # (raw: DDQN-PER on the raw scaled (x, y), --input-bins 0, on NineRooms2/3; the others run the defaults, radial-basis inputs)
 # Budgets: STEPS_CH5, STEPS_CH5_SPARSE1, SEEDS_CH5_SPARSE1, SEEDS_CH5_BASE1, SEEDS_CH5_INV, SEEDS_CH5_BASE, SEEDS_CH5_TR_INV, SEEDS_CH5_TR_BASE,
-# SKIP_DONE=1 (keep runs that have a summary.json), SEEDS_KD, STEPS_KD, SEEDS_NR, STEPS_NR (NineRooms3), STEPS_TASK, STEPS_PRE, SEEDS_NR2, STEPS_NR2, SEEDS_CH7, STEPS_EMPTY, STEPS_KDGW.
+# SKIP_DONE=1 (keep runs that have a summary.json), SEEDS_KD, STEPS_KD, SEEDS_NR, STEPS_NR (NineRooms3), STEPS_TASK, STEPS_PRE, SEEDS_NR2, STEPS_NR2, SEEDS_CH7, STEPS_EMPTY, STEPS_KDGW, SKILL_EMPTY_ARGS.
 set -euo pipefail
 OUT=${1:-runs/hrl}; shift || true
 GROUPS_=${*:-partitions keydoor nine3 ch7 nine2 sil}
@@ -17,7 +17,8 @@ SEEDS_NR=${SEEDS_NR:-5}; STEPS_NR=${STEPS_NR:-20000}; STEPS_TASK=${STEPS_TASK:-3
 SEEDS_NR2=${SEEDS_NR2:-5}; STEPS_NR2=${STEPS_NR2:-10000}
 STEPS_CH5=${STEPS_CH5:-15000}; STEPS_CH5_SPARSE1=${STEPS_CH5_SPARSE1:-20000}; SEEDS_CH5_SPARSE1=${SEEDS_CH5_SPARSE1:-5}; SEEDS_CH5_BASE1=${SEEDS_CH5_BASE1:-3}
 SEEDS_CH5_INV=${SEEDS_CH5_INV:-2}; SEEDS_CH5_BASE=${SEEDS_CH5_BASE:-1}; SEEDS_CH5_TR_INV=${SEEDS_CH5_TR_INV:-2}; SEEDS_CH5_TR_BASE=${SEEDS_CH5_TR_BASE:-1}
-SEEDS_CH7=${SEEDS_CH7:-5}; STEPS_EMPTY=${STEPS_EMPTY:-50000}; STEPS_KDGW=${STEPS_KDGW:-30000}
+SEEDS_CH7=${SEEDS_CH7:-5}; STEPS_EMPTY=${STEPS_EMPTY:-80000}; STEPS_KDGW=${STEPS_KDGW:-30000}
+SKILL_EMPTY_ARGS=${SKILL_EMPTY_ARGS:---refine farthest --option-updates 100}  # ch7: Skill-SMDP options on EmptyGridWorld (see README)
 
 agent() {  # agent env seed steps out [options...]
   local a=$1 e=$2 s=$3 n=$4 o=$5; shift 5
@@ -44,7 +45,7 @@ nine3)  # Fig. 6.6 right
       --pretrain-steps $STEPS_PRE --task-steps $STEPS_TASK; done
   $M eval agents "$OUT"/nr3-hrl-? "$OUT"/nr3-ddqn-? "$OUT"/nr3-transfer-? --report "$OUT/nine3.json" --plots "$OUT/plots-nine3" ;;
 ch7)  # Figs 7.4, 7.5
-  for s in $(seq 0 $((SEEDS_CH7 - 1))); do agent skill-smdp EmptyGridWorld-v0 $s $STEPS_EMPTY "$OUT/empty-skill-$s"; agent q EmptyGridWorld-v0 $s $STEPS_EMPTY "$OUT/empty-flat-$s"; done
+  for s in $(seq 0 $((SEEDS_CH7 - 1))); do agent skill-smdp EmptyGridWorld-v0 $s $STEPS_EMPTY "$OUT/empty-skill-$s" $SKILL_EMPTY_ARGS; agent q EmptyGridWorld-v0 $s $STEPS_EMPTY "$OUT/empty-flat-$s"; done
   $M eval agents "$OUT"/empty-skill-? "$OUT"/empty-flat-? --report "$OUT/empty.json" --plots "$OUT/plots-empty"
   for s in $(seq 0 $((SEEDS_CH7 - 1))); do agent skill-smdp KeyDoorGridWorld-v0 $s $STEPS_KDGW "$OUT/kdgw-skill-$s"; agent q KeyDoorGridWorld-v0 $s $STEPS_KDGW "$OUT/kdgw-flat-$s"; done
   $M eval agents "$OUT"/kdgw-skill-? "$OUT"/kdgw-flat-? --report "$OUT/kdgw.json" --plots "$OUT/plots-kdgw" ;;

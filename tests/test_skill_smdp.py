@@ -99,3 +99,14 @@ def test_same_seed_same_run():
     a, _, ea = _agent(400)
     b, _, eb = _agent(400)
     assert ea == eb and a.cent_code == b.cent_code and np.array_equal(a.q, b.q) and a.option_runs.tolist() == b.option_runs.tolist()
+
+
+def test_refine_farthest_covers_and_rederives_options():
+    ag, _, _ = _agent(600, refine="farthest")
+    codes = np.array(ag.order)
+    assert ag.cent_code[0] == codes[0]  # the initial state stays the first centroid
+    assert ag.dmin[codes].max() <= ag.threshold + 1e-9 and len(ag.centroids) >= 2
+    # after the last refine, O = the distinct region changes (g(s), g(s')) of the stored transitions (new ones only added since)
+    src, dst = ag.region_of[ag.b_code[: ag.b_size]], ag.region_of[ag.b_next[: ag.b_size]]
+    seen = {(int(a), int(b)) for a, b in zip(src, dst) if a != b}
+    assert seen == set(ag.pairs) and len(ag.opt_src) == len(seen)
