@@ -1,18 +1,23 @@
 """Skill-SMDP (thesis §7.2.1, §7.4): SMDP Q-learning over A ∪ O with MAD-centroid options, all learned online.
 
-* d_MAD: a Wide-Norm MAD network trained after every episode with loss 7.11 on the growing dataset
-  D of the agent's own trajectories (pairs on one trajectory, d_TD = j − i).
-* Centroids C (Algorithm 7.1): s' joins C when d_MAD(c, s') > d_t for every c in C; the initial
-  state is the first centroid. g(s, C) = argmin_c d_MAD(c, s) (eq. 7.13), recomputed (memoised per
-  state) after every retraining.
-* Options o_{c,c'} for every region transition c -> c' seen; they share one centroid-conditioned
-  DDQN Q(s, c', ·) trained on every transition with hindsight goals (half the goals the region
-  reached, half uniform over C) and reward eq. 7.14: 0 when g(s', C) = c' (and the option ends),
-  −1 otherwise. An option ends in c' or after ``option_steps`` steps.
-* SMDP Q-learning on the tabular states over A ∪ O_{g(s)}:
+* d_MAD: a Wide-Norm MAD network (``online_mad.OnlineMAD``) trained with loss 7.11 on the growing dataset D of
+  the agent's own trajectories (pairs on one trajectory, d_TD = j − i), one round of ``mad_updates`` steps at
+  the end of the episode in which ``train_every`` env steps have passed (1: after every episode, Alg. 7.1).
+* Centroids C (Algorithm 7.1): s' joins C when d_MAD(c, s') > d_t for every c in C; the initial state is the
+  first centroid. d_t is ``threshold`` learned one-step lengths (``threshold_unit`` step: the mean learned
+  d_MAD(s_t, s_t+1), re-measured each round; loss 7.11 on random-walk data overestimates MAD) or raw units.
+  "Refine C" after each round (``refine``): 'add' (visited states now farther than d_t join C) or 'farthest'
+  (earlier centroids kept while d_t apart, then farthest-first traversal of the visited states; O re-derived).
+  g(s, C) = argmin_c d_MAD(c, s) (eq. 7.13), tabled per state id.
+* Options o_{c,c'} for every region transition c -> c' seen; they share one centroid-conditioned DDQN
+  Q(s, c', ·) (numpy, radial-basis features of s and c') trained each round with hindsight goals (half the
+  goal the transition reached, half uniform over C) and reward eq. 7.14. ``option_goal`` region: 0 when
+  g(s', C) = c' (the thesis); centroid: 0 on the centroid state c' itself (goal region → its centroid). An
+  option ends at its goal or after ``option_steps`` steps. Its greedy actions are tabled per (state id, c').
+* SMDP Q-learning on the tabular states over A ∪ O_{g(s)} (``smdp_q_update``):
   Q(s, o) ← Q(s, o) + α [R + γ^τ max_{b ∈ A ∪ O_{g(s')}} Q(s', b) − Q(s, o)], R = Σ_i γ^i r_i; every
   primitive step inside an option also updates Q(s, a) (one-step Q-learning, intra-option).
-  ε-greedy with ε ← ε·0.9995 after every env step, as FLAT.
+  ε-greedy with ε ← ε·0.9995 after every env step, as FLAT; ties broken at random.
 """
 from __future__ import annotations
 
