@@ -3,9 +3,10 @@
 # (Skill-SMDP vs FLAT on EmptyGridWorld, KeyDoorGridWorld), at the budgets set below (the thesis: 100000 steps x 5 seeds).
 # Ch. 5 (group ch5): Figs 5.3, 5.4 (KeyDoorTreasure1/2 x {all objects, sparse} x {invariant-hrl, sil, sil-exp}) and
 # Fig. 5.6 (transfer KeyDoorTreasure1 -> 2: invariant-hrl keeping regions and options, sil-exp with its replay cleared).
-# Usage: bash benchmarks/hrl_experiments.sh [OUT_DIR] [GROUP ...]   groups: partitions keydoor nine3 ch7 nine2 sil ch5 raw
-# (raw: DDQN-PER on the raw scaled (x, y), --input-bins 0, on NineRooms2/3; the others run the defaults, radial-basis inputs)
-# Budgets: STEPS_CH5, STEPS_CH5_SPARSE1, SEEDS_CH5_SPARSE1, SEEDS_CH5_BASE1, SEEDS_CH5_INV, SEEDS_CH5_BASE, SEEDS_CH5_TR_INV, SEEDS_CH5_TR_BASE,
+# Usage: bash benchmarks/hrl_experiments.sh [OUT_DIR] [GROUP ...]   groups: partitions keydoor nine3 ch7 nine2 sil ch5 ch5raw raw
+# (raw: DDQN-PER on the raw scaled (x, y), --input-bins 0, on NineRooms2/3; ch5raw: the KeyDoorTreasure1 sparse runs of ch5
+# with --input-bins 0; the others run the defaults, radial-basis inputs)
+# Budgets: STEPS_CH5, STEPS_CH5_2 (KeyDoorTreasure2 and the second task of the transfer), STEPS_CH5_SPARSE1, SEEDS_CH5_SPARSE1, SEEDS_CH5_BASE1, SEEDS_CH5_INV, SEEDS_CH5_BASE, SEEDS_CH5_TR_INV, SEEDS_CH5_TR_BASE,
 # SKIP_DONE=1 (keep runs that have a summary.json), SEEDS_KD, STEPS_KD, SEEDS_NR, STEPS_NR (NineRooms3), STEPS_TASK, STEPS_PRE, SEEDS_NR2, STEPS_NR2, SEEDS_CH7, STEPS_EMPTY, STEPS_KDGW.
 set -euo pipefail
 OUT=${1:-runs/hrl}; shift || true
@@ -15,8 +16,8 @@ mkdir -p "$OUT"
 SEEDS_KD=${SEEDS_KD:-5}; STEPS_KD=${STEPS_KD:-6000}
 SEEDS_NR=${SEEDS_NR:-5}; STEPS_NR=${STEPS_NR:-20000}; STEPS_TASK=${STEPS_TASK:-3000}; STEPS_PRE=${STEPS_PRE:-5000}
 SEEDS_NR2=${SEEDS_NR2:-5}; STEPS_NR2=${STEPS_NR2:-10000}
-STEPS_CH5=${STEPS_CH5:-15000}; STEPS_CH5_SPARSE1=${STEPS_CH5_SPARSE1:-20000}; SEEDS_CH5_SPARSE1=${SEEDS_CH5_SPARSE1:-5}; SEEDS_CH5_BASE1=${SEEDS_CH5_BASE1:-3}
-SEEDS_CH5_INV=${SEEDS_CH5_INV:-2}; SEEDS_CH5_BASE=${SEEDS_CH5_BASE:-1}; SEEDS_CH5_TR_INV=${SEEDS_CH5_TR_INV:-2}; SEEDS_CH5_TR_BASE=${SEEDS_CH5_TR_BASE:-1}
+STEPS_CH5=${STEPS_CH5:-20000}; STEPS_CH5_2=${STEPS_CH5_2:-30000}; STEPS_CH5_SPARSE1=${STEPS_CH5_SPARSE1:-20000}; SEEDS_CH5_SPARSE1=${SEEDS_CH5_SPARSE1:-5}; SEEDS_CH5_BASE1=${SEEDS_CH5_BASE1:-5}
+SEEDS_CH5_INV=${SEEDS_CH5_INV:-3}; SEEDS_CH5_BASE=${SEEDS_CH5_BASE:-3}; SEEDS_CH5_TR_INV=${SEEDS_CH5_TR_INV:-3}; SEEDS_CH5_TR_BASE=${SEEDS_CH5_TR_BASE:-3}
 SEEDS_CH7=${SEEDS_CH7:-2}; STEPS_EMPTY=${STEPS_EMPTY:-15000}; STEPS_KDGW=${STEPS_KDGW:-10000}
 
 agent() {  # agent env seed steps out [options...]
@@ -64,10 +65,10 @@ sil)  # the SIL baseline of Figs 6.5, 6.6 (then every comparison again, with it)
   $M eval agents "$OUT"/kd-hrl-? "$OUT"/kd-ddqn-? "$OUT"/kd-sil-? --report "$OUT/keydoor.json" --plots "$OUT/plots-keydoor"
   $M eval agents "$OUT"/nr3-hrl-? "$OUT"/nr3-ddqn-? "$OUT"/nr3-transfer-? "$OUT"/nr3-sil-? --report "$OUT/nine3.json" --plots "$OUT/plots-nine3"
   $M eval agents "$OUT"/nr2-hrl-? "$OUT"/nr2-ddqn-? "$OUT"/nr2-sil-? --report "$OUT/nine2.json" --plots "$OUT/plots-nine2" ;;
-ch5)  # Figs 5.3, 5.4 (KeyDoorTreasure1 sparse at STEPS_CH5_SPARSE1, the rest at STEPS_CH5), 5.6
+ch5)  # Figs 5.3, 5.4 (KeyDoorTreasure1 sparse at STEPS_CH5_SPARSE1, dense at STEPS_CH5, KeyDoorTreasure2 at STEPS_CH5_2), 5.6
   for w in 1 2; do for sp in true false; do
     tag=kdt$w-$([ $sp = true ] && echo sparse || echo dense)
-    ni=$SEEDS_CH5_INV; nb=$SEEDS_CH5_BASE; n=$STEPS_CH5
+    ni=$SEEDS_CH5_INV; nb=$SEEDS_CH5_BASE; n=$([ $w = 1 ] && echo $STEPS_CH5 || echo $STEPS_CH5_2)
     if [ $w = 1 ] && [ $sp = true ]; then ni=$SEEDS_CH5_SPARSE1; nb=$SEEDS_CH5_BASE1; n=$STEPS_CH5_SPARSE1; fi
     for s in $(seq 0 $((ni - 1))); do agent invariant-hrl KeyDoorTreasure$w-v0 $s $n "$OUT/$tag-inv-$s" --env-kwargs "{\"sparse\": $sp}"; done
     for a in sil sil-exp; do for s in $(seq 0 $((nb - 1))); do agent $a KeyDoorTreasure$w-v0 $s $n "$OUT/$tag-$a-$s" --env-kwargs "{\"sparse\": $sp}"; done; done
@@ -75,10 +76,15 @@ ch5)  # Figs 5.3, 5.4 (KeyDoorTreasure1 sparse at STEPS_CH5_SPARSE1, the rest at
   done; done
   # transfer (Fig. 5.6, all objects rewarded): KeyDoorTreasure1 first, then KeyDoorTreasure2; from scratch = the kdt2-dense runs
   for s in $(seq 0 $((SEEDS_CH5_TR_INV - 1))); do
-    agent invariant-hrl KeyDoorTreasure2-v0 $s $STEPS_CH5 "$OUT/tr-inv-$s" --transfer KeyDoorTreasure1-v0 --task-steps $STEPS_CH5; done
+    agent invariant-hrl KeyDoorTreasure2-v0 $s $STEPS_CH5_2 "$OUT/tr-inv-$s" --transfer KeyDoorTreasure1-v0 --task-steps $STEPS_CH5; done
   for s in $(seq 0 $((SEEDS_CH5_TR_BASE - 1))); do
-    agent sil-exp KeyDoorTreasure2-v0 $s $STEPS_CH5 "$OUT/tr-sil-exp-$s" --transfer KeyDoorTreasure1-v0 --task-steps $STEPS_CH5; done
+    agent sil-exp KeyDoorTreasure2-v0 $s $STEPS_CH5_2 "$OUT/tr-sil-exp-$s" --transfer KeyDoorTreasure1-v0 --task-steps $STEPS_CH5; done
   $M eval agents "$OUT"/tr-inv-? "$OUT"/kdt2-dense-inv-? "$OUT"/tr-sil-exp-? "$OUT"/kdt2-dense-sil-exp-? --window 20 --report "$OUT/transfer.json" \
       --plots "$OUT/plots-transfer" > "$OUT/transfer.txt" ;;
+ch5raw)  # KeyDoorTreasure1 sparse with the raw scaled inputs of the SIL networks (--input-bins 0); reports one per agent
+  for a in invariant-hrl sil sil-exp; do
+    for s in $(seq 0 $((SEEDS_CH5_SPARSE1 - 1))); do agent $a KeyDoorTreasure1-v0 $s $STEPS_CH5_SPARSE1 "$OUT/kdt1-sparse-raw-$a-$s" --env-kwargs '{"sparse": true}' --input-bins 0; done
+    $M eval agents "$OUT"/kdt1-sparse-raw-$a-? --window 20 --report "$OUT/kdt1-sparse-raw-$a.json" > "$OUT/kdt1-sparse-raw-$a.txt"
+  done ;;
 *) echo "unknown group $g" >&2; exit 2 ;;
 esac; done

@@ -199,3 +199,45 @@ def test_train_agent_runs_invariant_hrl_with_transfer_and_sil_exp(tmp_path, caps
     err = one_line_error(capsys, ["train-agent", "--agent", "sil", "--transfer", "KeyDoorTreasure1-v0", "--env", "KeyDoorTreasure2-v0",
                                   "--steps", "10", "--out", str(tmp_path / "x")])
     assert "--transfer" in err
+
+
+def test_visit_ties_pick_the_least_visited_target():
+    """inv_ties='visits': among equal Q the manager picks the option whose target abstract state has the fewest
+    env steps; once Q differs the values decide; 'random' draws among all tied options."""
+    from madrep.agents.hrl.invariant import InvariantHRL
+
+    env = hand_world()
+    agent = InvariantHRL.create(env, light(inv_ties="visits", inv_eps=(0.0, 0.0)), 0)
+    m, x = agent.smdp, ((0, 0), (0,))
+    for z in ((0, 0), (0, 1), (1, 0)):
+        m.add_region(z)
+    right, down = m.add_region_option((0, 0), (1, 0))[0], m.add_region_option((0, 0), (0, 1))[0]
+    key = m.add_task_option((0, 0), (0,), (1,))[0]
+    agent.visits = {((0, 0), (0,)): 50, ((1, 0), (0,)): 7, ((0, 1), (0,)): 3, ((0, 0), (1,)): 9}
+    assert {agent.get_option(x) for _ in range(20)} == {down}  # target ((0, 1), (0,)): 3 steps
+    agent.visits[((0, 0), (1,))] = 0
+    assert {agent.get_option(x) for _ in range(20)} == {key}  # (z, s') never visited
+    agent.q[x] = {right: 0.5}
+    assert {agent.get_option(x) for _ in range(20)} == {right}  # values first
+    agent.cfg.inv_ties, agent.q = "random", {}
+    assert {agent.get_option(x) for _ in range(60)} == {m.explore_of[(0, 0)], right, down, key}
+
+
+def test_sil_replay_returns_with_or_without_the_count_bonus():
+    """inv_sil_returns: 'bonus' stores the returns of eq. 5.1 + β/√N(s'), 'option' those of eq. 5.1 alone
+    (the A2C step sees the bonus either way)."""
+    from madrep.agents.hrl.invariant_workers import SILWorkers, Trajectory
+    from madrep.agents.sil import discounted_returns
+
+    a, b = np.array([1.0, 1.0, 0.0], np.float32), np.array([2.0, 1.0, 0.0], np.float32)
+    for mode, rewards in (("bonus", [0.2, 0.1 + 1.0]), ("option", [0.0, 1.0])):
+        t = Trajectory()
+        for bonus in (0.2, 0.1):
+            t.add(a, 0, bonus, b)
+        w = SILWorkers(hand_world().observation_space, 4, light(inv_sil_returns=mode), 0)
+        w.add(0)
+        w.finish(0, t, "success")
+        buf = w.agents[0].buffer
+        assert len(buf) == 2
+        assert buf.rewards[:2] == pytest.approx(discounted_returns(np.array(rewards), 0.95))
+    assert discounted_returns(np.array([0.0, 1.0]), 0.95).tolist() == pytest.approx([0.95, 1.0])

@@ -49,9 +49,10 @@ class AgentConfig:
     per_alpha: float = option(0.6, "PER exponent alpha (Table 6.1).", minimum=0.0)
     per_beta: float = option(0.1, "PER bias correction beta (Table 6.1).", minimum=0.0)
     learning_starts: int = option(100, "Transitions a worker holds before it trains.", minimum=1)
-    input_bins: int = option(32, "Worker / DDQN-PER MLP over vector observations: radial-basis features per coordinate, B centres spread "
-                             "over the observation box (the encoders' InputFeatures; not in the thesis, whose workers see images; measured faster "
-                             "on NineRooms2/3 for both agents); 0: the raw, scaled coordinates (the earlier default).", minimum=0)
+    input_bins: int = option(32, "Worker / DDQN-PER / SIL MLPs over vector observations (hrl, ddqn-per, sil, sil-exp, invariant-hrl): "
+                             "radial-basis features per coordinate, B centres spread over the observation box (the encoders' InputFeatures; "
+                             "not in the thesis, whose workers see images; measured faster on NineRooms2/3 for hrl and ddqn-per); 0: the raw, "
+                             "scaled coordinates (the earlier default).", minimum=0)
     # manager (Table 6.1)
     manager_gamma: float = option(0.95, "Manager discount per option (Table 6.1).", minimum=0.0, below=1.0)
     manager_eps_decay: float = option(0.995, "Manager epsilon decay (Table 6.1), per --manager-eps-per unit.", minimum=0.0)
@@ -87,6 +88,9 @@ class AgentConfig:
     sil_batch: int = option(512, "sil: SIL batch size (Table 5.1).", minimum=1)
     sil_value_weight: float = option(0.01, "sil: SIL value-loss weight beta^sil (Table 5.1).", minimum=0.0)
     sil_buffer: int = option(10_000, "sil: SIL replay capacity (Table 5.1).", minimum=1)
+    sil_backend: str = option("numpy", "sil / sil-exp / invariant-hrl workers (vector observations): 'numpy' (the A2C and SIL gradients by hand, "
+                              "madrep.agents.numpy_ac; same losses and initial weights, ~4x faster) or 'torch' (autograd, the earlier path; images always).",
+                              choices=("numpy", "torch"))
     # sil-exp / invariant-hrl (ch. 5, Table 5.1)
     count_beta: float = option(0.2, "sil-exp / invariant-hrl workers: beta of the count-based bonus beta/sqrt(N(s)) (Table 5.1).", minimum=0.0)
     cell: int = option(6, "invariant-hrl: d of the oracle compression f(x, y) = (floor(x/d), floor(y/d)) of the location obs[0:2] (Fig. 5.2); "
@@ -95,6 +99,15 @@ class AgentConfig:
     inv_eps: tuple[float, ...] = option((0.05, 0.005), "invariant-hrl: manager epsilon-greedy, linear from the first to the second value over --steps (Table 5.1).")
     inv_q_lr: float = option(0.5, "invariant-hrl: step size alpha of the manager's SMDP Q-learning (not in Table 5.1; 0.1 propagated the sparse "
                              "treasure too slowly at 30k steps).", minimum=1e-9)
+    inv_ties: str = option("visits", "invariant-hrl: how the manager breaks ties among equal-valued options (all values are 0 before the first "
+                           "treasure): 'visits' (toward the option whose target abstract state (z', s) / (z, s') / its own for exploration has seen "
+                           "the fewest env steps; count-based, not in the thesis, as --manager-ties of hrl) or 'random' (the thesis' epsilon-greedy, "
+                           "the earlier default).",
+                           choices=("random", "visits"))
+    inv_sil_returns: str = option("option", "invariant-hrl: returns of the workers' SIL replay: 'option' (of eq. 5.1 (+ rho) alone: a success "
+                                  "is imitated for how soon it reached the target; the bonus still drives A2C; not in the thesis) or 'bonus' (of "
+                                  "eq. 5.1 + beta/sqrt(N(s')), the A2C rewards; the earlier default, whose successes wandered ~4x the shortest path).",
+                                  choices=("option", "bonus"))
     inv_sil_updates: int = option(4, "invariant-hrl: SIL updates of a worker per sil_n_steps steps of its option, run when the option ends (Table 5.1: HRL M in [1, 4]).", minimum=0)
     controllability: bool = option(False, "invariant-hrl: add rho = G/K (eq. 5.2) to a region option's success reward, G the successes among the "
                                    "K options run after it (HRL-CO).")

@@ -13,7 +13,9 @@ priority ((R − V(s))_+ + ε)^ϑ (prioritized replay, importance weights with �
     L_sil = E[−log π(a|s) (R − V(s))_+] + β^sil · ½ E[((R − V(s))_+)²]       (eq. 2.38)
 
 The network is the workers' (Table 6.2: "same as worker"): the MLP torso (CNN for images) with a
-policy and a value head.
+policy and a value head; its input map is the workers' (``--input-bins`` radial-basis features, the
+encoders' InputFeatures). Vector observations train it in numpy (``madrep.agents.numpy_ac``: the same
+losses with their gradients by hand, ~4x faster than torch at these sizes; ``--sil-backend torch`` for autograd).
 
 SIL-EXP (thesis §5.3.1) is the same agent learning from r + β/√N(s') (``bonus=β``: count-based
 exploration, Strehl and Littman 2008; N counts visits of each observation); the curves keep the
@@ -28,7 +30,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from madrep.agents.common import EVAL_EPS, ObsScale, mlp, run_episode, seeded
+from madrep.agents.common import EVAL_EPS, mlp, run_episode, seeded
 from madrep.agents.replay import PrioritizedReplayBuffer
 
 
@@ -82,7 +84,10 @@ def n_step_returns(rewards: np.ndarray, values_next: np.ndarray, gamma: float, n
 
 
 class ActorCritic(nn.Module):
-    def __init__(self, obs_space: Any, n_actions: int, hidden: tuple[int, ...]) -> None:
+    """Torso (MLP over the scaled observation, or over its radial-basis features with ``bins`` > 1, the
+    encoders' InputFeatures as the DDQN workers use; CNN for images) with a policy and a value head."""
+
+    def __init__(self, obs_space: Any, n_actions: int, hidden: tuple[int, ...], bins: int = 0) -> None:
         super().__init__()
         shape = tuple(obs_space.shape)
         if len(shape) == 3:
@@ -91,8 +96,11 @@ class ActorCritic(nn.Module):
             self.torso: nn.Module = TableCNN(shape, 32).requires_grad_(True)
             width = 32
         else:
+            from madrep.agents.hrl.workers import input_map
+
             width = int(hidden[-1])
-            self.torso = nn.Sequential(ObsScale(obs_space.low, obs_space.high), *mlp(int(np.prod(shape)), hidden[:-1], width), nn.ReLU())
+            first, n_in = input_map(obs_space, bins)
+            self.torso = nn.Sequential(first, *mlp(n_in, hidden[:-1], width), nn.ReLU())
         self.pi, self.v = nn.Linear(width, n_actions), nn.Linear(width, 1)
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -100,15 +108,70 @@ class ActorCritic(nn.Module):
         return self.pi(h), self.v(h).squeeze(-1)
 
 
-class SILAgent:
-    """A2C + SIL with prioritized replay of past good returns."""
+class TorchAC:
+    """The torch path of :class:`SILAgent` (images, and ``--sil-backend torch``): the losses of the module docstring by autograd."""
 
-    def __init__(self, net: ActorCritic, cfg: Any, obs_space: Any, seed: int, bonus: float = 0.0) -> None:
-        self.net, self.cfg, self.obs_space = net, cfg, obs_space
+    def __init__(self, net: ActorCritic, cfg: Any) -> None:
+        self.net, self.cfg, self.n_actions = net, cfg, int(net.pi.out_features)
         self.opt = torch.optim.Adam(net.parameters(), lr=cfg.sil_lr, foreach=True)
+
+    @torch.no_grad()
+    def policy_value(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        logits, v = self.net(torch.as_tensor(obs))
+        return logits.numpy(), v.numpy()
+
+    @torch.no_grad()
+    def act_probs(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(logits, π as float64) of one observation (a batch of 1)."""
+        logits, _ = self.net(torch.as_tensor(obs))
+        return logits[0].numpy(), torch.softmax(logits, 1)[0].numpy().astype(np.float64)
+
+    def a2c_step(self, obs: np.ndarray, actions: np.ndarray, returns: np.ndarray) -> float:
+        logits, v = self.net(torch.as_tensor(obs))
+        logp = torch.log_softmax(logits, 1)
+        a = torch.as_tensor(actions)[:, None]
+        ret = torch.as_tensor(returns, dtype=torch.float32)
+        adv = ret - v
+        entropy = -(logp.exp() * logp).sum(1).mean()
+        loss = (-logp.gather(1, a).squeeze(1) * adv.detach()).mean() + 0.5 * adv.square().mean() - self.cfg.sil_entropy * entropy
+        self._step(loss)
+        return float(loss.detach())
+
+    def sil_step(self, obs: np.ndarray, actions: np.ndarray, returns: np.ndarray, weights: np.ndarray) -> np.ndarray:
+        logits, v = self.net(torch.as_tensor(obs))
+        logp_a = torch.log_softmax(logits, 1).gather(1, torch.as_tensor(actions)[:, None]).squeeze(1)
+        loss, adv = sil_loss(logp_a, v, torch.as_tensor(returns), torch.as_tensor(weights), self.cfg.sil_value_weight)
+        self._step(loss)
+        return adv.numpy()
+
+    def _step(self, loss: torch.Tensor) -> None:
+        self.opt.zero_grad(set_to_none=True)
+        loss.backward()
+        nn.utils.clip_grad_norm_(self.net.parameters(), 0.5)
+        self.opt.step()
+
+
+def make_actor_critic(obs_space: Any, n_actions: int, cfg: Any, seed: int) -> Any:
+    """The network of a SIL agent, initialised under ``seed``: ``NumpyActorCritic`` (vector observations with
+    ``cfg.sil_backend`` 'numpy': the same losses, ~4x faster) or ``TorchAC``; ``cfg.input_bins`` radial-basis bins."""
+    shape = tuple(obs_space.shape)
+    with seeded(seed):
+        net = ActorCritic(obs_space, n_actions, tuple(cfg.hidden), bins=int(cfg.input_bins) if len(shape) == 1 else 0)
+    if len(shape) != 3 and cfg.sil_backend == "numpy":
+        from madrep.agents.numpy_ac import NumpyActorCritic
+
+        return NumpyActorCritic.from_torch(net, cfg)
+    return TorchAC(net, cfg)
+
+
+class SILAgent:
+    """A2C + SIL with prioritized replay of past good returns; ``ac`` does the network's steps (numpy or torch)."""
+
+    def __init__(self, ac: Any, cfg: Any, obs_space: Any, seed: int, bonus: float = 0.0) -> None:
+        self.ac, self.cfg, self.obs_space = ac, cfg, obs_space
         self.buffer = self._new_buffer()
         self.rng = np.random.default_rng([seed, 17])
-        self.n_actions = int(net.pi.out_features)
+        self.n_actions = int(ac.n_actions)
         self.bonus = float(bonus)
         self.counts = VisitCounts(self.bonus)
 
@@ -120,51 +183,34 @@ class SILAgent:
     @classmethod
     def create(cls, env: Any, cfg: Any, seed: int, bonus: float = 0.0) -> "SILAgent":
         """SIL (``bonus`` 0) or SIL-EXP (``bonus`` = β of the count-based reward β/√N(s'))."""
-        with seeded(seed):
-            net = ActorCritic(env.observation_space, int(env.action_space.n), tuple(cfg.hidden))
-        return cls(net, cfg, env.observation_space, seed, bonus)
+        return cls(make_actor_critic(env.observation_space, int(env.action_space.n), cfg, seed), cfg, env.observation_space, seed, bonus)
 
     def new_task(self) -> None:
         """Transfer (Fig. 5.6): clear the replay and the visit counts, keep the network."""
         self.buffer = self._new_buffer()
         self.counts = VisitCounts(self.bonus)
 
-    @torch.no_grad()
+    def values(self, obs: np.ndarray) -> np.ndarray:
+        """V(s) of a batch of observations."""
+        return self.ac.policy_value(np.asarray(obs))[1]
+
     def act(self, obs: np.ndarray, greedy: bool = False) -> int:
-        logits, _ = self.net(torch.as_tensor(np.asarray(obs)[None]))
+        logits, p = self.ac.act_probs(np.asarray(obs)[None])
         if greedy:
-            return int(logits.argmax(1)[0])
-        p = torch.softmax(logits, 1)[0].numpy().astype(np.float64)
+            return int(logits.argmax())
         return int(self.rng.choice(self.n_actions, p=p / p.sum()))
 
     def update(self, obs: np.ndarray, actions: np.ndarray, returns: np.ndarray) -> float:
         """One A2C step on a rollout with its bootstrapped n-step returns."""
-        logits, v = self.net(torch.as_tensor(obs))
-        logp = torch.log_softmax(logits, 1)
-        a = torch.as_tensor(actions)[:, None]
-        ret = torch.as_tensor(returns, dtype=torch.float32)
-        adv = ret - v
-        entropy = -(logp.exp() * logp).sum(1).mean()
-        loss = (-logp.gather(1, a).squeeze(1) * adv.detach()).mean() + 0.5 * adv.square().mean() - self.cfg.sil_entropy * entropy
-        self._step(loss)
-        return float(loss.detach())
+        return self.ac.a2c_step(obs, actions, returns)
 
     def sil_update(self) -> None:
         """One SIL step (eq. 2.38) on a prioritized batch; priorities become (R − V(s))_+."""
         if len(self.buffer) < 2:
             return
         b = self.buffer.sample(min(self.cfg.sil_batch, len(self.buffer)), self.rng)
-        logits, v = self.net(torch.as_tensor(b["obs"]))
-        logp_a = torch.log_softmax(logits, 1).gather(1, torch.as_tensor(b["actions"])[:, None]).squeeze(1)
-        loss, adv = sil_loss(logp_a, v, torch.as_tensor(b["rewards"]), torch.as_tensor(b["weights"]), self.cfg.sil_value_weight)
-        self._step(loss)
-        self.buffer.update_priorities(b["indices"], adv.numpy())
-
-    def _step(self, loss: torch.Tensor) -> None:
-        self.opt.zero_grad(set_to_none=True)
-        loss.backward()
-        nn.utils.clip_grad_norm_(self.net.parameters(), 0.5)
-        self.opt.step()
+        adv = self.ac.sil_step(b["obs"], b["actions"], b["rewards"], b["weights"])
+        self.buffer.update_priorities(b["indices"], adv)
 
     def _store_episode(self, obs: list, actions: list, rewards: list) -> None:
         out = discounted_returns(np.asarray(rewards), self.cfg.gamma)
@@ -186,8 +232,7 @@ class SILAgent:
             obs = obs2
             done = term or trunc
             if len(roll_r) >= cfg.sil_n_steps or done:
-                with torch.no_grad():
-                    boot = 0.0 if term else float(self.net(torch.as_tensor(obs[None]))[1][0])
+                boot = 0.0 if term else float(self.values(obs[None])[0])
                 rets = discounted_returns(np.asarray(roll_r), cfg.gamma, boot)
                 self.update(np.stack(roll_o), np.asarray(roll_a, np.int64), rets)
                 for _ in range(cfg.sil_updates):

@@ -15,7 +15,8 @@ draws a grid), s = the task state, the rest of the observation (the inventory). 
 An option runs until x changes, the episode ends or ``option_limit`` steps pass (Alg. 5.3).
 Discovery (Alg. 5.1, 5.2): a new region z' adds o_{z'}^e; the first transition z -> z' adds o_{z,z'};
 the first change s -> s' inside z adds o_z^{s,s'}. The manager (Alg. 5.2, §5.2.1) is SMDP Q-learning
-over x with ε-greedy choice (ε linear over the run, Table 5.1: 0.05 -> 0.005; ties at random):
+over x with ε-greedy choice (ε linear over the run, Table 5.1: 0.05 -> 0.005; ties toward the option whose
+target abstract state has seen the fewest env steps, ``inv_ties`` 'visits', not in the thesis, or at random):
 
     Q(x, o) ← Q(x, o) + α [R + γ^k (1 − term) max_o' Q(x', o') − Q(x, o)],   R = Σ_{t<k} γ^t r_t
 
@@ -131,6 +132,7 @@ class InvariantHRL:
         self.counts = VisitCounts(cfg.count_beta)
         self.pending: list[tuple[int, Trajectory, list[bool]]] = []  # eq. 5.2: successes await K more options
         self.eps = float(cfg.inv_eps[0])
+        self.visits: dict[tuple, int] = {}  # env steps spent in each abstract state (inv_ties="visits")
 
     @classmethod
     def create(cls, env: Any, cfg: Any, seed: int) -> "InvariantHRL":
@@ -148,11 +150,24 @@ class InvariantHRL:
         return np.array([qx.get(o, 0.0) for o in opts])
 
     def get_option(self, x: tuple, greedy: bool = False) -> int:
-        """GETOPTION: ε-greedy over the options applicable in x on Q (ties at random)."""
+        """GETOPTION: ε-greedy over the options applicable in x on Q (ties at random, or with ``inv_ties`` 'visits'
+        toward the option whose target abstract state has seen the fewest env steps)."""
         opts = self.smdp.available(*x)
         if not greedy and self.rng.random() < self.eps:
             return opts[int(self.rng.integers(len(opts)))]
+        if self.cfg.inv_ties == "visits" and not greedy:
+            q = self._values(x, opts)
+            best = np.flatnonzero(q >= q.max() - 1e-12)
+            if len(best) > 1:
+                n = np.array([self.visits.get(self._target(o, x), 0) for o in np.asarray(opts)[best]])
+                best = best[n == n.min()]
+            return opts[int(best[self.rng.integers(len(best))])]
         return opts[greedy_random_ties(self._values(x, opts), self.rng)]
+
+    def _target(self, o: int, x: tuple) -> tuple:
+        """The abstract state option ``o`` started in ``x`` aims at: (z', s), (z, s'), x itself (exploration)."""
+        kind = self.smdp.kind[o]
+        return (self.smdp.dst[o], x[1]) if kind == REGION else ((x[0], self.smdp.dst[o]) if kind == TASK else x)
 
     def update_manager(self, x: tuple, o: int, ret: float, discount: float, x2: tuple, terminated: bool) -> None:
         """UPDATEPOLICY: the SMDP Q-learning step of the module docstring."""
@@ -241,6 +256,7 @@ class InvariantHRL:
             ret, disc = ret + disc * r, disc * gamma
             ep_ret, ep_len = ep_ret + r, ep_len + 1
             x2 = abstract_state(obs2, self.d)
+            self.visits[x2] = self.visits.get(x2, 0) + 1
             if x2 != x or term or trunc or len(traj) >= cfg.option_limit:
                 self.end_option(o, traj, x, x2, ret, disc, term, len(traj) >= cfg.option_limit)
                 o = None

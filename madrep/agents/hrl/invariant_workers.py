@@ -9,7 +9,9 @@ i.e. ``madrep.agents.sil.SILAgent``: one A2C step on the option's own trajectory
 n = ``sil_n_steps``) when the option ends (Alg. 5.3: UPDATEWORKER(B)), then M = ``inv_sil_updates`` SIL
 steps (eq. 2.38) per n steps of the trajectory over its prioritized replay of successful trajectories. The per-step reward of the option MDP is the
 count-based bonus β/√N(s') (§5.3.1) and, at the option's last step, eq. 5.1 (+ ρ of eq. 5.2 with
-``--controllability``). Hindsight relabelling: a trajectory that ended in (z', s) or (z, s') is a
+``--controllability``); the SIL replay stores the returns of eq. 5.1 (+ ρ) alone (``inv_sil_returns``
+'option', not in the thesis: with the bonus in them the longest successes had the largest returns and
+were imitated; 'bonus' keeps it). Hindsight relabelling: a trajectory that ended in (z', s) or (z, s') is a
 success of o_{z,z'} / o_z^{s,s'} whichever option ran, and goes into that option's SIL replay.
 """
 from __future__ import annotations
@@ -17,10 +19,8 @@ from __future__ import annotations
 from typing import Any, Sequence
 
 import numpy as np
-import torch
 
-from madrep.agents.common import seeded
-from madrep.agents.sil import ActorCritic, SILAgent, discounted_returns, n_step_returns
+from madrep.agents.sil import SILAgent, discounted_returns, make_actor_critic, n_step_returns
 
 SUCCESS, WRONG, TIMEOUT, NEUTRAL, CUT = "success", "wrong", "timeout", "neutral", "cut"
 TERMINAL_OUTCOMES = (SUCCESS, WRONG, TIMEOUT, NEUTRAL)  # the option MDP ends; CUT (episode truncated) bootstraps
@@ -76,9 +76,8 @@ class SILWorkers:
         self.n_updates = 0
 
     def add(self, option: int) -> None:
-        with seeded(self.seed * 100_003 + option):
-            net = ActorCritic(self.obs_space, self.n_actions, tuple(self.cfg.hidden))
-        self.agents[option] = SILAgent(net, self.cfg, self.obs_space, self.seed * 100_003 + option)
+        seed = self.seed * 100_003 + option
+        self.agents[option] = SILAgent(make_actor_critic(self.obs_space, self.n_actions, self.cfg, seed), self.cfg, self.obs_space, seed)
 
     def drop(self, options: Sequence[int]) -> None:
         for o in options:
@@ -87,25 +86,31 @@ class SILWorkers:
     def act(self, option: int, obs: np.ndarray, greedy: bool = False) -> int:
         return self.agents[option].act(obs, greedy)
 
-    def _rewards(self, traj: Trajectory, outcome: str, rho: float) -> np.ndarray:
-        r = np.asarray(traj.bonus, dtype=np.float64)
+    def _rewards(self, traj: Trajectory, outcome: str, rho: float, bonus: bool = True) -> np.ndarray:
+        """Per-step rewards of the option MDP: β/√N(s') (``bonus``) plus eq. 5.1 (+ ρ, eq. 5.2) at the last step."""
+        r = np.asarray(traj.bonus, dtype=np.float64) if bonus else np.zeros(len(traj))
         r[-1] += option_reward(outcome) + (rho if outcome == SUCCESS else 0.0)
         return r
+
+    def _sil_rewards(self, traj: Trajectory, outcome: str, rho: float) -> np.ndarray:
+        """The rewards whose returns go into the SIL replay: with the count bonus (``inv_sil_returns`` 'bonus', the
+        A2C rewards) or eq. 5.1 (+ ρ) alone ('option': a successful trajectory is imitated for how soon it reached
+        the target, not for how many novel cells it passed)."""
+        return self._rewards(traj, outcome, rho, bonus=self.cfg.inv_sil_returns == "bonus")
 
     def finish(self, option: int, traj: Trajectory, outcome: str, rho: float = 0.0) -> None:
         """UPDATEWORKER(B): one A2C step on the trajectory, store it when it succeeded, M SIL steps."""
         agent, cfg = self.agents[option], self.cfg
         obs = np.stack(traj.obs)
         r = self._rewards(traj, outcome, rho)
-        with torch.no_grad():
-            v_next = agent.net(torch.as_tensor(np.concatenate([obs[1:], traj.last_obs[None]])))[1].numpy()
+        v_next = agent.values(np.concatenate([obs[1:], traj.last_obs[None]]))
         boot = 0.0 if outcome in TERMINAL_OUTCOMES else float(v_next[-1])
         actions = np.asarray(traj.actions, np.int64)
         rets = n_step_returns(r, v_next, cfg.gamma, cfg.sil_n_steps, boot)
         for i in range(0, len(rets), cfg.sil_n_steps):  # one A2C step per n steps (Table 5.1), as flat SIL
             agent.update(obs[i:i + cfg.sil_n_steps], actions[i:i + cfg.sil_n_steps], rets[i:i + cfg.sil_n_steps])
         if outcome == SUCCESS:
-            self._store(agent, obs, actions, r)
+            self._store(agent, obs, actions, self._sil_rewards(traj, outcome, rho))
         m = cfg.inv_sil_updates * -(-len(traj) // cfg.sil_n_steps)  # M SIL steps per n env steps, as flat SIL
         for _ in range(m):
             agent.sil_update()
@@ -114,7 +119,7 @@ class SILWorkers:
     def relabel(self, option: int, traj: Trajectory) -> None:
         """Hindsight: ``traj`` reached the target of ``option``; store it as that option's success."""
         obs = np.stack(traj.obs)
-        self._store(self.agents[option], obs, np.asarray(traj.actions, np.int64), self._rewards(traj, SUCCESS, 0.0))
+        self._store(self.agents[option], obs, np.asarray(traj.actions, np.int64), self._sil_rewards(traj, SUCCESS, 0.0))
 
     def _store(self, agent: SILAgent, obs: np.ndarray, actions: np.ndarray, rewards: np.ndarray) -> None:
         ret = discounted_returns(rewards, self.cfg.gamma)

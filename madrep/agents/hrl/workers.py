@@ -40,6 +40,18 @@ class TableCNN(nn.Module):
         return self.head(self.conv(x.float() / 255.0))
 
 
+def input_map(obs_space: Any, bins: int) -> tuple[nn.Module, int]:
+    """The input layer of the workers' MLPs (DDQN and SIL; ``--input-bins``) and its width: the observation
+    scaled to [-1, 1] (``ObsScale``), plus ``bins`` radial-basis features per coordinate over the observation
+    box when ``bins`` > 1 (the encoders' ``InputFeatures``)."""
+    scale = ObsScale(obs_space.low, obs_space.high)
+    if bins > 1:
+        lo, hi = torch.as_tensor(np.ravel(obs_space.low)), torch.as_tensor(np.ravel(obs_space.high))
+        first = InputFeatures(lo, hi, scale.center, scale.scale, bins=bins)
+        return first, int(first.out_dim)
+    return scale, int(np.prod(tuple(obs_space.shape)))
+
+
 def make_q_agent(seed: int, obs_space: Any, n_actions: int, cfg: DDQNConfig) -> DDQNAgent | NumpyDDQN:
     """A DDQN agent with an MLP (vector observations, scaled to [-1, 1], with ``cfg.bins`` radial-basis
     features per coordinate when > 1; in numpy, ``NumpyDDQN``, the same update ~10x faster) or Table 6.1's
@@ -49,13 +61,7 @@ def make_q_agent(seed: int, obs_space: Any, n_actions: int, cfg: DDQNConfig) -> 
         if len(shape) == 3:
             q: nn.Module = TableCNN(shape, n_actions)
         else:
-            scale = ObsScale(obs_space.low, obs_space.high)
-            if cfg.bins > 1:  # radial-basis input features over the observation box (the encoders' InputFeatures)
-                lo, hi = torch.as_tensor(np.ravel(obs_space.low)), torch.as_tensor(np.ravel(obs_space.high))
-                first: nn.Module = InputFeatures(lo, hi, scale.center, scale.scale, bins=cfg.bins)
-                n_in = first.out_dim
-            else:
-                first, n_in = scale, int(np.prod(shape))
+            first, n_in = input_map(obs_space, cfg.bins)
             q = nn.Sequential(first, *mlp(n_in, cfg.hidden, n_actions))
             return NumpyDDQN(NumpyMLP.from_torch(q), cfg, n_actions, np.random.default_rng(seed))
     q_target = copy.deepcopy(q).requires_grad_(False)
