@@ -241,3 +241,14 @@ def test_sil_replay_returns_with_or_without_the_count_bonus():
         assert len(buf) == 2
         assert buf.rewards[:2] == pytest.approx(discounted_returns(np.array(rewards), 0.95))
     assert discounted_returns(np.array([0.0, 1.0]), 0.95).tolist() == pytest.approx([0.95, 1.0])
+
+
+def test_new_task_resets_the_visit_counts_unless_kept():
+    from madrep.agents.hrl.invariant import InvariantHRL
+
+    env = hand_world()
+    for keep, left in ((False, 0), (True, 2)):
+        agent = InvariantHRL.create(env, light(inv_keep_visits=keep), 0)
+        agent.visits = {((0, 0), (0,)): 5, ((1, 1), (0,)): 1}
+        agent.new_task()
+        assert len(agent.visits) == left

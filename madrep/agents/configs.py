@@ -104,6 +104,8 @@ class AgentConfig:
                            "the fewest env steps; count-based, not in the thesis, as --manager-ties of hrl) or 'random' (the thesis' epsilon-greedy, "
                            "the earlier default).",
                            choices=("random", "visits"))
+    inv_keep_visits: bool = option(False, "invariant-hrl --transfer: keep the manager's --inv-ties visit counts across tasks (the first "
+                                   "version did; reset with the manager's values, KeyDoorTreasure1 -> 2 reached 2.7 sooner in 2 of 2 seeds).")
     inv_sil_returns: str = option("option", "invariant-hrl: returns of the workers' SIL replay: 'option' (of eq. 5.1 (+ rho) alone: a success "
                                   "is imitated for how soon it reached the target; the bonus still drives A2C; not in the thesis) or 'bonus' (of "
                                   "eq. 5.1 + beta/sqrt(N(s')), the A2C rewards; the earlier default, whose successes wandered ~4x the shortest path).",

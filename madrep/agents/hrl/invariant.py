@@ -139,10 +139,13 @@ class InvariantHRL:
         return cls(env, cfg, seed)
 
     def new_task(self) -> None:
-        """Transfer (§5.3.2): keep Z, the region options and their workers; reset the manager and O^T."""
+        """Transfer (§5.3.2): keep Z, the region options and their workers; reset the manager (values and, unless
+        ``inv_keep_visits``, its tie-break visit counts) and O^T."""
         self.workers.drop(self.smdp.drop_task_options())
         self.q, self.pending = {}, []
         self.counts = VisitCounts(self.cfg.count_beta)
+        if not self.cfg.inv_keep_visits:  # the manager's tie-break counts go with its values
+            self.visits = {}
 
     # ------------------------------------------------------------------ manager
     def _values(self, x: tuple, opts: list[int]) -> np.ndarray:
