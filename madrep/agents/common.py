@@ -5,8 +5,11 @@ from __future__ import annotations
 import contextlib
 from typing import Any, Callable, Hashable, Iterator, Sequence
 
+import numpy as np
 import torch
 from torch import nn
+
+from madrep.models.encoders import InputFeatures
 
 EVAL_EPS = 0.05  # ε of the "greedy" evaluation of neural policies (walls can trap a purely greedy network)
 
@@ -80,8 +83,6 @@ class ObsScale(nn.Module):
 
     def __init__(self, low, high) -> None:
         super().__init__()
-        import numpy as np
-
         low = np.asarray(low, dtype=np.float64).ravel()
         high = np.asarray(high, dtype=np.float64).ravel()
         ok = np.isfinite(low) & np.isfinite(high)
@@ -93,3 +94,15 @@ class ObsScale(nn.Module):
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         return (obs - self.center) / self.scale
+
+
+def input_map(obs_space: Any, bins: int) -> tuple[nn.Module, int]:
+    """The input layer of the workers' MLPs (DDQN and SIL; ``--input-bins``) and its width: the observation
+    scaled to [-1, 1] (``ObsScale``), plus ``bins`` radial-basis features per coordinate over the observation
+    box when ``bins`` > 1 (the encoders' ``InputFeatures``)."""
+    scale = ObsScale(obs_space.low, obs_space.high)
+    if bins > 1:
+        lo, hi = torch.as_tensor(np.ravel(obs_space.low)), torch.as_tensor(np.ravel(obs_space.high))
+        first = InputFeatures(lo, hi, scale.center, scale.scale, bins=bins)
+        return first, int(first.out_dim)
+    return scale, int(np.prod(tuple(obs_space.shape)))

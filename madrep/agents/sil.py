@@ -30,7 +30,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from madrep.agents.common import EVAL_EPS, mlp, run_episode, seeded
+from madrep.agents.common import EVAL_EPS, input_map, mlp, run_episode, seeded
 from madrep.agents.replay import PrioritizedReplayBuffer
 
 
@@ -96,8 +96,6 @@ class ActorCritic(nn.Module):
             self.torso: nn.Module = TableCNN(shape, 32).requires_grad_(True)
             width = 32
         else:
-            from madrep.agents.hrl.workers import input_map
-
             width = int(hidden[-1])
             first, n_in = input_map(obs_space, bins)
             self.torso = nn.Sequential(first, *mlp(n_in, hidden[:-1], width), nn.ReLU())

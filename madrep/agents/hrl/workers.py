@@ -15,11 +15,10 @@ import numpy as np
 import torch
 from torch import nn
 
-from madrep.agents.common import EVAL_EPS, ObsScale, mlp, seeded
+from madrep.agents.common import EVAL_EPS, input_map, mlp, seeded
 from madrep.agents.ddqn import DDQNAgent, DDQNConfig
 from madrep.agents.numpy_q import NumpyDDQN, NumpyMLP
 from madrep.agents.replay import PrioritizedReplayBuffer, ReplayBuffer
-from madrep.models.encoders import InputFeatures
 
 
 def option_reward(env_reward: np.ndarray, next_region: np.ndarray, target: int) -> np.ndarray:
@@ -38,18 +37,6 @@ class TableCNN(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.head(self.conv(x.float() / 255.0))
-
-
-def input_map(obs_space: Any, bins: int) -> tuple[nn.Module, int]:
-    """The input layer of the workers' MLPs (DDQN and SIL; ``--input-bins``) and its width: the observation
-    scaled to [-1, 1] (``ObsScale``), plus ``bins`` radial-basis features per coordinate over the observation
-    box when ``bins`` > 1 (the encoders' ``InputFeatures``)."""
-    scale = ObsScale(obs_space.low, obs_space.high)
-    if bins > 1:
-        lo, hi = torch.as_tensor(np.ravel(obs_space.low)), torch.as_tensor(np.ravel(obs_space.high))
-        first = InputFeatures(lo, hi, scale.center, scale.scale, bins=bins)
-        return first, int(first.out_dim)
-    return scale, int(np.prod(tuple(obs_space.shape)))
 
 
 def make_q_agent(seed: int, obs_space: Any, n_actions: int, cfg: DDQNConfig) -> DDQNAgent | NumpyDDQN:
