@@ -100,8 +100,9 @@ class EmbeddingConfig:
     min_time_box: float = option(1.0, "min-time: half-width of a goal's box, in steps (per-coordinate RMS displacement of one transition).", minimum=0.1)
     min_time_sources: int = option(1024, "min-time: source observations searched forward from, and as many goals searched backward from. Each uint16 target table keeps at most 16M entries: on large datasets the targets go to a random subset of 16M / sources observations.", minimum=1)
     min_time_spread: float = option(0.0, "min-time: fraction (0-1) of the sources and goals drawn by farthest-point sampling over the "
-                                    "observations (in steps), the rest at random: covers the state space's sparse corners (MountainCar "
-                                    "--head iqe --dim 256 --hidden 256, 0.5: random starts better, DDQN data worse; madrep/train/README_API.md).", minimum=0.0, maximum=1.0)
+                                    "observations (in steps), the rest at random: covers the state space's sparse corners (MountainCar, 0.5: "
+                                    "with --head iqe-mono --dim 256 --hidden 256 better on both datasets; with --head iqe random starts better, "
+                                    "DDQN data worse; madrep/train/README_API.md).", minimum=0.0, maximum=1.0)
     min_time_power: float = option(0.5, "min-time: loss (d - t)^2 / t^power (0.5: long times weigh more than with the graph objective's 1; "
                                    "MountainCar DDQN data 0.941 against 0.903 with --head iqe --dim 256 --hidden 256).", minimum=0.0, cli=False)
     min_time_support: float = option(3.0, "min-time: the search expands only cells within this many steps of an observation.", minimum=0.0)
