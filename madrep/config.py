@@ -96,7 +96,8 @@ def check_config(config: Any) -> None:
         if choices is not None:
             allowed = list(choices() if callable(choices) else choices)
             if v not in allowed:
-                raise BadInput(f"{name}: unknown {v!r} (choose from {', '.join(map(str, allowed)) or '-'})")
+                shown = ", ".join(str(a) if a != "" else "''" for a in allowed)  # '' (the default of some options) visible
+                raise BadInput(f"{name}: unknown {v!r} (choose from {shown or '-'})")
 
 
 def from_dict(cls: type, values: dict[str, Any]) -> Any:
