@@ -8,6 +8,7 @@ malformed run raises :class:`~madrep.errors.RunDirError` (one line, exit status 
 """
 from __future__ import annotations
 
+import math
 import os
 import warnings
 from dataclasses import dataclass
@@ -47,11 +48,12 @@ class Embedding:
     ``distance(src, dst)`` is the directed estimate of d_MAD(src -> dst) for broadcastable batches;
     ``pairwise(A, B)`` the matrix. A single observation (shape ``obs_shape``) is accepted wherever
     a batch is. torch face (no gradients; for planners and shaping): ``embed_t(obs)`` -> (N, dim)
-    float32 tensor on ``device``, ``distance_t(zs, zg)`` the head on latent tensors.
+    float32 tensor on ``device``, ``distance_t(zs, zg)`` the head on latent tensors. Every distance
+    is at most ``cap`` where the run recorded one (summary ``distance_cap``; ``Objective.distance_cap``).
     """
 
     def __init__(self, net: Any, config: dict[str, Any], path: Path, weights_sha256: dict[str, str],
-                 device: torch.device | None = None) -> None:
+                 device: torch.device | None = None, cap: float | None = None) -> None:
         self.device = device or torch.device("cpu")
         self.net = net.to(self.device).eval().requires_grad_(False)
         self.config = config
@@ -62,6 +64,7 @@ class Embedding:
         self.dim = int(self.arch["dim"])
         self.head = str(self.arch["head"])
         self.symmetric = bool(getattr(net.head, "symmetric", False))
+        self.cap = None if cap is None else float(cap)
 
     def __repr__(self) -> str:
         return f"Embedding({str(self.path)!r}, obs_shape={self.obs_shape}, dim={self.dim}, head={self.head!r})"
@@ -86,8 +89,9 @@ class Embedding:
         return torch.cat(out).float() if out else torch.zeros(0, self.dim, device=self.device)
 
     def distance_t(self, zs: torch.Tensor, zg: torch.Tensor) -> torch.Tensor:
-        """d(z_s, z_g) on latent tensors (broadcast over leading dimensions)."""
-        return self.net.head(zs, zg)
+        """d(z_s, z_g) on latent tensors (broadcast over leading dimensions), at most ``cap``."""
+        d = self.net.head(zs, zg)
+        return d if self.cap is None else d.clamp(max=self.cap)
 
     # numpy face
     def embed(self, obs: Any, chunk: int = 8192) -> np.ndarray:
@@ -136,7 +140,11 @@ def load_embedding(run_dir: str | os.PathLike, device: str | torch.device = "cpu
     except (KeyError, TypeError, ValueError) as e:
         raise _malformed(run, "embedding", e) from None
     run.load_into(net)
-    return Embedding(net, cfg, run.path, run.read_summary().get("weights_sha256") or {}, resolve_device(device))
+    summary = run.read_summary()
+    cap = summary.get("distance_cap")
+    if cap is not None and (isinstance(cap, bool) or not isinstance(cap, (int, float)) or not math.isfinite(cap) or cap <= 0):
+        raise RunDirError(f"{run.path / 'summary.json'}: distance_cap must be a positive number, got {cap!r}")
+    return Embedding(net, cfg, run.path, summary.get("weights_sha256") or {}, resolve_device(device), cap)
 
 
 # --------------------------------------------------------------------------- dynamics

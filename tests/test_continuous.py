@@ -12,6 +12,7 @@ import madrep
 from madrep.data import Dataset
 from madrep.data.neighbours import StitchPairSampler, stitch_graph, stitched_edges, voxel_nodes
 from madrep.envs.continuous import ContinuousOneWayMaze
+from madrep.errors import RunDirError
 from madrep.envs.mountaincar_truth import forward_min_time, mountaincar_step
 from madrep.envs.pointmaze import U_MAZE, bfs_next_cell, cell_maze
 from madrep.metrics import asymmetry, mad_metrics
@@ -276,11 +277,23 @@ def test_min_time_learns_mountaincar_from_random_starts(tmp_path):
     info = json.loads((run.path / "config.json").read_text())
     assert "min_time" in json.dumps(info)
     emb = madrep.load_embedding(run.path)
+    assert s["distance_cap"] == mt["largest"] + 1 == emb.cap  # d_far, in steps
     rng = np.random.default_rng(0)
     o = ds.observations
     src, dst = o[rng.choice(len(o), 60, replace=False)], o[rng.choice(len(o), 20, replace=False)]
-    m = mad_metrics(emb.distance(src[:, None], dst[None]), forward_min_time(src, dst, refine=4))
+    pred = emb.distance(src[:, None], dst[None])
+    raw = emb.net.head(torch.as_tensor(emb.embed(src)[:, None]), torch.as_tensor(emb.embed(dst)[None])).numpy()
+    np.testing.assert_allclose(pred, np.minimum(raw, emb.cap), rtol=1e-6)
+    m = mad_metrics(pred, forward_min_time(src, dst, refine=4))
     assert m["pearson"] >= 0.45, m
+    # a summary with a broken cap is refused by the loader, naming the file
+    bad = json.loads((run.path / "summary.json").read_text())
+    bad["distance_cap"] = "far"
+    (run.path / "summary.json").write_text(json.dumps(bad))
+    with pytest.raises(RunDirError, match=r"summary.json: distance_cap must be a positive number, got 'far'"):
+        madrep.load_embedding(run.path)
+    s["distance_cap"] = mt["largest"] + 1
+    (run.path / "summary.json").write_text(json.dumps(s))
     from madrep.eval.mad import MadEvalConfig, evaluate_mad
 
     r = evaluate_mad(run.path, "MountainCar-v0", None, MadEvalConfig(grid_sources=24, grid_goals=6), dataset=ds)

@@ -319,6 +319,9 @@ def train_embedding(
         "final_loss": float(loss.detach()) if config.steps > start_step else None,
         **info,
     }
+    cap = objective.distance_cap()
+    if cap is not None:
+        summary["distance_cap"] = float(cap)  # load_embedding clamps every distance to it
     if evaluator is not None:
         summary.update({f"eval_{k}": v for k, v in last_metrics.items()})
     summary.update(world_size=dist.world_size, global_batch=b * dist.world_size, device=describe(device))

@@ -242,3 +242,8 @@ class MinTime(Objective):
 
     def finalize(self, net: Any) -> None:
         scale_encoder_output(net, self.target_scale)
+
+    def distance_cap(self) -> float:
+        """d_far in steps: one more than the longest target (MountainCar DDQN data, 400 x 400 pairs: seed 1
+        at 3750 steps 0.934 -> 0.958, three sources near the goal had been put 200+ steps from everything)."""
+        return self.d_far * self.target_scale
