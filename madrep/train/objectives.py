@@ -150,10 +150,9 @@ class Objective:
         """Called once after the last step, before the weights are saved (e.g. undo a target scaling)."""
 
     def distance_cap(self) -> float | None:
-        """The most the finished embedding answers, in its output units, or None (no cap). An objective whose
-        targets stop at a largest finite time caps there: beyond it the loss only said "no path here", so a
-        larger prediction carries no information. The run's summary records it (``distance_cap``) and the
-        loader clamps every distance to it; min(d, cap) of a quasimetric is a quasimetric."""
+        """The most the finished embedding answers (output units), or None: beyond its longest target the loss
+        only said "no path". Recorded as the summary's ``distance_cap``; the loader clamps every distance to it
+        (min(d, cap) of a quasimetric is a quasimetric)."""
         return None
 
     def loss(self, model: PairModel, batch: int, step: int) -> tuple[torch.Tensor, dict[str, float]]:
