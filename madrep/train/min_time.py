@@ -123,7 +123,8 @@ class MinTime(Objective):
     dynamics are one-way). ``--head iqe --dim 256 --hidden 256`` fits these targets better (MountainCar
     DDQN data 0.948 vs 0.883 over 400 x 400 observations) and plans better (Plan-Dist 20 / 20 vs
     19 / 20) but about 7x slower; ``--head iqe-mono --dim 256 --hidden 256 --min-time-spread 0.5`` fits
-    them better still (DDQN 0.961 / 0.956, random starts 0.949 / 0.945), ``madrep/train/README_API.md``.
+    them better still, and with ``--steps 4500`` clear 0.95 on both MountainCar datasets (DDQN 0.960 / 0.960,
+    random starts 0.954 / 0.952, with ``distance_cap``), ``madrep/train/README_API.md``.
     """
 
     name = "min-time"
