@@ -110,3 +110,37 @@ def test_refine_farthest_covers_and_rederives_options():
     src, dst = ag.region_of[ag.b_code[: ag.b_size]], ag.region_of[ag.b_next[: ag.b_size]]
     seen = {(int(a), int(b)) for a, b in zip(src, dst) if a != b}
     assert seen == set(ag.pairs) and len(ag.opt_src) == len(seen)
+
+
+def test_intra_option_update_by_hand():
+    from madrep.agents.intra_option import intra_option_q_update
+
+    q = np.zeros((3, 4))  # 2 primitive actions, then options 0 and 1 in columns 2, 3
+    q[1, 2] = 0.4  # Q(s', o_0)
+    # s=0 --a=1--> s'=1, r=0, V(s')=0.5; o_0 takes a=1 in s and continues in s'; o_1 takes a=0 (not consistent)
+    intra_option_q_update(q, np.array([0]), np.array([1]), np.array([0.0]), np.array([1]), np.array([False]), np.array([0.5]),
+                          np.array([[1, 0]]), np.array([[False, True]]), 2, lr=0.5, gamma=0.9)
+    assert q[0, 1] == pytest.approx(0.5 * 0.9 * 0.5)  # Q(s, a) += α [r + γ V(s') − Q(s, a)]
+    assert q[0, 2] == pytest.approx(0.5 * 0.9 * 0.4)  # Q(s, o_0) += α [r + γ Q(s', o_0) − Q(s, o_0)]
+    assert q[0, 3] == 0.0 and q[0, 0] == 0.0
+    # o_1 takes a=1 and ends in s': U = V(s'); the primitive row off; a terminal s' bootstraps nothing
+    intra_option_q_update(q, np.array([2, 2]), np.array([1, 0]), np.array([0.0, 1.0]), np.array([1, 0]), np.array([False, True]),
+                          np.array([0.5, 0.7]), np.array([[0, 1], [0, 1]]), np.array([[False, True], [True, True]]), 2,
+                          lr=0.5, gamma=0.9, primitive=np.array([False, True]))
+    assert q[2, 1] == 0.0 and q[2, 3] == pytest.approx(0.5 * 0.9 * 0.5)
+    assert q[2, 0] == pytest.approx(0.5) and q[2, 2] == pytest.approx(0.5)  # r = 1 into a terminal state; o_0 takes a=0 there
+
+
+def test_replay_propagates_stored_values():
+    ag, cfg, _ = _agent(300, q_replay=0)
+    c = np.array(ag.order[:3])  # a hand-made chain of stored transitions c0 -> c1 -> c2 (terminal, r = 1)
+    ag.b_code[:2], ag.b_act[:2], ag.b_next[:2], ag.b_rew[:2], ag.b_term[:2] = c[:2], [0, 1], c[1:], [0.0, 1.0], [False, True]
+    ag.b_size = 2
+    ag.q[:] = 0.0
+    ag.replay_q(100)  # 100 batches of 128 draws: each holds both transitions, each updated once per batch (α = 0.1)
+    q0 = q1 = 0.0
+    for _ in range(100):  # Q(c0, 0) += α [γ max_b Q(c1, b) − Q(c0, 0)], Q(c1, 1) += α [1 − Q(c1, 1)], targets before the writes
+        q0, q1 = q0 + 0.1 * (cfg.q_gamma * q1 - q0), q1 + 0.1 * (1.0 - q1)
+    assert ag.q[c[1], 1] == pytest.approx(q1, rel=1e-12) and q1 == pytest.approx(1 - 0.9 ** 100)
+    assert ag.q[c[0], 0] == pytest.approx(q0, rel=1e-12) and q0 > 0.98
+    assert np.count_nonzero(ag.q) == 2  # --intra-option primitive: the options' columns untouched

@@ -94,6 +94,14 @@ class AgentConfig:
     option_updates: int = option(50, "skill-smdp: DDQN steps of the option network per training round (batch --option-batch); the earlier "
                                  "agent took one step of --batch-size after every env step.", minimum=0)
     option_batch: int = option(128, "skill-smdp: hindsight-relabelled transitions per DDQN step of the option network.", minimum=1)
+    intra_option: str = option("primitive", "skill-smdp: intra-option Q-learning (Sutton, Precup & Singh 1999) on each env step: 'primitive' "
+                               "(the primitive action an option takes updates Q(s, a)) or 'all' (also every option whose policy takes that "
+                               "action in s: Q(s, o) += alpha [r + gamma U(s', o) - Q(s, o)], U = Q(s', o), or max_b Q(s', b) where o ends).",
+                               choices=("primitive", "all"))
+    q_replay: int = option(50, "skill-smdp: minibatches of --option-batch stored transitions replayed per training round through the "
+                           "one-step Q-learning update of their primitive action (and of the consistent options with --intra-option all), "
+                           "so that the primitive values reach the shortest path's and beat the options that detour; not in the thesis "
+                           "(FLAT replays nothing); 0: none (the earlier agent).", minimum=0)
     mad_updates: int = option(20, "skill-smdp: gradient steps of loss 7.11 on the growing dataset per training round (--train-every).", minimum=0)
     mad_batch: int = option(128, "skill-smdp: pairs per MAD gradient step.", minimum=1)
     mad_gamma: float = option(0.9, "skill-smdp: gamma of the gamma^d_TD weight of loss 7.11 (0.9 keeps it closer to the shortest d_TD).", minimum=0.0, below=1.0 + 1e-9)

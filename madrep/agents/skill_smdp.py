@@ -16,7 +16,9 @@
   option ends at its goal or after ``option_steps`` steps. Its greedy actions are tabled per (state id, c').
 * SMDP Q-learning on the tabular states over A ∪ O_{g(s)} (``smdp_q_update``):
   Q(s, o) ← Q(s, o) + α [R + γ^τ max_{b ∈ A ∪ O_{g(s')}} Q(s', b) − Q(s, o)], R = Σ_i γ^i r_i; every
-  primitive step inside an option also updates Q(s, a) (one-step Q-learning, intra-option).
+  primitive step inside an option also updates Q(s, a) (one-step Q-learning, intra-option); ``intra_option`` all: every
+  env step also updates every option whose policy takes that action there (``intra_option.intra_option_q_update``).
+  ``q_replay``: minibatches of stored transitions replayed through the same one-step / intra-option update each round.
   ε-greedy with ε ← ε·0.9995 after every env step, as FLAT; ties broken at random.
 """
 from __future__ import annotations
@@ -31,6 +33,7 @@ from torch import nn
 from madrep.agents.common import ObsScale, mlp, run_episode, seeded
 from madrep.agents.numpy_q import NumpyDDQN, NumpyMLP
 from madrep.agents.flat import greedy_random_ties
+from madrep.agents.intra_option import intra_option_q_update
 from madrep.agents.online_mad import OnlineMAD
 from madrep.models.encoders import InputFeatures
 
@@ -102,6 +105,7 @@ class SkillSMDP:
         self.gq = NumpyDDQN(NumpyMLP(weights, np.zeros(2 * n_feat), np.ones(2 * n_feat)), ddqn_cfg, self.n_actions, self.rng)
         cap = cfg.buffer_size
         self.b_code, self.b_act, self.b_next = (np.zeros(cap, np.int64) for _ in range(3))
+        self.b_rew, self.b_term = np.zeros(cap), np.zeros(cap, bool)
         self.b_size = self.b_pos = 0
         self.option_runs = np.zeros(2, np.int64)  # options run to their end during learning, of which reached their target region
 
@@ -281,6 +285,36 @@ class SkillSMDP:
     def _target(self, code: int, region: int) -> float:
         return float(self.q[code, self.available(region)].max())
 
+    def _values(self, codes: np.ndarray) -> np.ndarray:
+        """V(s) = max_{b ∈ A ∪ O_{g(s)}} Q(s, b) of a batch of state ids."""
+        na, k = self.n_actions, len(self.opt_src)
+        mask = np.zeros((len(self.centroids), na + k), bool)
+        mask[:, :na] = True
+        mask[np.asarray(self.opt_src, np.int64), na + np.arange(k)] = True
+        return np.where(mask[self.region_of[codes]], self.q[codes, : na + k], -np.inf).max(1)
+
+    def _intra(self, s: np.ndarray, a: np.ndarray, r: np.ndarray, s2: np.ndarray, term: np.ndarray, v2: np.ndarray,
+               primitive: np.ndarray | bool, options: bool) -> None:
+        """Intra-option Q-learning on transitions (s, a, r, s') with the options' current policies and terminations."""
+        dst = np.asarray(self.opt_dst, np.int64)
+        if self.cfg.option_goal == "centroid":
+            ends = s2[:, None] == np.asarray(self.cent_code, np.int64)[dst][None, :]
+        else:
+            ends = self.region_of[s2][:, None] == dst[None, :]
+        intra_option_q_update(self.q, s, a, r, s2, term, v2, self.pi[s[:, None], dst[None, :]], ends, self.n_actions,
+                              self.cfg.q_lr, self.cfg.q_gamma, primitive, options)
+
+    def replay_q(self, batches: int) -> None:
+        """``batches`` minibatches (``option_batch``) of stored transitions through the one-step Q-learning update of
+        their primitive action and, with ``intra_option`` all, the intra-option update of every consistent option."""
+        if self.b_size == 0 or not self.centroids:
+            return
+        for _ in range(batches):
+            i = self.rng.integers(self.b_size, size=self.cfg.option_batch)
+            s, s2, term = self.b_code[i], self.b_next[i], self.b_term[i]
+            v2 = np.where(term, 0.0, self._values(s2))
+            self._intra(s, self.b_act[i], self.b_rew[i], s2, term, v2, True, self.cfg.intra_option == "all")
+
     def _observe(self, env: Any, obs: np.ndarray, info: dict) -> int:
         code = int(env.encode(info["state"]))
         if not self.seen[code]:
@@ -308,10 +342,12 @@ class SkillSMDP:
             if region2 != region:
                 self._link(region, region2)
             i = self.b_pos
-            self.b_code[i], self.b_act[i], self.b_next[i] = code, a, code2
+            self.b_code[i], self.b_act[i], self.b_next[i], self.b_rew[i], self.b_term[i] = code, a, code2, r, term
             self.b_pos, self.b_size = (i + 1) % len(self.b_code), min(self.b_size + 1, len(self.b_code))
             v2 = 0.0 if term else self._target(code2, region2)
-            if k >= 0:  # intra-option update of the primitive action taken
+            if cfg.intra_option == "all" and self.opt_src:  # the primitive inside an option and every option taking a in s
+                self._intra(np.array([code]), np.array([a]), np.array([r]), np.array([code2]), np.array([term]), np.array([v2]), k >= 0, True)
+            elif k >= 0:  # intra-option update of the primitive action taken
                 smdp_q_update(self.q, code, a, r, g, v2, lr)
             ret += disc * r
             disc *= g
@@ -331,6 +367,7 @@ class SkillSMDP:
                     self.trained = True
                     self._refresh()
                     self.train_options(cfg.option_updates)
+                    self.replay_q(cfg.q_replay)
                     last = step
                 if on_episode is not None:
                     on_episode(step, ep_ret, len(episode) - 1)
