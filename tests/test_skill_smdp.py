@@ -144,3 +144,23 @@ def test_replay_propagates_stored_values():
     assert ag.q[c[1], 1] == pytest.approx(q1, rel=1e-12) and q1 == pytest.approx(1 - 0.9 ** 100)
     assert ag.q[c[0], 0] == pytest.approx(q0, rel=1e-12) and q0 > 0.98
     assert np.count_nonzero(ag.q) == 2  # --intra-option primitive: the options' columns untouched
+
+
+def test_visits_ties_pick_the_least_visited_target():
+    ag, _, _ = _agent(300, smdp_ties="visits")
+    ag._link(0, 1)
+    ag._link(0, 2) if len(ag.centroids) > 2 else None
+    code = ag.cent_code[0]
+    cols = ag.available(0)
+    ag.q[code] = 0.0
+    ag.eps = 0.0
+    ag.code_steps[:] = 100.0
+    ag.code_steps[ag.seen & (ag.region_of == 1)] = 0.0  # region 1 holds the fewest env steps: o_{0,1} wins every tie
+    steps = np.bincount(ag.region_of[ag.seen], weights=ag.code_steps[ag.seen], minlength=len(ag.centroids))
+    assert steps[1] == steps.min() < steps[0]
+    k = ag.pairs[(0, 1)]
+    assert all(ag._choose(code, 0, False) == ag.n_actions + k for _ in range(20))
+    ag.q[code, 2] = 1e-3  # values decide before counts; the final greedy policy breaks ties at random
+    assert ag._choose(code, 0, False) == 2 and len(cols) > 4
+    ag.q[code] = 0.0
+    assert len({ag._choose(code, 0, True) for _ in range(60)}) > 1

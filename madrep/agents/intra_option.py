@@ -36,3 +36,38 @@ def intra_option_q_update(q: np.ndarray, s: np.ndarray, a: np.ndarray, r: np.nda
     q[s[prim], a[prim]] = new_prim[prim]
     if k:
         q[s[rows], cols[ks]] = new_opt
+
+
+class IntraOptionLearning:
+    """The intra-option updates and the replay of :class:`madrep.agents.skill_smdp.SkillSMDP` (its tables: ``q``,
+    ``pi``, ``region_of``, ``opt_src`` / ``opt_dst``, ``cent_code``, the stored transitions ``b_*``)."""
+
+    def _values(self, codes: np.ndarray) -> np.ndarray:
+        """V(s) = max_{b ∈ A ∪ O_{g(s)}} Q(s, b) of a batch of state ids."""
+        na, k = self.n_actions, len(self.opt_src)
+        mask = np.zeros((len(self.centroids), na + k), bool)
+        mask[:, :na] = True
+        mask[np.asarray(self.opt_src, np.int64), na + np.arange(k)] = True
+        return np.where(mask[self.region_of[codes]], self.q[codes, : na + k], -np.inf).max(1)
+
+    def _intra(self, s: np.ndarray, a: np.ndarray, r: np.ndarray, s2: np.ndarray, term: np.ndarray, v2: np.ndarray,
+               primitive: np.ndarray | bool, options: bool) -> None:
+        """Intra-option Q-learning on transitions (s, a, r, s') with the options' current policies and terminations."""
+        dst = np.asarray(self.opt_dst, np.int64)
+        if self.cfg.option_goal == "centroid":
+            ends = s2[:, None] == np.asarray(self.cent_code, np.int64)[dst][None, :]
+        else:
+            ends = self.region_of[s2][:, None] == dst[None, :]
+        intra_option_q_update(self.q, s, a, r, s2, term, v2, self.pi[s[:, None], dst[None, :]], ends, self.n_actions,
+                              self.cfg.q_lr, self.cfg.q_gamma, primitive, options)
+
+    def replay_q(self, batches: int) -> None:
+        """``batches`` minibatches (``option_batch``) of stored transitions through the one-step Q-learning update of
+        their primitive action and, with ``intra_option`` all, the intra-option update of every consistent option."""
+        if self.b_size == 0 or not self.centroids:
+            return
+        for _ in range(batches):
+            i = self.rng.integers(self.b_size, size=self.cfg.option_batch)
+            s, s2, term = self.b_code[i], self.b_next[i], self.b_term[i]
+            v2 = np.where(term, 0.0, self._values(s2))
+            self._intra(s, self.b_act[i], self.b_rew[i], s2, term, v2, True, self.cfg.intra_option == "all")

@@ -33,7 +33,7 @@ from torch import nn
 from madrep.agents.common import ObsScale, mlp, run_episode, seeded
 from madrep.agents.numpy_q import NumpyDDQN, NumpyMLP
 from madrep.agents.flat import greedy_random_ties
-from madrep.agents.intra_option import intra_option_q_update
+from madrep.agents.intra_option import IntraOptionLearning
 from madrep.agents.online_mad import OnlineMAD
 from madrep.models.encoders import InputFeatures
 
@@ -55,7 +55,7 @@ def smdp_q_update(q: np.ndarray, s: int, col: int, ret: float, discount: float, 
     return float(td)
 
 
-class SkillSMDP:
+class SkillSMDP(IntraOptionLearning):
     """Online MAD, online centroids, centroid-conditioned DDQN options and SMDP Q-learning over A ∪ O.
 
     The world is tabular, so everything a step needs is a table lookup: d_MAD(c, s) and g(s, C) per
@@ -80,6 +80,7 @@ class SkillSMDP:
         # per state id: its observation, whether visited, d_MAD to each centroid, g(s, C), option actions per target
         self.code_obs = np.zeros((n_codes, self.obs_dim), np.float32)
         self.seen = np.zeros(n_codes, bool)
+        self.code_steps = np.zeros(n_codes)  # env steps that ended in each state id (--smdp-ties visits)
         self.order: list[int] = []  # state ids in first-visit order (the order Refine C sweeps them)
         self.dist = np.full((MAX_CENTROIDS, n_codes), np.inf)
         self.dmin = np.full(n_codes, np.inf)
@@ -280,40 +281,19 @@ class SkillSMDP:
         cols = self.available(region)
         if not greedy and self.rng.random() < self.eps:
             return int(cols[self.rng.integers(len(cols))])
-        return int(cols[greedy_random_ties(self.q[code, cols], self.rng)])
+        if greedy or self.cfg.smdp_ties == "random":
+            return int(cols[greedy_random_ties(self.q[code, cols], self.rng)])
+        v = self.q[code, cols]
+        best = np.flatnonzero(v >= v.max() - 1e-12)
+        if len(best) > 1:  # --smdp-ties visits: toward the least-visited target region (a primitive's: its own region)
+            steps = np.bincount(self.region_of[self.seen], weights=self.code_steps[self.seen], minlength=len(self.centroids))
+            k = cols[best] - self.n_actions
+            n = steps[np.where(k < 0, region, np.asarray(self.opt_dst + [0], np.int64)[np.maximum(k, 0)])]
+            best = best[n <= n.min()]
+        return int(cols[best[self.rng.integers(len(best))]])
 
     def _target(self, code: int, region: int) -> float:
         return float(self.q[code, self.available(region)].max())
-
-    def _values(self, codes: np.ndarray) -> np.ndarray:
-        """V(s) = max_{b ∈ A ∪ O_{g(s)}} Q(s, b) of a batch of state ids."""
-        na, k = self.n_actions, len(self.opt_src)
-        mask = np.zeros((len(self.centroids), na + k), bool)
-        mask[:, :na] = True
-        mask[np.asarray(self.opt_src, np.int64), na + np.arange(k)] = True
-        return np.where(mask[self.region_of[codes]], self.q[codes, : na + k], -np.inf).max(1)
-
-    def _intra(self, s: np.ndarray, a: np.ndarray, r: np.ndarray, s2: np.ndarray, term: np.ndarray, v2: np.ndarray,
-               primitive: np.ndarray | bool, options: bool) -> None:
-        """Intra-option Q-learning on transitions (s, a, r, s') with the options' current policies and terminations."""
-        dst = np.asarray(self.opt_dst, np.int64)
-        if self.cfg.option_goal == "centroid":
-            ends = s2[:, None] == np.asarray(self.cent_code, np.int64)[dst][None, :]
-        else:
-            ends = self.region_of[s2][:, None] == dst[None, :]
-        intra_option_q_update(self.q, s, a, r, s2, term, v2, self.pi[s[:, None], dst[None, :]], ends, self.n_actions,
-                              self.cfg.q_lr, self.cfg.q_gamma, primitive, options)
-
-    def replay_q(self, batches: int) -> None:
-        """``batches`` minibatches (``option_batch``) of stored transitions through the one-step Q-learning update of
-        their primitive action and, with ``intra_option`` all, the intra-option update of every consistent option."""
-        if self.b_size == 0 or not self.centroids:
-            return
-        for _ in range(batches):
-            i = self.rng.integers(self.b_size, size=self.cfg.option_batch)
-            s, s2, term = self.b_code[i], self.b_next[i], self.b_term[i]
-            v2 = np.where(term, 0.0, self._values(s2))
-            self._intra(s, self.b_act[i], self.b_rew[i], s2, term, v2, True, self.cfg.intra_option == "all")
 
     def _observe(self, env: Any, obs: np.ndarray, info: dict) -> int:
         code = int(env.encode(info["state"]))
@@ -336,6 +316,7 @@ class SkillSMDP:
             a = col if k < 0 else int(self.pi[code, self.opt_dst[k]])
             obs2, r, term, trunc, info = env.step(a)
             code2 = self._observe(env, obs2, info)
+            self.code_steps[code2] += 1
             episode.append(obs2)
             self.maybe_centroid(code2)
             region2 = int(self.region_of[code2])
