@@ -147,7 +147,8 @@ def test_replay_propagates_stored_values():
 
 
 def test_visits_ties_pick_the_least_visited_target():
-    ag, _, _ = _agent(300, smdp_ties="visits")
+    ag, cfg, _ = _agent(300)
+    assert cfg.smdp_ties == "visits"  # the default
     ag._link(0, 1)
     ag._link(0, 2) if len(ag.centroids) > 2 else None
     code = ag.cent_code[0]

@@ -19,7 +19,8 @@
   primitive step inside an option also updates Q(s, a) (one-step Q-learning, intra-option); ``intra_option`` all: every
   env step also updates every option whose policy takes that action there (``intra_option.intra_option_q_update``).
   ``q_replay``: minibatches of stored transitions replayed through the same one-step / intra-option update each round.
-  ε-greedy with ε ← ε·0.9995 after every env step, as FLAT; ties broken at random.
+  ε-greedy with ε ← ε·0.9995 after every env step, as FLAT; while learning, ties go to the column whose target region
+  has seen the fewest env steps (``smdp_ties`` visits; random: the thesis); the final greedy policy breaks them at random.
 """
 from __future__ import annotations
 
