@@ -16,8 +16,11 @@
   option ends at its goal or after ``option_steps`` steps. Its greedy actions are tabled per (state id, c').
 * SMDP Q-learning on the tabular states over A ∪ O_{g(s)} (``smdp_q_update``):
   Q(s, o) ← Q(s, o) + α [R + γ^τ max_{b ∈ A ∪ O_{g(s')}} Q(s', b) − Q(s, o)], R = Σ_i γ^i r_i; every
-  primitive step inside an option also updates Q(s, a) (one-step Q-learning, intra-option).
-  ε-greedy with ε ← ε·0.9995 after every env step, as FLAT; ties broken at random.
+  primitive step inside an option also updates Q(s, a) (one-step Q-learning, intra-option); ``intra_option`` all: every
+  env step also updates every option whose policy takes that action there (``intra_option.intra_option_q_update``).
+  ``q_replay``: minibatches of stored transitions replayed through the same one-step / intra-option update each round.
+  ε-greedy with ε ← ε·0.9995 after every env step, as FLAT; while learning, ties go to the column whose target region
+  has seen the fewest env steps (``smdp_ties`` visits; random: the thesis); the final greedy policy breaks them at random.
 """
 from __future__ import annotations
 
@@ -31,6 +34,7 @@ from torch import nn
 from madrep.agents.common import ObsScale, mlp, run_episode, seeded
 from madrep.agents.numpy_q import NumpyDDQN, NumpyMLP
 from madrep.agents.flat import greedy_random_ties
+from madrep.agents.intra_option import IntraOptionLearning
 from madrep.agents.online_mad import OnlineMAD
 from madrep.models.encoders import InputFeatures
 
@@ -52,7 +56,7 @@ def smdp_q_update(q: np.ndarray, s: int, col: int, ret: float, discount: float, 
     return float(td)
 
 
-class SkillSMDP:
+class SkillSMDP(IntraOptionLearning):
     """Online MAD, online centroids, centroid-conditioned DDQN options and SMDP Q-learning over A ∪ O.
 
     The world is tabular, so everything a step needs is a table lookup: d_MAD(c, s) and g(s, C) per
@@ -77,6 +81,7 @@ class SkillSMDP:
         # per state id: its observation, whether visited, d_MAD to each centroid, g(s, C), option actions per target
         self.code_obs = np.zeros((n_codes, self.obs_dim), np.float32)
         self.seen = np.zeros(n_codes, bool)
+        self.code_steps = np.zeros(n_codes)  # env steps that ended in each state id (--smdp-ties visits)
         self.order: list[int] = []  # state ids in first-visit order (the order Refine C sweeps them)
         self.dist = np.full((MAX_CENTROIDS, n_codes), np.inf)
         self.dmin = np.full(n_codes, np.inf)
@@ -102,6 +107,7 @@ class SkillSMDP:
         self.gq = NumpyDDQN(NumpyMLP(weights, np.zeros(2 * n_feat), np.ones(2 * n_feat)), ddqn_cfg, self.n_actions, self.rng)
         cap = cfg.buffer_size
         self.b_code, self.b_act, self.b_next = (np.zeros(cap, np.int64) for _ in range(3))
+        self.b_rew, self.b_term = np.zeros(cap), np.zeros(cap, bool)
         self.b_size = self.b_pos = 0
         self.option_runs = np.zeros(2, np.int64)  # options run to their end during learning, of which reached their target region
 
@@ -276,7 +282,16 @@ class SkillSMDP:
         cols = self.available(region)
         if not greedy and self.rng.random() < self.eps:
             return int(cols[self.rng.integers(len(cols))])
-        return int(cols[greedy_random_ties(self.q[code, cols], self.rng)])
+        if greedy or self.cfg.smdp_ties == "random":
+            return int(cols[greedy_random_ties(self.q[code, cols], self.rng)])
+        v = self.q[code, cols]
+        best = np.flatnonzero(v >= v.max() - 1e-12)
+        if len(best) > 1:  # --smdp-ties visits: toward the least-visited target region (a primitive's: its own region)
+            steps = np.bincount(self.region_of[self.seen], weights=self.code_steps[self.seen], minlength=len(self.centroids))
+            k = cols[best] - self.n_actions
+            n = steps[np.where(k < 0, region, np.asarray(self.opt_dst + [0], np.int64)[np.maximum(k, 0)])]
+            best = best[n <= n.min()]
+        return int(cols[best[self.rng.integers(len(best))]])
 
     def _target(self, code: int, region: int) -> float:
         return float(self.q[code, self.available(region)].max())
@@ -302,16 +317,19 @@ class SkillSMDP:
             a = col if k < 0 else int(self.pi[code, self.opt_dst[k]])
             obs2, r, term, trunc, info = env.step(a)
             code2 = self._observe(env, obs2, info)
+            self.code_steps[code2] += 1
             episode.append(obs2)
             self.maybe_centroid(code2)
             region2 = int(self.region_of[code2])
             if region2 != region:
                 self._link(region, region2)
             i = self.b_pos
-            self.b_code[i], self.b_act[i], self.b_next[i] = code, a, code2
+            self.b_code[i], self.b_act[i], self.b_next[i], self.b_rew[i], self.b_term[i] = code, a, code2, r, term
             self.b_pos, self.b_size = (i + 1) % len(self.b_code), min(self.b_size + 1, len(self.b_code))
             v2 = 0.0 if term else self._target(code2, region2)
-            if k >= 0:  # intra-option update of the primitive action taken
+            if cfg.intra_option == "all" and self.opt_src:  # the primitive inside an option and every option taking a in s
+                self._intra(np.array([code]), np.array([a]), np.array([r]), np.array([code2]), np.array([term]), np.array([v2]), k >= 0, True)
+            elif k >= 0:  # intra-option update of the primitive action taken
                 smdp_q_update(self.q, code, a, r, g, v2, lr)
             ret += disc * r
             disc *= g
@@ -331,6 +349,7 @@ class SkillSMDP:
                     self.trained = True
                     self._refresh()
                     self.train_options(cfg.option_updates)
+                    self.replay_q(cfg.q_replay)
                     last = step
                 if on_episode is not None:
                     on_episode(step, ep_ret, len(episode) - 1)
