@@ -33,7 +33,7 @@ from torch import nn
 
 from madrep.agents.common import ObsScale, mlp, run_episode, seeded
 from madrep.agents.numpy_q import NumpyDDQN, NumpyMLP
-from madrep.agents.flat import greedy_random_ties
+from madrep.agents.flat import greedy_fewest_ties, greedy_random_ties
 from madrep.agents.intra_option import IntraOptionLearning
 from madrep.agents.online_mad import OnlineMAD
 from madrep.models.encoders import InputFeatures
@@ -284,14 +284,12 @@ class SkillSMDP(IntraOptionLearning):
             return int(cols[self.rng.integers(len(cols))])
         if greedy or self.cfg.smdp_ties == "random":
             return int(cols[greedy_random_ties(self.q[code, cols], self.rng)])
-        v = self.q[code, cols]
-        best = np.flatnonzero(v >= v.max() - 1e-12)
-        if len(best) > 1:  # --smdp-ties visits: toward the least-visited target region (a primitive's: its own region)
+        def steps_in_target(best: np.ndarray) -> np.ndarray:  # a primitive's target: its own region
             steps = np.bincount(self.region_of[self.seen], weights=self.code_steps[self.seen], minlength=len(self.centroids))
             k = cols[best] - self.n_actions
-            n = steps[np.where(k < 0, region, np.asarray(self.opt_dst + [0], np.int64)[np.maximum(k, 0)])]
-            best = best[n <= n.min()]
-        return int(cols[best[self.rng.integers(len(best))]])
+            return steps[np.where(k < 0, region, np.asarray(self.opt_dst + [0], np.int64)[np.maximum(k, 0)])]
+
+        return int(cols[greedy_fewest_ties(self.q[code, cols], steps_in_target, self.rng)])  # --smdp-ties visits
 
     def _target(self, code: int, region: int) -> float:
         return float(self.q[code, self.available(region)].max())
