@@ -67,6 +67,15 @@ class AgentConfig:
     worker_updates: str = option("region", "hrl: which workers take a DDQN-PER step after each env step: 'region' (every option of the current "
                                  "region; each holds the transition, hindsight relabelled, §6.2.2) or 'active' (only the running option's, "
                                  "TRAINOPTION of Alg. 6.1 read literally; exploration trains one option of the region).", choices=("region", "active"))
+    worker_eps_per: str = option("update", "hrl: the workers' shared epsilon decays by --worker-eps-decay once per worker gradient step "
+                                 "('update': with --worker-updates region about 1-3 per env step, as many as workers learn; Table 6.1 gives the "
+                                 "decay without a unit) or once per env step ('step', the earlier default; DDQN-PER's single learner takes one "
+                                 "gradient step per env step, so both units coincide for it).", choices=("update", "step"))
+    worker_stack: bool = option(True, "hrl: the DDQN-PER steps of all workers of a region (--worker-updates region) run as one stacked numpy "
+                                "update instead of one call per worker: the same batches and the same floats, fewer numpy calls.")
+    worker_obs_table: bool = option(True, "hrl: the workers' memories hold ids of distinct observations whose mapped inputs (scaled "
+                                    "coordinates, radial-basis features) are computed once, instead of re-mapping every batch: the same floats, "
+                                    "one stored row per distinct observation (vector observations).")
     option_steps: int = option(20, "Budget of env steps of one option (exploration and region transitions; the thesis sets none: 50 let one "
                                "exploration option eat a 40-step KeyDoor episode, 20 measured faster on NineRooms2/3).", minimum=1)
     # hrl-transfer (§6.2.3)

@@ -65,12 +65,18 @@ class NumpyMLP:
 
     def forward(self, obs: np.ndarray, layers: list | None = None) -> tuple[np.ndarray, list[np.ndarray]]:
         """Q values (B, A) and the inputs of every layer (for the backward pass)."""
+        return self.forward_mapped(self.input_map(obs), layers)
+
+    def input_map(self, obs: np.ndarray) -> np.ndarray:
+        """The scaled observation, or its radial-basis features: the first layer's input (B, d)."""
         x = np.asarray(obs, dtype=np.float32).reshape(len(obs), -1)
         if self.features is None:
-            x = (x - self.center) * self.inv_scale
-        else:
-            f = self.features
-            x = input_features(x, f["mean"], f["std"], f["live"], (f["centres"], f["width"]) if "centres" in f else None, np)
+            return (x - self.center) * self.inv_scale
+        f = self.features
+        return input_features(x, f["mean"], f["std"], f["live"], (f["centres"], f["width"]) if "centres" in f else None, np)
+
+    def forward_mapped(self, x: np.ndarray, layers: list | None = None) -> tuple[np.ndarray, list[np.ndarray]]:
+        """:meth:`forward` from the mapped inputs ``x`` = ``input_map(obs)``."""
         acts = [x]
         layers = self.layers if layers is None else layers
         for w, b in layers[:-1]:
@@ -109,13 +115,15 @@ class NumpyDDQN:
     def q_values(self, obs: np.ndarray) -> np.ndarray:
         return self.net.forward(obs)[0]
 
-    def update(self, batch: dict[str, np.ndarray]) -> dict:
-        """One Adam step on the IS-weighted Huber TD loss (eqs. 6.4, 6.5; Polyak eq. 6.6); returns ``td_errors`` for PER."""
+    def update(self, batch: dict[str, np.ndarray], mapped: bool = False) -> dict:
+        """One Adam step on the IS-weighted Huber TD loss (eqs. 6.4, 6.5; Polyak eq. 6.6); returns ``td_errors`` for PER.
+        ``mapped``: ``obs`` / ``next_obs`` are already the network's mapped inputs (``NumpyMLP.input_map``)."""
         cfg, net = self.config, self.net
         obs, next_obs = batch["obs"], batch["next_obs"]
         n = len(obs)
-        q_all, acts = net.forward(np.concatenate([obs, next_obs]))
-        q_next_t = net.forward(next_obs, self.target_layers)[0]
+        both = np.concatenate([obs, next_obs])
+        q_all, acts = net.forward_mapped(both) if mapped else net.forward(both)
+        q_next_t = net.forward_mapped(acts[0][n:], self.target_layers)[0]  # the features of next_obs, computed once
         a_star = q_all[n:].argmax(axis=1)
         rows = np.arange(n)
         y = (np.asarray(batch["rewards"], np.float32)
@@ -155,3 +163,99 @@ class NumpyDDQN:
         denom = np.sqrt(v) / np.float32(np.sqrt(bc2))
         denom += np.float32(eps)
         self.net.theta -= np.float32(lr / bc1) * m / denom
+
+
+def _stack_forward(x: np.ndarray, layers: list, net: NumpyMLP | None) -> tuple[np.ndarray, list[np.ndarray]]:
+    """:meth:`NumpyMLP.forward` for K networks at once: ``x`` (K, B, ...) raw observations mapped by ``net``'s
+    input map, or (``net`` None) already mapped inputs (K, B, d); ``layers`` [(W (K, in, out), b (K, 1, out))].
+    Each slice is the same matmul / add / ReLU as the single network's, so the results are the same floats."""
+    if net is not None:
+        k, nb = x.shape[:2]
+        x = net.input_map(x.reshape(k * nb, *x.shape[2:])).reshape(k, nb, -1)
+    acts = [x]
+    for w, b in layers[:-1]:
+        x = x @ w
+        x += b
+        np.maximum(x, 0.0, out=x)
+        acts.append(x)
+    w, b = layers[-1]
+    return x @ w + b, acts
+
+
+def _stack_views(flat: np.ndarray, shapes: list) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(W (K, in, out), b (K, 1, out)) views into a (K, P) stack of flat parameter vectors."""
+    out, i, k = [], 0, flat.shape[0]
+    for ws, bs in shapes:
+        nw, nb = ws[0] * ws[1], bs[0]
+        out.append((flat[:, i:i + nw].reshape(k, *ws), flat[:, i + nw:i + nw + nb].reshape(k, 1, nb)))
+        i += nw + nb
+    return out
+
+
+def stacked_update(agents: list[NumpyDDQN], batches: list[dict[str, np.ndarray]], mapped: bool = False) -> list[np.ndarray]:
+    """One :meth:`NumpyDDQN.update` of each of K learners of the same architecture and config on its own batch,
+    computed as one stacked (K, ...) pass: the same loss, gradient, Adam and Polyak arithmetic element by element
+    (``tests/test_agents.py`` checks the parameters equal the one-by-one updates exactly), ~K times fewer numpy
+    calls. ``mapped``: the batches hold mapped inputs (as :meth:`NumpyDDQN.update`). Returns each learner's TD errors (for PER)."""
+    a0 = agents[0]
+    cfg, net, k = a0.config, a0.net, len(agents)
+    theta = np.stack([a.net.theta for a in agents])
+    target = np.stack([a.target for a in agents])
+    m = np.stack([a.m for a in agents])
+    v = np.stack([a.v for a in agents])
+    grad = np.empty_like(theta)
+    layers, t_layers, g_layers = (_stack_views(p, net.shapes) for p in (theta, target, grad))
+    obs = np.stack([b["obs"] for b in batches])
+    next_obs = np.stack([b["next_obs"] for b in batches])
+    n = obs.shape[1]
+    q_all, acts = _stack_forward(np.concatenate([obs, next_obs], axis=1), layers, None if mapped else net)
+    q_next_t = _stack_forward(acts[0][:, n:], t_layers, None)[0]
+    a_star = q_all[:, n:].argmax(axis=2)
+    rows = np.arange(n)[None, :]
+    ks = np.arange(k)[:, None]
+    rewards = np.stack([np.asarray(b["rewards"], np.float32) for b in batches])
+    done = np.stack([np.asarray(b["terminated"], np.float32) for b in batches])
+    y = rewards + np.float32(cfg.gamma) * (1.0 - done) * q_next_t[ks, rows, a_star]
+    actions = np.stack([np.asarray(b["actions"], np.int64).reshape(-1) for b in batches])
+    diff = q_all[ks, rows, actions] - y
+    w = np.stack([np.asarray(b.get("weights", np.ones(n, np.float32)), np.float32) for b in batches])
+    kappa = np.float32(cfg.huber_delta)
+    dq = np.zeros((k, n, q_all.shape[2]), np.float32)
+    dq[ks, rows, actions] = w * np.minimum(np.maximum(diff, -kappa), kappa) / np.float32(n)
+    d = dq
+    for i in range(len(layers) - 1, -1, -1):  # NumpyMLP.backward, stacked
+        gw, gb = g_layers[i]
+        np.matmul(acts[i][:, :n].transpose(0, 2, 1), d, out=gw)
+        gb[:, 0] = d.sum(axis=1)
+        if i:
+            d = d @ layers[i][0].transpose(0, 2, 1)
+            d *= acts[i][:, :n] > 0
+    if cfg.max_grad_norm > 0:
+        for j in range(k):
+            norm = float(np.sqrt(np.dot(grad[j], grad[j])))
+            if norm > cfg.max_grad_norm:
+                grad[j] *= np.float32(cfg.max_grad_norm / (norm + 1e-6))
+    b1, b2, eps = 0.9, 0.999, 1e-8  # NumpyDDQN._adam, per learner's step count
+    t = [a.n_updates + 1 for a in agents]
+    step = np.array([np.float32(cfg.lr / (1 - b1 ** ti)) for ti in t], np.float32)[:, None]
+    root = np.array([np.float32(np.sqrt(1 - b2 ** ti)) for ti in t], np.float32)[:, None]
+    m *= b1
+    m += (1 - b1) * grad
+    v *= b2
+    v += (1 - b2) * grad * grad
+    denom = np.sqrt(v) / root
+    denom += np.float32(eps)
+    theta -= step * m / denom
+    for a in agents:
+        a.n_updates += 1
+    if cfg.tau < 1.0:
+        target += np.float32(cfg.tau) * (theta - target)
+    for j, a in enumerate(agents):
+        a.net.theta[...] = theta[j]
+        a.m[...] = m[j]
+        a.v[...] = v[j]
+        if cfg.tau < 1.0:
+            a.target[...] = target[j]
+        elif a.n_updates % cfg.target_update_interval == 0:
+            a.target[...] = a.net.theta
+    return [-diff[j] for j in range(k)]

@@ -145,8 +145,7 @@ class HRLAgent:
             elif explore and (t_opt >= cfg.option_steps or term or trunc):
                 smdp.record(o, ret)
             if cfg.worker_updates == "region":  # every option of z holds this transition (relabelled): all learn from it
-                for k in self.workers.options_in(z):
-                    self.workers.train(k)
+                self.workers.train_many(self.workers.options_in(z))
             else:
                 self.workers.train(self._any_option(z) if explore else o)
             if z2 != z or t_opt >= cfg.option_steps or term or trunc:
