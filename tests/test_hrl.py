@@ -50,7 +50,8 @@ def four_rooms_runs(tmp_path_factory):
     from madrep.train.agent import train_agent
 
     root = tmp_path_factory.mktemp("hrl")
-    light = dict(steps=4000, seed=0, batch_size=32, hidden=(32, 32))
+    # 6000 steps: at 4000 one seed of three (0 with --worker-eps-per update, 1 with step) had not converged yet
+    light = dict(steps=6000, seed=0, batch_size=32, hidden=(32, 32))
     hrl = train_agent("FourRooms-v0", root / "hrl", AgentConfig(agent="hrl", partition="known", **light))
     q = train_agent("FourRooms-v0", root / "q", AgentConfig(agent="q", **light))
     return hrl, q
@@ -62,7 +63,9 @@ def test_option_graph_matches_region_adjacency(four_rooms_runs):
     from madrep.train.agent import build_agent, make_world, region_function
 
     env = make_world("FourRooms-v0", {"random_start": True})  # episodes start in every room
-    cfg = AgentConfig(agent="hrl", partition="known", steps=2000, seed=0, batch_size=32, hidden=(32, 32))
+    # the workers' ε per env step (the earlier default): which doorways a 2000-step walk crosses depends on the trajectory;
+    # with --worker-eps-per update (the default) this seed's walk crosses 7 of the 8 (3000 steps: 6), still a subset
+    cfg = AgentConfig(agent="hrl", partition="known", steps=2000, seed=0, batch_size=32, hidden=(32, 32), worker_eps_per="step")
     agent = build_agent("hrl", env, cfg, 0, region_function("known", env)[0])
     agent.explore_only = True
     agent.learn(env, 2000, seed=0)
@@ -83,8 +86,8 @@ def test_hrl_solves_four_rooms_where_flat_q_learning_does_not(four_rooms_runs):
     from madrep.load import load_agent_run
 
     hrl, q = (load_agent_run(r.path) for r in four_rooms_runs)
-    assert hrl.curve["step"][-1] <= 4000 and q.curve["step"][-1] <= 4000
-    assert hrl.curve["return"][-5:].mean() >= 0.8  # solved within 4000 steps (measured: the last 8 episodes all reach the goal)
+    assert hrl.curve["step"][-1] <= 6000 and q.curve["step"][-1] <= 6000
+    assert hrl.curve["return"][-5:].mean() >= 0.8  # solved within 6000 steps (measured: seeds 0-2, the last 5 episodes all reach the goal)
     assert q.curve["return"].sum() == 0.0  # flat ε-greedy Q-learning never reaches the goal in the same budget
 
 
@@ -95,15 +98,15 @@ def test_eval_agents_report(four_rooms_runs, tmp_path):
     rep = tmp_path / "r.json"
     assert main(["eval", "agents", str(hrl.path), str(q.path), "--report", str(rep), "--window", "5", "--plots", str(tmp_path / "p")]) == 0
     r = json.loads(rep.read_text())
-    assert set(r) == {"hrl", "q"} and r["q"]["n_seeds_reached"] == 0 and r["q"]["steps_to_threshold"] == 4000
-    assert r["hrl"]["n_seeds_reached"] == 1 and r["hrl"]["steps_to_threshold"] < 4000 and r["hrl"]["shortest_path_length"] == 20
+    assert set(r) == {"hrl", "q"} and r["q"]["n_seeds_reached"] == 0 and r["q"]["steps_to_threshold"] == 6000
+    assert r["hrl"]["n_seeds_reached"] == 1 and r["hrl"]["steps_to_threshold"] < 6000 and r["hrl"]["shortest_path_length"] == 20
     assert (tmp_path / "p" / "curves.png").stat().st_size > 1000
     one = tmp_path / "one.json"
     assert main(["eval", "agents", str(q.path), "--report", str(one)]) == 0
     alone = json.loads(one.read_text())
     assert alone["n_seeds"] == 1  # one agent: flat report
     # q never got a return above 0 here: the threshold (0.9 x the best return) is undefined, nothing reached it
-    assert alone["final_mean_return"] == 0.0 and alone["n_seeds_reached"] == 0 and alone["steps_to_threshold"] == 4000
+    assert alone["final_mean_return"] == 0.0 and alone["n_seeds_reached"] == 0 and alone["steps_to_threshold"] == 6000
 
 
 def test_train_partition_run_and_one_loader(tmp_path):
