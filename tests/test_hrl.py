@@ -222,13 +222,18 @@ def test_manager_epsilon_decays_per_env_step():
 def test_manager_ties_toward_the_least_visited_region():
     """--manager-ties visits: among equal-valued options the one into the region with the fewest env steps wins
     (the exploration option counts its own region); a better-valued option still wins; greedy play ignores counts."""
-    from madrep.agents.hrl.manager import HRLAgent, least_visited
+    from madrep.agents.flat import greedy_fewest_ties
+    from madrep.agents.hrl.manager import HRLAgent, target_visits
     from madrep.agents.hrl.smdp import EXPLORE, TaskSMDP
 
     src, dst = [0, 0, 0, 1], [EXPLORE, 1, 2, EXPLORE]
-    assert least_visited(np.array([0, 1, 2]), src, dst, np.array([5, 3, 9])).tolist() == [1]  # o_{0,1}: region 1 has 3 steps
-    assert least_visited(np.array([0, 1, 2]), src, dst, np.array([2, 3])).tolist() == [2]  # region 2 never visited: 0
-    assert least_visited(np.array([0, 2]), src, dst, np.array([4, 0, 4])).tolist() == [0, 1]  # a tie stays a tie (random)
+    assert target_visits(np.array([0, 1, 2]), src, dst, np.array([5, 3, 9])).tolist() == [5, 3, 9]  # o_0^e: its own region 0
+    assert target_visits(np.array([0, 1, 2]), src, dst, np.array([2, 3])).tolist() == [2, 3, 0]  # region 2 never visited: 0
+    rng = np.random.default_rng(0)
+    count = lambda b: np.array([4, 0, 4])[b]  # noqa: E731
+    assert greedy_fewest_ties(np.zeros(3), count, rng) == 1  # the fewest wins a tie
+    assert greedy_fewest_ties(np.array([0.0, 0.0, 1.0]), count, rng) == 2  # a better value wins whatever the counts
+    assert {greedy_fewest_ties(np.zeros(3), lambda b: np.array([4, 0, 0])[b], rng) for _ in range(40)} == {1, 2}  # a tie stays a tie
 
     m = TaskSMDP()
     for key in (0, 1, 2):

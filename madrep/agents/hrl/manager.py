@@ -27,6 +27,7 @@ from typing import Any, Callable, Hashable
 import numpy as np
 
 from madrep.agents.common import option_policy, run_episode
+from madrep.agents.flat import greedy_fewest_ties
 
 from .smdp import EXPLORE, TaskSMDP
 from .workers import EpsilonGreedy, OptionWorkers
@@ -34,13 +35,12 @@ from .workers import EpsilonGreedy, OptionWorkers
 RegionOf = Callable[[np.ndarray, np.ndarray], Hashable]  # (obs, integer state) -> region key
 
 
-def least_visited(options: np.ndarray, src: list[int], dst: list[int], visits: np.ndarray) -> np.ndarray:
-    """Count-based tie-breaking (not in the thesis): the positions, among equal-valued ``options``, of those whose
-    target region (the own region for an exploration option) has the fewest env steps spent in it so far."""
+def target_visits(options: np.ndarray, src: list[int], dst: list[int], visits: np.ndarray) -> np.ndarray:
+    """Env steps spent so far in each option's target region (an exploration option's: its own region), the counts
+    of --manager-ties visits (count-based tie-breaking, not in the thesis; ``flat.greedy_fewest_ties``)."""
     d = np.asarray(dst)[options]
     target = np.where(d == EXPLORE, np.asarray(src)[options], d)
-    n = np.concatenate([visits, np.zeros(max(0, int(target.max()) + 1 - len(visits)), visits.dtype)])[target]
-    return np.flatnonzero(n == n.min())
+    return np.concatenate([visits, np.zeros(max(0, int(target.max()) + 1 - len(visits)), visits.dtype)])[target]
 
 
 def region_key(regions: RegionOf, obs: np.ndarray, state: np.ndarray, terminated: bool) -> tuple[Hashable, bool]:
@@ -97,10 +97,11 @@ class HRLAgent:
         if self.rng.random() < eps:
             return int(opts[self.rng.integers(len(opts))])
         q = self.q[opts] if len(self.q) >= self.smdp.n_options else np.zeros(len(opts))
-        best = np.flatnonzero(q >= q.max() - 1e-12)
-        if self.cfg.manager_ties == "visits" and len(best) > 1 and not greedy:
-            best = best[least_visited(np.asarray(opts)[best], self.smdp.src, self.smdp.dst, self.visits)]
-        return int(opts[best[self.rng.integers(len(best))]])
+        if self.cfg.manager_ties == "visits" and not greedy:
+            counts = lambda b: target_visits(np.asarray(opts)[b], self.smdp.src, self.smdp.dst, self.visits)  # noqa: E731
+        else:
+            counts = np.zeros_like  # ties at random
+        return int(opts[greedy_fewest_ties(q, counts, self.rng)])
 
     def _visit(self, z: int) -> None:
         if z >= len(self.visits):
