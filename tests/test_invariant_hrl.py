@@ -252,3 +252,25 @@ def test_new_task_resets_the_visit_counts_unless_kept():
         agent.visits = {((0, 0), (0,)): 5, ((1, 1), (0,)): 1}
         agent.new_task()
         assert len(agent.visits) == left
+
+
+def test_manager_count_bonus_values_and_its_q_step():
+    from madrep.agents.hrl.invariant import InvariantHRL
+    from madrep.agents.hrl.invariant_workers import Trajectory
+
+    env = hand_world()
+    off = InvariantHRL.create(env, light(), 0)
+    assert off.manager_bonus(((0, 1), (0,)), False) == 0.0 and not off.arrivals  # default: off, nothing counted
+    agent = InvariantHRL.create(env, light(inv_manager_bonus=0.2), 0)
+    B = ((0, 1), (0,))
+    assert [agent.manager_bonus(B, False) for _ in range(4)] == pytest.approx([0.2, 0.2 / 2 ** 0.5, 0.2 / 3 ** 0.5, 0.1])
+    assert agent.manager_bonus(B, True) == 0.0 and agent.arrivals[B] == 4  # a terminal step: no bonus, not counted
+    A, C = ((0, 0), (0,)), ((1, 1), (0,))
+    agent.smdp.add_region(A[0])
+    e = agent.smdp.explore_of[A[0]]
+    traj = Trajectory()
+    traj.add(np.array([1.0, 1.0, 0.0], np.float32), 0, 0.0, np.array([1.0, 3.0, 0.0], np.float32))
+    agent.end_option(e, traj, A, C, 0.0, 0.9 ** 2, False, False)  # first end in C: Q ← 0.5 (0 + γ^2 · 0.2)
+    assert agent.q[A][e] == pytest.approx(0.5 * 0.81 * 0.2)
+    agent.new_task()
+    assert agent.arrivals == {}

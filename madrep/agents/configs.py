@@ -140,6 +140,10 @@ class AgentConfig:
                                   "is imitated for how soon it reached the target; the bonus still drives A2C; not in the thesis) or 'bonus' (of "
                                   "eq. 5.1 + beta/sqrt(N(s')), the A2C rewards; the earlier default, whose successes wandered ~4x the shortest path).",
                                   choices=("option", "bonus"))
+    inv_manager_bonus: float = option(0.0, "invariant-hrl: beta_m of a count bonus beta_m/sqrt(N(x')) added to the manager's SMDP reward when an "
+                                      "option ends alive in abstract state x' (N: option ends there so far; none on a terminal step), so novelty "
+                                      "propagates to the frontier and options that kill or time out lose value (not in the thesis: its manager "
+                                      "learns from the task reward alone; 0 = off).", minimum=0.0)
     inv_sil_updates: int = option(4, "invariant-hrl: SIL updates of a worker per sil_n_steps steps of its option, run when the option ends (Table 5.1: HRL M in [1, 4]).", minimum=0)
     controllability: bool = option(False, "invariant-hrl: add rho = G/K (eq. 5.2) to a region option's success reward, G the successes among the "
                                    "K options run after it (HRL-CO).")

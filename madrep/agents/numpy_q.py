@@ -18,6 +18,41 @@ import numpy as np
 from madrep.models.encoders import input_features
 
 
+def _distinct(col: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(the distinct values of ``col``, the index of each entry among them), as ``np.unique(return_inverse=True)``;
+    integer-valued columns over a small range by a presence mask (no sort)."""
+    lo, hi = float(col.min()), float(col.max())
+    if hi - lo <= 4096 and np.array_equal(col, np.floor(col)):
+        idx = (col - lo).astype(np.int64)
+        seen = np.zeros(int(hi - lo) + 1, bool)
+        seen[idx] = True
+        return (np.flatnonzero(seen) + lo).astype(col.dtype), (np.cumsum(seen) - 1)[idx]
+    return np.unique(col, return_inverse=True)
+
+
+def numpy_input_features(x: np.ndarray, f: dict) -> np.ndarray:
+    """:func:`madrep.models.encoders.input_features` on a float32 batch (B, k), the same float32 values (tested):
+    the radial-basis block is computed in place, and for large batches once per distinct value of each
+    coordinate (replay batches of grid-valued observations repeat them; ``exp`` dominated the SIL step)."""
+    if "centres" not in f:
+        return input_features(x, f["mean"], f["std"], f["live"], None, np)
+    centres, width, live = f["centres"], f["width"], f["live"]
+    xs = x[:, live]
+    if len(x) > 64:
+        cols = [_distinct(xs[:, i]) for i in range(xs.shape[1])]
+        u = [((v[:, None] - centres[i]) / width[i]) for i, (v, _) in enumerate(cols)]
+        r = np.empty((len(x), len(cols), centres.shape[1]), np.float32)
+        for i, (ui, (_, inv)) in enumerate(zip(u, cols)):
+            ui = np.exp(-0.5 * (ui * ui))
+            ui[ui < 1e-4] = 0.0
+            r[:, i] = ui[inv.ravel()]
+    else:
+        r = (xs[:, :, None] - centres) / width[:, None]
+        r = np.exp(-0.5 * (r * r))
+        r[r < 1e-4] = 0.0
+    return np.concatenate([(x - f["mean"]) / f["std"], r.reshape(len(x), -1)], axis=1)
+
+
 class NumpyMLP:
     """obs -> (obs − center) / scale -> [Linear, ReLU]* -> Linear, all weights in one float32 vector.
 
@@ -69,8 +104,7 @@ class NumpyMLP:
         if self.features is None:
             x = (x - self.center) * self.inv_scale
         else:
-            f = self.features
-            x = input_features(x, f["mean"], f["std"], f["live"], (f["centres"], f["width"]) if "centres" in f else None, np)
+            x = numpy_input_features(x, self.features)
         acts = [x]
         layers = self.layers if layers is None else layers
         for w, b in layers[:-1]:

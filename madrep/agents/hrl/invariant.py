@@ -20,7 +20,8 @@ target abstract state has seen the fewest env steps, ``inv_ties`` 'visits', not 
 
     Q(x, o) ← Q(x, o) + α [R + γ^k (1 − term) max_o' Q(x', o') − Q(x, o)],   R = Σ_{t<k} γ^t r_t
 
-with α = ``inv_q_lr``, γ = ``q_gamma`` per env step, r the env reward, k the option's duration; a
+with α = ``inv_q_lr``, γ = ``q_gamma`` per env step, r the env reward (plus γ^k β_m/√N(x') when the option ends
+alive, ``inv_manager_bonus``, default 0, not in the thesis), k the option's duration; a
 transition that solved another option's subtask (x' = (z', s) or (z, s')) also updates that option
 (hindsight at the manager, as at the workers). Workers:
 ``invariant_workers`` (SIL, loss 5.3, eqs. 5.1, 5.2, count bonus, hindsight relabelling).
@@ -133,6 +134,7 @@ class InvariantHRL:
         self.pending: list[tuple[int, Trajectory, list[bool]]] = []  # eq. 5.2: successes await K more options
         self.eps = float(cfg.inv_eps[0])
         self.visits: dict[tuple, int] = {}  # env steps spent in each abstract state (inv_ties="visits")
+        self.arrivals: dict[tuple, int] = {}  # option ends alive in each abstract state (inv_manager_bonus)
 
     @classmethod
     def create(cls, env: Any, cfg: Any, seed: int) -> "InvariantHRL":
@@ -142,7 +144,7 @@ class InvariantHRL:
         """Transfer (§5.3.2): keep Z, the region options and their workers; reset the manager (values and, unless
         ``inv_keep_visits``, its tie-break visit counts) and O^T."""
         self.workers.drop(self.smdp.drop_task_options())
-        self.q, self.pending = {}, []
+        self.q, self.pending, self.arrivals = {}, [], {}
         self.counts = VisitCounts(self.cfg.count_beta)
         if not self.cfg.inv_keep_visits:  # the manager's tie-break counts go with its values
             self.visits = {}
@@ -179,6 +181,14 @@ class InvariantHRL:
         old = qx.get(o, 0.0)
         qx[o] = old + self.cfg.inv_q_lr * (ret + discount * nxt - old)
 
+    def manager_bonus(self, x2: tuple, terminated: bool) -> float:
+        """``inv_manager_bonus`` β_m (not in the thesis): β_m/√N(x') for an option that ended alive in x', N(x') counting
+        such ends (this one included); 0 on a terminal step (a lost life earns no novelty) and when β_m = 0."""
+        if not self.cfg.inv_manager_bonus or terminated:
+            return 0.0
+        n = self.arrivals[x2] = self.arrivals.get(x2, 0) + 1
+        return float(self.cfg.inv_manager_bonus / np.sqrt(n))
+
     # ------------------------------------------------------------------ options
     def _act(self, o: int, obs: np.ndarray, greedy: bool = False) -> int:
         if self.smdp.kind[o] == EXPLORE:
@@ -213,6 +223,7 @@ class InvariantHRL:
         """The end of RUNOPTION: discover, update the manager, update / relabel the workers, eq. 5.2."""
         outcome = self._outcome(o, x, x2, terminated, timed_out)
         reached = self._discover(x, x2)
+        ret = ret + discount * self.manager_bonus(x2, terminated)
         self.update_manager(x, o, ret, discount, x2, terminated)
         if reached is not None and reached != o:  # the same SMDP transition, relabelled: the option whose subtask it solved
             self.update_manager(x, reached, ret, discount, x2, terminated)
