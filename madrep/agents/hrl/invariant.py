@@ -33,7 +33,7 @@ from typing import Any, Callable, Hashable
 import numpy as np
 
 from madrep.agents.common import option_policy, run_episode
-from madrep.agents.flat import greedy_random_ties
+from madrep.agents.flat import greedy_fewest_ties, greedy_random_ties
 from madrep.agents.sil import VisitCounts
 
 from .invariant_workers import CUT, NEUTRAL, SUCCESS, TIMEOUT, WRONG, SILWorkers, Trajectory, controllability
@@ -161,12 +161,10 @@ class InvariantHRL:
         if not greedy and self.rng.random() < self.eps:
             return opts[int(self.rng.integers(len(opts)))]
         if self.cfg.inv_ties == "visits" and not greedy:
-            q = self._values(x, opts)
-            best = np.flatnonzero(q >= q.max() - 1e-12)
-            if len(best) > 1:
-                n = np.array([self.visits.get(self._target(o, x), 0) for o in np.asarray(opts)[best]])
-                best = best[n == n.min()]
-            return opts[int(best[self.rng.integers(len(best))])]
+            def target_visits(best: np.ndarray) -> np.ndarray:
+                return np.array([self.visits.get(self._target(o, x), 0) for o in np.asarray(opts)[best]])
+
+            return opts[greedy_fewest_ties(self._values(x, opts), target_visits, self.rng)]
         return opts[greedy_random_ties(self._values(x, opts), self.rng)]
 
     def _target(self, o: int, x: tuple) -> tuple:
