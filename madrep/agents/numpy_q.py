@@ -53,6 +53,19 @@ def numpy_input_features(x: np.ndarray, f: dict) -> np.ndarray:
     return np.concatenate([(x - f["mean"]) / f["std"], r.reshape(len(x), -1)], axis=1)
 
 
+def mlp_forward(x: np.ndarray, layers: list) -> tuple[np.ndarray, list[np.ndarray]]:
+    """[Linear, ReLU]* -> Linear on mapped inputs (B, d), or on a stack (K, B, d) with (K, in, out) weights; returns
+    the output and the inputs of every layer (for the backward pass)."""
+    acts = [x]
+    for w, b in layers[:-1]:
+        x = x @ w
+        x += b
+        np.maximum(x, 0.0, out=x)
+        acts.append(x)
+    w, b = layers[-1]
+    return x @ w + b, acts
+
+
 class NumpyMLP:
     """obs -> (obs − center) / scale -> [Linear, ReLU]* -> Linear, all weights in one float32 vector.
 
@@ -111,15 +124,7 @@ class NumpyMLP:
 
     def forward_mapped(self, x: np.ndarray, layers: list | None = None) -> tuple[np.ndarray, list[np.ndarray]]:
         """:meth:`forward` from the mapped inputs ``x`` = ``input_map(obs)``."""
-        acts = [x]
-        layers = self.layers if layers is None else layers
-        for w, b in layers[:-1]:
-            x = x @ w
-            x += b
-            np.maximum(x, 0.0, out=x)
-            acts.append(x)
-        w, b = layers[-1]
-        return x @ w + b, acts
+        return mlp_forward(x, self.layers if layers is None else layers)
 
     def backward(self, acts: list[np.ndarray], dq: np.ndarray, gl: list[tuple[np.ndarray, np.ndarray]]) -> None:
         """∂L/∂θ into the (W, b) views ``gl`` of a flat gradient, for the upstream ``dq`` = ∂L/∂Q (B, A)."""
@@ -206,14 +211,7 @@ def _stack_forward(x: np.ndarray, layers: list, net: NumpyMLP | None) -> tuple[n
     if net is not None:
         k, nb = x.shape[:2]
         x = net.input_map(x.reshape(k * nb, *x.shape[2:])).reshape(k, nb, -1)
-    acts = [x]
-    for w, b in layers[:-1]:
-        x = x @ w
-        x += b
-        np.maximum(x, 0.0, out=x)
-        acts.append(x)
-    w, b = layers[-1]
-    return x @ w + b, acts
+    return mlp_forward(x, layers)
 
 
 def _stack_views(flat: np.ndarray, shapes: list) -> list[tuple[np.ndarray, np.ndarray]]:
