@@ -147,8 +147,8 @@ class OptionWorkers:
         self.n_updates = 0
         # the workers' shared ε: stepped once per env step (--worker-eps-per step) or once per worker gradient step ("update")
         self.explore = EpsilonGreedy(cfg.worker_eps_decay, cfg.eps_min)
-        self.eps_per_update = getattr(cfg, "worker_eps_per", "step") == "update"
-        self.table = ObsTable(obs_space, cfg.input_bins) if getattr(cfg, "worker_obs_table", False) and len(self.obs_shape) != 3 else None
+        self.eps_per_update = cfg.worker_eps_per == "update"
+        self.table = ObsTable(obs_space, cfg.input_bins) if cfg.worker_obs_table and len(self.obs_shape) != 3 else None
         self.mem_shape, self.mem_dtype = ((), np.int64) if self.table is not None else (self.obs_shape, self.obs_dtype)
 
     def _buffer(self) -> PrioritizedReplayBuffer:
@@ -197,7 +197,7 @@ class OptionWorkers:
     def train_many(self, options: list[int]) -> None:
         """:meth:`train` for each of ``options`` in order (the same batches, the same rng draws); with
         ``cfg.worker_stack`` the numpy workers' gradient steps run as one stacked update (the same numbers)."""
-        if not getattr(self.cfg, "worker_stack", False):
+        if not self.cfg.worker_stack:
             for k in options:
                 self.train(k)
             return
