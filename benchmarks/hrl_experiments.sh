@@ -3,12 +3,13 @@
 # (Skill-SMDP vs FLAT on EmptyGridWorld, KeyDoorGridWorld), at the budgets set below (the thesis: 100000 steps x 5 seeds).
 # Ch. 5 (group ch5): Figs 5.3, 5.4 (KeyDoorTreasure1/2 x {all objects, sparse} x {invariant-hrl, sil, sil-exp}) and
 # Fig. 5.6 (transfer KeyDoorTreasure1 -> 2: invariant-hrl keeping regions and options, sil-exp with its replay cleared).
-# Usage: bash benchmarks/hrl_experiments.sh [OUT_DIR] [GROUP ...]   groups: partitions keydoor nine3 ch7 nine2 sil ch5 ch5raw raw nine3full
+# Usage: bash benchmarks/hrl_experiments.sh [OUT_DIR] [GROUP ...]   groups: partitions keydoor nine3 ch7 nine2 sil ch5 ch5raw raw nine3full mz
+# (mz: Fig. 5.5, HRL vs HRL-CO (invariant-hrl without / with --controllability) in Montezuma's first room, SEEDS_MZ x STEPS_MZ, timed)
 # (nine3full: the issue's 5-seed NineRooms3 comparison of HRL, DDQN-PER, HRL-TRANSFER and SIL, timed; JOBS=2 runs two agents at a time)
 # (raw: DDQN-PER on the raw scaled (x, y), --input-bins 0, on NineRooms2/3; ch5raw: the KeyDoorTreasure1 sparse runs of ch5
 # with --input-bins 0; the others run the defaults, radial-basis inputs)
 # Budgets: STEPS_CH5, STEPS_CH5_2 (KeyDoorTreasure2 and the second task of the transfer), STEPS_CH5_SPARSE1, SEEDS_CH5_SPARSE1, SEEDS_CH5_BASE1, SEEDS_CH5_INV, SEEDS_CH5_BASE, SEEDS_CH5_TR_INV, SEEDS_CH5_TR_BASE,
-# SKIP_DONE=1 (keep runs that have a summary.json), SEEDS_KD, STEPS_KD, SEEDS_NR, STEPS_NR (NineRooms3), STEPS_TASK, STEPS_PRE, SEEDS_NR2, STEPS_NR2, SEEDS_CH7, STEPS_EMPTY, STEPS_KDGW, SKILL_EMPTY_ARGS.
+# SEEDS_MZ, STEPS_MZ, SKIP_DONE=1 (keep runs that have a summary.json), SEEDS_KD, STEPS_KD, SEEDS_NR, STEPS_NR (NineRooms3), STEPS_TASK, STEPS_PRE, SEEDS_NR2, STEPS_NR2, SEEDS_CH7, STEPS_EMPTY, STEPS_KDGW, SKILL_EMPTY_ARGS.
 set -euo pipefail
 OUT=${1:-runs/hrl}; shift || true
 GROUPS_=${*:-partitions keydoor nine3 ch7 nine2 sil}
@@ -19,6 +20,7 @@ SEEDS_NR=${SEEDS_NR:-5}; STEPS_NR=${STEPS_NR:-20000}; STEPS_TASK=${STEPS_TASK:-3
 SEEDS_NR2=${SEEDS_NR2:-5}; STEPS_NR2=${STEPS_NR2:-10000}
 STEPS_CH5=${STEPS_CH5:-20000}; STEPS_CH5_2=${STEPS_CH5_2:-30000}; STEPS_CH5_SPARSE1=${STEPS_CH5_SPARSE1:-20000}; SEEDS_CH5_SPARSE1=${SEEDS_CH5_SPARSE1:-5}; SEEDS_CH5_BASE1=${SEEDS_CH5_BASE1:-5}
 SEEDS_CH5_INV=${SEEDS_CH5_INV:-3}; SEEDS_CH5_BASE=${SEEDS_CH5_BASE:-3}; SEEDS_CH5_TR_INV=${SEEDS_CH5_TR_INV:-3}; SEEDS_CH5_TR_BASE=${SEEDS_CH5_TR_BASE:-3}
+SEEDS_MZ=${SEEDS_MZ:-5}; STEPS_MZ=${STEPS_MZ:-400000}
 SEEDS_CH7=${SEEDS_CH7:-5}; STEPS_EMPTY=${STEPS_EMPTY:-80000}; STEPS_KDGW=${STEPS_KDGW:-30000}
 SKILL_EMPTY_ARGS=${SKILL_EMPTY_ARGS:---refine farthest --option-updates 100}  # ch7: Skill-SMDP options on EmptyGridWorld (see README)
 
@@ -107,5 +109,13 @@ nine3full)  # the issue's "full 5-seed NineRooms3 comparison" (Fig. 6.6 right wi
   done
   wait; $M eval agents "$OUT"/nr3-hrl-? "$OUT"/nr3-ddqn-? "$OUT"/nr3-transfer-? "$OUT"/nr3-sil-? --report "$OUT/nine3.json" --plots "$OUT/plots-nine3"
   echo "nine3full: $SEEDS_NR seeds x 4 agents x $STEPS_NR steps, JOBS=${JOBS:-1}: $(( $(date +%s) - t_all )) s wall" ;;
+mz)  # Fig. 5.5: the thesis' 4e5 steps x 5 seeds by default (about 20 min a run on one core)
+  t_all=$(date +%s)
+  for s in $(seq 0 $((SEEDS_MZ - 1))); do
+    agent invariant-hrl madrep/MontezumaRoom1-v0 $s $STEPS_MZ "$OUT/mz-co-$s" --cell 16 --controllability
+    agent invariant-hrl madrep/MontezumaRoom1-v0 $s $STEPS_MZ "$OUT/mz-hrl-$s" --cell 16
+  done
+  wait; $M eval agents "$OUT"/mz-co-? "$OUT"/mz-hrl-? --window 20 --report "$OUT/mz.json" --plots "$OUT/plots-mz" > "$OUT/mz.txt"
+  echo "mz: $SEEDS_MZ seeds x 2 agents x $STEPS_MZ steps, JOBS=${JOBS:-1}: $(( $(date +%s) - t_all )) s wall" ;;
 *) echo "unknown group $g" >&2; exit 2 ;;
 esac; done

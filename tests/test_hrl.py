@@ -100,6 +100,9 @@ def test_eval_agents_report(four_rooms_runs, tmp_path):
     r = json.loads(rep.read_text())
     assert set(r) == {"hrl", "q"} and r["q"]["n_seeds_reached"] == 0 and r["q"]["steps_to_threshold"] == 6000
     assert r["hrl"]["n_seeds_reached"] == 1 and r["hrl"]["steps_to_threshold"] < 6000 and r["hrl"]["shortest_path_length"] == 20
+    assert r["q"]["n_seeds_succeeded"] == 0 and r["q"]["first_success_per_seed"] == [None] and r["q"]["successes_per_seed"] == [0]
+    first = r["hrl"]["first_success_per_seed"][0]  # one goal episode comes before a window of them
+    assert r["hrl"]["n_seeds_succeeded"] == 1 and 0 < first <= r["hrl"]["steps_to_threshold"] and r["hrl"]["successes_per_seed"][0] >= 5
     assert (tmp_path / "p" / "curves.png").stat().st_size > 1000
     one = tmp_path / "one.json"
     assert main(["eval", "agents", str(q.path), "--report", str(one)]) == 0
@@ -107,6 +110,24 @@ def test_eval_agents_report(four_rooms_runs, tmp_path):
     assert alone["n_seeds"] == 1  # one agent: flat report
     # q never got a return above 0 here: the threshold (0.9 x the best return) is undefined, nothing reached it
     assert alone["final_mean_return"] == 0.0 and alone["n_seeds_reached"] == 0 and alone["steps_to_threshold"] == 6000
+
+
+def test_first_success_on_a_hand_made_curve(tmp_path):
+    from madrep.eval.agents import _agent_report, first_success
+    from madrep.load import AgentRun
+
+    def run(returns):
+        n = len(returns)
+        curve = {"step": 10.0 * np.arange(1, n + 1), "episode": np.arange(n, dtype=float), "return": np.asarray(returns, float),
+                 "length": np.full(n, 10.0)}
+        return AgentRun(tmp_path, "a", "e", 0, 10 * n, curve, {}, {})
+
+    sparse, never = run([0, 0, 1, 0, 0, 1, 0]), run([0] * 7)
+    assert first_success(sparse, 0.9) == (30, 2) and first_success(never, 0.9) == (None, 0)
+    assert first_success(sparse, 0.0) == (None, 0)  # no positive return anywhere: nothing succeeded
+    rep = _agent_report([sparse, never], 0.9, window=5)
+    assert rep["n_seeds_succeeded"] == 1 and rep["first_success_per_seed"] == [30, None] and rep["successes_per_seed"] == [2, 0]
+    assert rep["n_seeds_reached"] == 0  # 2 of 7 episodes never lift a 5-episode running mean to 0.9
 
 
 def test_train_partition_run_and_one_loader(tmp_path):

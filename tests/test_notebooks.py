@@ -24,6 +24,7 @@ def _execute(name: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> str:
     monkeypatch.setenv("MADREP_QUICK", "1")
     monkeypatch.setenv("MADREP_RUNS", str(runs))
     monkeypatch.delenv("MADREP_FULL", raising=False)
+    monkeypatch.delenv("MADREP_MZ_RUNS", raising=False)  # hrl: train the Fig. 5.5 runs, do not read saved ones
     monkeypatch.setenv("MPLBACKEND", "Agg")
     nb = nbformat.read(NOTEBOOKS / f"{name}.ipynb", as_version=4)
     NotebookClient(nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(cwd)}}).execute()
@@ -99,6 +100,9 @@ def test_hrl_notebook(tmp_path, monkeypatch):
     for _, _, steps, reached, seeds, final in rows:
         assert 0 < float(steps) <= 1500 and int(reached) <= int(seeds) == 1 and 0.0 <= float(final) <= 1.0
     assert len(re.findall(r"highest final return: \S", out)) == 3
+    # Fig. 5.5: HRL-CO and HRL on Montezuma's first room, one 300-step seed each (no key at that budget)
+    mz = re.findall(r"^(invariant-hrl-co|invariant-hrl)\s+key in (\d)/(\d) seeds; first key at \[(.*?)\]; .*budget (\d+) steps", out, re.M)
+    assert [(a, k, n, b) for a, k, n, _, b in mz] == [("invariant-hrl-co", "0", "1", "300"), ("invariant-hrl", "0", "1", "300")]
 
 
 @pytest.mark.parametrize("name", ["goal_reaching", "mad_embeddings", "partitions", "ogbench_pointmaze", "hrl"])

@@ -7,6 +7,9 @@ the thesis), plotted against env steps; seeds are shown as mean ± std. Per agen
   ``threshold`` × the largest return any episode of the compared runs got (a seed that never
   reaches it counts as its full budget); ``n_seeds_reached`` counts the seeds that did (none when no
   episode got a positive return: the threshold is then undefined);
+* ``n_seeds_succeeded`` / ``first_success_per_seed`` / ``successes_per_seed``: the seeds in which at least
+  one episode's return reached that level, the env step at which the first did, and how many did (a
+  sparse task solved now and then, as Montezuma's key in Fig. 5.5, never lifts a running mean);
 * ``final_mean_return``: mean over seeds of the mean return of the last ``window`` episodes;
 * ``mean_path_length``: mean length of the successful episodes among those last episodes;
 * ``greedy_path_length`` / ``n_greedy_solved``: the final greedy policy's path where it solves the task;
@@ -53,8 +56,17 @@ def steps_to_threshold(run: AgentRun, level: float, window: int) -> int | None:
     return int(run.curve["step"][hit[0]]) if len(hit) else None
 
 
+def first_success(run: AgentRun, level: float) -> tuple[int | None, int]:
+    """(env step at the end of the first episode whose return reaches ``level``, number of such episodes); (None, 0)
+    when none did or no episode of the compared runs got a positive return (``level`` 0)."""
+    r = run.curve["return"]
+    hit = np.flatnonzero(r >= level - 1e-12) if level > 0 else np.zeros(0, dtype=np.int64)
+    return (int(run.curve["step"][hit[0]]) if len(hit) else None), int(len(hit))
+
+
 def _agent_report(runs: list[AgentRun], level: float, window: int) -> dict[str, Any]:
     hits = [steps_to_threshold(r, level, window) for r in runs]
+    firsts = [first_success(r, level) for r in runs]
     finals, paths, greedy = [], [], []
     for r in runs:
         ret, length = r.curve["return"][-window:], r.curve["length"][-window:]
@@ -74,6 +86,8 @@ def _agent_report(runs: list[AgentRun], level: float, window: int) -> dict[str, 
         "mean_path_length": round(float(np.mean(paths)), 2) if paths else None,
         "greedy_path_length": round(float(np.mean(greedy)), 2) if greedy else None, "n_greedy_solved": len(greedy),
         "shortest_path_length": shortest, "n_seeds": len(runs), "n_seeds_reached": sum(h is not None for h in hits),
+        "n_seeds_succeeded": sum(f is not None for f, _ in firsts), "first_success_per_seed": [f for f, _ in firsts],
+        "successes_per_seed": [n for _, n in firsts],
         "steps": runs[0].steps, "threshold_return": round(level, 6), "wall_s_mean": round(float(np.mean(wall)), 1),
         "env_steps_per_s": round(float(np.mean([r.summary.get("env_steps_per_s", 0.0) for r in runs])), 1),
     }
@@ -126,6 +140,6 @@ def learning_curves(groups: dict[str, list[AgentRun]], window: int, dest: Path, 
 def format_agents(report: dict[str, Any]) -> str:
     """One row per agent."""
     reps = [report] if "agent" in report else list(report.values())
-    keys = ["agent", "env_id", "n_seeds", "n_seeds_reached", "steps_to_threshold", "final_mean_return", "mean_path_length",
+    keys = ["agent", "env_id", "n_seeds", "n_seeds_reached", "n_seeds_succeeded", "steps_to_threshold", "final_mean_return", "mean_path_length",
             "greedy_path_length", "shortest_path_length", "env_steps_per_s"]
     return format_table([[r.get(k) for k in keys] for r in reps], header=keys)
