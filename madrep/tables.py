@@ -6,13 +6,16 @@ from typing import Any, Sequence
 
 
 def fmt_value(v: Any, digits: int = 4) -> str:
-    """A cell: floats with ``digits`` significant digits, sequences comma-joined, None as '-'."""
+    """A cell: floats with ``digits`` significant digits (those of ``digits`` or more integer digits rounded to an
+    integer, 400000 rather than 4e+05), sequences comma-joined, None as '-'."""
     if v is None:
         return "-"
     if isinstance(v, bool):
         return str(v)
     if isinstance(v, float):
-        return f"{v:.{digits}g}" if math.isfinite(v) else str(v)
+        if not math.isfinite(v):
+            return str(v)
+        return f"{v:.0f}" if 10 ** digits <= abs(v) < 1e15 else f"{v:.{digits}g}"
     if isinstance(v, (list, tuple)):
         return ", ".join(map(str, v))
     return str(v)

@@ -76,3 +76,10 @@ def test_cli_report_table_and_mismatch(run, tmp_path, capsys):
 def test_format_table_aligns():
     t = format_table([("a", 1.23456), ("long_name", 10)], header=("metric", "value"))
     assert len({len(l) for l in t.splitlines()}) == 1
+
+
+def test_table_numbers_never_in_exponent_form_when_large():
+    from madrep.tables import fmt_value
+
+    assert [fmt_value(v) for v in (400000.0, 13398.4, 1234.56, 0.123456, 2.5e-7, -20000.0)] == \
+        ["400000", "13398", "1235", "0.1235", "2.5e-07", "-20000"]
