@@ -6,7 +6,7 @@ from typing import Any, Sequence
 
 
 def fmt_value(v: Any, digits: int = 4) -> str:
-    """A cell: floats with ``digits`` significant digits (those of ``digits`` or more integer digits rounded to an
+    """A cell: floats with ``digits`` significant digits (those of more than ``digits`` integer digits rounded to an
     integer, 400000 rather than 4e+05), sequences comma-joined, None as '-'."""
     if v is None:
         return "-"
