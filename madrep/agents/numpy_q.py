@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from madrep.models.encoders import input_features
+from madrep.models.encoders import input_features, radial_basis
 
 
 def _distinct(col: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -31,25 +31,18 @@ def _distinct(col: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def numpy_input_features(x: np.ndarray, f: dict) -> np.ndarray:
-    """:func:`madrep.models.encoders.input_features` on a float32 batch (B, k), the same float32 values (tested):
-    the radial-basis block is computed in place, and for large batches once per distinct value of each
-    coordinate (replay batches of grid-valued observations repeat them; ``exp`` dominated the SIL step)."""
-    if "centres" not in f:
-        return input_features(x, f["mean"], f["std"], f["live"], None, np)
-    centres, width, live = f["centres"], f["width"], f["live"]
-    xs = x[:, live]
-    if len(x) > 64:
-        cols = [_distinct(xs[:, i]) for i in range(xs.shape[1])]
-        u = [((v[:, None] - centres[i]) / width[i]) for i, (v, _) in enumerate(cols)]
-        r = np.empty((len(x), len(cols), centres.shape[1]), np.float32)
-        for i, (ui, (_, inv)) in enumerate(zip(u, cols)):
-            ui = np.exp(-0.5 * (ui * ui))
-            ui[ui < 1e-4] = 0.0
-            r[:, i] = ui[inv.ravel()]
-    else:
-        r = (xs[:, :, None] - centres) / width[:, None]
-        r = np.exp(-0.5 * (r * r))
-        r[r < 1e-4] = 0.0
+    """:func:`madrep.models.encoders.input_features` on a float32 batch (B, k), the same float32 values (tested); for
+    batches over 64 the radial-basis block is computed once per distinct value of each coordinate (replay batches of
+    grid-valued observations repeat them; ``exp`` dominated the SIL step) and gathered."""
+    rbf = (f["centres"], f["width"]) if "centres" in f else None
+    if rbf is None or len(x) <= 64:
+        return input_features(x, f["mean"], f["std"], f["live"], rbf, np)
+    centres, width = rbf
+    xs = x[:, f["live"]]
+    r = np.empty((len(x), xs.shape[1], centres.shape[1]), np.float32)
+    for i in range(xs.shape[1]):
+        values, inv = _distinct(xs[:, i])
+        r[:, i] = radial_basis((values[:, None] - centres[i]) / width[i], np)[inv.ravel()]
     return np.concatenate([(x - f["mean"]) / f["std"], r.reshape(len(x), -1)], axis=1)
 
 

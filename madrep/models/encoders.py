@@ -45,16 +45,21 @@ class InputFeatures(nn.Module):
         return {k: v.numpy().copy() for k, v in self.named_buffers()}
 
 
+def radial_basis(u, xp):
+    """exp(-u²/2) of the scaled distances ``u`` to the centres, its tails below 1e-4 set to 0 (tiny values would be
+    denormal floats, which slow matmuls ~3x); torch (``xp=torch``) or numpy."""
+    r = xp.exp(-0.5 * (u * u))
+    return xp.where(r < 1e-4, xp.zeros_like(r), r)
+
+
 def input_features(x, mean, std, live, rbf, xp):
     """The map of :class:`InputFeatures` on torch tensors (``xp=torch``) or numpy arrays (``xp=numpy``):
     [(x - mean) / std, rbf_b(x_i) for the live coordinates i], ``rbf = (centres, width)`` or None (no bins)."""
     feats = [(x - mean) / std]
     if rbf is not None:
         centres, width = rbf
-        u = (x[..., live, None] - centres) / width[:, None]
-        r = xp.exp(-0.5 * (u * u))
-        # truncate the tails: tiny values would be denormal floats, which slow matmuls ~3x
-        feats.append(xp.where(r < 1e-4, xp.zeros_like(r), r).reshape(*r.shape[:-2], -1))
+        r = radial_basis((x[..., live, None] - centres) / width[:, None], xp)
+        feats.append(r.reshape(*r.shape[:-2], -1))
     return xp.concatenate(feats, axis=-1)
 
 
