@@ -91,7 +91,8 @@ def test_hrl_solves_four_rooms_where_flat_q_learning_does_not(four_rooms_runs):
     assert q.curve["return"].sum() == 0.0  # flat ε-greedy Q-learning never reaches the goal in the same budget
 
 
-def test_eval_agents_report(four_rooms_runs, tmp_path):
+def test_eval_agents_report(four_rooms_runs, tmp_path, capsys):
+    from _partition_helpers import one_line_error
     from madrep.cli import main
 
     hrl, q = four_rooms_runs
@@ -110,6 +111,8 @@ def test_eval_agents_report(four_rooms_runs, tmp_path):
     assert alone["n_seeds"] == 1  # one agent: flat report
     # q never got a return above 0 here: the threshold (0.9 x the best return) is undefined, nothing reached it
     assert alone["final_mean_return"] == 0.0 and alone["n_seeds_reached"] == 0 and alone["steps_to_threshold"] == 6000
+    for bad, flag in ((["--window", "0"], "--window"), (["--threshold", "-1"], "--threshold")):  # checked like every evaluator's options
+        assert flag in one_line_error(capsys, ["eval", "agents", str(q.path), *bad])
 
 
 def test_first_success_on_a_hand_made_curve(tmp_path):

@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING, Any, Sequence
 
 import numpy as np
 
-from madrep.config import option
+from madrep.config import check_config, option
 from madrep.errors import BadInput
 from madrep.tables import format_table
 
@@ -96,6 +96,7 @@ def _agent_report(runs: list[AgentRun], level: float, window: int) -> dict[str, 
 def evaluate_agents(run_dirs: Sequence[str], config: AgentEvalConfig | None = None, *, plot_dir: str | None = None) -> dict[str, Any]:
     """Aggregate agent runs by agent (and env, when several envs are given); flat for one group."""
     cfg = config or AgentEvalConfig()
+    check_config(cfg)
     if not run_dirs:
         raise BadInput("eval agents: give at least one train-agent run")
     from madrep.load import load_agent_run  # torch: only when the command runs
