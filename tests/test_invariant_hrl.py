@@ -66,6 +66,10 @@ def test_option_reward_and_controllability_by_hand():
     assert controllability([True, False, True, True]) == 0.75  # eq. 5.2: G = 3 of K = 4
     assert controllability([True] * 7 + [False] * 3 + [True] * 5, k=10) == 0.7  # only the first K = 10 count
     assert controllability([]) == 0.0
+    # a lost life before K options followed: the options that never ran count as failures (K = 10 fixed, the thesis)
+    assert controllability([True, True, False], k=10, lost=True) == 0.2  # a fall through two regions, then death
+    assert controllability([True, True, False], k=10) == pytest.approx(2 / 3)  # the time limit / the goal: K = 3 followed
+    assert controllability([True] * 12, k=10, lost=True) == 1.0 and controllability([], lost=True) == 0.0
 
 
 def test_controllability_on_a_scripted_option_sequence():
@@ -98,6 +102,44 @@ def test_controllability_on_a_scripted_option_sequence():
     assert done[-1] == (ab, "success", round(1 / 3, 6))  # G = 1 of K = 3
     agent._resolve(0)  # episode end: o_{B,A} had 2 options after it, both failed
     assert done[-1] == (ba, "success", 0.0) and not agent.pending
+
+
+def test_controllability_at_a_lost_life_inside_learn():
+    """Eq. 5.2 at the episode's end in ``learn``: o_{(0,0),(1,0)} succeeds, one more region option succeeds, and the
+    episode ends. A lost life: the missing options fail, ρ = 1/K (``inv_rho_end`` 'fail'), 1/2 with 'followed'; the
+    goal reached: K = the options that followed, ρ = 2/2."""
+    import gymnasium as gym
+
+    from madrep.agents.hrl.invariant import InvariantHRL
+
+    class Corridor(gym.Env):  # x moves one cell right a step whatever the action; the third step ends the episode
+        observation_space = gym.spaces.Box(0.0, 10.0, (3,), np.float32)
+        action_space = gym.spaces.Discrete(2)
+
+        def __init__(self, goal: bool) -> None:
+            self.goal, self.x = goal, 0
+
+        def reset(self, *, seed=None, options=None):
+            self.x = 0
+            return np.zeros(3, np.float32), {}
+
+        def step(self, a):
+            self.x += 1
+            end = self.x == 3
+            got = end and self.goal  # the goal changes the task state; a lost life leaves the agent where it was
+            return np.array([min(self.x, 2), 0, float(got)], np.float32), float(got), end, False, {}
+
+    for goal, end, want in ((False, "fail", 0.25), (False, "followed", 0.5), (True, "fail", 1.0)):
+        env = Corridor(goal)
+        agent = InvariantHRL.create(env, light(controllability=True, controllability_k=4, cell=1, inv_rho_end=end), 0)
+        agent.get_option = lambda x, greedy=False: agent.smdp.available(*x)[-1]  # the newest option: a region one once found
+        rhos: list[tuple] = []
+        finish = agent.workers.finish
+        agent.workers.finish = lambda o, traj, outcome, rho=0.0: (rhos.append((agent.smdp.kind[o], agent.smdp.src[o], outcome, rho)),
+                                                                  finish(o, traj, outcome, rho))
+        agent.learn(env, 6)  # episode 1 explores (0,0) -> (1,0) -> (2,0) -> its end; episode 2 runs the region options
+        got = {src: rho for kind, src, outcome, rho in rhos if kind == "region" and outcome == "success"}
+        assert got == {(0, 0): pytest.approx(want), (1, 0): pytest.approx(0.0 if not goal else 1.0)}, (goal, end, rhos)
 
 
 def test_manager_smdp_q_learning_step():

@@ -157,6 +157,11 @@ class AgentConfig:
     controllability: bool = option(False, "invariant-hrl: add rho = G/K (eq. 5.2) to a region option's success reward, G the successes among the "
                                    "K options run after it (HRL-CO).")
     controllability_k: int = option(10, "invariant-hrl: horizon K of eq. 5.2 (the thesis: 10).", minimum=1)
+    inv_rho_end: str = option("fail", "invariant-hrl --controllability: eq. 5.2 when the episode ends before K options followed a success: "
+                              "'fail' (a lost life: the options that never ran count as failures, K stays fixed as in the thesis; a time "
+                              "limit or the goal: K = the options that followed) or 'followed' (K = the options that followed in every "
+                              "case, the earlier default, which gave a success followed by a fall through two regions to its death 2/3).",
+                              choices=("fail", "followed"))
     transfer: str = option("", "invariant-hrl / sil-exp: worlds learned first, in order, --task-steps each (0: --steps), with the same --env-kwargs "
                            "(Fig. 5.6); then --env with regions and region options kept, manager and task options reset (invariant-hrl), "
                            "or with the replay cleared (sil-exp).")

@@ -238,13 +238,15 @@ class InvariantHRL:
         self._resolve(self.cfg.controllability_k)
         return outcome
 
-    def _resolve(self, k: int) -> None:
-        """Finish the successful region options that have K later options counted (all of them when k = 0)."""
+    def _resolve(self, k: int, lost: bool = False) -> None:
+        """Finish the successful region options that have K later options counted (all of them when k = 0, at the
+        episode's end; ``lost``: it ended in a lost life, whose missing options count as failures, eq. 5.2)."""
         keep = []
+        lost = lost and self.cfg.inv_rho_end == "fail"
         for o, traj, flags in self.pending:
             if len(flags) >= k or k == 0:
                 if o in self.workers.agents:
-                    self.workers.finish(o, traj, SUCCESS, controllability(flags, self.cfg.controllability_k))
+                    self.workers.finish(o, traj, SUCCESS, controllability(flags, self.cfg.controllability_k, lost))
             else:
                 keep.append((o, traj, flags))
         self.pending = keep
@@ -270,11 +272,11 @@ class InvariantHRL:
             x2 = abstract_state(obs2, self.d)
             self.visits[x2] = self.visits.get(x2, 0) + 1
             if x2 != x or term or trunc or len(traj) >= cfg.option_limit:
-                self.end_option(o, traj, x, x2, ret, disc, term, len(traj) >= cfg.option_limit)
+                outcome = self.end_option(o, traj, x, x2, ret, disc, term, len(traj) >= cfg.option_limit)
                 o = None
             obs, x = obs2, x2
             if term or trunc:
-                self._resolve(0)
+                self._resolve(0, lost=term and outcome in (WRONG, TIMEOUT))  # a lost life, not the goal
                 if on_episode is not None:
                     on_episode(step, ep_ret, ep_len)
                 obs, _ = env.reset()

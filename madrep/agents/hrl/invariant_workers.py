@@ -34,16 +34,20 @@ def option_reward(outcome: str) -> float:
     return {SUCCESS: 1.0, WRONG: -0.1, TIMEOUT: -0.1}.get(outcome, 0.0)
 
 
-def controllability(successes: Sequence[bool], k: int = 10) -> float:
+def controllability(successes: Sequence[bool], k: int = 10, lost: bool = False) -> float:
     """Eq. 5.2: ρ = G / K, the controllability bonus of a region option o_{z,z'} that succeeded.
 
     ``successes``: whether each option selected after o_{z,z'} terminated successfully, in order;
-    only the first K (= ``k``, the thesis: 10) count. G is the number of successes among them and
-    K the number of options that actually followed (fewer than ``k`` when the episode ended first);
-    ρ = 0 when none followed.
+    only the first K (= ``k``, the thesis: 10) count and G is the number of successes among them.
+    ``lost``: the episode ended in a failure (a lost life) before K options followed; the options that
+    never ran count as failures, K = ``k`` fixed as in the thesis, so a success followed by a fall
+    through two regions to its death gets 2/10, not 2/3. Otherwise (the time limit, the goal reached,
+    or the ``inv_rho_end`` 'followed' variant) K is the number of options that actually followed;
+    ρ = 0 when none did.
     """
     s = np.asarray(list(successes)[:k], dtype=bool)
-    return float(s.sum() / len(s)) if len(s) else 0.0
+    n = k if lost else len(s)
+    return float(s.sum() / n) if n else 0.0
 
 
 class Trajectory:
