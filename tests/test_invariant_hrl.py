@@ -142,6 +142,15 @@ def test_controllability_at_a_lost_life_inside_learn():
         assert got == {(0, 0): pytest.approx(want), (1, 0): pytest.approx(0.0 if not goal else 1.0)}, (goal, end, rhos)
 
 
+def test_region_option_success_by_hand():
+    from madrep.eval.agents import region_option_success
+
+    g = {"options": [{"kind": "region", "outcomes": {"success": 3, "wrong": 1}}, {"kind": "region", "outcomes": {"timeout": 4}},
+                     {"kind": "explore", "outcomes": {"success": 50}}, {"kind": "task", "outcomes": {"wrong": 9}}]}
+    assert region_option_success(g) == 0.375  # 3 of the 8 region-option runs; exploration and task options left out
+    assert region_option_success({"options": [{"kind": "region", "id": 0}]}) is None  # a run made before outcomes were kept
+
+
 def test_manager_smdp_q_learning_step():
     from madrep.agents.hrl.invariant import InvariantHRL
 
@@ -238,6 +247,12 @@ def test_train_agent_runs_invariant_hrl_with_transfer_and_sil_exp(tmp_path, caps
     assert "explore" in kinds and "region" in kinds and ra.summary["n_regions"] >= 2
     rep = evaluate_agents([str(a.path), str(b.path)], None)
     assert set(rep) == {"invariant-hrl-co+transfer@KeyDoorTreasure2-v0", "sil-exp@KeyDoorTreasure1-v0"}
+    ends = [o["outcomes"] for o in ra.option_graph["options"] if o["kind"] == "region"]  # how each option's runs ended
+    runs, wins = sum(sum(e.values()) for e in ends), sum(e.get("success", 0) for e in ends)
+    assert runs > 0 and 0 < wins < runs
+    inv = rep["invariant-hrl-co+transfer@KeyDoorTreasure2-v0"]
+    assert inv["region_option_success"] == pytest.approx(wins / runs, abs=1e-4) == inv["region_option_success_per_seed"][0]
+    assert rep["sil-exp@KeyDoorTreasure1-v0"]["region_option_success"] is None
     err = one_line_error(capsys, ["train-agent", "--agent", "sil", "--transfer", "KeyDoorTreasure1-v0", "--env", "KeyDoorTreasure2-v0",
                                   "--steps", "10", "--out", str(tmp_path / "x")])
     assert "--transfer" in err

@@ -51,7 +51,8 @@ def eval_agents_cmd(
     quiet: NoProgress = False,
     config: AgentEvalConfig = None,
 ) -> None:
-    """Aggregate agent runs over seeds: steps to the threshold, final return, path lengths (flat report for one agent)."""
+    """Aggregate agent runs over seeds: steps to the threshold, seeds and episodes that reached it at all, final return,
+    path lengths, and (invariant-hrl) the success share of the region options (flat report for one agent)."""
     from madrep.atomic import write_report
     from madrep.eval.agents import evaluate_agents, format_agents
 

@@ -13,7 +13,10 @@ the thesis), plotted against env steps; seeds are shown as mean ± std. Per agen
 * ``final_mean_return``: mean over seeds of the mean return of the last ``window`` episodes;
 * ``mean_path_length``: mean length of the successful episodes among those last episodes;
 * ``greedy_path_length`` / ``n_greedy_solved``: the final greedy policy's path where it solves the task;
-* ``shortest_path_length``: exact MAD from start to goal, where the world has one.
+* ``shortest_path_length``: exact MAD from start to goal, where the world has one;
+* ``region_option_success`` / ``_per_seed`` (invariant-hrl): the share of region-option runs o_{z,z'} that ended in
+  their target region z' (§5.3.3: controllability should help "learning successful and safe transitions between
+  regions"), from the per-option ``outcomes`` of ``option_graph.json``; None for other agents.
 """
 from __future__ import annotations
 
@@ -64,6 +67,13 @@ def first_success(run: AgentRun, level: float) -> tuple[int | None, int]:
     return (int(run.curve["step"][hit[0]]) if len(hit) else None), int(len(hit))
 
 
+def region_option_success(graph: dict[str, Any]) -> float | None:
+    """Successes / runs over the region options of an invariant-hrl option graph; None without recorded outcomes."""
+    ends = [o["outcomes"] for o in graph.get("options", ()) if o.get("kind") == "region" and "outcomes" in o]
+    runs = sum(sum(e.values()) for e in ends)
+    return round(sum(e.get("success", 0) for e in ends) / runs, 4) if runs else None
+
+
 def _agent_report(runs: list[AgentRun], level: float, window: int) -> dict[str, Any]:
     hits = [steps_to_threshold(r, level, window) for r in runs]
     firsts = [first_success(r, level) for r in runs]
@@ -78,6 +88,8 @@ def _agent_report(runs: list[AgentRun], level: float, window: int) -> dict[str, 
             greedy.append(float(r.summary["greedy_length"]))
     shortest = runs[0].summary.get("shortest_path_length")
     wall = [float(r.summary.get("wall_s", 0.0)) for r in runs]
+    region = [region_option_success(r.option_graph) for r in runs]
+    known = [v for v in region if v is not None]
     return {
         "agent": runs[0].agent, "env_id": runs[0].env_id,
         "steps_to_threshold": float(np.mean([h if h is not None else r.steps for h, r in zip(hits, runs)])),
@@ -88,6 +100,7 @@ def _agent_report(runs: list[AgentRun], level: float, window: int) -> dict[str, 
         "shortest_path_length": shortest, "n_seeds": len(runs), "n_seeds_reached": sum(h is not None for h in hits),
         "n_seeds_succeeded": sum(f is not None for f, _ in firsts), "first_success_per_seed": [f for f, _ in firsts],
         "successes_per_seed": [n for _, n in firsts],
+        "region_option_success": round(float(np.mean(known)), 4) if known else None, "region_option_success_per_seed": region,
         "steps": runs[0].steps, "threshold_return": round(level, 6), "wall_s_mean": round(float(np.mean(wall)), 1),
         "env_steps_per_s": round(float(np.mean([r.summary.get("env_steps_per_s", 0.0) for r in runs])), 1),
     }
@@ -143,4 +156,6 @@ def format_agents(report: dict[str, Any]) -> str:
     reps = [report] if "agent" in report else list(report.values())
     keys = ["agent", "env_id", "n_seeds", "n_seeds_reached", "n_seeds_succeeded", "steps_to_threshold", "final_mean_return", "mean_path_length",
             "greedy_path_length", "shortest_path_length", "env_steps_per_s"]
+    if any(r.get("region_option_success") is not None for r in reps):  # invariant-hrl runs
+        keys.insert(-1, "region_option_success")
     return format_table([[r.get(k) for k in keys] for r in reps], header=keys)

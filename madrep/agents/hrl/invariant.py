@@ -135,6 +135,7 @@ class InvariantHRL:
         self.eps = float(cfg.inv_eps[0])
         self.visits: dict[tuple, int] = {}  # env steps spent in each abstract state (inv_ties="visits")
         self.arrivals: dict[tuple, int] = {}  # option ends alive in each abstract state (inv_manager_bonus)
+        self.outcomes: dict[int, dict[str, int]] = {}  # per option: how its runs ended (option_graph.json), over every task
 
     @classmethod
     def create(cls, env: Any, cfg: Any, seed: int) -> "InvariantHRL":
@@ -220,6 +221,8 @@ class InvariantHRL:
     def end_option(self, o: int, traj: Trajectory, x: tuple, x2: tuple, ret: float, discount: float, terminated: bool, timed_out: bool) -> str:
         """The end of RUNOPTION: discover, update the manager, update / relabel the workers, eq. 5.2."""
         outcome = self._outcome(o, x, x2, terminated, timed_out)
+        ends = self.outcomes.setdefault(o, {})
+        ends[outcome] = ends.get(outcome, 0) + 1
         reached = self._discover(x, x2)
         ret = ret + discount * self.manager_bonus(x2, terminated)
         self.update_manager(x, o, ret, discount, x2, terminated)
@@ -302,4 +305,9 @@ class InvariantHRL:
         return run_episode(env, policy, seed)
 
     def option_graph(self) -> dict[str, Any]:
-        return self.smdp.graph()
+        """The discovered SMDP, each option with ``outcomes``: how its runs ended (success, wrong, timeout, neutral, cut;
+        §5.3.3's "successful transitions between regions" is the success share of the region options)."""
+        g = self.smdp.graph()
+        for opt in g["options"]:
+            opt["outcomes"] = dict(sorted(self.outcomes.get(opt["id"], {}).items()))
+        return g
