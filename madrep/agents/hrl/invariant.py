@@ -279,7 +279,7 @@ class InvariantHRL:
                 o = None
             obs, x = obs2, x2
             if term or trunc:
-                self._resolve(0, lost=term and outcome in (WRONG, TIMEOUT))  # a lost life, not the goal
+                self._resolve(0, lost=term and outcome == WRONG)  # a lost life (a terminal step never times out), not the goal
                 if on_episode is not None:
                     on_episode(step, ep_ret, ep_len)
                 obs, _ = env.reset()
