@@ -33,24 +33,23 @@ def main() -> None:
         _, _, _, _, info = env.step(ids.index(a))
     while info["state"][1] > 148:
         _, _, _, _, info = env.step(ids.index(DOWN))
-    start, t0, lives = env.ale.cloneState(), env._t, env._lives
-    print("on the floor at (x, y) =", tuple(info["state"][:2].tolist()), "after", t0, "agent steps")
+    start = env.snapshot()
+    print("on the floor at (x, y) =", tuple(info["state"][:2].tolist()), "after", start[1], "agent steps")
 
     def passes(wait: int, jump_x: int) -> bool:
-        env.ale.restoreState(start)
-        env._t, env._lives = t0, lives
-        env._read()
+        obs = env.restore(start)
         for _ in range(wait):
-            if env.step(ids.index(NOOP))[2]:
+            obs, _, term, _, _ = env.step(ids.index(NOOP))
+            if term:
                 return False
         jumped = False
         for _ in range(60):
-            a = LEFTFIRE if env._state[0] <= jump_x and not jumped else LEFT
+            a = LEFTFIRE if obs[0] <= jump_x and not jumped else LEFT
             jumped |= a == LEFTFIRE
-            _, _, term, _, info = env.step(ids.index(a))
+            obs, _, term, _, _ = env.step(ids.index(a))
             if term:
                 return False
-            if info["state"][0] < 60 and info["state"][1] <= 150:
+            if obs[0] < 60 and obs[1] <= 150:
                 return True
         return False
 

@@ -109,6 +109,27 @@ def test_scripted_route_picks_up_the_key(env):
     assert all(s[4]["state"][2] == 0 for s in steps[:-1])
 
 
+def test_snapshot_and_restore_replay_the_route(env):
+    env.reset(seed=0)
+    acts = route()
+    here = play(env, acts[:80])[-1][0]
+    snap = env.snapshot()
+    first = play(env, acts[80:])
+    assert env.restore(snap).tolist() == here.tolist() and here[1] < 200  # back on the floor, not at the start
+    again = play(env, acts[80:])
+    assert len(first) == len(again) == 82 and again[-1][1] == 1.0 and again[-1][2]  # the key, at the same step
+    assert [s[4]["state"].tolist() for s in again] == [s[4]["state"].tolist() for s in first]
+    short = E.make(ENV, max_steps=90).unwrapped  # the step count comes back too: the time limit falls where it did
+    short.reset(seed=0)
+    play(short, acts[:80])
+    snap = short.snapshot()
+    assert len(play(short, acts[80:])) == 10
+    short.restore(snap)
+    again = play(short, acts[80:])
+    assert len(again) == 10 and again[-1][3] and not again[-1][2]
+    short.close()
+
+
 def test_reduced_actions_and_continuing_after_the_key():
     env = E.make(ENV, actions="reduced", stop_at_key=False, max_steps=170).unwrapped
     ids = {a: i for i, a in enumerate(REDUCED_ACTIONS)}

@@ -170,6 +170,18 @@ class MontezumaRoom1(gym.Env):
         truncated = not terminated and self._t >= self.max_steps
         return self._obs(), (1.0 if got_key else 0.0), terminated, truncated, self._info()
 
+    def snapshot(self) -> tuple:
+        """The emulator and episode state (ALE state, step count, lives, last action for sticky actions), for
+        :meth:`restore`: replaying from one point, e.g. every phase of the skull (``benchmarks/montezuma_skull.py``)."""
+        return self.ale.cloneState(), self._t, self._lives, self._last
+
+    def restore(self, snap: tuple) -> np.ndarray:
+        """Go back to a :meth:`snapshot` of this env; returns the observation there."""
+        state, self._t, self._lives, self._last = snap
+        self.ale.restoreState(state)
+        self._read()
+        return self._obs()
+
     def render(self):
         return self.ale.getScreenRGB() if self.render_mode == "rgb_array" else None
 
