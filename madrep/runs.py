@@ -30,6 +30,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from madrep.atomic import atomic_path, exclusive, write_json
+from madrep.data.writers import SUFFIX_FORMATS
 from madrep.errors import BadInput, RunDirError
 
 CONFIG, METRICS, SUMMARY, WEIGHTS, CHECKPOINT = "config.json", "metrics.csv", "summary.json", "model.safetensors", "checkpoint.pt"
@@ -145,6 +146,9 @@ class RunDir:
         run = cls(path)
         if run.path.exists() and not run.path.is_dir():
             raise RunDirError(f"{run.path}: is an existing file, expected a run directory")
+        if run.path.suffix.lower() in SUFFIX_FORMATS and not run.path.exists():
+            raise RunDirError(f"{run.path}: a run directory is a folder; this name ends like a dataset file "
+                              f"({run.path.suffix}), choose a folder name")
         run.lock()
         record: dict[str, Any] = {
             "kind": kind,

@@ -46,3 +46,10 @@ def test_unfinished_run_is_refused(tmp_path):
     RunDir.create(tmp_path / "run", kind="test", config={}, seed=0)
     with pytest.raises(RunDirError, match="did not finish"):
         RunDir.open(tmp_path / "run", "test")
+
+
+@pytest.mark.parametrize("name", ["walks.hdf5", "walks.H5", "walks.npz"])
+def test_a_run_named_like_a_dataset_file_is_refused(tmp_path, name):
+    with pytest.raises(RunDirError, match="a run directory is a folder; this name ends like a dataset file"):
+        RunDir.create(tmp_path / name, kind="test", config={}, seed=0)
+    assert list(tmp_path.iterdir()) == []  # nothing made, no lock left behind
