@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from madrep.agents.numpy_q import NumpyMLP
+from madrep.agents.numpy_q import NumpyMLP, adam_step
 
 
 def softmax_logp(logits: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -118,17 +118,5 @@ class NumpyActorCritic:
         coef = self.max_norm / (norm + 1e-6)
         if coef < 1.0:  # torch.nn.utils.clip_grad_norm_
             self.grad *= np.float32(coef)
-        self._adam()
-
-    def _adam(self, b1: float = 0.9, b2: float = 0.999, eps: float = 1e-8) -> None:
-        """torch.optim.Adam's step (no weight decay, no amsgrad)."""
-        g, m, v = self.grad, self.m, self.v
         self.t += 1
-        m *= b1
-        m += (1 - b1) * g
-        v *= b2
-        v += (1 - b2) * g * g
-        bc1, bc2 = 1 - b1 ** self.t, 1 - b2 ** self.t
-        denom = np.sqrt(v) / np.float32(np.sqrt(bc2))
-        denom += np.float32(eps)
-        self.net.theta -= np.float32(self.lr / bc1) * m / denom
+        adam_step(self.net.theta, self.grad, self.m, self.v, self.t, self.lr)

@@ -121,14 +121,19 @@ class NumpyMLP:
 
     def backward(self, acts: list[np.ndarray], dq: np.ndarray, gl: list[tuple[np.ndarray, np.ndarray]]) -> None:
         """∂L/∂θ into the (W, b) views ``gl`` of a flat gradient, for the upstream ``dq`` = ∂L/∂Q (B, A)."""
-        d = dq
-        for i in range(len(self.layers) - 1, -1, -1):
-            gw, gb = gl[i]
-            np.matmul(acts[i].T, d, out=gw)
-            d.sum(axis=0, out=gb)
-            if i:
-                d = d @ self.layers[i][0].T
-                d *= acts[i] > 0
+        mlp_backward(acts, dq, self.layers, gl)
+
+
+def mlp_backward(acts: list[np.ndarray], d: np.ndarray, layers: list, gl: list) -> None:
+    """Backpropagation through :func:`mlp_forward`: ∂L/∂(W, b) into the views ``gl`` for the upstream ``d`` = ∂L/∂output,
+    (B, A) with (in, out) weights or a stack (K, B, A) with (K, in, out) weights and (K, 1, out) biases."""
+    for i in range(len(layers) - 1, -1, -1):
+        gw, gb = gl[i]
+        np.matmul(acts[i].swapaxes(-1, -2), d, out=gw)
+        np.sum(d, axis=-2, out=gb, keepdims=gb.ndim == d.ndim)
+        if i:
+            d = d @ layers[i][0].swapaxes(-1, -2)
+            d *= acts[i] > 0
 
 
 class NumpyDDQN:
@@ -137,11 +142,10 @@ class NumpyDDQN:
     def __init__(self, net: NumpyMLP, config: Any, n_actions: int, rng: np.random.Generator) -> None:
         self.net, self.config, self.n_actions, self.rng = net, config, int(n_actions), rng
         self.target = net.theta.copy()
-        self.target_layers = NumpyMLP.views(self.target, net.shapes)
+        self.target_layers = NumpyMLP.views(self.target, net.shapes)  # the target network's (W, b), for forward()
         self.m = np.zeros_like(net.theta)
         self.v = np.zeros_like(net.theta)
         self.grad = np.zeros_like(net.theta)
-        self.grad_layers = NumpyMLP.views(self.grad, net.shapes)
         self.n_updates = 0
 
     def q_values(self, obs: np.ndarray) -> np.ndarray:
@@ -149,52 +153,25 @@ class NumpyDDQN:
 
     def update(self, batch: dict[str, np.ndarray], mapped: bool = False) -> dict:
         """One Adam step on the IS-weighted Huber TD loss (eqs. 6.4, 6.5; Polyak eq. 6.6); returns ``td_errors`` for PER.
-        ``mapped``: ``obs`` / ``next_obs`` are already the network's mapped inputs (``NumpyMLP.input_map``)."""
-        cfg, net = self.config, self.net
-        obs, next_obs = batch["obs"], batch["next_obs"]
-        n = len(obs)
-        both = np.concatenate([obs, next_obs])
-        q_all, acts = net.forward_mapped(both) if mapped else net.forward(both)
-        q_next_t = net.forward_mapped(acts[0][n:], self.target_layers)[0]  # the features of next_obs, computed once
-        a_star = q_all[n:].argmax(axis=1)
-        rows = np.arange(n)
-        y = (np.asarray(batch["rewards"], np.float32)
-             + np.float32(cfg.gamma) * (1.0 - np.asarray(batch["terminated"], np.float32)) * q_next_t[rows, a_star])
-        actions = np.asarray(batch["actions"], np.int64).reshape(-1)
-        q_sa = q_all[rows, actions]
-        diff = q_sa - y
-        w = np.asarray(batch.get("weights", np.ones(n, np.float32)), np.float32)
-        kappa = np.float32(cfg.huber_delta)
-        absd = np.abs(diff)
-        huber = np.where(absd < kappa, 0.5 * diff * diff, kappa * (absd - 0.5 * kappa))
-        loss = float(np.mean(w * huber))
-        dq = np.zeros((n, q_all.shape[1]), np.float32)
-        dq[rows, actions] = w * np.minimum(np.maximum(diff, -kappa), kappa) / np.float32(n)
-        net.backward([a[:n] for a in acts], dq, self.grad_layers)
-        if cfg.max_grad_norm > 0:
-            norm = float(np.sqrt(np.dot(self.grad, self.grad)))
-            if norm > cfg.max_grad_norm:
-                self.grad *= np.float32(cfg.max_grad_norm / (norm + 1e-6))
-        self._adam(cfg.lr)
-        self.n_updates += 1
-        if cfg.tau < 1.0:
-            self.target += np.float32(cfg.tau) * (net.theta - self.target)
-        elif self.n_updates % cfg.target_update_interval == 0:
-            self.target[...] = net.theta
-        return {"loss": loss, "td_errors": -diff, "q_mean": float(q_sa.mean())}
+        ``mapped``: ``obs`` / ``next_obs`` are already the network's mapped inputs (``NumpyMLP.input_map``).
+        The arithmetic is :func:`td_updates`' with K = 1, on views of this learner's arrays."""
+        return td_updates([self], [batch], mapped)[0]
 
-    def _adam(self, lr: float, b1: float = 0.9, b2: float = 0.999, eps: float = 1e-8) -> None:
-        """torch.optim.Adam's step (no weight decay, no amsgrad)."""
-        g, m, v = self.grad, self.m, self.v
-        t = self.n_updates + 1
-        m *= b1
-        m += (1 - b1) * g
-        v *= b2
-        v += (1 - b2) * g * g
-        bc1, bc2 = 1 - b1 ** t, 1 - b2 ** t
-        denom = np.sqrt(v) / np.float32(np.sqrt(bc2))
-        denom += np.float32(eps)
-        self.net.theta -= np.float32(lr / bc1) * m / denom
+def adam_step(theta: np.ndarray, grad: np.ndarray, m: np.ndarray, v: np.ndarray, t: int | list[int], lr: float,
+              b1: float = 0.9, b2: float = 0.999, eps: float = 1e-8) -> None:
+    """torch.optim.Adam's step (no weight decay, no amsgrad), in place: flat parameters ``theta`` (P,) at step
+    ``t`` (1 at the first step), or a stack (K, P) with one step count per row."""
+    ts = [int(x) for x in np.atleast_1d(t)]
+    step = np.array([np.float32(lr / (1 - b1 ** x)) for x in ts], np.float32)
+    root = np.array([np.float32(np.sqrt(1 - b2 ** x)) for x in ts], np.float32)
+    step, root = (step[:, None], root[:, None]) if theta.ndim == 2 else (step[0], root[0])
+    m *= b1
+    m += (1 - b1) * grad
+    v *= b2
+    v += (1 - b2) * grad * grad
+    denom = np.sqrt(v) / root
+    denom += np.float32(eps)
+    theta -= step * m / denom
 
 
 def _stack_forward(x: np.ndarray, layers: list, net: NumpyMLP | None) -> tuple[np.ndarray, list[np.ndarray]]:
@@ -217,24 +194,27 @@ def _stack_views(flat: np.ndarray, shapes: list) -> list[tuple[np.ndarray, np.nd
     return out
 
 
-def stacked_update(agents: list[NumpyDDQN], batches: list[dict[str, np.ndarray]], mapped: bool = False) -> list[np.ndarray]:
-    """One :meth:`NumpyDDQN.update` of each of K learners of the same architecture and config on its own batch,
-    computed as one stacked (K, ...) pass: the same loss, gradient, Adam and Polyak arithmetic element by element
-    (``tests/test_agents.py`` checks the parameters equal the one-by-one updates exactly), ~K times fewer numpy
-    calls. ``mapped``: the batches hold mapped inputs (as :meth:`NumpyDDQN.update`). Returns each learner's TD errors (for PER)."""
+def td_updates(agents: list[NumpyDDQN], batches: list[dict[str, np.ndarray]], mapped: bool = False) -> list[dict]:
+    """One :meth:`NumpyDDQN.update` of each of K learners of the same architecture and config on its own batch, as
+    one stacked (K, ...) pass: DDQN's target (eq. 6.4) y = r + γ (1 − done) Q_target(s', argmax_a Q(s', a)), the
+    IS-weighted Huber loss (eq. 6.5), its gradient, Adam (torch.optim.Adam's step: no weight decay, no amsgrad) and
+    Polyak averaging (eq. 6.6), element by element the same floats for every K (``tests/test_hrl_speed.py`` checks
+    a stack against one-by-one updates exactly), ~K times fewer numpy calls. K = 1 works on views of the learner's
+    own arrays (no copies). ``mapped``: the batches hold mapped inputs. Returns each learner's
+    ``{"loss", "td_errors", "q_mean"}``."""
     a0 = agents[0]
     cfg, net, k = a0.config, a0.net, len(agents)
-    theta = np.stack([a.net.theta for a in agents])
-    target = np.stack([a.target for a in agents])
-    m = np.stack([a.m for a in agents])
-    v = np.stack([a.v for a in agents])
-    grad = np.empty_like(theta)
+    if k == 1:
+        theta, target, m, v, grad = (x[None] for x in (a0.net.theta, a0.target, a0.m, a0.v, a0.grad))
+    else:
+        theta, target, m, v = (np.stack(x) for x in zip(*[(a.net.theta, a.target, a.m, a.v) for a in agents]))
+        grad = np.empty_like(theta)
     layers, t_layers, g_layers = (_stack_views(p, net.shapes) for p in (theta, target, grad))
     obs = np.stack([b["obs"] for b in batches])
     next_obs = np.stack([b["next_obs"] for b in batches])
     n = obs.shape[1]
     q_all, acts = _stack_forward(np.concatenate([obs, next_obs], axis=1), layers, None if mapped else net)
-    q_next_t = _stack_forward(acts[0][:, n:], t_layers, None)[0]
+    q_next_t = _stack_forward(acts[0][:, n:], t_layers, None)[0]  # the features of next_obs, computed once
     a_star = q_all[:, n:].argmax(axis=2)
     rows = np.arange(n)[None, :]
     ks = np.arange(k)[:, None]
@@ -242,45 +222,37 @@ def stacked_update(agents: list[NumpyDDQN], batches: list[dict[str, np.ndarray]]
     done = np.stack([np.asarray(b["terminated"], np.float32) for b in batches])
     y = rewards + np.float32(cfg.gamma) * (1.0 - done) * q_next_t[ks, rows, a_star]
     actions = np.stack([np.asarray(b["actions"], np.int64).reshape(-1) for b in batches])
-    diff = q_all[ks, rows, actions] - y
+    q_sa = q_all[ks, rows, actions]
+    diff = q_sa - y
     w = np.stack([np.asarray(b.get("weights", np.ones(n, np.float32)), np.float32) for b in batches])
     kappa = np.float32(cfg.huber_delta)
+    absd = np.abs(diff)
+    huber = np.where(absd < kappa, 0.5 * diff * diff, kappa * (absd - 0.5 * kappa))
     dq = np.zeros((k, n, q_all.shape[2]), np.float32)
     dq[ks, rows, actions] = w * np.minimum(np.maximum(diff, -kappa), kappa) / np.float32(n)
-    d = dq
-    for i in range(len(layers) - 1, -1, -1):  # NumpyMLP.backward, stacked
-        gw, gb = g_layers[i]
-        np.matmul(acts[i][:, :n].transpose(0, 2, 1), d, out=gw)
-        gb[:, 0] = d.sum(axis=1)
-        if i:
-            d = d @ layers[i][0].transpose(0, 2, 1)
-            d *= acts[i][:, :n] > 0
+    mlp_backward([a[:, :n] for a in acts], dq, layers, g_layers)
     if cfg.max_grad_norm > 0:
         for j in range(k):
             norm = float(np.sqrt(np.dot(grad[j], grad[j])))
             if norm > cfg.max_grad_norm:
                 grad[j] *= np.float32(cfg.max_grad_norm / (norm + 1e-6))
-    b1, b2, eps = 0.9, 0.999, 1e-8  # NumpyDDQN._adam, per learner's step count
-    t = [a.n_updates + 1 for a in agents]
-    step = np.array([np.float32(cfg.lr / (1 - b1 ** ti)) for ti in t], np.float32)[:, None]
-    root = np.array([np.float32(np.sqrt(1 - b2 ** ti)) for ti in t], np.float32)[:, None]
-    m *= b1
-    m += (1 - b1) * grad
-    v *= b2
-    v += (1 - b2) * grad * grad
-    denom = np.sqrt(v) / root
-    denom += np.float32(eps)
-    theta -= step * m / denom
+    adam_step(theta, grad, m, v, [a.n_updates + 1 for a in agents], cfg.lr)
     for a in agents:
         a.n_updates += 1
     if cfg.tau < 1.0:
         target += np.float32(cfg.tau) * (theta - target)
     for j, a in enumerate(agents):
-        a.net.theta[...] = theta[j]
-        a.m[...] = m[j]
-        a.v[...] = v[j]
-        if cfg.tau < 1.0:
-            a.target[...] = target[j]
-        elif a.n_updates % cfg.target_update_interval == 0:
+        if k > 1:
+            a.net.theta[...] = theta[j]
+            a.m[...] = m[j]
+            a.v[...] = v[j]
+            if cfg.tau < 1.0:
+                a.target[...] = target[j]
+        if cfg.tau >= 1.0 and a.n_updates % cfg.target_update_interval == 0:
             a.target[...] = a.net.theta
-    return [-diff[j] for j in range(k)]
+    return [{"loss": float(np.mean(w[j] * huber[j])), "td_errors": -diff[j], "q_mean": float(q_sa[j].mean())} for j in range(k)]
+
+
+def stacked_update(agents: list[NumpyDDQN], batches: list[dict[str, np.ndarray]], mapped: bool = False) -> list[np.ndarray]:
+    """:func:`td_updates` of K learners; returns each learner's TD errors (for PER)."""
+    return [info["td_errors"] for info in td_updates(agents, batches, mapped)]
