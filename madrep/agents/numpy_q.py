@@ -146,6 +146,7 @@ class NumpyDDQN:
         self.m = np.zeros_like(net.theta)
         self.v = np.zeros_like(net.theta)
         self.grad = np.zeros_like(net.theta)
+        self.grad_layers = NumpyMLP.views(self.grad, net.shapes)
         self.n_updates = 0
 
     def q_values(self, obs: np.ndarray) -> np.ndarray:
@@ -154,17 +155,19 @@ class NumpyDDQN:
     def update(self, batch: dict[str, np.ndarray], mapped: bool = False) -> dict:
         """One Adam step on the IS-weighted Huber TD loss (eqs. 6.4, 6.5; Polyak eq. 6.6); returns ``td_errors`` for PER.
         ``mapped``: ``obs`` / ``next_obs`` are already the network's mapped inputs (``NumpyMLP.input_map``).
-        The arithmetic is :func:`td_updates`' with K = 1, on views of this learner's arrays."""
+        The arithmetic is :func:`td_updates`' with K = 1, on this learner's own arrays."""
         return td_updates([self], [batch], mapped)[0]
 
 def adam_step(theta: np.ndarray, grad: np.ndarray, m: np.ndarray, v: np.ndarray, t: int | list[int], lr: float,
               b1: float = 0.9, b2: float = 0.999, eps: float = 1e-8) -> None:
     """torch.optim.Adam's step (no weight decay, no amsgrad), in place: flat parameters ``theta`` (P,) at step
     ``t`` (1 at the first step), or a stack (K, P) with one step count per row."""
-    ts = [int(x) for x in np.atleast_1d(t)]
-    step = np.array([np.float32(lr / (1 - b1 ** x)) for x in ts], np.float32)
-    root = np.array([np.float32(np.sqrt(1 - b2 ** x)) for x in ts], np.float32)
-    step, root = (step[:, None], root[:, None]) if theta.ndim == 2 else (step[0], root[0])
+    ts = [int(x) for x in t] if isinstance(t, (list, tuple)) else [int(t)]
+    if len(ts) == 1:  # one learner: scalars, as in torch
+        step, root = np.float32(lr / (1 - b1 ** ts[0])), np.float32(np.sqrt(1 - b2 ** ts[0]))
+    else:
+        step = np.array([np.float32(lr / (1 - b1 ** x)) for x in ts], np.float32)[:, None]
+        root = np.array([np.float32(np.sqrt(1 - b2 ** x)) for x in ts], np.float32)[:, None]
     m *= b1
     m += (1 - b1) * grad
     v *= b2
@@ -195,54 +198,62 @@ def _stack_views(flat: np.ndarray, shapes: list) -> list[tuple[np.ndarray, np.nd
 
 
 def td_updates(agents: list[NumpyDDQN], batches: list[dict[str, np.ndarray]], mapped: bool = False) -> list[dict]:
-    """One :meth:`NumpyDDQN.update` of each of K learners of the same architecture and config on its own batch, as
-    one stacked (K, ...) pass: DDQN's target (eq. 6.4) y = r + γ (1 − done) Q_target(s', argmax_a Q(s', a)), the
-    IS-weighted Huber loss (eq. 6.5), its gradient, Adam (torch.optim.Adam's step: no weight decay, no amsgrad) and
-    Polyak averaging (eq. 6.6), element by element the same floats for every K (``tests/test_hrl_speed.py`` checks
-    a stack against one-by-one updates exactly), ~K times fewer numpy calls. K = 1 works on views of the learner's
-    own arrays (no copies). ``mapped``: the batches hold mapped inputs. Returns each learner's
+    """One :meth:`NumpyDDQN.update` of each of K learners of the same architecture and config on its own batch: DDQN's
+    target (eq. 6.4) y = r + γ (1 − done) Q_target(s', argmax_a Q(s', a)), the IS-weighted Huber loss (eq. 6.5), its
+    gradient, Adam and Polyak averaging (eq. 6.6). K > 1 runs as one stacked (K, ...) pass, element by element the
+    same floats as one learner at a time (``tests/test_hrl_speed.py`` checks it exactly), ~K times fewer numpy calls;
+    K = 1 works on the learner's own arrays. ``mapped``: the batches hold mapped inputs. Returns each learner's
     ``{"loss", "td_errors", "q_mean"}``."""
     a0 = agents[0]
     cfg, net, k = a0.config, a0.net, len(agents)
-    if k == 1:
-        theta, target, m, v, grad = (x[None] for x in (a0.net.theta, a0.target, a0.m, a0.v, a0.grad))
-    else:
+    one = k == 1
+    if one:  # (P,) arrays and (in, out) layers
+        theta, target, m, v, grad = a0.net.theta, a0.target, a0.m, a0.v, a0.grad
+        layers, t_layers, g_layers = net.layers, a0.target_layers, a0.grad_layers
+    else:  # (K, P) stacks and (K, in, out) layers
         theta, target, m, v = (np.stack(x) for x in zip(*[(a.net.theta, a.target, a.m, a.v) for a in agents]))
         grad = np.empty_like(theta)
-    layers, t_layers, g_layers = (_stack_views(p, net.shapes) for p in (theta, target, grad))
-    obs = np.stack([b["obs"] for b in batches])
-    next_obs = np.stack([b["next_obs"] for b in batches])
-    n = obs.shape[1]
-    q_all, acts = _stack_forward(np.concatenate([obs, next_obs], axis=1), layers, None if mapped else net)
-    q_next_t = _stack_forward(acts[0][:, n:], t_layers, None)[0]  # the features of next_obs, computed once
-    a_star = q_all[:, n:].argmax(axis=2)
-    rows = np.arange(n)[None, :]
-    ks = np.arange(k)[:, None]
-    rewards = np.stack([np.asarray(b["rewards"], np.float32) for b in batches])
-    done = np.stack([np.asarray(b["terminated"], np.float32) for b in batches])
-    y = rewards + np.float32(cfg.gamma) * (1.0 - done) * q_next_t[ks, rows, a_star]
-    actions = np.stack([np.asarray(b["actions"], np.int64).reshape(-1) for b in batches])
-    q_sa = q_all[ks, rows, actions]
+        layers, t_layers, g_layers = (_stack_views(p, net.shapes) for p in (theta, target, grad))
+
+    def field(key: str, dtype: Any = None) -> np.ndarray:
+        return np.asarray(batches[0][key], dtype) if one else np.stack([np.asarray(b[key], dtype) for b in batches])
+
+    obs, next_obs = field("obs"), field("next_obs")
+    axis = 0 if one else 1  # the batch axis
+    n = obs.shape[axis]
+    both = np.concatenate([obs, next_obs], axis=axis)
+    if one:
+        q_all, acts = net.forward_mapped(both) if mapped else net.forward(both)
+    else:
+        q_all, acts = _stack_forward(both, layers, None if mapped else net)
+    q_next_t = mlp_forward(acts[0][..., n:, :], t_layers)[0]  # the features of next_obs, computed once
+    a_star = q_all[..., n:, :].argmax(axis=-1)
+    ix = () if one else (np.arange(k)[:, None],)  # (learner,) batch row, action: the index of one Q per sample
+    rows = np.arange(n) if one else np.arange(n)[None, :]
+    shape = (n,) if one else (k, n)
+    y = field("rewards", np.float32) + np.float32(cfg.gamma) * (1.0 - field("terminated", np.float32)) * q_next_t[(*ix, rows, a_star)]
+    actions = field("actions", np.int64).reshape(shape)
+    q_sa = q_all[(*ix, rows, actions)]
     diff = q_sa - y
-    w = np.stack([np.asarray(b.get("weights", np.ones(n, np.float32)), np.float32) for b in batches])
+    w = field("weights", np.float32) if "weights" in batches[0] else np.ones(diff.shape, np.float32)
     kappa = np.float32(cfg.huber_delta)
     absd = np.abs(diff)
     huber = np.where(absd < kappa, 0.5 * diff * diff, kappa * (absd - 0.5 * kappa))
-    dq = np.zeros((k, n, q_all.shape[2]), np.float32)
-    dq[ks, rows, actions] = w * np.minimum(np.maximum(diff, -kappa), kappa) / np.float32(n)
-    mlp_backward([a[:, :n] for a in acts], dq, layers, g_layers)
+    dq = np.zeros((*shape, q_all.shape[-1]), np.float32)
+    dq[(*ix, rows, actions)] = w * np.minimum(np.maximum(diff, -kappa), kappa) / np.float32(n)
+    mlp_backward([a[..., :n, :] for a in acts], dq, layers, g_layers)
     if cfg.max_grad_norm > 0:
-        for j in range(k):
-            norm = float(np.sqrt(np.dot(grad[j], grad[j])))
+        for g in grad.reshape(-1, grad.shape[-1]):  # per learner
+            norm = float(np.sqrt(np.dot(g, g)))
             if norm > cfg.max_grad_norm:
-                grad[j] *= np.float32(cfg.max_grad_norm / (norm + 1e-6))
+                g *= np.float32(cfg.max_grad_norm / (norm + 1e-6))
     adam_step(theta, grad, m, v, [a.n_updates + 1 for a in agents], cfg.lr)
     for a in agents:
         a.n_updates += 1
     if cfg.tau < 1.0:
         target += np.float32(cfg.tau) * (theta - target)
     for j, a in enumerate(agents):
-        if k > 1:
+        if not one:
             a.net.theta[...] = theta[j]
             a.m[...] = m[j]
             a.v[...] = v[j]
@@ -250,6 +261,7 @@ def td_updates(agents: list[NumpyDDQN], batches: list[dict[str, np.ndarray]], ma
                 a.target[...] = target[j]
         if cfg.tau >= 1.0 and a.n_updates % cfg.target_update_interval == 0:
             a.target[...] = a.net.theta
+    diff, huber, q_sa, w = (x.reshape(k, n) for x in (diff, huber, q_sa, w))
     return [{"loss": float(np.mean(w[j] * huber[j])), "td_errors": -diff[j], "q_mean": float(q_sa[j].mean())} for j in range(k)]
 
 
