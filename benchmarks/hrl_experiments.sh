@@ -3,8 +3,9 @@
 # (Skill-SMDP vs FLAT on EmptyGridWorld, KeyDoorGridWorld), at the budgets set below (the thesis: 100000 steps x 5 seeds).
 # Ch. 5 (group ch5): Figs 5.3, 5.4 (KeyDoorTreasure1/2 x {all objects, sparse} x {invariant-hrl, sil, sil-exp}) and
 # Fig. 5.6 (transfer KeyDoorTreasure1 -> 2: invariant-hrl keeping regions and options, sil-exp with its replay cleared).
-# Usage: bash benchmarks/hrl_experiments.sh [OUT_DIR] [GROUP ...]   groups: partitions keydoor nine3 ch7 nine2 sil ch5 ch5raw raw nine3full mz
-# (mz: Fig. 5.5, HRL vs HRL-CO (invariant-hrl without / with --controllability) in Montezuma's first room, SEEDS_MZ x STEPS_MZ, timed)
+# Usage: bash benchmarks/hrl_experiments.sh [OUT_DIR] [GROUP ...]   groups: partitions keydoor nine3 ch7 nine2 sil ch5 ch5raw raw nine3full mz mzrandom
+# (mz: Fig. 5.5, HRL vs HRL-CO (invariant-hrl without / with --controllability) in Montezuma's first room, SEEDS_MZ x STEPS_MZ, timed;
+#  mzrandom: the same with the thesis' random manager ties, --inv-ties random)
 # (nine3full: the issue's 5-seed NineRooms3 comparison of HRL, DDQN-PER, HRL-TRANSFER and SIL, timed; JOBS=2 runs two agents at a time)
 # (raw: DDQN-PER on the raw scaled (x, y), --input-bins 0, on NineRooms2/3; ch5raw: the KeyDoorTreasure1 sparse runs of ch5
 # with --input-bins 0; the others run the defaults, radial-basis inputs)
@@ -117,5 +118,13 @@ mz)  # Fig. 5.5: the thesis' 4e5 steps x 5 seeds by default (about 20 min a run 
   done
   wait; $M eval agents "$OUT"/mz-co-? "$OUT"/mz-hrl-? --window 20 --report "$OUT/mz.json" --plots "$OUT/plots-mz" > "$OUT/mz.txt"
   echo "mz: $SEEDS_MZ seeds x 2 agents x $STEPS_MZ steps, JOBS=${JOBS:-1}: $(( $(date +%s) - t_all )) s wall" ;;
+mzrandom)  # Fig. 5.5 with the thesis' manager: epsilon-greedy with random ties (--inv-ties random), not the default visits tie-break
+  t_all=$(date +%s)
+  for s in $(seq 0 $((SEEDS_MZ - 1))); do
+    agent invariant-hrl madrep/MontezumaRoom1-v0 $s $STEPS_MZ "$OUT/mz-rt-co-$s" --cell 16 --controllability --inv-ties random
+    agent invariant-hrl madrep/MontezumaRoom1-v0 $s $STEPS_MZ "$OUT/mz-rt-hrl-$s" --cell 16 --inv-ties random
+  done
+  wait; $M eval agents "$OUT"/mz-rt-co-? "$OUT"/mz-rt-hrl-? --window 20 --report "$OUT/mzrandom.json" --plots "$OUT/plots-mzrandom" > "$OUT/mzrandom.txt"
+  echo "mzrandom: $SEEDS_MZ seeds x 2 agents x $STEPS_MZ steps, JOBS=${JOBS:-1}: $(( $(date +%s) - t_all )) s wall" ;;
 *) echo "unknown group $g" >&2; exit 2 ;;
 esac; done
