@@ -42,6 +42,17 @@ run_agent() {
   echo "$(date -u +%H:%M:%S) $a $e seed $s steps $n: $(( $(date +%s) - t0 )) s"
 }
 
+mz_fig55() {  # prefix [invariant-hrl options...]: Fig. 5.5, HRL-CO vs HRL in Montezuma's first room, SEEDS_MZ x STEPS_MZ, timed
+  local p=$1; shift
+  local t_all=$(date +%s)
+  for s in $(seq 0 $((SEEDS_MZ - 1))); do
+    agent invariant-hrl madrep/MontezumaRoom1-v0 $s $STEPS_MZ "$OUT/$p-co-$s" --cell 16 --controllability "$@"
+    agent invariant-hrl madrep/MontezumaRoom1-v0 $s $STEPS_MZ "$OUT/$p-hrl-$s" --cell 16 "$@"
+  done
+  wait; $M eval agents "$OUT"/$p-co-? "$OUT"/$p-hrl-? --window 20 --report "$OUT/$p.json" --plots "$OUT/plots-$p" > "$OUT/$p.txt"
+  echo "$p: $SEEDS_MZ seeds x 2 agents x $STEPS_MZ steps, JOBS=${JOBS:-1}: $(( $(date +%s) - t_all )) s wall"
+}
+
 for g in $GROUPS_; do case $g in
 partitions)  # Fig. 6.1 / 6.2 partitions the HRL agents use (learned compression functions, §6.2.1)
   $M collect --env madrep/NineRooms0-v0 --policy random --episodes 1000 --out "$OUT/nine.hdf5" --format hdf5 --overwrite -q >/dev/null
@@ -111,20 +122,8 @@ nine3full)  # the issue's "full 5-seed NineRooms3 comparison" (Fig. 6.6 right wi
   wait; $M eval agents "$OUT"/nr3-hrl-? "$OUT"/nr3-ddqn-? "$OUT"/nr3-transfer-? "$OUT"/nr3-sil-? --report "$OUT/nine3.json" --plots "$OUT/plots-nine3"
   echo "nine3full: $SEEDS_NR seeds x 4 agents x $STEPS_NR steps, JOBS=${JOBS:-1}: $(( $(date +%s) - t_all )) s wall" ;;
 mz)  # Fig. 5.5: the thesis' 4e5 steps x 5 seeds by default (about 20 min a run on one core)
-  t_all=$(date +%s)
-  for s in $(seq 0 $((SEEDS_MZ - 1))); do
-    agent invariant-hrl madrep/MontezumaRoom1-v0 $s $STEPS_MZ "$OUT/mz-co-$s" --cell 16 --controllability
-    agent invariant-hrl madrep/MontezumaRoom1-v0 $s $STEPS_MZ "$OUT/mz-hrl-$s" --cell 16
-  done
-  wait; $M eval agents "$OUT"/mz-co-? "$OUT"/mz-hrl-? --window 20 --report "$OUT/mz.json" --plots "$OUT/plots-mz" > "$OUT/mz.txt"
-  echo "mz: $SEEDS_MZ seeds x 2 agents x $STEPS_MZ steps, JOBS=${JOBS:-1}: $(( $(date +%s) - t_all )) s wall" ;;
+  mz_fig55 mz ;;
 mzrandom)  # Fig. 5.5 with the thesis' manager: epsilon-greedy with random ties (--inv-ties random), not the default visits tie-break
-  t_all=$(date +%s)
-  for s in $(seq 0 $((SEEDS_MZ - 1))); do
-    agent invariant-hrl madrep/MontezumaRoom1-v0 $s $STEPS_MZ "$OUT/mz-rt-co-$s" --cell 16 --controllability --inv-ties random
-    agent invariant-hrl madrep/MontezumaRoom1-v0 $s $STEPS_MZ "$OUT/mz-rt-hrl-$s" --cell 16 --inv-ties random
-  done
-  wait; $M eval agents "$OUT"/mz-rt-co-? "$OUT"/mz-rt-hrl-? --window 20 --report "$OUT/mzrandom.json" --plots "$OUT/plots-mzrandom" > "$OUT/mzrandom.txt"
-  echo "mzrandom: $SEEDS_MZ seeds x 2 agents x $STEPS_MZ steps, JOBS=${JOBS:-1}: $(( $(date +%s) - t_all )) s wall" ;;
+  mz_fig55 mz-rt --inv-ties random ;;
 *) echo "unknown group $g" >&2; exit 2 ;;
 esac; done

@@ -158,6 +158,7 @@ class NumpyDDQN:
         The arithmetic is :func:`td_updates`' with K = 1, on this learner's own arrays."""
         return td_updates([self], [batch], mapped)[0]
 
+
 def adam_step(theta: np.ndarray, grad: np.ndarray, m: np.ndarray, v: np.ndarray, t: int | list[int], lr: float,
               b1: float = 0.9, b2: float = 0.999, eps: float = 1e-8) -> None:
     """torch.optim.Adam's step (no weight decay, no amsgrad), in place: flat parameters ``theta`` (P,) at step
