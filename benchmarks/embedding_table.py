@@ -5,6 +5,10 @@ defaults (3000 steps, seed 0), with and without jitter 0.3, and the thesis ch. 8
 (td-regression). Exact MAD over all ordered state pairs, queried at the noise-free cell observations.
 
     python benchmarks/embedding_table.py [--worlds EmptyGridWorld-v0 ...] [--columns default jitter td-regression] [--set head_groups=4]
+                                         [--report docs/results/reports/embeddings/grid.json]
+
+``--report`` writes {world: {column: {pearson, spearman, ratio_cv, objective, train_time_s}}} as JSON
+(the docs' results pages are generated from it by scripts/results_pages.py).
 """
 from __future__ import annotations
 
@@ -25,6 +29,7 @@ def main() -> None:
     p.add_argument("--steps", type=int, default=3000)
     p.add_argument("--set", nargs="*", default=[], metavar="FIELD=VALUE",
                    help="EmbeddingConfig overrides for every column, e.g. head_groups=4 (JSON values)")
+    p.add_argument("--report", default=None, help="also write the figures as JSON to this path")
     args = p.parse_args()
     torch.set_num_threads(1)
     import madrep.envs as envs
@@ -35,7 +40,7 @@ def main() -> None:
     import json
 
     overrides = {k: json.loads(v) for k, v in (item.split("=", 1) for item in args.set)}
-    rows = []
+    rows, report = [], {}
     with tempfile.TemporaryDirectory() as tmp:
         for world in args.worlds:
             graph = envs.exact_mad(world, random_start=True, goal=None)
@@ -47,10 +52,17 @@ def main() -> None:
                 run = train_embedding(ds, Path(tmp) / f"{world}-{col}", EmbeddingConfig(steps=args.steps, eval_every=args.steps, **{**overrides, **options}),
                                       eval_graph=graph, progress=False)
                 s = run.read_summary()
+                report.setdefault(world.removesuffix("-v0"), {})[col] = {
+                    "pearson": s["eval_pearson"], "spearman": s["eval_spearman"], "ratio_cv": s["eval_ratio_cv"],
+                    "objective": s["objective"], "train_time_s": s["train_time_s"]}
                 row.append(f"{s['eval_pearson']:.4f} / {s['eval_spearman']:.4f} / {s['eval_ratio_cv']:.3f} ({s['objective']})")
                 print(world, col, row[-1], flush=True)
             rows.append(row)
     print(format_table(rows, ("world", *args.columns), align="l" * (1 + len(args.columns))))
+    if args.report:
+        from madrep.atomic import write_report
+
+        write_report(args.report, report)
 
 
 if __name__ == "__main__":

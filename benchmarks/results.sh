@@ -1,0 +1,77 @@
+#!/usr/bin/env bash
+# Make the saved reports behind the docs' results pages (docs/results/reports/), then regenerate the pages.
+# Usage: bash benchmarks/results.sh [WORK_DIR] [GROUP ...]
+# groups: embeddings continuous goal partitions ogbench hrl invariant (default: all, in that order)
+# Runs go to WORK_DIR (default runs/results); each group copies its --report JSON into docs/results/reports/GROUP/
+# and `python scripts/results_pages.py` turns them into docs/results/*.md. Every command is seeded (seed 0).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+W=${1:-runs/results}; shift || true
+GROUPS_=${*:-embeddings continuous goal partitions ogbench hrl invariant}
+M=${MADREP:-madrep}
+R=docs/results/reports
+mkdir -p "$W"
+q=--quiet
+
+for g in $GROUPS_; do
+  mkdir -p "$R/$g"
+  case $g in
+  embeddings)  # the six grid worlds: default objective, with jitter, and the thesis' ch. 8 objective
+    python benchmarks/embedding_table.py --report "$R/embeddings/grid.json" ;;
+  continuous)  # point-mass mazes (no observation repeats): Euclidean floor, stitching-graph reference, learned
+    $M collect --env PointMaze_Medium-v3 --policy navigate --episodes 1000 --max-steps 200 --format hdf5 --out "$W/pm-medium.hdf5" --overwrite $q
+    $M train-embedding "$W/pm-medium.hdf5" --out "$W/pm-medium-emb" --overwrite $q
+    $M eval mad "$W/pm-medium-emb" --env PointMaze_Medium-v3 --dataset "$W/pm-medium.hdf5" --reference graph --report "$R/continuous/pm-medium-navigate.json"
+    $M collect --env madrep/ContinuousOneWayMaze-v0 --policy random --episodes 1000 --max-steps 100 --format hdf5 --out "$W/oneway.hdf5" --overwrite $q
+    $M train-embedding "$W/oneway.hdf5" --out "$W/oneway-emb" --overwrite $q
+    $M eval mad "$W/oneway-emb" --env madrep/ContinuousOneWayMaze-v0 --dataset "$W/oneway.hdf5" --reference graph --report "$R/continuous/oneway.json" ;;
+  goal)  # thesis Fig. 8.3, the 40x40 multi-goal GridWorld: Plan-Dist against GCSL and GCSL-TVP
+    $M collect --env madrep/GridWorld40-v0 --policy random --episodes 100 --format hdf5 --out "$W/grid40.hdf5" --overwrite $q
+    $M train-embedding "$W/grid40.hdf5" --objective thesis-ch8 --out "$W/grid40-emb" --overwrite $q
+    $M train-dynamics "$W/grid40.hdf5" --embedding "$W/grid40-emb" --out "$W/grid40-dyn" --overwrite $q
+    $M train-gcsl "$W/grid40.hdf5" --out "$W/grid40-gcsl" --overwrite $q
+    $M train-gcsl "$W/grid40.hdf5" --tvp --out "$W/grid40-gcsl-tvp" --overwrite $q
+    $M eval compare --env madrep/GridWorld40-v0 --dataset "$W/grid40.hdf5" --embedding "$W/grid40-emb" --dynamics "$W/grid40-dyn" \
+      --gcsl "$W/grid40-gcsl" --gcsl-tvp "$W/grid40-gcsl-tvp" --episodes 100 --report "$R/goal/grid40.json" ;;
+  partitions)  # thesis Figs 6.1, 6.2 (compression functions), 7.1 and 7.2 (MAD centroids, bottlenecks)
+    $M collect --env madrep/NineRooms0-v0 --policy random --episodes 1000 --format hdf5 --out "$W/nine.hdf5" --overwrite $q
+    $M train-compression "$W/nine.hdf5" --regions 9 --out "$W/comp-nine" --overwrite $q
+    $M eval partition "$W/comp-nine" --env madrep/NineRooms0-v0 --report "$R/partitions/compression-nine.json"
+    $M collect --env madrep/KeyDoor0-v0 --policy random --episodes 1000 --format hdf5 --out "$W/keydoor0.hdf5" --overwrite $q
+    $M train-compression "$W/keydoor0.hdf5" --regions 2 --w-h 0.2 --out "$W/comp-keydoor0" --overwrite $q
+    $M eval partition "$W/comp-keydoor0" --env madrep/KeyDoor0-v0 --report "$R/partitions/compression-keydoor0.json"
+    $M collect --env madrep/FourRooms-v0 --env-kwargs '{"goal": null, "random_start": true}' --policy random --episodes 500 \
+      --format hdf5 --out "$W/four.hdf5" --overwrite $q
+    $M train-embedding "$W/four.hdf5" --out "$W/emb-four" --overwrite $q
+    $M eval partition --embedding "$W/emb-four" --dataset "$W/four.hdf5" --distance-threshold 4 --env madrep/FourRooms-v0 \
+      --env-kwargs '{"goal": null}' --report "$R/partitions/centroids-four.json"
+    $M eval bottleneck --embedding "$W/emb-four" --env madrep/FourRooms-v0 --env-kwargs '{"goal": null}' --report "$R/partitions/bottleneck-four.json" ;;
+  ogbench)  # OGBench pointmaze-medium-navigate: regenerated data, learned MAD, Plan-Dist with the learned latent dynamics
+    $M collect --env pointmaze-medium-navigate-v0 --policy ogbench --out "$W/pm-medium-navigate.hdf5" --overwrite $q
+    $M train-embedding "$W/pm-medium-navigate.hdf5" --out "$W/ogb-emb" --overwrite $q
+    $M train-dynamics "$W/pm-medium-navigate.hdf5" --embedding "$W/ogb-emb" --out "$W/ogb-dyn" --overwrite $q
+    $M eval mad "$W/ogb-emb" --env pointmaze-medium-navigate-v0 --dataset "$W/pm-medium-navigate.hdf5" --reference graph \
+      --report "$R/ogbench/pointmaze-medium-navigate-mad.json"
+    $M eval plan-dist --embedding "$W/ogb-emb" --dynamics "$W/ogb-dyn" --env pointmaze-medium-navigate-v0 \
+      --report "$R/ogbench/pointmaze-medium-navigate-plan-dist.json" ;;
+  hrl)  # thesis Fig. 6.5: HRL (a learned compression function's regions) against DDQN-PER on KeyDoor, 5 seeds
+    $M collect --env madrep/KeyDoor0-v0 --policy random --episodes 1000 --format hdf5 --out "$W/keydoor0.hdf5" --overwrite $q
+    $M train-compression "$W/keydoor0.hdf5" --regions 2 --w-h 0.2 --out "$W/comp-keydoor0" --overwrite $q
+    for s in 0 1 2 3 4; do
+      $M train-agent --agent hrl --env KeyDoor-v0 --partition "$W/comp-keydoor0" --steps 6000 --seed $s --out "$W/kd-hrl-$s" --overwrite $q >/dev/null
+      $M train-agent --agent ddqn-per --env KeyDoor-v0 --steps 6000 --seed $s --out "$W/kd-ddqn-$s" --overwrite $q >/dev/null
+    done
+    $M eval agents "$W"/kd-hrl-? "$W"/kd-ddqn-? --report "$R/hrl/keydoor.json" ;;
+  invariant)  # thesis Fig. 5.3: InvariantHRL against SIL and SIL-EXP on KeyDoorTreasure1 with sparse rewards, 5 seeds
+    for s in 0 1 2 3 4; do
+      for a in invariant-hrl sil sil-exp; do
+        $M train-agent --agent $a --env KeyDoorTreasure1-v0 --env-kwargs '{"sparse": true}' --steps 20000 --seed $s \
+          --out "$W/kdt1-sparse-$a-$s" --overwrite $q >/dev/null
+      done
+    done
+    $M eval agents "$W"/kdt1-sparse-invariant-hrl-? "$W"/kdt1-sparse-sil-? "$W"/kdt1-sparse-sil-exp-? --window 20 \
+      --report "$R/invariant/kdt1-sparse.json" ;;
+  *) echo "unknown group $g (groups: embeddings continuous goal partitions ogbench hrl invariant)" >&2; exit 2 ;;
+  esac
+done
+python scripts/results_pages.py
