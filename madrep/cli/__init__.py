@@ -59,12 +59,12 @@ def main(argv: list[str] | None = None) -> int:
     except SystemExit as e:  # typer/click exits (--help, usage errors)
         return int(e.code or 0) if isinstance(e.code, int) else 0
     except Exception as e:  # click usage errors
-        try:
-            from click.exceptions import Abort, ClickException
-        except ImportError:  # typer >= 0.2x vendors its own click (no Abort class)
+        try:  # typer >= 0.2x vendors its own click (no Abort class), whether or not click is installed too
             from typer._click.exceptions import ClickException
 
             Abort = ()  # type: ignore[assignment]
+        except ImportError:
+            from click.exceptions import Abort, ClickException
         if isinstance(e, ClickException):
             msg = " ".join(e.format_message().split())
             names, ctx = [], getattr(e, "ctx", None)
