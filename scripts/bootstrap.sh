@@ -14,14 +14,14 @@ fi
 . "$VENV/bin/activate"
 stamp="$VENV/.madrep-installed"
 want="$(cat pyproject.toml scripts/bootstrap.sh | sha256sum | cut -d' ' -f1)"
-if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ] && python -c "import madrep, torch, ale_py" 2>/dev/null; then
+if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ] && python -c "import madrep, torch, ale_py, mkdocs" 2>/dev/null; then
   exit 0
 fi
-echo "[bootstrap] installing torch 2.13.0 (CPU) and madrep[test,robotics,ogbench,notebooks] (with ale-py and its ROMs) into $VENV"
+echo "[bootstrap] installing torch 2.13.0 (CPU) and madrep[test,robotics,ogbench,notebooks,docs] (with ale-py and its ROMs) into $VENV"
 log="$VENV/bootstrap.log"
 pipi() { python -m pip install --disable-pip-version-check "$@" >>"$log" 2>&1 || { tail -n 30 "$log" >&2; echo "[bootstrap] pip install $* failed (full log: $log)" >&2; exit 1; }; }
 : > "$log"
 pipi "torch==2.13.0"
-pipi -e ".[test,robotics,ogbench,notebooks]"
+pipi -e ".[test,robotics,ogbench,notebooks,docs]"
 python -c "import torch, madrep, ale_py; print('[bootstrap] madrep', madrep.__version__, '| torch', torch.__version__, '| ale-py', ale_py.__version__)"
 echo "$want" > "$stamp"
