@@ -27,8 +27,6 @@ markdown_extensions:
   - tables
   - toc:
       permalink: true
-  - pymdownx.arithmatex:
-      generic: true
   - pymdownx.superfences
   - pymdownx.highlight
   - pymdownx.inlinehilite

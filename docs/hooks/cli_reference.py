@@ -1,4 +1,4 @@
-"""mkdocs hook: the CLI reference page, generated from the typer app at build time.
+"""mkdocs hook: the CLI reference page (and the environment table), generated from the code at build time.
 
 ``docs/reference/cli.md`` holds an introduction and the marker ``<!-- cli-reference -->``; this
 hook replaces the marker with every command and subcommand of ``madrep`` (walked with
@@ -17,6 +17,8 @@ from typing import Any, Iterator
 
 MARKER = "<!-- cli-reference -->"
 PAGE = "reference/cli.md"
+ENV_MARKER = "<!-- env-list -->"  # docs/environments.md: the table of `madrep envs`, from madrep.envs.list_envs()
+ENV_PAGE = "environments.md"
 ROOT = Path(__file__).resolve().parents[2]  # the checkout whose madrep is documented
 
 
@@ -177,9 +179,22 @@ def render(root: Any = None) -> str:
     return "\n".join(out)
 
 
+def render_envs() -> str:
+    """The table that ``madrep envs`` prints: every registered madrep env id with its kind and description."""
+    _app()
+    from madrep.envs import is_discrete_world, list_envs, provides_state
+
+    rows = ["| id | kind | description |", "|---|---|---|"]
+    for env_id, desc in list_envs():  # the kinds as `madrep envs` names them
+        kind = "grid" if is_discrete_world(env_id) else "atari" if provides_state(env_id) else "goal"
+        rows.append(f"| {_code(env_id)} | {kind} | {_cell(desc)} |")
+    return "\n".join(rows)
+
+
 def on_page_markdown(markdown: str, page: Any, config: Any, files: Any, **kwargs: Any) -> str:
-    if page.file.src_uri != PAGE:
-        return markdown
-    if MARKER not in markdown:
-        raise ValueError(f"docs/{PAGE}: the marker {MARKER} is missing")
-    return markdown.replace(MARKER, render())
+    for name, marker, fill in ((PAGE, MARKER, render), (ENV_PAGE, ENV_MARKER, render_envs)):
+        if page.file.src_uri == name:
+            if marker not in markdown:
+                raise ValueError(f"docs/{name}: the marker {marker} is missing")
+            return markdown.replace(marker, fill())
+    return markdown

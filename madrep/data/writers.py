@@ -70,8 +70,8 @@ def write_dataset(
 
     ``format`` None: from ``dest``'s suffix (:func:`infer_format`). ``"minari"``: ``dest`` is a Minari id (a string like ``madrep/grid-random-v0``, written
     under ``MINARI_DATASETS_PATH``) or a directory (a Path, an existing path, or a string starting
-    with ``/``, ``.`` or ``~``), holding ``data/main_data.hdf5`` + ``metadata.json``. ``"hdf5"``: one file in Minari's
-    episode layout with a JSON ``madrep_metadata`` attribute. ``"npz"``: OGBench's per-row layout.
+    with ``/``, ``.`` or ``~``), holding ``data/main_data.hdf5`` + ``metadata.json``. ``"hdf5"``: one file in the
+    ``layout`` below with a JSON ``madrep_metadata`` attribute. ``"npz"``: OGBench's per-row layout.
     Unset ``env_id``/``env_kwargs``/``policy`` fall back to ``dataset.metadata``. Built beside the
     destination and renamed into place; an existing dataset is replaced only with ``overwrite=True``.
     ``progress`` shows a tqdm bar over episodes. ``flat_companion`` (Minari only; default: when
