@@ -108,7 +108,7 @@ class IQEHead(nn.Module):
     Each component is a quasimetric (a union length is subadditive and zero on x = y), so d keeps the
     triangle inequality; unlike the per-coordinate relu of max-mean, one component can express
     distances that add up along different coordinates, which fits sharply asymmetric MADs better
-    (MountainCar: ``madrep/train/README_API.md``).
+    (MountainCar: ``docs/results/continuous.md``).
     """
 
     symmetric = False
@@ -133,7 +133,7 @@ class MonotoneIQEHead(nn.Module):
     sets it with the encoder, so distances come out in steps). d keeps d(x, x) = 0, d >= 0 and the
     ranking of the IQE distances, but not the triangle inequality where h is convex: it is for MADs
     that are not quasimetrics, such as MountainCar's time to enter a goal box, where a quasimetric
-    pulls long times down through shortcut intermediate states (``madrep/train/README_API.md``).
+    pulls long times down through shortcut intermediate states (``docs/results/continuous.md``).
     The knots (0, 8, ..., 96, then one open slope) cover the [0, 100] scale the min-time and
     stitching objectives train at.
     """

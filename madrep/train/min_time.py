@@ -13,7 +13,7 @@ targets into them. Both are distilled into the embedding with the graph loss. Th
 steps from an observation) and not those nearer a terminal observation than any other, so it stays
 in the region the model was fitted on. A search that dies at once (2-8 % of the MountainCar sources:
 the model steps out of those cells, next to a terminal state or the left wall) would teach "no path" from
-a state that has one; such rows are dropped. Measurements: ``madrep/train/README_API.md``.
+a state that has one; such rows are dropped. Measurements: ``docs/results/continuous.md``.
 """
 from __future__ import annotations
 
@@ -124,7 +124,7 @@ class MinTime(Objective):
     DDQN data 0.948 vs 0.883 over 400 x 400 observations) and plans better (Plan-Dist 20 / 20 vs
     19 / 20) but about 7x slower; ``--head iqe-mono --dim 256 --hidden 256 --min-time-spread 0.5`` fits
     them better still, and with ``--steps 4500`` clear 0.95 on both MountainCar datasets (DDQN 0.960 / 0.960,
-    random starts 0.954 / 0.952, with ``distance_cap``), ``madrep/train/README_API.md``.
+    random starts 0.954 / 0.952, with ``distance_cap``; ``docs/results/continuous.md``).
     """
 
     name = "min-time"

@@ -222,7 +222,7 @@ def resolve_auto(config: "EmbeddingConfig", facts: DataFacts) -> str:
                    ``stitch_max_dim`` coordinates whose stitching graph links the trajectories: its
                    largest strongly connected component holds at least ``stitch_min_core`` of the
                    observations (point mazes 0.97-0.99, continuous OneWayMaze 1.0; see
-                   README_API.md for the measurements), and the observation predicts less than
+                   docs/results/continuous.md for the measurements), and the observation predicts less than
                    ``stitch_max_drift`` of the one-step move (``drift_fraction``: point mazes
                    0.07-0.50; MountainCar 0.84-0.95, where a stitch teleports: Pearson 0.54 on the
                    DDQN dataset), and the data hold at

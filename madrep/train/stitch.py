@@ -2,7 +2,7 @@
 
 The graph itself (voxel nodes, trajectory and directed stitching edges, shortest paths from and to
 sampled sources) is ``madrep.data.neighbours.stitch_graph``; this module distils it into the
-embedding with the graph loss. Measurements: ``madrep/train/README_API.md``.
+embedding with the graph loss. Measurements: ``docs/results/continuous.md``.
 """
 from __future__ import annotations
 
