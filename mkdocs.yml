@@ -10,6 +10,8 @@ exclude_docs: |
   hooks/
 hooks:
   - docs/hooks/cli_reference.py
+extra_css:
+  - stylesheets/extra.css
 theme:
   name: material
   features:

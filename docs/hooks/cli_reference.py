@@ -6,11 +6,13 @@ hook replaces the marker with every command and subcommand of ``madrep`` (walked
 its type, default and help. Hidden options (deprecated spellings) are left out, as in ``--help``.
 Nothing on the page is written by hand, so it follows the options as they change.
 
+It also shows the docstrings' Sphinx roles (``:class:`X```) on the API page as code.
 ``render()`` is importable on its own (``tests/test_site.py`` checks its output without mkdocs).
 """
 from __future__ import annotations
 
 import html
+import re
 import sys
 from pathlib import Path
 from typing import Any, Iterator
@@ -189,6 +191,19 @@ def render_envs() -> str:
         kind = "grid" if is_discrete_world(env_id) else "atari" if provides_state(env_id) else "goal"
         rows.append(f"| {_code(env_id)} | {kind} | {_cell(desc)} |")
     return "\n".join(rows)
+
+
+_ROLE = re.compile(r":(?:class|func|meth|mod|attr|data|exc):<code>(~?)([^<]+)</code>")
+
+
+def sphinx_roles_as_code(page_html: str) -> str:
+    """Docstrings cite names in Sphinx style (:class:`~madrep.errors.RunDirError`); show them as code
+    (``~`` keeps the last component, as Sphinx does)."""
+    return _ROLE.sub(lambda m: f"<code>{m.group(2).rsplit('.', 1)[-1] if m.group(1) else m.group(2)}</code>", page_html)
+
+
+def on_page_content(html_text: str, page: Any, config: Any, files: Any, **kwargs: Any) -> str:
+    return sphinx_roles_as_code(html_text) if page.file.src_uri == "reference/api.md" else html_text
 
 
 def on_page_markdown(markdown: str, page: Any, config: Any, files: Any, **kwargs: Any) -> str:
