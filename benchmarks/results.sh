@@ -74,4 +74,4 @@ for g in $GROUPS_; do
   *) echo "unknown group $g (groups: embeddings continuous goal partitions ogbench hrl invariant)" >&2; exit 2 ;;
   esac
 done
-python scripts/results_pages.py
+python scripts/results_pages.py --work-dir "$W"   # paths under WORK_DIR in the reports, then the pages

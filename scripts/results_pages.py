@@ -16,6 +16,11 @@ as ``a / b / c`` (``{{ embeddings/grid.json:NineRooms0.default.(pearson,spearman
 
     python scripts/results_pages.py            # write the pages
     python scripts/results_pages.py --check    # exit 1 and name the pages that differ from the reports
+    python scripts/results_pages.py --work-dir runs/results   # first rewrite paths under the runs' folder as WORK_DIR/...
+
+``--work-dir`` keeps machine paths out of the docs: a report records where its run and dataset lay
+(``run_dir``, ``holdout``, ...), and every string value that starts with that folder is rewritten to
+start with ``WORK_DIR/`` instead (figures are never touched).
 
 A missing report or key is an error naming the page and the placeholder, so a page cannot silently
 lose a figure. tests/test_results_pages.py runs ``--check`` in CI.
@@ -113,10 +118,38 @@ def expected_files() -> dict[Path, str]:
     return out
 
 
+def relativize(value: Any, prefixes: tuple[str, ...]) -> Any:
+    """``value`` with every string that starts with one of ``prefixes`` rewritten to start with WORK_DIR/."""
+    if isinstance(value, dict):
+        return {k: relativize(v, prefixes) for k, v in value.items()}
+    if isinstance(value, list):
+        return [relativize(v, prefixes) for v in value]
+    if isinstance(value, str):
+        for prefix in prefixes:
+            if value == prefix or value.startswith(prefix + "/"):
+                return "WORK_DIR" + value[len(prefix):]
+    return value
+
+
+def relativize_reports(work_dir: str) -> None:
+    """Rewrite the paths under ``work_dir`` in every saved report (see the module docstring)."""
+    prefixes = tuple(dict.fromkeys([str(Path(work_dir).resolve()), work_dir.rstrip("/")]))
+    for file in sorted(REPORTS.rglob("*.json")):
+        text = file.read_text()
+        new = json.dumps(relativize(json.loads(text), prefixes), indent=2) + "\n"
+        if new != text and json.loads(new) != json.loads(text):
+            tmp = file.with_name(f".{file.name}.tmp")
+            tmp.write_text(new)
+            tmp.replace(file)
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--check", action="store_true", help="write nothing; exit 1 if a generated file differs")
+    p.add_argument("--work-dir", default=None, help="rewrite report paths under this folder as WORK_DIR/... first")
     args = p.parse_args(argv)
+    if args.work_dir and not args.check:
+        relativize_reports(args.work_dir)
     try:
         files = expected_files()
     except PageError as e:
