@@ -109,7 +109,7 @@ def evaluate_compare(env_id: str, *, dataset: str | None = None, embedding: str 
         _plot(eps, rows, Path(plots), env_id)
     if report is not None:
         write_report(report, {"env_id": env_id, "episodes": episodes, "seed": seed,
-                            **{f"{k.lower().replace('-', '_')}_{m}": v for k, r in rows.items() for m, v in r.items()
+                            **{f"{k.lower().replace('-', '_').replace(' ', '_')}_{m}": v for k, r in rows.items() for m, v in r.items()
                                if m not in ("method", "env_id") and isinstance(v, (int, float)) and v is not None}})
     return rows
 
