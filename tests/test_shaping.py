@@ -66,6 +66,8 @@ def test_cli_shaping_and_compare_end_to_end(runs, tmp_path, capsys):
     c = json.loads(cmp_rep.read_text())
     assert c["plan_dist_n_episodes"] == c["gcsl_n_episodes"] == 2
     assert c["dataset_mean_return"] == pytest.approx(-c["dataset_mean_path_length"])  # -1 per step, 0 at the goal
+    assert all(k == k.lower() and " " not in k and "-" not in k for k in c), sorted(c)  # snake_case keys
+    assert 0.0 <= c["shortest_path_success_rate"] <= 1.0 and c["ddqn_pr_mean_return"] <= 0.0
     assert (tmp_path / "cmp" / "compare.png").stat().st_size > 1000
     rc = main(["eval", "compare", "--env", "madrep/GridWorld40-v0", "--embedding", str(runs["emb"])])
     err = capsys.readouterr().err.strip()
