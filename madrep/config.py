@@ -18,16 +18,23 @@ from typing import Any
 from madrep.errors import BadInput
 
 
-def option(default: Any, help: str, *, flag: str | None = None, cli: bool = True, minimum: float | None = None,
+def option(default: Any, help: str, *, flag: str | tuple[str, ...] | None = None, old: tuple[str, ...] = (),
+           words: dict[str, Any] | None = None, old_depth: str | None = None, cli: bool = True, minimum: float | None = None,
            below: float | None = None, maximum: float | None = None, choices: Any = None) -> Any:
     """A config field: its default, its help (the field's docstring) and how the CLI shows it.
 
-    ``flag``: the option's name on the command line (default ``--field-name``); ``cli=False``:
-    not a command-line option; ``minimum``: smallest valid value, ``below``: values must be smaller,
-    ``maximum``: largest valid value (all checked by :func:`check_config`);
+    ``flag``: the option's name on the command line (default ``--field-name``); ``old``: deprecated
+    spellings of that flag, e.g. ``("--batch",)``: hidden from --help, they still work and print one
+    warning line (``madrep.cli._options.config_options``); ``words``: command-line words for special
+    values, e.g. ``{"auto": 0.0}`` (``--lr auto`` stores 0.0; the bare value ``--lr 0`` still works,
+    with a warning); ``old_depth`` (a comma-separated widths field): the deprecated flag that gave the
+    number of layers of one repeated width (``--hidden 256 --layers 3`` = ``--hidden 256,256,256``);
+    ``cli=False``: not a command-line option; ``minimum``: smallest valid value, ``below``: values
+    must be smaller, ``maximum``: largest valid value (all checked by :func:`check_config`);
     ``choices``: valid values (a sequence, or a zero-argument callable returning one).
     """
-    meta = {"help": help, "flag": flag, "cli": cli, "minimum": minimum, "below": below, "maximum": maximum, "choices": choices}
+    meta = {"help": help, "flag": flag, "old": tuple(old), "words": dict(words or {}), "old_depth": old_depth, "cli": cli,
+            "minimum": minimum, "below": below, "maximum": maximum, "choices": choices}
     if isinstance(default, (list, dict)):
         return field(default_factory=lambda d=default: type(d)(d), metadata=meta)
     return field(default=default, metadata=meta)
@@ -67,6 +74,14 @@ def field_default(f: dataclasses.Field) -> Any:
     return MISSING
 
 
+def word_of(f: dataclasses.Field, value: Any) -> Any:
+    """The command-line word of a field's special value (``auto`` for the 0.0 of ``--lr``), else the value."""
+    for word, v in f.metadata.get("words", {}).items():
+        if type(v) is type(value) and v == value:
+            return word
+    return value
+
+
 def flag_of(f: dataclasses.Field) -> str:
     """The command-line option of a config field (``--steps``; ``--regions`` where the field says so)."""
     flag = f.metadata.get("flag") or "--" + f.name.replace("_", "-")
@@ -78,6 +93,8 @@ def check_config(config: Any) -> None:
     above its ``maximum``, outside its ``choices``, or a float that is not finite."""
     for f in dataclasses.fields(config):
         v, name = getattr(config, f.name), flag_of(f)
+        if word_of(f, v) is not v:  # a special value spelled by a word (auto, none) is valid by definition
+            continue
         if isinstance(v, float) and not math.isfinite(v):
             raise BadInput(f"{name}: must be a finite number, got {v}")
         lo = f.metadata.get("minimum")
@@ -96,7 +113,7 @@ def check_config(config: Any) -> None:
         if choices is not None:
             allowed = list(choices() if callable(choices) else choices)
             if v not in allowed:
-                shown = ", ".join(str(a) if a != "" else "''" for a in allowed)  # '' (the default of some options) visible
+                shown = ", ".join(str(word_of(f, a)) if word_of(f, a) != "" else "''" for a in allowed)
                 raise BadInput(f"{name}: unknown {v!r} (choose from {shown or '-'})")
 
 

@@ -11,7 +11,7 @@ from typing import Annotated, Any, Callable, Optional
 
 import typer
 
-from madrep.config import DEVICE_HELP, field_default, field_help
+from madrep.config import DEVICE_HELP, field_default, field_help, word_of
 from madrep.errors import BadInput
 
 
@@ -26,6 +26,67 @@ def json_object(text: Optional[str], option: str) -> dict:
     if not isinstance(value, dict):
         raise BadInput(f"{option}: expected a JSON object like '{{\"random_start\": true}}', got {text!r}")
     return value
+
+
+# --------------------------------------------------------------------------- deprecated spellings
+def warn_deprecated(old: str, new: str) -> None:
+    """The one stderr line of a deprecated spelling: ``madrep: warning: --batch is deprecated, use --batch-size``."""
+    import sys
+
+    print(f"madrep: warning: {old} is deprecated, use {new}", file=sys.stderr)
+
+
+def _alias_params(name: str, old: tuple[str, ...], annotation: Any) -> list[inspect.Parameter]:
+    """One hidden option per deprecated flag of parameter ``name`` (``--no-x`` halves of ``--x/--no-x`` kept)."""
+    tp = annotation if typing.get_origin(annotation) in (typing.Union, types.UnionType) else Optional[annotation]
+    return [inspect.Parameter(f"{name}__old{i}", inspect.Parameter.KEYWORD_ONLY, annotation=tp,
+                              default=typer.Option(None, flag, hidden=True, show_default=False))
+            for i, flag in enumerate(old)]
+
+
+def _take_aliases(kwargs: dict[str, Any], name: str, old: tuple[str, ...], new: str, warn: bool = True) -> Optional[str]:
+    """Move the value of a used deprecated flag of ``name`` into ``kwargs[name]``, warning once (unless
+    ``warn`` is False: the caller warns); returns the deprecated flag used, if any."""
+    used = None
+    for i, flag in enumerate(old):
+        value = kwargs.pop(f"{name}__old{i}", None)
+        if value is not None:
+            used = flag.split("/")[0]
+            if warn:
+                warn_deprecated(used, new)
+            kwargs[name] = value
+    return used
+
+
+def deprecated_flags(**old: tuple[str, ...]) -> Callable[[Callable], Callable]:
+    """Give plain typer options of a command old spellings, e.g. ``@deprecated_flags(distance_threshold=("--threshold", "-t"))``
+    on a command whose ``distance_threshold`` option is ``--distance-threshold``: the old flags are hidden from --help,
+    work as the new one and print one :func:`warn_deprecated` line each time they are used."""
+    def deco(fn: Callable) -> Callable:
+        sig = inspect.signature(fn, eval_str=True)
+        new_flags: dict[str, str] = {}
+        extra: list[inspect.Parameter] = []
+        for name, flags in old.items():
+            p = sig.parameters[name]
+            info = next((m for m in getattr(p.annotation, "__metadata__", ()) if isinstance(m, typer.models.OptionInfo)), p.default)
+            decls = getattr(info, "param_decls", None) or ("--" + name.replace("_", "-"),)
+            new_flags[name] = decls[0].split("/")[0]
+            base = typing.get_args(p.annotation)[0] if hasattr(p.annotation, "__metadata__") else p.annotation
+            extra += _alias_params(name, flags, base)
+
+        @functools.wraps(fn)
+        def command(**kwargs: Any) -> Any:
+            for name, flags in old.items():
+                _take_aliases(kwargs, name, flags, new_flags[name])
+            return fn(**kwargs)
+
+        params = [p.replace(kind=inspect.Parameter.KEYWORD_ONLY) for p in sig.parameters.values()] + extra
+        command.__signature__ = inspect.Signature(params)  # type: ignore[attr-defined]
+        command.__annotations__ = {p.name: p.annotation for p in params}
+        del command.__wrapped__  # typer must read the signature above, not fn's
+        return command
+
+    return deco
 
 
 # --------------------------------------------------------------------------- options from configs
@@ -48,6 +109,49 @@ def _cli_type(tp: Any) -> tuple[Any, Callable[[Any], Any]]:
     return tp, (lambda v: v)
 
 
+def _word_type(f: dataclasses.Field, tp: Any, flag: str) -> tuple[Any, Callable[[Any], Any]]:
+    """A field with ``words`` (``auto``, ``none``) takes text: a word gives its value; a bare value equal
+    to a word's value (``--lr 0`` for ``--lr auto``) still works, with a deprecation line."""
+    words: dict[str, Any] = f.metadata["words"]
+    base = next((a for a in typing.get_args(tp) if a is not type(None)), tp) if typing.get_origin(tp) else tp
+
+    def parse(text: Any, spelled: Optional[str] = None) -> Any:
+        """``spelled``: the deprecated flag the user wrote instead of ``flag`` (one warning line for both)."""
+        value = None if text is None else words[text] if text in words else None
+        if text is not None and text not in words:
+            try:
+                value = base(text)
+            except (TypeError, ValueError):
+                raise BadInput(f"{flag}: expected {' | '.join(words)} or a {base.__name__}, got {text!r}") from None
+            word = next((w for w, v in words.items() if type(v) is type(value) and v == value), None)
+            if word is not None:
+                warn_deprecated(f"{spelled or flag} {text if text != '' else repr(text)}", f"{flag} {word}")
+                return value
+        if spelled:
+            warn_deprecated(spelled, flag)
+        return value
+
+    return (Optional[str] if typing.get_origin(tp) else str), parse
+
+
+def _widths_with_depth(text: str, depth: Optional[int], default: str, flag: str, old_depth: str) -> str:
+    """``--hidden W [--layers N]`` (one width, repeated): the deprecated form of ``--hidden W,W,...``.
+    One bare width means the old default depth (``--hidden 256`` = ``256,256`` for a two-layer default);
+    a one-layer network is ``--hidden 256,``."""
+    if depth is None and ("," in str(text) or text == default):
+        return text
+    widths = [w.strip() for w in str(text).split(",") if w.strip()]
+    if len(set(widths)) != 1:
+        raise BadInput(f"{old_depth}: repeats one width; give each layer's width with {flag} alone, e.g. {flag} {text}")
+    n = len(default.split(",")) if depth is None else depth
+    if n < 1:
+        raise BadInput(f"{old_depth}: must be at least 1, got {n}")
+    new = ",".join(widths[:1] * n)
+    old = (f"{flag} {text} " if text != default or depth is None else "") + (f"{old_depth} {depth}" if depth is not None else "")
+    warn_deprecated(old.strip(), f"{flag} {new}")
+    return new
+
+
 def config_options(cls: type, *, skip: tuple[str, ...] = (), defaults: dict[str, Any] | None = None,
                    param: str = "config") -> Callable[[Callable], Callable]:
     """Decorate a command ``fn(..., config)``: typer sees fn's own parameters (less ``config``) and one
@@ -56,21 +160,40 @@ def config_options(cls: type, *, skip: tuple[str, ...] = (), defaults: dict[str,
     their default, or the command sets them); ``defaults`` overrides a field's default here only
     (``...``: a required option); ``param`` names the parameter that receives the config (stack
     decorators with distinct ``param`` for a command that takes two configs).
+
+    A field's ``old`` spellings (``madrep.config.option``) become hidden options that warn once and
+    act as the new flag; its ``words`` (``auto``, ``none``) are accepted and shown as the default;
+    its ``old_depth`` flag (``--layers``) repeats one width of a comma-separated widths field.
     """
     hints = typing.get_type_hints(cls)
     fields = [f for f in dataclasses.fields(cls) if f.metadata.get("cli", True) and f.name not in skip]
     converters: dict[str, Callable[[Any], Any]] = {}
+    olds: dict[str, tuple[tuple[str, ...], str]] = {}
+    depths: dict[str, tuple[str, str, str]] = {}
+    worded = {f.name for f in fields if f.metadata.get("words")}
     extra: list[inspect.Parameter] = []
     for f in fields:
-        t, conv = _cli_type(hints[f.name])
+        flag = f.metadata.get("flag") or "--" + f.name.replace("_", "-")  # also madrep.config.flag_of
+        decls = (flag,) if isinstance(flag, str) else tuple(flag)
+        main_flag = decls[0].split("/")[0]
+        if f.metadata.get("words"):
+            t, conv = _word_type(f, hints[f.name], main_flag)
+        else:
+            t, conv = _cli_type(hints[f.name])
         converters[f.name] = conv
         default = (defaults or {}).get(f.name, field_default(f))
         if isinstance(default, tuple):
             default = ",".join(map(str, default))
-        flag = f.metadata.get("flag") or "--" + f.name.replace("_", "-")  # also madrep.config.flag_of
-        decls = (flag,) if isinstance(flag, str) else tuple(flag)
+        default = word_of(f, default) if f.metadata.get("words") else default
         info = typer.Option(default, *decls, help=field_help(f), show_default=default not in (None, "", ...))
         extra.append(inspect.Parameter(f.name, inspect.Parameter.KEYWORD_ONLY, default=info, annotation=t))
+        if f.metadata.get("old"):
+            olds[f.name] = (f.metadata["old"], main_flag)
+            extra += _alias_params(f.name, f.metadata["old"], t)
+        if f.metadata.get("old_depth"):
+            depths[f.name] = (f.metadata["old_depth"], str(default), main_flag)
+            extra.append(inspect.Parameter(f"{f.name}__depth", inspect.Parameter.KEYWORD_ONLY, annotation=Optional[int],
+                                           default=typer.Option(None, f.metadata["old_depth"], hidden=True, show_default=False)))
 
     def deco(fn: Callable) -> Callable:
         sig = inspect.signature(fn, eval_str=True)
@@ -79,7 +202,11 @@ def config_options(cls: type, *, skip: tuple[str, ...] = (), defaults: dict[str,
 
         @functools.wraps(fn)
         def command(**kwargs: Any) -> Any:
-            values = {k: converters[k](kwargs.pop(k)) for k in list(kwargs) if k in names}
+            spelled = {name: _take_aliases(kwargs, name, old, new, warn=name not in worded) for name, (old, new) in olds.items()}
+            for name, (old_depth, default, flag) in depths.items():
+                kwargs[name] = _widths_with_depth(kwargs[name], kwargs.pop(f"{name}__depth"), default, flag, old_depth)
+            values = {k: converters[k](kwargs.pop(k), spelled.get(k)) if k in worded else converters[k](kwargs.pop(k))
+                      for k in list(kwargs) if k in names}
             return fn(**kwargs, **{param: cls(**values)})
 
         params = [p.replace(kind=inspect.Parameter.KEYWORD_ONLY) for p in own] + extra
