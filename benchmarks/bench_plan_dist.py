@@ -24,7 +24,7 @@ import torch
 def _planner(args):
     from madrep.algorithms.plan_dist import PlanDist, PlanDistConfig, load_planner
 
-    cfg = PlanDistConfig(n_sequences=args.n_sequences, horizon=args.horizon, search=args.search, bins=args.bins,
+    cfg = PlanDistConfig(n_sequences=args.n_sequences, horizon=args.horizon, search=args.search, bins=args.action_bins,
                          cem_iters=args.cem_iters, elites=args.elites, waypoints=args.waypoints)
     if args.embedding:
         return load_planner(args.embedding, args.dynamics, cfg, seed=0)
@@ -45,7 +45,7 @@ def _planner(args):
 
     torch.manual_seed(0)
     spec = ActionSpec(False, 0, [-1.0] * args.box, [1.0] * args.box) if args.box else ActionSpec(True, 4)
-    model = TransitionModel(args.dim, args.box or 4, not args.box, args.hidden, args.layers).eval()
+    model = TransitionModel(args.dim, args.box or 4, not args.box, [int(w) for w in args.hidden.split(",")]).eval()
     torch.nn.init.normal_(model.out.weight, std=0.1)
     return PlanDist(_Head(), Dynamics(None, model, spec, {}, (2,), {}), cfg, seed=0)
 
@@ -57,8 +57,7 @@ def main() -> None:
     p.add_argument("--n-sequences", type=int, default=1024)
     p.add_argument("--horizon", type=int, default=10)
     p.add_argument("--dim", type=int, default=64, help="latent size of the random-init models (default 64)")
-    p.add_argument("--hidden", type=int, default=64, help="dynamics width of the random-init models (default 64, as train-dynamics)")
-    p.add_argument("--layers", type=int, default=2)
+    p.add_argument("--hidden", default="64,64", help="dynamics hidden widths of the random-init models (default 64,64, as train-dynamics)")
     p.add_argument("--head", default="maxmean", help="distance head of the random-init models (default maxmean)")
     p.add_argument("--batch", type=int, nargs="+", default=[1, 16], help="episodes planned together (default 1 16)")
     p.add_argument("--decisions", type=int, default=100, help="timed decisions per repeat (default 100)")
@@ -66,7 +65,7 @@ def main() -> None:
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--box", type=int, default=0, help="random-init models: a box action of this many dimensions (0: 4 discrete actions)")
     p.add_argument("--search", default="bins", help="box actions: bins | shooting | cem (PlanDistConfig.search)")
-    p.add_argument("--bins", type=int, default=5)
+    p.add_argument("--action-bins", type=int, default=5)
     p.add_argument("--cem-iters", type=int, default=3)
     p.add_argument("--elites", type=int, default=32)
     p.add_argument("--waypoints", type=int, default=0, help="trained runs: K landmarks of the waypoint graph (default 0: off)")

@@ -31,7 +31,7 @@ STEPS=${GPU_CHECK_STEPS:-2000}
 for dev in cpu cuda cuda-amp; do
   flags=(--device "${dev%-amp}")
   [ "$dev" = cuda-amp ] && flags+=(--amp)
-  m train-embedding "$NINE" --out "$WORK/emb-$dev" --overwrite --steps "$STEPS" --batch 2048 --quiet \
+  m train-embedding "$NINE" --out "$WORK/emb-$dev" --overwrite --steps "$STEPS" --batch-size 2048 --quiet \
     --eval-env madrep/NineRooms0-v0 --eval-env-kwargs '{"random_start": true}' --eval-every "$STEPS" "${flags[@]}" >/dev/null
 done
 # Plan-Dist on GridWorld40: embedding and dynamics trained on the GPU, planning on the CPU and the GPU

@@ -24,7 +24,7 @@ echo "== MAD centroid partition and bottlenecks, four-room task (learned MAD) ==
 madrep collect --env madrep/FourRooms-v0 --env-kwargs '{"goal": null, "random_start": true}' --policy random --episodes 500 \
   --out "$OUT/four.hdf5" --format hdf5 --overwrite $q >/dev/null
 madrep train-embedding "$OUT/four.hdf5" --out "$OUT/emb-four" --overwrite $q >/dev/null
-madrep eval partition --embedding "$OUT/emb-four" --dataset "$OUT/four.hdf5" --threshold 4 --env madrep/FourRooms-v0 \
+madrep eval partition --embedding "$OUT/emb-four" --dataset "$OUT/four.hdf5" --distance-threshold 4 --env madrep/FourRooms-v0 \
   --env-kwargs '{"goal": null}' --report "$OUT/centroid-four.json" --plots "$OUT/centroid-four"
 madrep eval bottleneck --embedding "$OUT/emb-four" --env madrep/FourRooms-v0 --env-kwargs '{"goal": null}' \
   --report "$OUT/bn-four.json" --plots "$OUT/bn-four"

@@ -47,6 +47,28 @@ AMP_HELP = ("Automatic mixed precision (bfloat16 autocast) on CUDA; refused on t
             "not yet measured on a GPU.")
 
 
+SEED_HELP = "Seed: same seed, same result on CPU."
+THREADS_HELP = "torch CPU threads (1: fastest for small MLPs)."
+WORLD_SIZE_HELP = "Processes training together (set by torchrun's WORLD_SIZE; recorded, not an option)."
+
+
+# The fields every trainer shares, declared here once: ``seed: int = seed_option()``, ``threads: int = threads_option()``,
+# ``device: str = device_option()``, ``amp: bool = amp_option()``, ``world_size: int = world_size_option()``.
+def seed_option(help: str = SEED_HELP) -> Any:
+    """The ``--seed`` field (default 0); ``help`` says what the seed drives where a config needs more."""
+    return option(0, help)
+
+
+def threads_option() -> Any:
+    """The ``--threads`` field: torch CPU threads (``madrep.runs.set_threads``)."""
+    return option(1, THREADS_HELP, minimum=1)
+
+
+def world_size_option() -> Any:
+    """The ``world_size`` field of the trainers: recorded from torchrun's WORLD_SIZE, not a command-line option."""
+    return option(1, WORLD_SIZE_HELP, cli=False)
+
+
 def device_option() -> Any:
     """The ``--device`` field of every trainer and network evaluator config: default and help written here once
     (resolved and checked by ``madrep.device.resolve_device``)."""
@@ -56,6 +78,17 @@ def device_option() -> Any:
 def amp_option() -> Any:
     """The ``--amp`` field of the trainers' configs (CUDA only; ``madrep.device.check_amp``)."""
     return option(False, AMP_HELP)
+
+
+def as_widths(value: Any, depth: int = 2) -> tuple[int, ...]:
+    """A ``hidden`` field's value as its tuple of widths. One int is the older form, one width repeated
+    ``depth`` times (``hidden=128`` = ``(128, 128)``): accepted with a DeprecationWarning."""
+    if isinstance(value, int) and not isinstance(value, bool):
+        import warnings
+
+        warnings.warn(f"hidden={value} is deprecated, use hidden={(value,) * depth}", DeprecationWarning, stacklevel=4)
+        return (value,) * depth
+    return tuple(value)
 
 
 def config_fields(cls: type) -> list[dataclasses.Field]:

@@ -174,12 +174,13 @@ class Dynamics:
 def load_dynamics(run_dir: str | os.PathLike, device: str | torch.device = "cpu") -> Dynamics:
     """Load a finished ``train-dynamics`` run onto ``device``."""
     from madrep.models.dynamics import TransitionModel
+    from madrep.models.encoders import hidden_widths
 
     run, cfg = _open(run_dir, "dynamics")
     try:
         spec = ActionSpec.from_dict(cfg["action_spec"])
         arch = cfg["arch"]
-        model = TransitionModel(int(cfg["latent_dim"]), spec.dim, spec.discrete, int(arch["hidden"]), int(arch["layers"]),
+        model = TransitionModel(int(cfg["latent_dim"]), spec.dim, spec.discrete, hidden_widths(arch),
                                 str(arch.get("activation", "silu")))  # runs before the option were SiLU
     except (KeyError, TypeError, ValueError) as e:
         raise _malformed(run, "dynamics", e) from None

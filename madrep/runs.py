@@ -93,6 +93,14 @@ def sha256_file(path: str | os.PathLike) -> str:
 RESUME_FREE = ("device", "amp", "world_size")  # config keys a resumed run may change
 
 
+def _widths(config: dict) -> dict:
+    """A recorded config with ``hidden`` as its list of widths: runs written before ``--hidden`` took widths
+    record one width and ``layers`` (``"hidden": 128, "layers": 2`` = ``[128, 128]``)."""
+    if isinstance(config.get("hidden"), int) and isinstance(config.get("layers"), int):
+        return {**{k: v for k, v in config.items() if k != "layers"}, "hidden": [config["hidden"]] * config["layers"]}
+    return config
+
+
 class RunDir:
     """A run directory being written (``create``) or read (``open``)."""
 
@@ -165,7 +173,7 @@ class RunDir:
                 for key in ("kind", "config", "seed", "dataset"):
                     a, b = _jsonable(old.get(key)), _jsonable(record.get(key))
                     if key == "config" and isinstance(a, dict) and isinstance(b, dict):  # resumable on any device / world size
-                        a, b = ({k: v for k, v in c.items() if k not in RESUME_FREE} for c in (a, b))
+                        a, b = ({k: v for k, v in _widths(c).items() if k not in RESUME_FREE} for c in (a, b))
                     if a != b:
                         raise RunDirError(f"{run.path / CONFIG}: cannot resume, '{key}' differs from this command's")
                 return run

@@ -22,7 +22,7 @@ run madrep datasets show "./$OUT/ninerooms-random-v0"
 run madrep train-embedding "./$OUT/ninerooms-random-v0" --out "$OUT/mad-run" --overwrite \
     --eval-env "$ENV" --seed "$SEED" --quiet
 run madrep eval mad "$OUT/mad-run" --env "$ENV" --report "$OUT/mad-report.json" --plots "$OUT/plots" --seed "$SEED"
-run madrep eval partition --embedding "$OUT/mad-run" --dataset "./$OUT/ninerooms-random-v0" --threshold 5 --env "$ENV" \
+run madrep eval partition --embedding "$OUT/mad-run" --dataset "./$OUT/ninerooms-random-v0" --distance-threshold 5 --env "$ENV" \
     --report "$OUT/centroid-partition-report.json" --plots "$OUT/plots/centroids"
 run madrep train-compression "./$OUT/ninerooms-random-v0" --regions 9 --out "$OUT/compression-run" --overwrite --seed "$SEED" --quiet
 run madrep eval partition "$OUT/compression-run" --env "$ENV" \

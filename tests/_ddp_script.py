@@ -14,7 +14,7 @@ from madrep.train import EmbeddingConfig, train_embedding
 
 torch.set_num_threads(1)
 data, root = load_dataset(sys.argv[1]), Path(sys.argv[2])
-cfg = EmbeddingConfig(steps=20, batch=64, dim=8, hidden=16, eval_every=10, checkpoint_every=10, seed=3, device="cpu")
+cfg = EmbeddingConfig(steps=20, batch=64, dim=8, hidden=(16, 16), eval_every=10, checkpoint_every=10, seed=3, device="cpu")
 train_embedding(data, root / "one", replace(cfg, steps=1, eval_every=1), progress=False)
 train_embedding(data, root / "full", cfg, progress=False)
 train_embedding(data, root / "split", cfg, progress=False, stop_at_step=10)

@@ -41,9 +41,9 @@ def build(root: Path) -> dict[str, Path]:
     ds = grid_random_walks(env, 120, seed=0)
     write_dataset(ds, paths["data.hdf5"], format="hdf5")
     ds = load_dataset(paths["data.hdf5"])
-    train_embedding(ds, paths["emb"], EmbeddingConfig(objective="thesis-ch8", head="l1", bins=0, dim=16, hidden=64, steps=200,
+    train_embedding(ds, paths["emb"], EmbeddingConfig(objective="thesis-ch8", head="l1", bins=0, dim=16, hidden=(64, 64), steps=200,
                                                      batch=256, eval_every=200, seed=0), progress=False)
-    train_dynamics(ds, paths["dyn"], DynamicsConfig(embedding=str(paths["emb"]), hidden=64, steps=400, batch_size=256, lr=3e-3,
+    train_dynamics(ds, paths["dyn"], DynamicsConfig(embedding=str(paths["emb"]), hidden=(64, 64), steps=400, batch_size=256, lr=3e-3,
                                                     log_every=400, seed=0), progress=False)
     for name, tvp in (("gcsl", False), ("gcsl_tvp", True)):
         train_gcsl(ds, paths[name], GCSLConfig(hidden=(64, 64), steps=250, batch_size=256, lr=2e-3, tvp=tvp, log_every=250, seed=0), progress=False)

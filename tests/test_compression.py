@@ -92,7 +92,7 @@ def test_train_compression_cli_and_bad_input(capsys, two_rooms_run):
     env, ds, _ = two_rooms_run
     data = write_dataset(ds, tmpdir() / "two.hdf5", format="hdf5")
     out = tmpdir() / "cli-comp"
-    rc = main(["train-compression", str(data), "--regions", "2", "--out", str(out), "--steps", "40", "--batch", "16", "--restarts", "1", "--seed", "3", "--quiet"])
+    rc = main(["train-compression", str(data), "--regions", "2", "--out", str(out), "--steps", "40", "--batch-size", "16", "--restarts", "1", "--seed", "3", "--quiet"])
     assert rc == 0 and "regions_used" in capsys.readouterr().out
     cfg = json.loads((out / "config.json").read_text())
     assert cfg["kind"] == "compression" and cfg["config"]["n_regions"] == 2 and cfg["seed"] == 3
@@ -134,7 +134,7 @@ def test_compression_curve_error_falls_with_replay_memory(capsys):
 
     out = tmpdir() / "curve"
     rc = main(["eval", "compression-curve", "--env", "madrep/FourRooms-v0", "--env-kwargs", '{"goal": null, "random_start": true}',
-               "--regions", "4", "--sizes", "3,200", "--seeds", "1", "--steps", "300", "--batch", "64", "--restarts", "1", "--out", str(out), "--quiet"])
+               "--regions", "4", "--sizes", "3,200", "--seeds", "1", "--steps", "300", "--batch-size", "64", "--restarts", "1", "--out", str(out), "--quiet"])
     assert rc == 0 and "mean_error" in capsys.readouterr().out
     curve = json.loads((out / "curve.json").read_text())["curve"]
     assert [c["n_trajectories"] for c in curve] == [3, 200]

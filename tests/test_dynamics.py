@@ -55,7 +55,7 @@ def test_loaded_model_reproduces_the_summary(runs):
 @pytest.mark.parametrize("activation", ["relu", "silu"])
 def test_fused_step_equals_model(activation):
     torch.manual_seed(0)
-    m = TransitionModel(6, 3, False, 16, 2, activation, z_mean=torch.randn(6), z_std=torch.rand(6) + 0.5,
+    m = TransitionModel(6, 3, False, (16, 16), activation, z_mean=torch.randn(6), z_std=torch.rand(6) + 0.5,
                         a_low=torch.tensor([-2.0, 0.0, -1.0]), a_high=torch.tensor([2.0, 1.0, 3.0]))
     torch.nn.init.normal_(m.out.weight)
     acts = torch.rand(5, 3) * torch.tensor([4.0, 1.0, 4.0]) - torch.tensor([2.0, 0.0, 1.0])
@@ -85,7 +85,7 @@ def _point_dataset(n_ep=60, T=20, seed=0):
 
 def test_box_actions(runs, tmp_path):
     ds = _point_dataset()
-    s = train_dynamics(ds, tmp_path / "dyn", DynamicsConfig(embedding=str(runs["emb"]), hidden=64, steps=300, lr=2e-3, log_every=300),
+    s = train_dynamics(ds, tmp_path / "dyn", DynamicsConfig(embedding=str(runs["emb"]), hidden=(64, 64), steps=300, lr=2e-3, log_every=300),
                        progress=False).read_summary()
     assert s["val_mse_1"] < 0.5 * s["val_copy_mse_1"]
     dyn = load_dynamics(tmp_path / "dyn")
@@ -97,7 +97,7 @@ def test_cli_same_seed_same_weights_and_table(runs, tmp_path, capsys):
     shas = []
     for name in ("a", "b"):
         rc = main(["train-dynamics", str(runs["data.hdf5"]), "--embedding", str(runs["emb"]), "--out", str(tmp_path / name),
-                   "--steps", "30", "--hidden", "32", "--seed", "3", "-q"])
+                   "--steps", "30", "--hidden", "32,32", "--seed", "3", "-q"])
         assert rc == 0
         shas.append(_json(tmp_path / name / "summary.json")["weights_sha256"])
     assert shas[0] == shas[1]

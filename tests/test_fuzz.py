@@ -37,8 +37,8 @@ def good(tmp_path_factory):
         "npz": write_dataset(ds, root / "good.npz", env_id=ENV),
     }
     runs = {"emb": root / "emb", "dyn": root / "dyn", "gcsl": root / "gcsl", "comp": root / "comp"}
-    train_embedding(ds, runs["emb"], EmbeddingConfig(steps=20, eval_every=20, dim=8, hidden=16), progress=False)
-    train_dynamics(ds, runs["dyn"], DynamicsConfig(embedding=str(runs["emb"]), steps=20, hidden=16, log_every=20), progress=False)
+    train_embedding(ds, runs["emb"], EmbeddingConfig(steps=20, eval_every=20, dim=8, hidden=(16, 16)), progress=False)
+    train_dynamics(ds, runs["dyn"], DynamicsConfig(embedding=str(runs["emb"]), steps=20, hidden=(16, 16), log_every=20), progress=False)
     train_gcsl(ds, runs["gcsl"], GCSLConfig(steps=20, hidden=(16,), log_every=20), progress=False)
     train_compression(ds, runs["comp"], CompressionConfig(n_regions=2, steps=20, batch=8, restarts=1), progress=False)
     return root, paths, runs
@@ -219,7 +219,7 @@ def _evaluators(runs: dict, data: str, tmp: Path) -> dict[str, tuple[str, list[s
     """name -> (the run it reads, argv)."""
     return {
         "eval-mad": ("emb", ["eval", "mad", str(runs["emb"]), "--env", ENV, "--pairs", "50"]),
-        "eval-partition-embedding": ("emb", ["eval", "partition", "--embedding", str(runs["emb"]), "--dataset", data, "--threshold", "3"]),
+        "eval-partition-embedding": ("emb", ["eval", "partition", "--embedding", str(runs["emb"]), "--dataset", data, "--distance-threshold", "3"]),
         "eval-bottleneck": ("emb", ["eval", "bottleneck", "--embedding", str(runs["emb"]), "--dataset", data, "--max-states", "20"]),
         "eval-plan-dist-embedding": ("emb", ["eval", "plan-dist", "--embedding", str(runs["emb"]), "--dynamics", str(runs["dyn"]),
                                              "--env", "madrep/GridWorld40-v0", "--episodes", "1", "-q"]),

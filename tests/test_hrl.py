@@ -111,7 +111,7 @@ def test_eval_agents_report(four_rooms_runs, tmp_path, capsys):
     assert alone["n_seeds"] == 1  # one agent: flat report
     # q never got a return above 0 here: the threshold (0.9 x the best return) is undefined, nothing reached it
     assert alone["final_mean_return"] == 0.0 and alone["n_seeds_reached"] == 0 and alone["steps_to_threshold"] == 6000
-    for bad, flag in ((["--window", "0"], "--window"), (["--threshold", "-1"], "--threshold")):  # checked like every evaluator's options
+    for bad, flag in ((["--window", "0"], "--window"), (["--return-threshold", "-1"], "--return-threshold")):  # checked like every evaluator's options
         assert flag in one_line_error(capsys, ["eval", "agents", str(q.path), *bad])
 
 
@@ -140,7 +140,7 @@ def test_train_partition_run_and_one_loader(tmp_path):
     from madrep.load import load_partition
 
     out = tmp_path / "part"
-    assert main(["train-partition", str(four_rooms_dataset()), "--embedding", str(four_rooms_embedding()), "--threshold", "4", "--out", str(out)]) == 0
+    assert main(["train-partition", str(four_rooms_dataset()), "--embedding", str(four_rooms_embedding()), "--distance-threshold", "4", "--out", str(out)]) == 0
     cfg = json.loads((out / "config.json").read_text())
     assert cfg["kind"] == "partition" and cfg["embedding"]["path"] == str(four_rooms_embedding().resolve())
     g = load_partition(out)

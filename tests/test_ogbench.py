@@ -163,7 +163,7 @@ def _point_planner(search: str, **kw):
     from madrep.load import Dynamics
     from madrep.models.dynamics import TransitionModel
 
-    model = TransitionModel(2, 2, False, hidden=4, layers=2).eval()
+    model = TransitionModel(2, 2, False, hidden=(4, 4)).eval()
     with torch.no_grad():
         first, second = model.hidden
         first.weight.zero_(); first.bias.zero_(); second.bias.zero_(); model.out.bias.zero_()

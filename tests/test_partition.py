@@ -128,7 +128,7 @@ def test_eval_partition_from_learned_embedding_cli(capsys):
     rep = tmpdir() / "part.json"
     plots = tmpdir() / "part-plots"
     png = plots / "regions.png"
-    rc = main(["eval", "partition", "--embedding", emb, "--dataset", data, "--threshold", "4", "--env", "madrep/FourRooms-v0",
+    rc = main(["eval", "partition", "--embedding", emb, "--dataset", data, "--distance-threshold", "4", "--env", "madrep/FourRooms-v0",
                "--env-kwargs", json.dumps({"goal": None}), "--report", str(rep), "--plots", str(plots)])
     out = capsys.readouterr().out
     assert rc == 0 and "max_submdp_size" in out
@@ -146,15 +146,15 @@ def test_eval_partition_bad_input(capsys):
     emb, data = str(four_rooms_embedding()), str(four_rooms_dataset())
     one_line_error(capsys, ["eval", "partition", "--env", "madrep/FourRooms-v0"])
     one_line_error(capsys, ["eval", "partition", "--embedding", emb, "--dataset", data])
-    one_line_error(capsys, ["eval", "partition", "--embedding", emb, "--dataset", data, "--threshold", "-1"])
+    one_line_error(capsys, ["eval", "partition", "--embedding", emb, "--dataset", data, "--distance-threshold", "-1"])
     # embedding trained on (x, y) observations, dataset with (x, y, has_key)
     from madrep.collect.grid_walks import grid_random_walks
     from madrep.data import write_dataset
 
     kd = write_dataset(grid_random_walks(E.make("KeyDoor0-v0").unwrapped, 5, seed=0), tmpdir() / "kd.hdf5", format="hdf5")
-    line = one_line_error(capsys, ["eval", "partition", "--embedding", emb, "--dataset", str(kd), "--threshold", "3"])
+    line = one_line_error(capsys, ["eval", "partition", "--embedding", emb, "--dataset", str(kd), "--distance-threshold", "3"])
     assert "shape" in line
-    line = one_line_error(capsys, ["eval", "partition", "--embedding", emb, "--dataset", data, "--threshold", "3", "--env", "madrep/KeyDoor0-v0"])
+    line = one_line_error(capsys, ["eval", "partition", "--embedding", emb, "--dataset", data, "--distance-threshold", "3", "--env", "madrep/KeyDoor0-v0"])
     assert "shape" in line
 
 

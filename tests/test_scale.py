@@ -50,9 +50,9 @@ def _ok(argv: list[str], capsys) -> str:
 def test_device_cpu_on_every_trainer_and_evaluator(tmp_path, data, goal, capsys):
     d, emb, comp = str(data), str(tmp_path / "emb"), str(tmp_path / "comp")
     cpu = ["--device", "cpu"]
-    _ok(["train-embedding", d, "--out", emb, "--steps", "20", "--dim", "8", "--hidden", "16", "-q", *cpu], capsys)
+    _ok(["train-embedding", d, "--out", emb, "--steps", "20", "--dim", "8", "--hidden", "16,16", "-q", *cpu], capsys)
     _ok(["train-dynamics", str(goal["data.hdf5"]), "--embedding", str(goal["emb"]), "--out", str(tmp_path / "dyn"),
-         "--steps", "10", "--hidden", "16", "-q", *cpu], capsys)
+         "--steps", "10", "--hidden", "16,16", "-q", *cpu], capsys)
     _ok(["train-gcsl", d, "--out", str(tmp_path / "gcsl"), "--steps", "10", "--hidden", "16", "-q", *cpu], capsys)
     _ok(["train-compression", d, "--regions", "2", "--out", comp, "--steps", "10", "--restarts", "1", "-q", *cpu], capsys)
     for run in ("emb", "dyn", "gcsl", "comp"):
@@ -68,7 +68,7 @@ def test_device_cpu_on_every_trainer_and_evaluator(tmp_path, data, goal, capsys)
     _ok(["eval", "compare", "--env", g40, "--gcsl", str(goal["gcsl"]), "--episodes", "2", "-q", *cpu], capsys)
     _ok(["eval", "shaping", "--embedding", emb, "--env", "MountainCarGoal-v0", "--steps", "10", "--seeds", "1", "--force", *cpu], capsys)
     _ok(["eval", "partition", comp, "--env", ENV, *cpu], capsys)
-    _ok(["eval", "partition", "--embedding", emb, "--dataset", d, "--threshold", "3", *cpu], capsys)
+    _ok(["eval", "partition", "--embedding", emb, "--dataset", d, "--distance-threshold", "3", *cpu], capsys)
     _ok(["eval", "bottleneck", "--embedding", emb, "--dataset", d, "--max-states", "20", *cpu], capsys)
 
 
@@ -90,12 +90,12 @@ def test_planner_and_loaders_on_a_named_device(goal):
     ["train-gcsl", "{d}", "--out", "{o}", "--steps", "5", "--device", "cuda:x"],
     ["train-compression", "{d}", "--regions", "2", "--out", "{o}", "--steps", "5", "--device", "gpu"],
     ["train-embedding", "{d}", "--out", "{o}", "--steps", "5", "--device", "cpu", "--amp"],
-    ["eval", "partition", "--embedding", "{o}", "--dataset", "{d}", "--threshold", "3", "--device", "tpu"],
+    ["eval", "partition", "--embedding", "{o}", "--dataset", "{d}", "--distance-threshold", "3", "--device", "tpu"],
 ])
 def test_bad_device_is_one_line_exit_2(tmp_path, data, capsys, argv):
     out = tmp_path / "run"
     if argv[0] == "eval":  # an existing embedding to evaluate
-        assert main(["train-embedding", str(data), "--out", str(out), "--steps", "5", "--dim", "4", "--hidden", "8", "-q"]) == 0
+        assert main(["train-embedding", str(data), "--out", str(out), "--steps", "5", "--dim", "4", "--hidden", "8,8", "-q"]) == 0
         capsys.readouterr()
     rc = main([a.format(d=data, o=out) for a in argv])
     err = capsys.readouterr().err.strip()
@@ -140,7 +140,7 @@ def test_two_gloo_processes(tmp_path, data):
 
     # one DDP step = one AdamW step on the mean of the two ranks' losses (rank r's stream: rank_stream)
     ds = load_dataset(data)
-    cfg = EmbeddingConfig(steps=1, batch=64, dim=8, hidden=16, seed=3, device="cpu")
+    cfg = EmbeddingConfig(steps=1, batch=64, dim=8, hidden=(16, 16), seed=3, device="cpu")
     facts = DataFacts(ds, cfg.graph_min_repeat)
     name = resolve_auto(cfg, facts)
     stats = observation_stats(ds.observations)
@@ -168,7 +168,7 @@ def test_two_gloo_processes(tmp_path, data):
     # the 2-rank checkpoint of "half" resumes in this single process (rank 0's stream, world size 1 from here on)
     half = tmp_path / "half"
     assert (half / "checkpoint.pt").exists() and not (half / "summary.json").exists()
-    run = train_embedding(ds, half, EmbeddingConfig(steps=20, batch=64, dim=8, hidden=16, eval_every=10, checkpoint_every=10,
+    run = train_embedding(ds, half, EmbeddingConfig(steps=20, batch=64, dim=8, hidden=(16, 16), eval_every=10, checkpoint_every=10,
                                                     seed=3, device="cpu"), progress=False, resume=True)
     summary = run.read_summary()
     assert summary["world_size"] == 1 and summary["global_batch"] == 64
@@ -183,7 +183,7 @@ def test_memory_mapped_training_matches_in_memory(tmp_path, data, monkeypatch):
     import madrep.train.mad_embedding as me
     from madrep.train import EmbeddingConfig, train_embedding
 
-    cfg = EmbeddingConfig(steps=20, dim=8, hidden=16, eval_every=20, seed=1, device="cpu")
+    cfg = EmbeddingConfig(steps=20, dim=8, hidden=(16, 16), eval_every=20, seed=1, device="cpu")
     train_embedding(load_dataset(data, mmap=False), tmp_path / "r", cfg, progress=False)
     mapped = load_dataset(data, mmap=True)
     assert isinstance(mapped.observations, np.memmap) and not mapped.observations.flags.writeable

@@ -126,7 +126,7 @@ def small(tmp_path_factory):
     src = write_dataset(ds, root / "d.hdf5", env_id="madrep/FourRooms-v0")
     from madrep.data import load_dataset
 
-    train_embedding(load_dataset(src), root / "emb", EmbeddingConfig(steps=10, eval_every=10, dim=8, hidden=16), progress=False)
+    train_embedding(load_dataset(src), root / "emb", EmbeddingConfig(steps=10, eval_every=10, dim=8, hidden=(16, 16)), progress=False)
     return root, str(src), str(root / "emb")
 
 
@@ -135,7 +135,7 @@ BAD_OPTIONS = [
     (["train-dynamics", "{src}", "--embedding", "{emb}", "--out", "{out}", "--lr", "-1"], "--lr"),
     (["train-dynamics", "{src}", "--embedding", "{emb}", "--out", "{out}", "--weight-decay", "nan"], "--weight-decay"),
     (["train-dynamics", "{src}", "--embedding", "{emb}", "--out", "{out}", "--holdout", "1.0"], "--holdout"),
-    (["train-dynamics", "{src}", "--embedding", "{emb}", "--out", "{out}", "--layers", "-1"], "--layers"),
+    (["train-dynamics", "{src}", "--embedding", "{emb}", "--out", "{out}", "--hidden", "-1,-1"], "--hidden"),
     (["train-dynamics", "{src}", "--embedding", "{emb}", "--out", "{out}", "--steps", "20", "--lr", "1e6", "-q"], "diverged"),
     (["train-gcsl", "{src}", "--out", "{out}", "--lr", "nan"], "--lr"),
     (["train-gcsl", "{src}", "--out", "{out}", "--holdout", "-0.5"], "--holdout"),
@@ -145,7 +145,7 @@ BAD_OPTIONS = [
     (["train-compression", "{src}", "--regions", "2", "--out", "{out}", "--w-h", "nan"], "--w-h"),
     (["train-compression", "{src}", "--regions", "2", "--out", "{out}", "--w-d", "nan"], "--w-d"),
     (["train-compression", "{src}", "--regions", "2", "--out", "{out}", "--lr", "1e6", "--steps", "50", "--restarts", "1", "-q"], "diverged"),
-    (["train-compression", "{src}", "--regions", "2", "--out", "{out}", "--bins", "-7"], "--bins"),
+    (["train-compression", "{src}", "--regions", "2", "--out", "{out}", "--input-bins", "-7"], "--input-bins"),
     (["train-embedding", "{src}", "--out", "{out}", "--lr", "-1"], "--lr"),
     (["train-embedding", "{src}", "--out", "{out}", "--weight-decay", "nan"], "--weight-decay"),
     (["train-embedding", "{src}", "--out", "{out}", "--steps", "abc"], "--steps"),

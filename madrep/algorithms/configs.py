@@ -26,7 +26,7 @@ class PlanDistConfig:
 
     n_sequences: int = option(1024, "N, sampled action sequences per step.", minimum=1)
     horizon: int = option(10, "H, length of each sequence.", minimum=1)
-    bins: int = option(5, "Box actions, --search bins: K bins per dimension.", minimum=2)
+    bins: int = option(5, "Box actions, --search bins: K bins per dimension.", flag="--action-bins", old=("--bins",), minimum=2)
     search: str = option("bins", "Box actions: bins (i.i.d. over K^d bin centres, prefix-shared rollouts) | shooting "
                          "(i.i.d. uniform in the box) | cem (cross-entropy method, --cem-iters refits to the --elites best).",
                          choices=("bins", "shooting", "cem"))

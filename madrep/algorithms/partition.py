@@ -79,7 +79,7 @@ def mad_centroids(metric: Metric, observations: np.ndarray, threshold: float, ch
     if n == 0:
         raise BadInput("MAD centroid partition: no observations")
     if not threshold >= 0:
-        raise BadInput(f"--threshold must be >= 0, got {threshold}")
+        raise BadInput(f"--distance-threshold must be >= 0, got {threshold}")
     latent = hasattr(metric, "embed") and hasattr(metric, "distance_z")
     z = metric.embed(obs) if latent else None  # embed every state once, then distances in latent space
 

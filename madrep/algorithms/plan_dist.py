@@ -28,11 +28,11 @@ def discretise_actions(spec: ActionSpec, bins: int) -> np.ndarray:
     if spec.discrete:
         return np.arange(spec.n)
     if bins < 2:
-        raise BadInput(f"--bins must be >= 2, got {bins}")
+        raise BadInput(f"--action-bins must be >= 2, got {bins}")
     axes = [np.linspace(lo, hi, bins) for lo, hi in zip(spec.low, spec.high)]
     grid = np.array(list(itertools.product(*axes)), dtype=np.float32)
     if len(grid) > 1 << 16:
-        raise BadInput(f"--bins {bins}: {len(grid)} discrete actions for a {len(spec.low)}-d box; use fewer bins")
+        raise BadInput(f"--action-bins {bins}: {len(grid)} discrete actions for a {len(spec.low)}-d box; use fewer bins")
     return grid
 
 

@@ -219,7 +219,7 @@ def config_options(cls: type, *, skip: tuple[str, ...] = (), defaults: dict[str,
 
 
 DATASET_HELP = ("Dataset: a Minari id (looked up under $MINARI_DATASETS_PATH), a Minari dataset directory, "
-                "an HDF5 file in Minari's episode layout, or an OGBench .npz file.")
+                "an HDF5 file (madrep's flat layout or Minari's episode layout), or an OGBench .npz file.")
 OUT_HELP = "Run directory to write (config.json, metrics.csv, model.safetensors, summary.json)."
 OVERWRITE_HELP = "Replace an existing run in --out (default: refuse)."
 QUIET_HELP = "No progress bar (also off when stderr is not a terminal)."

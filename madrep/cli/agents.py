@@ -14,7 +14,7 @@ from madrep.train.configs import PartitionConfig
 trainer_command(app, "train-partition", PartitionConfig, "madrep.train.partition:train_partition", "madrep.train.partition:format_partition_summary",
                 """Place MAD centroids (Algorithm 7.1) over a dataset with a learned embedding; save the partition g(s, C) (eq. 7.13) as a run.
 
-    Example: madrep train-partition walks.hdf5 --embedding runs/emb --threshold 4 --out runs/part;
+    Example: madrep train-partition walks.hdf5 --embedding runs/emb --distance-threshold 4 --out runs/part;
     madrep.load_partition(run) gives g(obs) -> region for this run and for train-compression runs.
     """, defaults={"embedding": ...})
 

@@ -41,7 +41,7 @@ def validate(
 def convert(
     src: DatasetArg,
     dest: str = typer.Argument(..., help="Destination: a Minari id or directory (--format minari), or a file path (hdf5, npz)."),
-    format: Optional[str] = typer.Option(None, "--format", help="Output format: minari, hdf5 (Minari episode layout in one file) or npz (OGBench layout). Default: from DEST's suffix (.hdf5 / .h5: hdf5, .npz: npz), else minari."),
+    format: Optional[str] = typer.Option(None, "--format", help="Output format: minari, hdf5 (one file, madrep's flat layout: contiguous arrays with step offsets) or npz (OGBench layout). Default: from DEST's suffix (.hdf5 / .h5: hdf5, .npz: npz), else minari."),
     dataset_id: Optional[str] = typer.Option(None, "--dataset-id", help="Minari dataset id to record (needs a -vN suffix). Default: DEST if it is an id, else madrep/<name>-v0."),
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace an existing dataset at DEST. Default: refuse."),
     quiet: Quiet = False,

@@ -7,7 +7,7 @@ from typing import Optional
 import typer
 
 from madrep.cli import app, eval_app
-from madrep.cli._options import Device, EnvKwargs, NoProgress, Quiet, Report, config_options, json_object, progress_bar, trainer_command, check_plots
+from madrep.cli._options import Device, EnvKwargs, NoProgress, Quiet, Report, config_options, deprecated_flags, json_object, progress_bar, trainer_command, check_plots
 from madrep.errors import BadInput
 from madrep.runs import check_obs_shape
 from madrep.eval.bottleneck import BottleneckConfig
@@ -24,11 +24,12 @@ trainer_command(app, "train-compression", CompressionConfig, "madrep.train.compr
 
 
 @eval_app.command("partition")
+@deprecated_flags(distance_threshold=("--threshold", "-t"))
 def eval_partition_cmd(
     run_dir: Optional[str] = typer.Argument(None, help="A finished train-compression run (omit with --embedding)."),
     embedding: Optional[str] = typer.Option(None, "--embedding", help="A train-embedding run: build the MAD centroid partition (Algorithm 7.1, g(s, C) of eq. 7.13) from its learned distance over --dataset."),
     dataset: Optional[str] = typer.Option(None, "--dataset", help="Dataset whose states, in trajectory order, propose the centroids (needed with --embedding); with a compression run: also report regions over it."),
-    threshold: Optional[float] = typer.Option(None, "--threshold", "-t", min=0.0, help="Distance threshold d_t of Algorithm 7.1: a state farther than d_t from every centroid becomes a centroid (needed with --embedding)."),
+    distance_threshold: Optional[float] = typer.Option(None, "--distance-threshold", min=0.0, help="Distance threshold d_t of Algorithm 7.1: a state farther than d_t from every centroid becomes a centroid (needed with --embedding)."),
     env: Optional[str] = typer.Option(None, "--env", help="Grid world with a known state graph (e.g. madrep/NineRooms0-v0): report M, |E|, strong connectivity, equivalent subMDPs, ARI/NMI against its rooms."),
     env_kwargs: EnvKwargs = None,
     report: Report = None,
@@ -45,12 +46,12 @@ def eval_partition_cmd(
 
     ds = _load(dataset)
     if (run_dir is None) == (embedding is None):
-        raise BadInput("give either a compression RUN or --embedding RUN (with --dataset and --threshold)")
+        raise BadInput("give either a compression RUN or --embedding RUN (with --dataset and --distance-threshold)")
     if embedding is not None:
-        if ds is None or threshold is None:
-            raise BadInput("--embedding needs --dataset (states that propose centroids) and --threshold d_t")
+        if ds is None or distance_threshold is None:
+            raise BadInput("--embedding needs --dataset (states that propose centroids) and --distance-threshold d_t")
         emb = _embedding(embedding, ds, device)
-        part = centroid_partition(emb, ds.observations, threshold)
+        part = centroid_partition(emb, ds.observations, distance_threshold)
         shape, source = emb.obs_shape, embedding
     else:
         from madrep.load import load_compression
@@ -95,7 +96,7 @@ def eval_bottleneck_cmd(
 
 
 @eval_app.command("compression-curve")
-@config_options(CompressionConfig, skip=("encoder", "weight_decay", "hidden", "layers", "bins", "batchnorm"))
+@config_options(CompressionConfig, skip=("encoder", "weight_decay", "hidden", "bins", "batchnorm"))
 def eval_compression_curve_cmd(
     env: str = typer.Option("madrep/NineRooms0-v0", "--env", help="Grid world with known rooms."),
     sizes: str = typer.Option(",".join(map(str, curve.SIZES)), "--sizes", help="Replay-memory sizes in trajectories, comma separated."),

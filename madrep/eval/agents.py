@@ -36,7 +36,8 @@ if TYPE_CHECKING:
 
 @dataclass
 class AgentEvalConfig:
-    threshold: float = option(0.9, "Fraction of the largest episode return the running mean must reach (steps_to_threshold).", minimum=0.0)
+    threshold: float = option(0.9, "Fraction of the largest episode return the running mean must reach (steps_to_threshold).",
+                              flag="--return-threshold", old=("--threshold",), minimum=0.0)
     window: int = option(100, "Running-mean window in episodes (the thesis: 100).", minimum=1)
 
 

@@ -55,8 +55,8 @@ class MadEvalConfig:
                      "--grid-goals observations of --dataset (MountainCar's only protocol). auto: centres where the world has cells.",
                      choices=("auto", "centres", "dataset"))
     grid_sources: int = option(400, "--at dataset: source observations of the grid (drawn with --seed).", minimum=2)
-    grid_goals: int = option(400, "--at dataset: goal observations of the grid. 400 since this version (was 50: on MountainCar "
-                             "a Pearson over 400 x 50 pairs varied by a standard deviation of 0.01-0.02 between draws).", minimum=2)
+    grid_goals: int = option(400, "--at dataset: goal observations of the grid (with 50, a MountainCar Pearson over 400 x 50 "
+                             "pairs varies by a standard deviation of 0.01-0.02 between draws).", minimum=2)
     reference: str = option("none", "Continuous worlds: graph adds reference_* rows, the shortest paths of the stitching "
                             "graph of --dataset (the training data; the run's stitch options) read directly, no network. "
                             "Euclidean_* rows (the floor: Euclidean distance in steps of --dataset) are always shown.",

@@ -13,22 +13,22 @@ statistics included, as buffers) come from safetensors, so loading executes no c
 """
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Sequence
 
 import torch
 from torch import nn
 
-from .encoders import InputFeatures, mlp
+from .encoders import InputFeatures, hidden_widths, mlp
 
 
 class MLPCompression(nn.Module):
     """f_psi(.|s) logits for flat vector observations."""
 
-    def __init__(self, features: InputFeatures, n_regions: int, hidden: int = 128, layers: int = 2, batchnorm: bool = True) -> None:
+    def __init__(self, features: InputFeatures, n_regions: int, hidden: Sequence[int] = (128, 128), batchnorm: bool = True) -> None:
         super().__init__()
         self.features = features
         # BatchNorm1d on the last hidden layer, as FC1(64) + BatchNorm1D in Table 6.1
-        self.net = mlp(features.out_dim, hidden, layers, n_regions, act=nn.SELU, batchnorm_last=batchnorm)
+        self.net = mlp(features.out_dim, hidden, n_regions, act=nn.SELU, batchnorm_last=batchnorm)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.net(self.features(x.flatten(1) if x.dim() > 2 else x))
@@ -57,7 +57,8 @@ class CNNCompression(nn.Module):
 
 
 def build_compression_net(arch: dict[str, Any], stats: dict[str, torch.Tensor] | None = None) -> nn.Module:
-    """Build f_psi from ``arch`` (obs_shape, encoder, n_regions, hidden, layers, bins, batchnorm, live).
+    """Build f_psi from ``arch`` (obs_shape, encoder, n_regions, hidden, bins, batchnorm, live;
+    ``hidden`` read by :func:`madrep.models.encoders.hidden_widths`).
 
     ``stats`` (low, high, mean, std of the training observations) initialise the input features of
     the MLP; without them placeholders are used that ``load_state_dict`` overwrites.
@@ -73,4 +74,4 @@ def build_compression_net(arch: dict[str, Any], stats: dict[str, torch.Tensor] |
         live = torch.tensor(arch["live"], dtype=torch.bool)
         stats = {"low": torch.zeros(n), "high": live.float(), "mean": torch.zeros(n), "std": torch.ones(n)}
     feats = InputFeatures(stats["low"], stats["high"], stats["mean"], stats["std"], bins=int(arch["bins"]))
-    return MLPCompression(feats, k, hidden=int(arch["hidden"]), layers=int(arch["layers"]), batchnorm=bool(arch.get("batchnorm", False)))
+    return MLPCompression(feats, k, hidden=hidden_widths(arch), batchnorm=bool(arch.get("batchnorm", False)))

@@ -6,6 +6,8 @@ weights). ``enc`` is one-hot for discrete actions and the action rescaled to [�
 """
 from __future__ import annotations
 
+from typing import Sequence
+
 import torch
 import torch.nn.functional as F
 from torch import nn
@@ -16,7 +18,7 @@ ACTIVATIONS = {"relu": F.relu, "silu": F.silu}
 class TransitionModel(nn.Module):
     """ρ_ζ(z, a) = z + σ ⊙ f_ζ((z − μ)/σ, enc(a)) (eq. 8.4)."""
 
-    def __init__(self, latent_dim: int, action_dim: int, discrete: bool, hidden: int = 64, layers: int = 2,
+    def __init__(self, latent_dim: int, action_dim: int, discrete: bool, hidden: Sequence[int] = (64, 64),
                  activation: str = "relu", z_mean: torch.Tensor | None = None, z_std: torch.Tensor | None = None,
                  a_low: torch.Tensor | None = None, a_high: torch.Tensor | None = None) -> None:
         super().__init__()
@@ -30,7 +32,7 @@ class TransitionModel(nn.Module):
         n_a = 1 if discrete else action_dim
         self.register_buffer("a_low", -torch.ones(n_a) if a_low is None else a_low.float().reshape(n_a))
         self.register_buffer("a_high", torch.ones(n_a) if a_high is None else a_high.float().reshape(n_a))
-        dims = [latent_dim + action_dim] + [hidden] * layers
+        dims = [latent_dim + action_dim] + [int(w) for w in hidden]
         self.hidden = nn.ModuleList(nn.Linear(i, o) for i, o in zip(dims[:-1], dims[1:]))
         self.out = nn.Linear(dims[-1], latent_dim)
         nn.init.zeros_(self.out.weight)  # start as the identity map z' = z

@@ -8,6 +8,8 @@ function that answers for observations never seen (jittered or continuous states
 """
 from __future__ import annotations
 
+from typing import Any, Sequence
+
 import torch
 from torch import nn
 
@@ -63,16 +65,25 @@ def input_features(x, mean, std, live, rbf, xp):
     return xp.concatenate(feats, axis=-1)
 
 
-def mlp(n_in: int, hidden: int, layers: int, n_out: int, act: type[nn.Module] = nn.ReLU, batchnorm_last: bool = False) -> nn.Sequential:
-    """``layers`` x (Linear(hidden) [BatchNorm1d on the last] act), then Linear(n_out)."""
+def hidden_widths(arch: dict[str, Any]) -> tuple[int, ...]:
+    """The hidden-layer widths a run's ``arch`` records: a list, or (runs written before ``--hidden`` took
+    widths) one width and a layer count (``"hidden": 128, "layers": 2`` = 128,128)."""
+    hidden = arch["hidden"]
+    if isinstance(hidden, (list, tuple)):
+        return tuple(int(w) for w in hidden)
+    return (int(hidden),) * int(arch.get("layers", 2))
+
+
+def mlp(n_in: int, widths: Sequence[int], n_out: int, act: type[nn.Module] = nn.ReLU, batchnorm_last: bool = False) -> nn.Sequential:
+    """(Linear(w) [BatchNorm1d on the last] act) for each hidden width w, then Linear(n_out)."""
     mods: list[nn.Module] = []
     n = n_in
-    for i in range(layers):
-        mods.append(nn.Linear(n, hidden))
-        if batchnorm_last and i == layers - 1:
-            mods.append(nn.BatchNorm1d(hidden))
+    for i, w in enumerate(widths):
+        mods.append(nn.Linear(n, int(w)))
+        if batchnorm_last and i == len(widths) - 1:
+            mods.append(nn.BatchNorm1d(int(w)))
         mods.append(act())
-        n = hidden
+        n = int(w)
     mods.append(nn.Linear(n, n_out))
     return nn.Sequential(*mods)
 
@@ -80,10 +91,10 @@ def mlp(n_in: int, hidden: int, layers: int, n_out: int, act: type[nn.Module] = 
 class MLPEncoder(nn.Module):
     """phi(x) = MLP(InputFeatures(x)) for flat vector observations."""
 
-    def __init__(self, features: InputFeatures, dim: int = 64, hidden: int = 256, layers: int = 2) -> None:
+    def __init__(self, features: InputFeatures, dim: int = 64, hidden: Sequence[int] = (256, 256)) -> None:
         super().__init__()
         self.features = features
-        self.net = mlp(features.out_dim, hidden, layers, dim)
+        self.net = mlp(features.out_dim, hidden, dim)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.net(self.features(x.flatten(1) if x.dim() > 2 else x))

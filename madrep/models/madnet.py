@@ -11,7 +11,7 @@ from typing import Any
 import torch
 from torch import nn
 
-from .encoders import CNNEncoder, InputFeatures, MLPEncoder
+from .encoders import CNNEncoder, InputFeatures, MLPEncoder, hidden_widths
 from .heads import make_head
 
 
@@ -34,7 +34,8 @@ class MADNet(nn.Module):
 
 
 def build_mad_net(arch: dict[str, Any], stats: dict[str, torch.Tensor] | None = None) -> MADNet:
-    """Build a MADNet from ``arch`` (obs_shape, encoder, dim, hidden, layers, bins, head, live, scale).
+    """Build a MADNet from ``arch`` (obs_shape, encoder, dim, hidden, bins, head, live, scale;
+    ``hidden`` read by :func:`madrep.models.encoders.hidden_widths`, the CNN's fully-connected width its last).
 
     ``stats`` (low, high, mean, std of the training observations) initialise the input
     standardisation; without them placeholders are used that ``load_state_dict`` overwrites.
@@ -42,7 +43,7 @@ def build_mad_net(arch: dict[str, Any], stats: dict[str, torch.Tensor] | None = 
     obs_shape = tuple(arch["obs_shape"])
     dim = int(arch["dim"])
     if arch["encoder"] == "cnn":
-        enc: nn.Module = CNNEncoder(obs_shape, dim=dim, hidden=int(arch["hidden"]), scale=float(arch.get("scale", 1 / 255)))
+        enc: nn.Module = CNNEncoder(obs_shape, dim=dim, hidden=hidden_widths(arch)[-1], scale=float(arch.get("scale", 1 / 255)))
     else:
         n = 1
         for k in obs_shape:
@@ -51,7 +52,7 @@ def build_mad_net(arch: dict[str, Any], stats: dict[str, torch.Tensor] | None = 
             live = torch.tensor(arch["live"], dtype=torch.bool)
             stats = {"low": torch.zeros(n), "high": live.float(), "mean": torch.zeros(n), "std": torch.ones(n)}
         feats = InputFeatures(stats["low"], stats["high"], stats["mean"], stats["std"], bins=int(arch["bins"]))
-        enc = MLPEncoder(feats, dim=dim, hidden=int(arch["hidden"]), layers=int(arch["layers"]))
+        enc = MLPEncoder(feats, dim=dim, hidden=hidden_widths(arch))
     legacy = LEGACY_HEAD  # runs written before head_groups / head_alpha were recorded
     return MADNet(enc, make_head(arch["head"], dim, groups=int(arch.get("head_groups", legacy["head_groups"])),
                                  alpha=float(arch.get("head_alpha", legacy["head_alpha"]))))

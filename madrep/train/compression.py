@@ -66,7 +66,7 @@ def _arch(cfg: CompressionConfig, dataset: Dataset) -> dict[str, Any]:
         raise BadInput(f"{dataset.source or 'dataset'}: --encoder cnn needs image observations (C, H, W), got shape {tuple(shape)}")
     n = int(np.prod(shape))
     bins = cfg.bins if cfg.bins >= 0 else default_bins(n)
-    return {"obs_shape": shape, "encoder": encoder, "n_regions": cfg.n_regions, "hidden": cfg.hidden, "layers": cfg.layers, "bins": bins, "batchnorm": cfg.batchnorm}
+    return {"obs_shape": shape, "encoder": encoder, "n_regions": cfg.n_regions, "hidden": list(cfg.hidden), "bins": bins, "batchnorm": cfg.batchnorm}
 
 
 def _stats(obs: np.ndarray) -> dict[str, torch.Tensor]:

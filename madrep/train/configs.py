@@ -7,7 +7,7 @@ This module imports no torch (``madrep --help`` stays fast); the trainers import
 from __future__ import annotations
 
 from dataclasses import dataclass
-from madrep.config import amp_option, check_config, device_option, option
+from madrep.config import amp_option, as_widths, check_config, device_option, option, seed_option, threads_option, world_size_option
 
 ENCODERS = ("auto", "mlp", "cnn")  # of the compression function
 
@@ -49,7 +49,7 @@ class EmbeddingConfig:
     """
 
     objective: str = option("auto", "auto: 'graph' when observations repeat (or noisy ones form separable groups) and cover "
-                            "at least --graph-min-coverage of the (state, action) pairs, else 'td-regression' with raw inputs. "
+                            "enough of the (state, action) pairs (EmbeddingConfig.graph_min_coverage), else 'td-regression' with raw inputs. "
                             "On continuous states that a stitching graph links (<= 8 coordinates), 'stitch'; on the full state of smooth dynamics "
                             "with discrete actions (<= 3 coordinates, e.g. MountainCar), 'min-time'. "
                             "graph: regression to shortest paths over the dataset's observed transitions; stitch: the same "
@@ -61,20 +61,22 @@ class EmbeddingConfig:
     head: str = option("", "Distance head: maxmean (asymmetric max-mean quasimetric) | l1 | l2 (symmetric norms) | widenorm "
                        "(asymmetric Wide Norm) | widenorm-sym | iqe (interval quasimetric, Wang & Isola 2022; --head-groups components, "
                        "default 16 coordinates each) | iqe-mono (iqe through a learned increasing map: not a quasimetric; for box-tolerant "
-                       "MADs such as MountainCar's). '': the objective's own (maxmean; l1 for td-regression and "
-                       "td-discounted; thesis-ch7-wide always uses widenorm).", choices=lambda: ("", *_heads()))
+                       "MADs such as MountainCar's). auto: the objective's own (maxmean; l1 for td-regression and "
+                       "td-discounted; thesis-ch7-wide always uses widenorm).", words={"auto": ""}, choices=lambda: ("", *_heads()))
     dim: int = option(64, "Embedding dimension (thesis §8.2.2).", minimum=1)
-    head_groups: int = option(0, "maxmean head: the embedding is split into this many max-mean groups, summed (0: the "
-                              "objective's own, 2 for graph, 1 otherwise); iqe / iqe-mono heads: their components (0: dim / 16).", minimum=0)
+    head_groups: int = option(0, "maxmean head: the embedding is split into this many max-mean groups, summed (auto: the "
+                              "objective's own, 2 for graph, 1 otherwise); iqe / iqe-mono heads: their components (auto: dim / 16).",
+                              words={"auto": 0}, minimum=1)
     head_alpha: float = option(0.75, "maxmean / Wide Norm / iqe / iqe-mono heads: alpha of the max-mean reduction.", minimum=0.0)
-    hidden: int = option(128, "Width of the MLP's hidden layers.", minimum=1)
-    layers: int = option(2, "Number of hidden layers of the MLP.", minimum=1)
-    bins: int = option(-1, "Radial-basis input bins per coordinate (-1: 32 for <= 4-D observations, 8 up to 16-D, none "
-                       "above, and none when auto picks td-regression; 0: raw inputs only).", minimum=-1)
+    hidden: tuple[int, ...] = option((128, 128), "Widths of the MLP's hidden layers, comma-separated (images: the CNN's "
+                                     "fully-connected width is the last).", old_depth="--layers", minimum=1)
+    bins: int = option(-1, "Radial-basis input bins per coordinate (auto: 32 for <= 4-D observations, 8 up to 16-D, none "
+                       "above, and none when auto picks td-regression; none: raw inputs only).", flag="--input-bins", old=("--bins",),
+                       words={"auto": -1, "none": 0}, minimum=1)
     steps: int = option(3000, "Gradient steps.", minimum=1)
-    batch: int = option(512, "Pairs per gradient step (thesis §8.2.2).", minimum=1)
-    lr: float = option(0.0, "AdamW learning rate, cosine-decayed to 5 % (0: the objective's own, 3e-3 for graph / qrl, "
-                       "5e-4 for the td objectives as in §8.2.2).", minimum=0.0)
+    batch: int = option(512, "Pairs per gradient step (thesis §8.2.2).", flag="--batch-size", old=("--batch",), minimum=1)
+    lr: float = option(0.0, "AdamW learning rate, cosine-decayed to 5 % (auto: the objective's own, 3e-3 for graph / qrl, "
+                       "5e-4 for the td objectives as in §8.2.2).", words={"auto": 0.0}, minimum=0.0)
     weight_decay: float = option(1e-4, "AdamW weight decay.", minimum=0.0)
     lr_decay: bool = option(True, "Cosine decay of the learning rate to 5 % over the run.", cli=False)
     gamma: float = option(0.95, "td-discounted: weight gamma^d_TD of eq. 7.9.", minimum=0.0)
@@ -116,14 +118,17 @@ class EmbeddingConfig:
     eval_env_kwargs: dict | None = option(None, "Keyword arguments of --eval-env.", cli=False)
     eval_every: int = option(250, "Steps between metric rows in metrics.csv.", minimum=1)
     checkpoint_every: int = option(1000, "Steps between resumable checkpoints.", minimum=1)
-    seed: int = option(0, "Seed of initialisation and pair sampling; same seed, same weights.")
-    threads: int = option(1, "torch CPU threads (1: fastest for small MLPs).", minimum=1)
+    seed: int = seed_option("Seed of initialisation and pair sampling; same seed, same weights.")
+    threads: int = threads_option()
     device: str = device_option()
     amp: bool = amp_option()
-    world_size: int = option(1, "Processes training together (set by torchrun's WORLD_SIZE; recorded, not an option).", cli=False)
+    world_size: int = world_size_option()
 
     def validate(self) -> None:
         check_config(self)
+
+    def __post_init__(self) -> None:
+        self.hidden = as_widths(self.hidden)
 
 
 @dataclass
@@ -136,8 +141,8 @@ class DynamicsConfig:
     """
 
     embedding: str = option("", "MAD embedding run directory (train-embedding); phi stays frozen.", flag="--embedding")
-    hidden: int = option(64, "Width of the residual MLP (64: Plan-Dist 1.8x faster than 128, same success on GridWorld40).", minimum=1)
-    layers: int = option(2, "Hidden layers of the residual MLP.", minimum=1)
+    hidden: tuple[int, ...] = option((64, 64), "Widths of the residual MLP's hidden layers, comma-separated (64,64: Plan-Dist 1.8x "
+                                     "faster than 128,128, same success on GridWorld40).", old_depth="--layers", minimum=1)
     activation: str = option("relu", "Hidden activation, relu or silu (relu: 4x cheaper per planning step on CPU).", choices=_activations)
     batch_size: int = option(512, "Transitions per step.", minimum=1)
     lr: float = option(5e-4, "AdamW learning rate.", minimum=0.0)
@@ -146,11 +151,14 @@ class DynamicsConfig:
     holdout: float = option(0.1, "Fraction of episodes held out for the multi-step prediction errors.", minimum=0.0, below=1.0)
     eval_horizons: tuple[int, ...] = option((1, 5, 10), "Multi-step prediction errors reported.", cli=False)
     log_every: int = option(250, "Steps between metric rows.", cli=False, minimum=1)
-    seed: int = option(0, "Seed: same seed, same result on CPU.")
-    threads: int = option(1, "torch CPU threads (1: fastest for small MLPs).", minimum=1)
+    seed: int = seed_option()
+    threads: int = threads_option()
     device: str = device_option()
     amp: bool = amp_option()
-    world_size: int = option(1, "Processes training together (set by torchrun's WORLD_SIZE; recorded, not an option).", cli=False)
+    world_size: int = world_size_option()
+
+    def __post_init__(self) -> None:
+        self.hidden = as_widths(self.hidden)
 
 
 @dataclass
@@ -174,11 +182,11 @@ class GCSLConfig:
     continuous_loss: str = option("mse", "Box actions: mse or gaussian (NLL with learned sigma).", choices=_continuous_losses)
     holdout: float = option(0.1, "Fraction of episodes held out for the validation loss.", minimum=0.0, below=1.0)
     log_every: int = option(250, "Steps between metric rows.", cli=False, minimum=1)
-    seed: int = option(0, "Seed: same seed, same result on CPU.")
-    threads: int = option(1, "torch CPU threads (1: fastest for small MLPs).", minimum=1)
+    seed: int = seed_option()
+    threads: int = threads_option()
     device: str = device_option()
     amp: bool = amp_option()
-    world_size: int = option(1, "Processes training together (set by torchrun's WORLD_SIZE; recorded, not an option).", cli=False)
+    world_size: int = world_size_option()
 
 
 @dataclass
@@ -213,21 +221,25 @@ class CompressionConfig:
     n_regions: int = option(9, "Number of regions |Z| (9 for NineRooms0, 2 for KeyDoor0 as in §6.2.1).", flag=("--regions", "-k"), minimum=2)
     encoder: str = option("auto", "mlp (vector observations) | cnn (images, Table 6.1) | auto: by observation rank.", choices=ENCODERS)
     steps: int = option(3000, "Iterations per restart.", minimum=1)
-    batch: int = option(32, "Transitions per iteration, m = |D|, drawn uniformly from the whole dataset (Table 6.1).", minimum=1)
+    batch: int = option(32, "Transitions per iteration, m = |D|, drawn uniformly from the whole dataset (Table 6.1).",
+                        flag="--batch-size", old=("--batch",), minimum=1)
     lr: float = option(1e-3, "AdamW learning rate.", minimum=1e-12)
     weight_decay: float = option(1e-2, "AdamW weight decay.", minimum=0.0)
     w_h: float = option(2.0, "Weight w_H of L_H = -entropy of the mean region distribution (2.0: equal-sized regions, NineRooms0; "
                         "use 0.2, the Table 6.1 value, where regions are unequal, e.g. KeyDoor0's has-key split).", minimum=0.0)
     w_d: float = option(0.1, "Weight w_D of L_D = mean per-state entropy (Table 6.1).", minimum=0.0)
-    hidden: int = option(128, "MLP width.", minimum=1)
-    layers: int = option(2, "MLP hidden layers.", minimum=1)
-    bins: int = option(-1, "Radial-basis bins per input coordinate for the MLP (-1: by observation size; 0: raw inputs).", minimum=-1)
+    hidden: tuple[int, ...] = option((128, 128), "Widths of the MLP's hidden layers, comma-separated.", old_depth="--layers", minimum=1)
+    bins: int = option(-1, "Radial-basis bins per input coordinate for the MLP (auto: by observation size; none: raw inputs).",
+                       flag="--input-bins", old=("--bins",), words={"auto": -1, "none": 0}, minimum=1)
     batchnorm: bool = option(True, "BatchNorm1d on the MLP's last hidden layer (Table 6.1; the CNN always has it).", flag="--batchnorm/--no-batchnorm")
     restarts: int = option(3, "Independent trainings (seeds seed, seed + 1, ...); the one with the lowest loss 6.1 over the whole dataset is kept (escapes merged-room local optima).", minimum=1)
-    seed: int = option(0, "Seed: same seed, same result on CPU.")
-    threads: int = option(1, "torch CPU threads (1: fastest for small MLPs).", minimum=1)
+    seed: int = seed_option()
+    threads: int = threads_option()
     device: str = device_option()
     log_every: int = option(100, "Iterations between metric rows.", cli=False, minimum=1)
+
+    def __post_init__(self) -> None:
+        self.hidden = as_widths(self.hidden)
 
 
 @dataclass
@@ -240,5 +252,6 @@ class PartitionConfig:
     """
 
     embedding: str = option("", "A finished train-embedding run whose learned d_MAD places the centroids (required).")
-    threshold: float = option(4.0, "Distance threshold d_t of Algorithm 7.1: a state farther than d_t from every centroid becomes one.", flag=("--threshold", "-t"), minimum=0.0)
-    seed: int = option(0, "Seed (recorded; the scan is deterministic).")
+    threshold: float = option(4.0, "Distance threshold d_t of Algorithm 7.1: a state farther than d_t from every centroid becomes one.",
+                              flag="--distance-threshold", old=("--threshold", "-t"), minimum=0.0)
+    seed: int = seed_option("Seed (recorded; the scan is deterministic).")

@@ -94,14 +94,14 @@ def train_dynamics(dataset: Dataset, out: str | os.PathLike, config: DynamicsCon
     obs_idx = torch.as_tensor(dataset.step_obs_index()).to(device)
     z_train = Z[obs_idx[torch.as_tensor(train_steps)]]
     model = TransitionModel(
-        Z.shape[1], spec.dim, spec.discrete, cfg.hidden, cfg.layers, cfg.activation,
+        Z.shape[1], spec.dim, spec.discrete, cfg.hidden, cfg.activation,
         z_mean=z_train.mean(0), z_std=z_train.std(0).clamp_min(1e-3),
         a_low=None if spec.discrete else torch.tensor(spec.low), a_high=None if spec.discrete else torch.tensor(spec.high),
     ).to(device)
     run = distributed.open_run(dist, out, kind=KIND, config=asdict(cfg), dataset=dataset, seed=cfg.seed,
                                overwrite=overwrite, extra={"embedding": embedding.identity, "action_spec": spec.to_dict(),
                                                            "latent_dim": int(Z.shape[1]), "obs_shape": list(dataset.obs_shape),
-                                                           "arch": {"hidden": cfg.hidden, "layers": cfg.layers,
+                                                           "arch": {"hidden": list(cfg.hidden),
                                                                     "activation": cfg.activation},
                                                            "device": describe(device), "global_batch": cfg.batch_size * dist.world_size})
     ddp = distributed.wrap(model, dist, device)
