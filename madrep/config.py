@@ -43,8 +43,8 @@ def option(default: Any, help: str, *, flag: str | tuple[str, ...] | None = None
 DEVICE_HELP = ("Where the networks run: auto (CUDA when present, else CPU) | cpu | cuda | cuda:N. Samplers stay numpy on "
                "the CPU and only the gathered batch moves (pinned on CUDA); weights are saved device-free. "
                "--threads keeps its CPU meaning.")
-AMP_HELP = ("Automatic mixed precision (bfloat16 autocast) on CUDA; refused on the CPU. Off by default: "
-            "not yet measured on a GPU.")
+AMP_HELP = ("Automatic mixed precision (bfloat16 autocast) on CUDA; refused on the CPU. Off by default "
+            "(its effect on a GPU is unmeasured).")
 
 
 SEED_HELP = "Seed: same seed, same result on CPU."

@@ -91,3 +91,150 @@ def test_deprecated_spellings_are_hidden_from_help(capsys):
     hidden = {o for p in cmd.params if p.hidden for o in (*p.opts, *p.secondary_opts)}
     assert {"--batch-size", "--lr", "--input-bins", "--hidden", "--per", "--no-per"} <= visible
     assert hidden == {"--batch", "--bins", "--layers", "--prioritized", "--no-prioritized"}
+
+
+# --------------------------------------------------------------------------- every command against the table
+def _commands():
+    import typer.main
+
+    from madrep.cli import _register, app
+
+    _register()
+
+    def leaves(cmd, path=()):
+        subs = getattr(cmd, "commands", None)
+        if subs:
+            for name, sub in subs.items():
+                yield from leaves(sub, (*path, name))
+        else:
+            yield " ".join(path), cmd
+
+    # train-agent is skipped until its rows join the table (helper h4 reworks that command per agent)
+    return {name: cmd for name, cmd in leaves(typer.main.get_command(app)) if name != "train-agent"}
+
+
+def _options(cmd, hidden):
+    return {o for p in cmd.params if p.param_type_name == "option" and p.hidden == hidden for o in (*p.opts, *p.secondary_opts)}
+
+
+def test_every_visible_option_is_in_the_vocabulary_and_none_is_a_second_spelling():
+    from madrep.cli.vocabulary import DEPRECATED, DISTINCT, VOCABULARY, flags
+
+    commands = _commands()
+    assert len(commands) >= 19
+    known = flags()
+    assert len(known) == len(VOCABULARY), "a flag is listed twice"
+    assert len({idea for idea, _, _ in VOCABULARY}) == len(VOCABULARY), "an idea is listed twice"
+    short = {"-q", "-k", "-h"}  # --quiet, --regions, --help
+    old = {spelling.split()[0] for spelling, _, _ in DEPRECATED}
+    visible_everywhere = set()
+    for name, cmd in commands.items():
+        visible = {o for o in _options(cmd, hidden=False) if not o.startswith("--no-")} - short
+        visible_everywhere |= visible
+        assert visible - known == set(), f"{name}: options missing from madrep/cli/vocabulary.py"
+        assert visible & (old - known) == set(), f"{name}: shows a deprecated spelling"
+    for second in ("--batch", "--bins", "--threshold", "--layers", "--episode-steps"):
+        assert second not in visible_everywhere
+    # look-alikes (--batch / --batch-size, --seed / --seeds) name one idea twice unless declared distinct
+    def stem(flag):
+        return flag.removeprefix("--").removesuffix("-size").removesuffix("s")
+    by_stem: dict = {}
+    for flag in sorted(visible_everywhere):
+        by_stem.setdefault(stem(flag), []).append(flag)
+    alike = [tuple(v) for v in by_stem.values() if len(v) > 1]
+    alike += [(a, b) for a in visible_everywhere for b in visible_everywhere if a < b and b.startswith("--eval-") and a == "--" + b[7:]]
+    assert sorted(alike) == sorted(DISTINCT)
+
+
+def _dummy_args(cmd, tmp_path):
+    """Values for the command's required arguments and options (never used: the command body does not run)."""
+    args = []
+    for p in cmd.params:
+        if p.required:
+            value = "3" if p.bare_type() in ("int", "float") else str(tmp_path / "x")
+            args += [value] if p.param_type_name == "argument" else [p.opts[0], value]
+    return args
+
+
+def _resolved(argv, monkeypatch, capsys):
+    """The values a command's own function receives for ``argv`` (not run), and the stderr lines."""
+    import madrep.cli._options as options
+    from madrep.cli import main
+
+    seen = []
+
+    def invoke(fn, **kwargs):
+        if getattr(fn, "_madrep_wrapper", False):
+            return fn(**kwargs)
+        seen.append(kwargs)
+
+    monkeypatch.setattr(options, "_invoke", invoke)
+    rc = main(argv)
+    err = [line for line in capsys.readouterr().err.splitlines() if line]
+    assert rc == 0 and len(seen) == 1, (argv, rc, err)
+    return seen[0], err
+
+
+def test_every_deprecated_spelling_works_warns_once_and_equals_the_new(tmp_path, monkeypatch, capsys):
+    import shlex
+
+    from madrep.cli.vocabulary import DEPRECATED
+
+    commands = _commands()
+    covered = {name: set() for name in commands}
+    for old, spelled, where in DEPRECATED:
+        for name in where:
+            new = spelled
+            cmd = commands[name]
+            if "{w}" in new:  # the command's own default width
+                new = new.replace("{w}", next(p.default for p in cmd.params if "--hidden" in p.opts).split(",")[0])
+            base = [*name.split(), *_dummy_args(cmd, tmp_path)]
+            got, err = _resolved([*base, *shlex.split(old)], monkeypatch, capsys)
+            want, err_new = _resolved([*base, *shlex.split(new)], monkeypatch, capsys)
+            assert got == want, (name, old, new)
+            assert err_new == [] and len(err) == 1, (name, old, err)
+            assert err[0].startswith(f"madrep: warning: {old.split()[0]}") and f" is deprecated, use {new.split()[0]}" in err[0], err
+            covered[name] |= {t for t in shlex.split(old) if t.startswith("-") and not t[1:2].isdigit()}
+    for name, cmd in commands.items():  # every hidden option is a deprecated spelling listed in the table
+        assert _options(cmd, hidden=True) <= covered[name] | {"--no-" + o[2:] for o in covered[name]}, name
+        assert {o for o in _options(cmd, hidden=True)} >= {o for o in covered[name] if o not in _options(cmd, hidden=False)}, name
+
+
+def test_old_run_directories_load_and_embed_identically(tmp_path):
+    """Runs recorded with an int ``hidden`` and ``layers`` (before --hidden took widths) load into the same networks."""
+    import json
+
+    import numpy as np
+    import torch
+
+    import madrep
+    import madrep.envs as envs
+    from madrep.collect.grid_walks import grid_random_walks
+    from madrep.train import EmbeddingConfig, train_embedding
+    from madrep.train.dynamics import train_dynamics
+    from madrep.train.compression import train_compression
+    from madrep.train.configs import CompressionConfig, DynamicsConfig
+
+    torch.set_num_threads(1)
+    ds = grid_random_walks(envs.make("NineRooms0-v0", random_start=True, goal=None, max_steps=30).unwrapped, 20, seed=1)
+    train_embedding(ds, tmp_path / "emb", EmbeddingConfig(steps=5, eval_every=5, dim=8, hidden=(16, 16, 16)), progress=False)
+    train_dynamics(ds, tmp_path / "dyn", DynamicsConfig(embedding=str(tmp_path / "emb"), steps=5, hidden=(8, 8), log_every=5), progress=False)
+    train_compression(ds, tmp_path / "comp", CompressionConfig(n_regions=3, steps=5, hidden=(16, 16), restarts=1), progress=False)
+    obs, act = ds.observations[:50], torch.as_tensor(ds.actions[:50])
+
+    def outputs():
+        emb, dyn, comp = (madrep.load_embedding(tmp_path / "emb"), madrep.load_dynamics(tmp_path / "dyn"),
+                          madrep.load_compression(tmp_path / "comp"))
+        z = emb.embed(obs)
+        return np.asarray(z), dyn.predict(torch.as_tensor(np.asarray(z)), act).numpy(), comp.probs(obs)
+
+    new = outputs()
+    for run, width, depth in (("emb", 16, 3), ("dyn", 8, 2), ("comp", 16, 2)):  # rewrite as an old run recorded it
+        path = tmp_path / run / "config.json"
+        cfg = json.loads(path.read_text())
+        assert cfg["arch"]["hidden"] == [width] * depth and "layers" not in cfg["arch"]
+        cfg["arch"].update(hidden=width, layers=depth)
+        cfg["config"].update(hidden=width, layers=depth)
+        path.write_text(json.dumps(cfg))
+    for a, b in zip(new, outputs()):
+        assert a.shape[0] == 50 and np.array_equal(a, b)

@@ -29,6 +29,12 @@ def json_object(text: Optional[str], option: str) -> dict:
 
 
 # --------------------------------------------------------------------------- deprecated spellings
+def _invoke(fn: Callable, **kwargs: Any) -> Any:
+    """Call a command's own function with its resolved options (the one place tests/test_vocabulary.py
+    watches to compare a deprecated spelling's values with the new spelling's)."""
+    return fn(**kwargs)
+
+
 def warn_deprecated(old: str, new: str) -> None:
     """The one stderr line of a deprecated spelling: ``madrep: warning: --batch is deprecated, use --batch-size``."""
     import sys
@@ -78,8 +84,9 @@ def deprecated_flags(**old: tuple[str, ...]) -> Callable[[Callable], Callable]:
         def command(**kwargs: Any) -> Any:
             for name, flags in old.items():
                 _take_aliases(kwargs, name, flags, new_flags[name])
-            return fn(**kwargs)
+            return _invoke(fn, **kwargs)
 
+        command._madrep_wrapper = True  # type: ignore[attr-defined]
         params = [p.replace(kind=inspect.Parameter.KEYWORD_ONLY) for p in sig.parameters.values()] + extra
         command.__signature__ = inspect.Signature(params)  # type: ignore[attr-defined]
         command.__annotations__ = {p.name: p.annotation for p in params}
@@ -207,8 +214,9 @@ def config_options(cls: type, *, skip: tuple[str, ...] = (), defaults: dict[str,
                 kwargs[name] = _widths_with_depth(kwargs[name], kwargs.pop(f"{name}__depth"), default, flag, old_depth)
             values = {k: converters[k](kwargs.pop(k), spelled.get(k)) if k in worded else converters[k](kwargs.pop(k))
                       for k in list(kwargs) if k in names}
-            return fn(**kwargs, **{param: cls(**values)})
+            return _invoke(fn, **kwargs, **{param: cls(**values)})
 
+        command._madrep_wrapper = True  # type: ignore[attr-defined]
         params = [p.replace(kind=inspect.Parameter.KEYWORD_ONLY) for p in own] + extra
         command.__signature__ = inspect.Signature(params)  # type: ignore[attr-defined]
         command.__annotations__ = {p.name: p.annotation for p in params}

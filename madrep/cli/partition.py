@@ -96,13 +96,14 @@ def eval_bottleneck_cmd(
 
 
 @eval_app.command("compression-curve")
+@deprecated_flags(max_steps=("--episode-steps",))
 @config_options(CompressionConfig, skip=("encoder", "weight_decay", "hidden", "bins", "batchnorm"))
 def eval_compression_curve_cmd(
     env: str = typer.Option("madrep/NineRooms0-v0", "--env", help="Grid world with known rooms."),
     sizes: str = typer.Option(",".join(map(str, curve.SIZES)), "--sizes", help="Replay-memory sizes in trajectories, comma separated."),
     seeds: int = typer.Option(curve.SEEDS, "--seeds", min=1, help="Seeds per size; run s trains with seed + s on walks seeded 1000 * s + size."),
     out: str = typer.Option(..., "--out", help="Directory for curve.json, curve.png and the runs/ trained on the way."),
-    episode_steps: int = typer.Option(curve.EPISODE_STEPS, "--episode-steps", min=1, help="Length of every random trajectory (§6.2.1)."),
+    max_steps: int = typer.Option(curve.EPISODE_STEPS, "--max-steps", min=1, help="Length of every random trajectory (§6.2.1): the episode length limit of the reward-free walks."),
     env_kwargs: EnvKwargs = None,
     quiet: Quiet = False,
     config: CompressionConfig = None,
@@ -117,7 +118,7 @@ def eval_compression_curve_cmd(
         raise BadInput(f"--sizes: expected comma-separated integers, got {sizes!r}") from None
     check_config(config)
     result = compression_curve(env, ns, seeds, out, config, env_kwargs=json_object(env_kwargs, "--env-kwargs"),
-                               episode_steps=episode_steps, progress=progress_bar(quiet))
+                               episode_steps=max_steps, progress=progress_bar(quiet))
     typer.echo(format_curve(result))
 
 
