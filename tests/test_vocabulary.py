@@ -66,7 +66,7 @@ def test_words_and_defaults(capsys):
     assert (cfg.batch_size, cfg.lr, cfg.input_bins, cfg.hidden, cfg.per) == (32, 0.0, -1, (8, 8), True) and err == []
     cfg, err = _call(["run", "--lr", "0.5", "--input-bins", "4", "--hidden", "5,", "--batch-size", "3"], capsys)
     assert (cfg.lr, cfg.input_bins, cfg.hidden, cfg.batch_size) == (0.5, 4, (5,), 3) and err == []
-    with pytest.raises(BadInput, match="--input-bins: expected auto | none or a int, got 'many'"):
+    with pytest.raises(BadInput, match="--input-bins: expected auto | none or an int, got 'many'"):
         _call(["run", "--input-bins", "many"], capsys)
     with pytest.raises(BadInput, match="--layers: repeats one width"):
         _call(["run", "--hidden", "4,5", "--layers", "2"], capsys)

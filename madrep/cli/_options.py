@@ -129,7 +129,8 @@ def _word_type(f: dataclasses.Field, tp: Any, flag: str) -> tuple[Any, Callable[
             try:
                 value = base(text)
             except (TypeError, ValueError):
-                raise BadInput(f"{flag}: expected {' | '.join(words)} or a {base.__name__}, got {text!r}") from None
+                article = "an" if base.__name__[0] in "aeiou" else "a"
+                raise BadInput(f"{flag}: expected {' | '.join(words)} or {article} {base.__name__}, got {text!r}") from None
             word = next((w for w, v in words.items() if type(v) is type(value) and v == value), None)
             if word is not None:
                 warn_deprecated(f"{spelled or flag} {text if text != '' else repr(text)}", f"{flag} {word}")

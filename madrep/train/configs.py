@@ -103,10 +103,10 @@ class EmbeddingConfig:
     min_time_sources: int = option(1024, "min-time: source observations searched forward from, and as many goals searched backward from. Each uint16 target table keeps at most 16M entries: on large datasets the targets go to a random subset of 16M / sources observations.", minimum=1)
     min_time_spread: float = option(0.0, "min-time: fraction (0-1) of the sources and goals drawn by farthest-point sampling over the "
                                     "observations (in steps), the rest at random: covers the state space's sparse corners (MountainCar, 0.5: "
-                                    "with --head iqe-mono --dim 256 --hidden 256 better on both datasets; with --head iqe random starts better, "
+                                    "with --head iqe-mono --dim 256 --hidden 256,256 better on both datasets; with --head iqe random starts better, "
                                     "DDQN data worse; madrep/train/README_API.md).", minimum=0.0, maximum=1.0)
     min_time_power: float = option(0.5, "min-time: loss (d - t)^2 / t^power (0.5: long times weigh more than with the graph objective's 1; "
-                                   "MountainCar DDQN data 0.941 against 0.903 with --head iqe --dim 256 --hidden 256).", minimum=0.0, cli=False)
+                                   "MountainCar DDQN data 0.941 against 0.903 with --head iqe --dim 256 --hidden 256,256).", minimum=0.0, cli=False)
     min_time_support: float = option(3.0, "min-time: the search expands only cells within this many steps of an observation.", minimum=0.0)
     min_time_refine: float = option(4.0, "min-time: cells of the search are the box half-width / this a side.", minimum=1.0, cli=False)
     min_time_max_cells: int = option(400_000, "min-time: most cells of the search grid (cells grow until there are no more).", minimum=1, cli=False)
