@@ -151,6 +151,9 @@ def check_config(config: Any) -> None:
 
 
 def from_dict(cls: type, values: dict[str, Any]) -> Any:
-    """Build ``cls`` from a dict (e.g. a run's recorded config), ignoring unknown keys."""
+    """Build ``cls`` from a dict (e.g. a run's recorded config), ignoring unknown keys. A config recorded
+    with one ``hidden`` width and ``layers`` (before ``hidden`` held widths) gets ``hidden = (width,) * layers``."""
     names = {f.name for f in dataclasses.fields(cls)}
+    if isinstance(values.get("hidden"), int) and isinstance(values.get("layers"), int) and "layers" not in names:
+        values = {**values, "hidden": (values["hidden"],) * values["layers"]}
     return cls(**{k: v for k, v in values.items() if k in names})

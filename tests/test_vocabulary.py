@@ -238,3 +238,17 @@ def test_old_run_directories_load_and_embed_identically(tmp_path):
         path.write_text(json.dumps(cfg))
     for a, b in zip(new, outputs()):
         assert a.shape[0] == 50 and np.array_equal(a, b)
+
+
+def test_an_old_recorded_config_reads_as_widths():
+    import warnings
+
+    from madrep.config import from_dict
+    from madrep.train.configs import CompressionConfig, DynamicsConfig, EmbeddingConfig
+
+    assert from_dict(EmbeddingConfig, {"hidden": 32, "layers": 3, "batch": 64}).hidden == (32, 32, 32)
+    assert from_dict(DynamicsConfig, {"hidden": [8, 4]}).hidden == (8, 4)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        assert CompressionConfig(hidden=16).hidden == (16, 16)  # the Python API's old form, for a release
+    assert [str(w.message) for w in caught] == ["hidden=16 is deprecated, use hidden=(16, 16)"]
