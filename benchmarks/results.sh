@@ -27,7 +27,7 @@ for g in $GROUPS_; do
     $M eval mad "$W/oneway-emb" --env madrep/ContinuousOneWayMaze-v0 --dataset "$W/oneway.hdf5" --reference graph --report "$R/continuous/oneway.json" ;;
   goal)  # thesis Fig. 8.3, the 40x40 multi-goal GridWorld: Plan-Dist against GCSL and GCSL-TVP
     $M collect --env madrep/GridWorld40-v0 --policy random --episodes 100 --format hdf5 --out "$W/grid40.hdf5" --overwrite $q
-    $M train-embedding "$W/grid40.hdf5" --objective thesis-ch8 --out "$W/grid40-emb" --overwrite $q
+    $M train-embedding "$W/grid40.hdf5" --out "$W/grid40-emb" --overwrite $q
     $M train-dynamics "$W/grid40.hdf5" --embedding "$W/grid40-emb" --out "$W/grid40-dyn" --overwrite $q
     $M train-gcsl "$W/grid40.hdf5" --out "$W/grid40-gcsl" --overwrite $q
     $M train-gcsl "$W/grid40.hdf5" --tvp --out "$W/grid40-gcsl-tvp" --overwrite $q
