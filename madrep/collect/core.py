@@ -16,18 +16,13 @@ from typing import Any, Callable, Optional
 import gymnasium as gym
 import numpy as np
 
+from madrep.collect.results import CollectResult, destination
 from madrep.config import check_config, option
 from madrep.envs import is_madrep_env, make_env
 from madrep.errors import BadInput
 from madrep.tables import format_table
 
 POLICIES = ("random", "ddqn", "ddpg", "navigate", "random-start", "ogbench")
-
-
-@dataclass
-class CollectResult:
-    path: Path
-    summary: dict[str, Any]
 
 
 # --------------------------------------------------------------------------- environments
@@ -64,15 +59,6 @@ def _check_inputs(env: gym.Env, env_id: str, policy: str, episodes: int, format:
         raise BadInput(f"--policy ddpg needs a bounded continuous (Box) action space; {env_id} has {act} (use --policy ddqn)")
     if policy != "random" and not (isinstance(obs, gym.spaces.Box) and len(obs.shape) == 1):
         raise BadInput(f"--policy {policy} needs flat vector observations; {env_id} has {obs}")
-
-
-def _destination(out: str | Path, format: str) -> Path:
-    """Where ``write_dataset`` will put ``out`` (a Minari id resolves under the Minari root)."""
-    from madrep.data.readers import looks_like_id, minari_root
-
-    if format == "minari" and looks_like_id(out) and not Path(out).exists():
-        return minari_root() / str(out)
-    return Path(out).expanduser()
 
 
 # --------------------------------------------------------------------------- collect
@@ -128,7 +114,7 @@ def collect(
     if is_ogbench_maze(env_id) != (policy == "ogbench"):
         raise BadInput(f"--policy ogbench is for OGBench point mazes (pointmaze-MAZE-TYPE-v0) and they take only it; got --env {env_id} --policy {policy}")
     if policy in ("navigate", "random-start", "ogbench") or env_id.startswith("PointMaze_") or "maze_map" in env_kwargs:
-        from madrep.collect.pointmaze import collect_special  # continuous-state generators (point mazes, MountainCar)
+        from madrep.collect.special import collect_special  # continuous-state generators (point mazes, MountainCar)
 
         return collect_special(env_id, policy, episodes, out, seed=seed, format=format, env_kwargs=env_kwargs,
                                max_steps=max_steps, overwrite=overwrite, n_envs=n_envs)
@@ -143,7 +129,7 @@ def collect(
     cfg = agent_config(policy, agent_options, env_id) if policy != "random" else None
     from madrep.data.writers import check_replace
 
-    dest = _destination(out, format)
+    dest = destination(out, format)
     check_replace(dest, overwrite)
 
     from tqdm import tqdm  # not tqdm.auto: it warns in a notebook kernel without ipywidgets
@@ -167,7 +153,7 @@ def collect(
         grid = _grid_world(env)
         # batched walks share one goal; per-episode goals (GridWorld40) step the env itself
         if policy == "random" and grid is not None and not getattr(grid, "sample_goal", False):
-            from madrep.collect.grid_walks import grid_random_walks
+            from madrep.envs.grid_walks import grid_random_walks
 
             ds = grid_random_walks(grid, episodes, seed, max_steps)
             bar.update(episodes)

@@ -24,11 +24,11 @@ from typing import Any
 
 import numpy as np
 
+from madrep.collect.results import CollectResult, destination, fixed_length_dataset
 from madrep.envs.ogbench_maze import (GOAL_TOL, MAZE_UNIT, add_noise, make_ogbench_env, next_cell_table, ogbench_cell_maze,
                                       parse_id, vertex_cells)
 from madrep.errors import BadInput
 
-from .pointmaze import fixed_length_dataset
 
 POINT_RADIUS = 0.7  # the point's sphere (ogbench/locomaze/assets/point.xml)
 # OGBench's sizes: (episodes, rows per episode) by (maze, dataset type)
@@ -154,12 +154,11 @@ def collect_ogbench_dataset(env_id: str, episodes: int | None, out: Any, *, seed
     import time
     from pathlib import Path
 
-    from madrep.collect.core import CollectResult, _destination
     from madrep.data import write_dataset
     from madrep.data.writers import check_replace
 
     maze, kind, _ = parse_id(env_id)
-    check_replace(_destination(out, format), overwrite)
+    check_replace(destination(out, format), overwrite)
     t0 = time.perf_counter()
     ds = collect_ogbench(env_id, episodes, max_steps, seed=seed, noise=noise, n_envs=max(n_envs, 100))
     seconds = time.perf_counter() - t0

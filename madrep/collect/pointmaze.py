@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from madrep.data.dataset import Dataset
+from madrep.collect.results import fixed_length_dataset
 from madrep.envs.pointmaze import as_maze_map, bfs_next_cell, cell_maze
 from madrep.errors import BadInput
 from madrep.tempfiles import private_tempdir
@@ -81,60 +81,3 @@ def collect_point_maze(maze: Any, policy: str, episodes: int, steps: int, *, see
         env.close()
     return fixed_length_dataset(obs_all, act_all, {"policy": f"pointmaze-{policy}", "maze_map": as_maze_map(maze), "noise": noise,
                                                    "seed": seed, **(metadata or {})})
-
-
-def fixed_length_dataset(obs_all: np.ndarray, act_all: np.ndarray, metadata: dict) -> Dataset:
-    """A Dataset of E episodes of T steps from (E, T + 1, d) observations and (E, T, k) actions: no
-    reward, no termination, each episode truncated at its last step."""
-    episodes, steps = act_all.shape[:2]
-    n = episodes * steps
-    return Dataset(
-        observations=obs_all.reshape(n + episodes, -1), actions=act_all.reshape(n, -1), rewards=np.zeros(n, np.float32),
-        terminations=np.zeros(n, bool), truncations=np.tile(np.arange(steps) == steps - 1, episodes),
-        step_offsets=np.arange(episodes + 1, dtype=np.int64) * steps, metadata=metadata,
-    )
-
-
-def collect_special(env_id: str, policy: str, episodes: int, out: Any, *, seed: int, format: str,
-                    env_kwargs: dict | None, max_steps: int | None, overwrite: bool, n_envs: int):
-    """``madrep collect`` for the continuous-state generators: ``--policy navigate | random`` on a point maze
-    (``PointMaze_*`` ids or ``--env-kwargs '{"maze_map": ...}'``; ``--max-steps`` = episode length, default
-    200) and ``--policy random-start`` on MountainCar-v0 (uniform starts, random actions, 200 steps)."""
-    import time
-    from pathlib import Path
-
-    from madrep.collect.core import CollectResult, _destination
-    from madrep.data import write_dataset
-
-    kw = dict(env_kwargs or {})
-    if policy == "ogbench":
-        from madrep.collect.ogbench import collect_ogbench_dataset
-
-        return collect_ogbench_dataset(env_id, episodes, out, seed=seed, format=format, max_steps=max_steps, overwrite=overwrite,
-                                       n_envs=n_envs, noise=float(kw.get("noise", 0.5)))
-    if episodes <= 0:
-        raise BadInput(f"--episodes: must be >= 1, got {episodes}")
-    dest = _destination(out, format)
-    if dest.exists() and not overwrite:
-        raise BadInput(f"{dest}: already exists (pass --overwrite to replace it)")
-    t0 = time.perf_counter()
-    steps = int(max_steps or 200)
-    if policy == "random-start":
-        if not env_id.startswith("MountainCar"):
-            raise BadInput(f"--policy random-start: only for MountainCar-v0, not {env_id!r}")
-        from madrep.collect.mountaincar import mountaincar_random_starts
-
-        ds = mountaincar_random_starts(episodes, steps, seed=seed)
-    else:
-        maze = kw.get("maze_map") or kw.get("maze") or env_id
-        ds = collect_point_maze(maze, policy, episodes, steps, seed=seed, noise=float(kw.get("noise", 0.5)), n_envs=n_envs)
-    seconds = time.perf_counter() - t0
-    meta = {k: v for k, v in ds.metadata.items() if k != "policy"}
-    meta.update({"seed": seed, "episodes": episodes, "max_steps": steps, "collect_seconds": round(seconds, 3)})
-    path = write_dataset(ds, out, format=format, env_id=env_id, env_kwargs=kw, policy=policy, metadata=meta, overwrite=overwrite)
-    returns = ds.episode_returns()
-    summary = {"path": str(path), "env_id": env_id, "policy": policy, "episodes": int(ds.n_episodes), "steps": int(ds.n_steps),
-               "mean_return": float(returns.mean()), "max_return": float(returns.max()), "min_return": float(returns.min()),
-               "seconds": seconds, "env_steps": int(ds.n_steps), "steps_per_s": ds.n_steps / max(seconds, 1e-9),
-               "fingerprint": ds.fingerprint()}
-    return CollectResult(path=Path(path), summary=summary)

@@ -9,7 +9,8 @@ from __future__ import annotations
 import numpy as np
 
 from madrep.data.dataset import Dataset
-from madrep.envs.grid import GridWorld
+
+from .grid import GridWorld
 
 
 def grid_random_walks(env: GridWorld, n_episodes: int, seed: int, max_steps: int | None = None) -> Dataset:

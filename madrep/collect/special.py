@@ -1,0 +1,52 @@
+"""The dispatcher of ``madrep collect``'s special collectors, the continuous-state generators that are not a
+policy stepped through a gymnasium env: ``--policy navigate | random`` on a point maze
+(:mod:`madrep.collect.pointmaze`), ``--policy random-start`` on MountainCar-v0 (:mod:`madrep.collect.mountaincar`)
+and ``--policy ogbench`` (:mod:`madrep.collect.ogbench`)."""
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any
+
+from madrep.collect.mountaincar import mountaincar_random_starts
+from madrep.collect.ogbench import collect_ogbench_dataset
+from madrep.collect.pointmaze import collect_point_maze
+from madrep.collect.results import CollectResult, destination
+from madrep.data import write_dataset
+from madrep.errors import BadInput
+
+
+def collect_special(env_id: str, policy: str, episodes: int, out: Any, *, seed: int, format: str,
+                    env_kwargs: dict | None, max_steps: int | None, overwrite: bool, n_envs: int):
+    """``madrep collect`` for the continuous-state generators: ``--policy navigate | random`` on a point maze
+    (``PointMaze_*`` ids or ``--env-kwargs '{"maze_map": ...}'``; ``--max-steps`` = episode length, default
+    200), ``--policy random-start`` on MountainCar-v0 (uniform starts, random actions, 200 steps) and
+    ``--policy ogbench`` on ``pointmaze-*`` ids (OGBench's own procedure)."""
+    kw = dict(env_kwargs or {})
+    if policy == "ogbench":
+        return collect_ogbench_dataset(env_id, episodes, out, seed=seed, format=format, max_steps=max_steps, overwrite=overwrite,
+                                       n_envs=n_envs, noise=float(kw.get("noise", 0.5)))
+    if episodes <= 0:
+        raise BadInput(f"--episodes: must be >= 1, got {episodes}")
+    dest = destination(out, format)
+    if dest.exists() and not overwrite:
+        raise BadInput(f"{dest}: already exists (pass --overwrite to replace it)")
+    t0 = time.perf_counter()
+    steps = int(max_steps or 200)
+    if policy == "random-start":
+        if not env_id.startswith("MountainCar"):
+            raise BadInput(f"--policy random-start: only for MountainCar-v0, not {env_id!r}")
+        ds = mountaincar_random_starts(episodes, steps, seed=seed)
+    else:
+        maze = kw.get("maze_map") or kw.get("maze") or env_id
+        ds = collect_point_maze(maze, policy, episodes, steps, seed=seed, noise=float(kw.get("noise", 0.5)), n_envs=n_envs)
+    seconds = time.perf_counter() - t0
+    meta = {k: v for k, v in ds.metadata.items() if k != "policy"}
+    meta.update({"seed": seed, "episodes": episodes, "max_steps": steps, "collect_seconds": round(seconds, 3)})
+    path = write_dataset(ds, out, format=format, env_id=env_id, env_kwargs=kw, policy=policy, metadata=meta, overwrite=overwrite)
+    returns = ds.episode_returns()
+    summary = {"path": str(path), "env_id": env_id, "policy": policy, "episodes": int(ds.n_episodes), "steps": int(ds.n_steps),
+               "mean_return": float(returns.mean()), "max_return": float(returns.max()), "min_return": float(returns.min()),
+               "seconds": seconds, "env_steps": int(ds.n_steps), "steps_per_s": ds.n_steps / max(seconds, 1e-9),
+               "fingerprint": ds.fingerprint()}
+    return CollectResult(path=Path(path), summary=summary)
