@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from madrep.collect.grid_walks import grid_random_walks
+from madrep.envs.grid_walks import grid_random_walks
 from madrep.envs import make
 from madrep.envs.mad import grid_state_graph
 from madrep.tables import format_table

@@ -28,7 +28,7 @@ def main() -> None:
     args = p.parse_args()
     torch.set_num_threads(1)
     import madrep.envs as envs
-    from madrep.collect.grid_walks import grid_random_walks
+    from madrep.envs.grid_walks import grid_random_walks
     from madrep.tables import format_table
     from madrep.train import EmbeddingConfig, train_embedding
 

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from madrep.collect.grid_walks import grid_random_walks
+from madrep.envs.grid_walks import grid_random_walks
 from madrep.data import write_dataset
 from madrep.envs import worlds
 from madrep.envs.grid import GridSpec, GridWorld

@@ -37,7 +37,7 @@ def two_rooms_env(**kw):
 def four_rooms_dataset() -> Path:
     """200 random walks on the four-room task (random starts, no goal) as an HDF5 file."""
     import madrep.envs as E
-    from madrep.collect.grid_walks import grid_random_walks
+    from madrep.envs.grid_walks import grid_random_walks
     from madrep.data import write_dataset
 
     env = E.make("FourRooms-v0", **FOUR_KW).unwrapped

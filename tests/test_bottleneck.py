@@ -82,7 +82,7 @@ def test_eval_bottleneck_cli_learned_vs_exact(capsys):
 
 
 def test_eval_bottleneck_bad_input(capsys):
-    from madrep.collect.grid_walks import grid_random_walks
+    from madrep.envs.grid_walks import grid_random_walks
     from madrep.data import write_dataset
     import madrep.envs as E
 

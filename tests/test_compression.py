@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import torch
 
-from madrep.collect.grid_walks import grid_random_walks
+from madrep.envs.grid_walks import grid_random_walks
 from madrep.data import write_dataset
 from madrep.algorithms.partition import CompressionPartition
 from madrep.envs.regions import reference_regions

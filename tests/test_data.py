@@ -141,7 +141,7 @@ def test_madrep_env_spec_is_recorded(minari_root):
     import minari
 
     envs = pytest.importorskip("madrep.envs")
-    from madrep.collect.grid_walks import grid_random_walks
+    from madrep.envs.grid_walks import grid_random_walks
 
     env = envs.make("NineRooms0-v0")
     ds = grid_random_walks(env.unwrapped, 4, seed=0, max_steps=30)

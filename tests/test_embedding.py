@@ -7,7 +7,7 @@ import pytest
 
 import madrep
 from madrep.cli import main
-from madrep.collect.grid_walks import grid_random_walks
+from madrep.envs.grid_walks import grid_random_walks
 from madrep.data import write_dataset
 from madrep.data.dataset import Dataset
 from madrep.envs import worlds

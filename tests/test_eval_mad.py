@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from madrep.cli import main
-from madrep.collect.grid_walks import grid_random_walks
+from madrep.envs.grid_walks import grid_random_walks
 from madrep.envs import make
 from madrep.errors import RunDirError
 from madrep.eval.mad import MadEvalConfig, evaluate_mad

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import madrep.envs as E
-from madrep.collect.grid_walks import grid_random_walks
+from madrep.envs.grid_walks import grid_random_walks
 from madrep.envs.grid import GridSpec, GridWorld
 from madrep.envs.mad import grid_state_graph
 from madrep.errors import BadInput

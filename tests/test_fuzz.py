@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from madrep.cli import main
-from madrep.collect.grid_walks import grid_random_walks
+from madrep.envs.grid_walks import grid_random_walks
 from madrep.data import write_dataset
 
 ENV = "madrep/FourRooms-v0"

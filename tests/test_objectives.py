@@ -63,7 +63,7 @@ def test_registry_names_aliases_and_defaults():
 
 def test_a_new_objective_is_one_class(tmp_path):
     """Registering a class is all it takes for train_embedding to use it."""
-    from madrep.collect.grid_walks import grid_random_walks
+    from madrep.envs.grid_walks import grid_random_walks
     from madrep.data.samplers import PairSampler
     from madrep.envs import worlds
     from madrep.envs.grid import GridSpec, GridWorld

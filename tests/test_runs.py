@@ -4,7 +4,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from madrep.collect.grid_walks import grid_random_walks
+from madrep.envs.grid_walks import grid_random_walks
 from madrep.envs.grid import GridSpec, GridWorld
 from madrep.errors import RunDirError
 from madrep.runs import WEIGHTS, RunDir

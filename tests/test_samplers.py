@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from madrep.collect.grid_walks import grid_random_walks
+from madrep.envs.grid_walks import grid_random_walks
 from madrep.data.dataset import Dataset
 from madrep.data.samplers import (
     GraphPairSampler,

@@ -15,7 +15,7 @@ from safetensors.torch import load_file
 
 import madrep.envs as E
 from madrep.cli import main
-from madrep.collect.grid_walks import grid_random_walks
+from madrep.envs.grid_walks import grid_random_walks
 from madrep.data import load_dataset, write_dataset
 
 ROOT = Path(__file__).resolve().parents[1]

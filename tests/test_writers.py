@@ -86,7 +86,7 @@ def test_umask_is_honoured(tmp_path):
 
 
 def test_report_never_overwrites_a_run_and_overwrite_never_deletes_foreign_folders(tmp_path, capsys):
-    from madrep.collect.grid_walks import grid_random_walks
+    from madrep.envs.grid_walks import grid_random_walks
     from madrep.data import write_dataset
     import madrep.envs as E
     from madrep.train import EmbeddingConfig, train_embedding
@@ -116,7 +116,7 @@ def test_report_never_overwrites_a_run_and_overwrite_never_deletes_foreign_folde
 
 @pytest.fixture(scope="module")
 def small(tmp_path_factory):
-    from madrep.collect.grid_walks import grid_random_walks
+    from madrep.envs.grid_walks import grid_random_walks
     from madrep.data import write_dataset
     import madrep.envs as E
     from madrep.train import EmbeddingConfig, train_embedding

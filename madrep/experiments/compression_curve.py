@@ -42,7 +42,7 @@ def compression_curve(
     """Train one compression function per (size, seed); write ``curve.json``, ``curve.png`` and the runs under ``out``."""
     from tqdm import tqdm
 
-    from madrep.collect.grid_walks import grid_random_walks
+    from madrep.envs.grid_walks import grid_random_walks
 
     cfg = config or CompressionConfig()
     sizes = [int(n) for n in sizes]
