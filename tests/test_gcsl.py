@@ -8,7 +8,7 @@ import pytest
 from _goal_helpers import build, random_actor, small_grid
 from madrep.cli import main
 from madrep.data import load_dataset
-from madrep.eval.episodes import goal_metrics, run_goal_episodes
+from madrep.eval.rollouts import goal_metrics, run_goal_episodes
 from madrep.load import load_gcsl
 from madrep.train.gcsl import GCSLConfig, HindsightSampler, train_gcsl
 from test_dynamics import _point_dataset

@@ -12,7 +12,7 @@ from _goal_helpers import build, random_actor, small_grid
 from madrep.cli import main
 from madrep.algorithms.plan_dist import PlanDistConfig, discretise_actions, load_planner
 from madrep.data.actions import ActionSpec
-from madrep.eval.episodes import goal_metrics, run_goal_episodes
+from madrep.eval.rollouts import goal_metrics, run_goal_episodes
 
 
 @pytest.fixture(scope="session")

@@ -1,23 +1,23 @@
-"""Goal-reaching episodes: the runner, the metrics and one evaluator for any policy.
+"""Goal-reaching evaluation of any policy: its options, one evaluator and the metrics table.
 
 ``evaluate_policy(act, ...)`` is what ``eval plan-dist`` and ``eval gcsl`` share: run ``episodes``
-goal episodes with ``act`` (batched over envs in lockstep), then report success rate, final true
-distance to the goal (cell L1 on grids, Euclidean otherwise), path length and return.
+goal episodes with ``act`` (batched over envs in lockstep, :mod:`madrep.eval.rollouts`), then report
+success rate, final true distance to the goal (cell L1 on grids, Euclidean otherwise), path length and
+return; OGBench ``pointmaze-*`` ids run their five evaluation tasks (:mod:`madrep.eval.ogbench_tasks`).
 """
 from __future__ import annotations
 
 import os
 from dataclasses import dataclass
-from pathlib import Path
-from typing import Any, Callable, Optional
+from typing import Any, Optional
 
-import gymnasium as gym
 import numpy as np
 
 from madrep.config import check_config, device_option, option
 from madrep.data.actions import ActionSpec
-from madrep.envs.goal_env import is_grid, make_goal_env, max_episode_steps, reached, true_distance
-from madrep.errors import BadInput
+from madrep.envs.goal_env import make_goal_env
+from madrep.eval.ogbench_tasks import evaluate_tasks
+from madrep.eval.rollouts import Actor, goal_metrics, per_episode, run_goal_episodes, save_episodes
 from madrep.runs import check_obs_shape, seed_everything, set_threads
 from madrep.tables import format_table
 
@@ -33,92 +33,6 @@ class GoalEvalConfig:
     seed: int = option(0, "Seed: same seed, same result on CPU.")
     threads: int = option(1, "torch CPU threads (1: fastest for small MLPs).", minimum=1)
     device: str = device_option()
-
-
-@dataclass
-class Episode:
-    observations: np.ndarray
-    actions: np.ndarray
-    rewards: np.ndarray
-    goal: np.ndarray
-    success: bool
-    final_distance: float
-    path_length: int
-
-    @property
-    def ret(self) -> float:
-        return float(self.rewards.sum())
-
-
-# act(obs (B, ...), goal (B, ...), remaining steps (B,)) -> actions (B, ...)
-Actor = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
-
-
-def run_goal_episodes(env_fn: Callable[[], gym.Env], act: Actor, episodes: int, seed: int, *, parallel: int = 16,
-                      progress: bool = False, desc: str = "episodes") -> list[Episode]:
-    """Run ``episodes`` goal-reaching episodes, ``parallel`` envs in lockstep so ``act`` sees batches.
-
-    Episode i is reset with seed ``seed + i`` (its start and goal depend only on that), the goal is
-    ``info["goal"]`` (an observation-shaped goal).
-    """
-    from tqdm import tqdm
-
-    out: list[Episode] = []
-    bar = tqdm(total=episodes, desc=desc, disable=not progress, leave=False)
-    for first in range(0, episodes, parallel):
-        ids = list(range(first, min(first + parallel, episodes)))
-        envs = [env_fn() for _ in ids]
-        limit = max_episode_steps(envs[0])
-        obs, goals, traj, acts, rews, done, last = [], [], [], [], [], [], []
-        for env, i in zip(envs, ids):
-            o, info = env.reset(seed=seed + i)
-            if "goal" not in info:
-                raise BadInput(f"env {env.spec.id if env.spec else type(env).__name__}: no info['goal'] at reset (not a goal-reaching env)")
-            obs.append(o); goals.append(np.asarray(info["goal"])); traj.append([o]); acts.append([]); rews.append([])
-            done.append(False); last.append((False, info))
-        t = 0
-        while not all(done):
-            alive = [j for j, d in enumerate(done) if not d]
-            a = act(np.stack([obs[j] for j in alive]), np.stack([goals[j] for j in alive]), np.full(len(alive), limit - t))
-            for j, aj in zip(alive, a):
-                env_action = int(aj) if isinstance(envs[j].action_space, gym.spaces.Discrete) else np.asarray(aj, np.float32)
-                o, r, term, trunc, info = envs[j].step(env_action)
-                obs[j] = o
-                traj[j].append(o); acts[j].append(aj); rews[j].append(r)
-                last[j] = (term, info)
-                if term or trunc:
-                    done[j] = True
-            t += 1
-        for j, env in enumerate(envs):
-            term, info = last[j]
-            dist = true_distance(env, obs[j], info, goals[j])
-            out.append(Episode(np.stack(traj[j]), np.asarray(acts[j]), np.asarray(rews[j], np.float64), goals[j],
-                               reached(env, bool(term), info, dist), dist, len(acts[j])))
-            env.close()
-        bar.update(len(ids))
-    bar.close()
-    return out
-
-
-def goal_metrics(episodes: list[Episode]) -> dict[str, float]:
-    """Aggregated goal-reaching metrics (flat, snake_case)."""
-    fd = np.array([e.final_distance for e in episodes])
-    pl = np.array([e.path_length for e in episodes], dtype=np.float64)
-    ret = np.array([e.ret for e in episodes])
-    ok = np.array([e.success for e in episodes], dtype=np.float64)
-    return {
-        "n_episodes": len(episodes),
-        "success_rate": float(ok.mean()),
-        "mean_final_distance": float(fd.mean()), "std_final_distance": float(fd.std()),
-        "mean_path_length": float(pl.mean()), "std_path_length": float(pl.std()),
-        "mean_path_length_success": float(pl[ok > 0].mean()) if ok.any() else None,
-        "mean_return": float(ret.mean()), "std_return": float(ret.std()),
-    }
-
-
-def per_episode(episodes: list[Episode]) -> list[dict[str, Any]]:
-    return [{"episode": i, "success": e.success, "final_distance": e.final_distance, "path_length": e.path_length,
-             "return": e.ret, "goal": np.asarray(e.goal).ravel().tolist()} for i, e in enumerate(episodes)]
 
 
 def format_metrics(rows: dict[str, dict[str, float]]) -> str:
@@ -145,53 +59,6 @@ def expand_tasks(rows: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
     return out
 
 
-def save_episodes(episodes: list[Episode], metrics: dict[str, Any], out_dir: str | os.PathLike, title: str,
-                  env: gym.Env | None = None) -> list[Path]:
-    """Write trajectories (``trajectories.npz``, ``episodes.json``) and plots into ``out_dir``."""
-    from madrep.atomic import atomic_path, write_json
-    from madrep.eval.plots import pyplot, save_png
-
-    plt = pyplot()
-
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    lengths = np.array([len(e.observations) for e in episodes])
-    with atomic_path(out / "trajectories.npz") as tmp:
-        with open(tmp, "wb") as f:
-            np.savez_compressed(f, observations=np.concatenate([e.observations for e in episodes]).astype(np.float32),
-                                obs_offsets=np.concatenate([[0], np.cumsum(lengths)]),
-                                actions=np.concatenate([np.asarray(e.actions, np.float32).reshape(len(e.actions), -1) for e in episodes]),
-                                goals=np.stack([np.asarray(e.goal, np.float32).ravel() for e in episodes]),
-                                success=np.array([e.success for e in episodes]),
-                                final_distance=np.array([e.final_distance for e in episodes]))
-    write_json(out / "episodes.json", {"metrics": metrics, "episodes": per_episode(episodes)})
-    paths = [out / "trajectories.npz", out / "episodes.json"]
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
-    obs_dim = episodes[0].observations.reshape(len(episodes[0].observations), -1).shape[1]
-    ax = axes[0]
-    if obs_dim >= 2:
-        for e in episodes[:20]:
-            o = e.observations.reshape(len(e.observations), -1)
-            line, = ax.plot(o[:, 0], o[:, 1], lw=1, alpha=0.8)
-            g = np.asarray(e.goal).ravel()
-            ax.plot(g[0], g[1], marker="*", ms=10, color=line.get_color())
-            ax.plot(o[0, 0], o[0, 1], marker="o", ms=4, color=line.get_color())
-        ax.set_xlabel("obs[0]")
-        ax.set_ylabel("obs[1]")
-        if env is not None and is_grid(env):
-            ax.invert_yaxis()
-        ax.set_title(f"{title}: trajectories (o start, * goal)")
-    ax = axes[1]
-    ax.hist([e.final_distance for e in episodes], bins=20)
-    ax.set_xlabel("final distance to goal")
-    ax.set_ylabel("episodes")
-    ax.set_title(f"success {metrics['success_rate']:.2f}, mean path {metrics['mean_path_length']:.1f}")
-    fig.tight_layout()
-    save_png(fig, out / "trajectories.png")
-    paths.append(out / "trajectories.png")
-    return paths
-
-
 def evaluate_policy(act: Actor, env_id: str, run_dir: str | os.PathLike, obs_shape: tuple[int, ...], action_spec: ActionSpec,
                     config: GoalEvalConfig, *, method: str, env_kwargs: dict[str, Any] | None = None,
                     plots: str | os.PathLike | None = None, report: str | os.PathLike | None = None,
@@ -204,8 +71,6 @@ def evaluate_policy(act: Actor, env_id: str, run_dir: str | os.PathLike, obs_sha
     from madrep.envs.ogbench_maze import is_ogbench_maze
 
     if is_ogbench_maze(env_id):
-        from madrep.eval.ogbench_tasks import evaluate_tasks
-
         return evaluate_tasks(act, env_id, run_dir, obs_shape, action_spec, config, method=method, plots=plots,
                               report=report, progress=progress, extra=extra)
     env_fn = lambda: make_goal_env(env_id, **(env_kwargs or {}))  # noqa: E731

@@ -8,16 +8,15 @@ and an asymmetry score mean|d(a,b) - d(b,a)| / mean d for prediction and truth.
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from madrep.config import check_config, device_option, option
-from madrep.runs import check_obs_shape
-
+from madrep.config import check_config
+from madrep.eval.mad_config import MadEvalConfig
 from madrep.metrics import asymmetry, mad_metrics
+from madrep.runs import check_obs_shape
 
 
 def exact_graph(env_id: str, env_kwargs: dict[str, Any] | None = None) -> Any:
@@ -38,31 +37,10 @@ def holdout_pairs(dataset: Any, n_pairs: int, seed: int) -> tuple[np.ndarray, np
 def random_walk_dataset(env_id: str, env_kwargs: dict[str, Any], n_episodes: int, seed: int) -> Any:
     """A fresh random-walk dataset of the env (held out from training: a different seed stream)."""
     import madrep.envs as envs
-    from madrep.collect.grid_walks import grid_random_walks
+    from madrep.envs.grid_walks import grid_random_walks
 
     env = envs.make(env_id, **env_kwargs).unwrapped
     return grid_random_walks(env, n_episodes, seed=seed)
-
-
-@dataclass
-class MadEvalConfig:
-    """Options of ``evaluate_mad``: the held-out pairs for the upper bound, and the continuous protocols."""
-
-    pairs: int = option(20000, "Held-out trajectory pairs checked against the upper bound d_MAD <= d_TD.", minimum=1)
-    seed: int = option(12345, "Seed of the held-out rollout and of the pair sample.")
-    at: str = option("auto", "Continuous worlds: where to compare. centres: every ordered pair of free-cell centres "
-                     "(Steccanella et al. 2025; point mazes and the one-way world); dataset: a grid of --grid-sources x "
-                     "--grid-goals observations of --dataset (MountainCar's only protocol). auto: centres where the world has cells.",
-                     choices=("auto", "centres", "dataset"))
-    grid_sources: int = option(400, "--at dataset: source observations of the grid (drawn with --seed).", minimum=2)
-    grid_goals: int = option(400, "--at dataset: goal observations of the grid. 400 since this version (was 50: on MountainCar "
-                             "a Pearson over 400 x 50 pairs varied by a standard deviation of 0.01-0.02 between draws).", minimum=2)
-    reference: str = option("none", "Continuous worlds: graph adds reference_* rows, the shortest paths of the stitching "
-                            "graph of --dataset (the training data; the run's stitch options) read directly, no network. "
-                            "Euclidean_* rows (the floor: Euclidean distance in steps of --dataset) are always shown.",
-                            choices=("none", "graph"))
-    device: str = device_option()
-    holdout_episodes: int = option(100, "Episodes of the fresh random-walk rollout when no --dataset is given.", cli=False, minimum=1)
 
 
 def evaluate_mad(
@@ -88,8 +66,7 @@ def evaluate_mad(
     emb = load_embedding(run_dir, cfg.device)
     env_kwargs = dict(env_kwargs or {})
     from madrep.envs.truth import is_continuous_env
-
-    from .mad_continuous import evaluate_continuous
+    from madrep.eval.mad_continuous import evaluate_continuous
 
     if is_continuous_env(env_id, env_kwargs):  # point mazes, MountainCar, continuous one-way world
         out = evaluate_continuous(emb, env_id, env_kwargs, cfg, dataset=dataset)

@@ -30,10 +30,11 @@ from typing import Any
 
 import numpy as np
 
-from madrep.errors import BadInput
-from madrep.metrics import asymmetry, mad_metrics
-
+from madrep.config import check_config
 from madrep.envs.truth import MountainCarTruth, continuous_truth
+from madrep.errors import BadInput
+from madrep.eval.mad_config import MadEvalConfig
+from madrep.metrics import asymmetry, mad_metrics
 
 
 def stitch_reference(dataset: Any, run_config: dict[str, Any], seed: int) -> Any:
@@ -57,10 +58,7 @@ def evaluate_continuous(emb: Any, env_id: str, env_kwargs: dict[str, Any] | None
                         dataset: Any | None = None) -> dict[str, Any]:
     """Learned / Euclidean / reference metrics of ``emb`` against a continuous world's truth (flat dict).
 
-    ``config`` is a :class:`madrep.eval.mad.MadEvalConfig` (its ``at``, ``reference``, ``seed`` and grid sizes)."""
-    from madrep.config import check_config
-    from madrep.eval.mad import MadEvalConfig
-
+    ``config`` is a :class:`madrep.eval.mad_config.MadEvalConfig` (its ``at``, ``reference``, ``seed`` and grid sizes)."""
     cfg = config or MadEvalConfig()
     check_config(cfg)
     at, reference, seed = cfg.at, cfg.reference, cfg.seed

@@ -16,6 +16,7 @@ import numpy as np
 
 from madrep.envs.ogbench_maze import EVAL_EPISODES, make_task_env
 from madrep.errors import BadInput
+from madrep.eval.rollouts import goal_metrics, per_episode, run_goal_episodes, save_episodes
 from madrep.runs import check_obs_shape
 
 
@@ -27,7 +28,6 @@ def evaluate_tasks(act: Any, env_id: str, run_dir: str | os.PathLike, obs_shape:
     The metrics are the mean over tasks (``success_rate`` etc.), ``task{k}_success_rate`` flat, and
     ``per_task``, one dict per task with the goal-episode metrics of that task."""
     from madrep.atomic import write_report
-    from madrep.eval.episodes import goal_metrics, per_episode, run_goal_episodes, save_episodes
 
     tasks = tuple(int(t) for t in config.tasks)
     if not tasks or any(not 1 <= t <= 5 for t in tasks):
