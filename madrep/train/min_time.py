@@ -28,7 +28,7 @@ from madrep.data.neighbours import step_scale
 from madrep.errors import BadInput
 from madrep.losses import loss_graph
 
-from .objectives import Objective, PairModel, register, scale_encoder_output
+from .objective_base import Objective, PairModel, scale_encoder_output
 
 UNREACHED = np.iinfo(np.uint16).max  # target tables are uint16 steps; this marks "never reached"
 MAX_DIM = 4  # the search grid has (cells a side)^d cells
@@ -113,7 +113,6 @@ def live_rows(table: np.ndarray) -> np.ndarray:
     return (np.asarray(table) < UNREACHED).mean(1) >= LIVE_SEARCH
 
 
-@register
 class MinTime(Objective):
     """Regression to minimum-time distances of a learned step model (module docstring).
 

@@ -14,10 +14,10 @@ import torch
 from madrep.data.neighbours import StitchPairSampler, stitch_graph
 
 from madrep.losses import loss_graph
-from .objectives import DataFacts, Objective, PairModel, register, scale_encoder_output
+from .objective_base import DataFacts, Objective, PairModel, scale_encoder_output
 
 if TYPE_CHECKING:
-    from .mad_embedding import EmbeddingConfig
+    from .configs import EmbeddingConfig
 
 # --------------------------------------------------------------------------- continuous states
 STITCH_ASYMMETRY = 0.1  # stitching-graph asymmetry above which the stitch objective's head is max-mean
@@ -46,7 +46,6 @@ def graph_asymmetry(graph: Any, max_sources: int = 256) -> float:
     return float(np.abs(d - d.T)[m].mean() / d[m].mean()) if m.any() and d[m].mean() > 0 else 0.0
 
 
-@register
 class Stitch(Objective):
     """Regression to shortest paths on a directed stitching graph over continuous observations.
 
