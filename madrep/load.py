@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from madrep.centroids import nearest_centroid
 from madrep.data.actions import ActionSpec
 from madrep.device import as_tensor, resolve_device
 from madrep.errors import BadInput, RunDirError
@@ -307,8 +308,6 @@ class RegionFunction:
 def load_partition(run_dir: str | os.PathLike) -> RegionFunction:
     """One loader for every saved partition: a ``train-partition`` (MAD centroids) or a
     ``train-compression`` run, as ``g(obs) -> region``."""
-    from madrep.algorithms.partition import nearest_centroid
-
     run = RunDir.open(run_dir)
     cfg = run.read_config()
     kind = cfg.get("kind")

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 import madrep.envs as E
-from madrep.algorithms.partition import CentroidPartition, ExactMetric, centroid_partition, mad_centroids, nearest_centroid
+from madrep.algorithms.partition import CentroidPartition, ExactMetric, centroid_partition, mad_centroids
+from madrep.centroids import nearest_centroid
 from madrep.envs.regions import doorway_states, reference_regions, world_graph
 from madrep.eval.partition import matched_error, partition_properties
 from tests._partition_helpers import four_rooms_dataset, four_rooms_embedding, one_line_error, tmpdir
@@ -148,7 +149,7 @@ def test_eval_partition_bad_input(capsys):
     one_line_error(capsys, ["eval", "partition", "--embedding", emb, "--dataset", data])
     one_line_error(capsys, ["eval", "partition", "--embedding", emb, "--dataset", data, "--threshold", "-1"])
     # embedding trained on (x, y) observations, dataset with (x, y, has_key)
-    from madrep.collect.grid_walks import grid_random_walks
+    from madrep.envs.grid_walks import grid_random_walks
     from madrep.data import write_dataset
 
     kd = write_dataset(grid_random_walks(E.make("KeyDoor0-v0").unwrapped, 5, seed=0), tmpdir() / "kd.hdf5", format="hdf5")

@@ -11,6 +11,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from madrep.centroids import nearest_centroid
 from madrep.data.samplers import observation_ids
 from madrep.errors import BadInput
 
@@ -102,11 +103,6 @@ def mad_centroids(metric: Metric, observations: np.ndarray, threshold: float, ch
             break
         i = i + 1 + int(far[0])
     return np.asarray(centroids, dtype=np.int64)
-
-
-def nearest_centroid(d_cs: np.ndarray) -> np.ndarray:
-    """g(s, C) of eq. 7.13 from D[c, s] = d_MAD(c, s): the first centroid of minimum distance."""
-    return np.argmin(d_cs, axis=0).astype(np.int64)
 
 
 @dataclass
