@@ -246,7 +246,7 @@ def test_manager_epsilon_decays_per_env_step():
 def test_manager_ties_toward_the_least_visited_region():
     """--manager-ties visits: among equal-valued options the one into the region with the fewest env steps wins
     (the exploration option counts its own region); a better-valued option still wins; greedy play ignores counts."""
-    from madrep.agents.flat import greedy_fewest_ties
+    from madrep.agents.common import greedy_fewest_ties
     from madrep.agents.hrl.manager import HRLAgent, target_visits
     from madrep.agents.hrl.smdp import EXPLORE, TaskSMDP
 

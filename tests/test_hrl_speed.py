@@ -18,7 +18,7 @@ def _batches(rng: np.random.Generator, k: int, n: int = 32) -> list[dict[str, np
 
 @pytest.mark.parametrize("bins", [0, 32])
 def test_stacked_update_equals_one_update_per_learner(bins):
-    from madrep.agents.hrl.workers import ddqn_config, make_q_agent
+    from madrep.agents.q_worker import ddqn_config, make_q_agent
     from madrep.agents.numpy_q import stacked_update
     from madrep.train.agent import make_world
 

@@ -1,5 +1,5 @@
 """Pieces shared by the agents: small MLPs, target-network updates, seeded construction, the greedy
-evaluation episode."""
+evaluation episode, argmax with tie-breaking rules."""
 from __future__ import annotations
 
 import contextlib
@@ -72,6 +72,23 @@ def option_policy(act: Callable[[Any, Hashable, Any], tuple[int, Any]], place: C
         return a
 
     return step
+
+
+def greedy_random_ties(values: np.ndarray, rng: np.random.Generator) -> int:
+    """argmax with ties broken uniformly at random."""
+    best = np.flatnonzero(values >= values.max() - 1e-12)
+    return int(best[rng.integers(len(best))]) if len(best) > 1 else int(best[0])
+
+
+def greedy_fewest_ties(values: np.ndarray, counts: Callable[[np.ndarray], np.ndarray], rng: np.random.Generator) -> int:
+    """argmax with ties broken toward the fewest ``counts(tied positions)`` (count-based, not in the thesis: the
+    ``visits`` choice of --manager-ties / --inv-ties / --smdp-ties), then uniformly at random (one draw of ``rng``
+    even without a tie, unlike ``greedy_random_ties``: the runs measured with it drew so)."""
+    best = np.flatnonzero(values >= values.max() - 1e-12)
+    if len(best) > 1:
+        n = np.asarray(counts(best))
+        best = best[n <= n.min()]
+    return int(best[rng.integers(len(best))])
 
 
 class ObsScale(nn.Module):

@@ -31,6 +31,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from madrep.agents.common import EVAL_EPS, input_map, mlp, run_episode, seeded
+from madrep.agents.q_worker import TableCNN
 from madrep.agents.replay import PrioritizedReplayBuffer
 
 
@@ -91,8 +92,6 @@ class ActorCritic(nn.Module):
         super().__init__()
         shape = tuple(obs_space.shape)
         if len(shape) == 3:
-            from madrep.agents.hrl.workers import TableCNN
-
             self.torso: nn.Module = TableCNN(shape, 32).requires_grad_(True)
             width = 32
         else:

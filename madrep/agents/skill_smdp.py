@@ -33,7 +33,7 @@ from torch import nn
 
 from madrep.agents.common import ObsScale, mlp, run_episode, seeded
 from madrep.agents.numpy_q import NumpyDDQN, NumpyMLP
-from madrep.agents.flat import greedy_fewest_ties, greedy_random_ties
+from madrep.agents.common import greedy_fewest_ties, greedy_random_ties
 from madrep.agents.intra_option import IntraOptionLearning
 from madrep.agents.online_mad import OnlineMAD
 from madrep.models.encoders import InputFeatures

@@ -61,11 +61,11 @@ def region_function(partition: str, env: Any) -> tuple[Callable[[np.ndarray, np.
 
 def build_agent(name: str, env: Any, cfg: AgentConfig, seed: int, regions: Any = None):
     if name == "q":
-        from madrep.agents.flat import TabularQ
+        from madrep.agents.baselines import TabularQ
 
         return TabularQ.create(env, cfg, seed)
     if name == "ddqn-per":
-        from madrep.agents.flat import DDQNPer
+        from madrep.agents.baselines import DDQNPer
 
         return DDQNPer.create(env, cfg, seed)
     if name in ("hrl", "hrl-transfer"):

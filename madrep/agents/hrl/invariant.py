@@ -33,7 +33,7 @@ from typing import Any, Callable, Hashable
 import numpy as np
 
 from madrep.agents.common import option_policy, run_episode
-from madrep.agents.flat import greedy_fewest_ties, greedy_random_ties
+from madrep.agents.common import greedy_fewest_ties, greedy_random_ties
 from madrep.agents.sil import VisitCounts
 
 from .invariant_workers import CUT, NEUTRAL, SUCCESS, TIMEOUT, WRONG, SILWorkers, Trajectory, controllability

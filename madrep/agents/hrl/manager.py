@@ -27,7 +27,7 @@ from typing import Any, Callable, Hashable
 import numpy as np
 
 from madrep.agents.common import option_policy, run_episode
-from madrep.agents.flat import greedy_fewest_ties
+from madrep.agents.common import greedy_fewest_ties
 
 from .smdp import EXPLORE, TaskSMDP
 from .workers import EpsilonGreedy, OptionWorkers
@@ -37,7 +37,7 @@ RegionOf = Callable[[np.ndarray, np.ndarray], Hashable]  # (obs, integer state) 
 
 def target_visits(options: np.ndarray, src: list[int], dst: list[int], visits: np.ndarray) -> np.ndarray:
     """Env steps spent so far in each option's target region (an exploration option's: its own region), the counts
-    of --manager-ties visits (count-based tie-breaking, not in the thesis; ``flat.greedy_fewest_ties``)."""
+    of --manager-ties visits (count-based tie-breaking, not in the thesis; ``common.greedy_fewest_ties``)."""
     d = np.asarray(dst)[options]
     target = np.where(d == EXPLORE, np.asarray(src)[options], d)
     return np.concatenate([visits, np.zeros(max(0, int(target.max()) + 1 - len(visits)), visits.dtype)])[target]

@@ -11,6 +11,8 @@ from typing import Any, Callable
 import numpy as np
 
 from madrep.agents.common import run_episode
+from madrep.agents.q_worker import EpsilonGreedy, Worker, ddqn_config, make_q_agent
+from madrep.agents.replay import PrioritizedReplayBuffer
 
 OnEpisode = Callable[[int, float, int], None]
 
@@ -20,23 +22,6 @@ def q_learning_update(q: np.ndarray, s: int, a: int, r: float, s2: int, terminat
     td = r + (0.0 if terminated else gamma * float(q[s2].max())) - q[s, a]
     q[s, a] += lr * td
     return float(td)
-
-
-def greedy_random_ties(values: np.ndarray, rng: np.random.Generator) -> int:
-    """argmax with ties broken uniformly at random."""
-    best = np.flatnonzero(values >= values.max() - 1e-12)
-    return int(best[rng.integers(len(best))]) if len(best) > 1 else int(best[0])
-
-
-def greedy_fewest_ties(values: np.ndarray, counts: Callable[[np.ndarray], np.ndarray], rng: np.random.Generator) -> int:
-    """argmax with ties broken toward the fewest ``counts(tied positions)`` (count-based, not in the thesis: the
-    ``visits`` choice of --manager-ties / --inv-ties / --smdp-ties), then uniformly at random (one draw of ``rng``
-    even without a tie, unlike ``greedy_random_ties``: the runs measured with it drew so)."""
-    best = np.flatnonzero(values >= values.max() - 1e-12)
-    if len(best) > 1:
-        n = np.asarray(counts(best))
-        best = best[n <= n.min()]
-    return int(best[rng.integers(len(best))])
 
 
 class TabularQ:
@@ -85,9 +70,6 @@ class DDQNPer:
     """Flat Double DQN + PER with the workers' network and hyper-parameters (Table 6.2)."""
 
     def __init__(self, env: Any, cfg: Any, seed: int) -> None:
-        from madrep.agents.hrl.workers import EpsilonGreedy, Worker, ddqn_config, make_q_agent
-        from madrep.agents.replay import PrioritizedReplayBuffer
-
         dcfg = ddqn_config(cfg)
         agent = make_q_agent(seed, env.observation_space, env.action_space.n, dcfg)
         buf = PrioritizedReplayBuffer(cfg.buffer_size, tuple(env.observation_space.shape), obs_dtype=env.observation_space.dtype,
