@@ -154,13 +154,14 @@ def _stored_space(text: Any, arr: np.ndarray):
 
 
 def _env_spec(env_id: str | None, env_kwargs: dict):
-    """The registered EnvSpec of ``env_id`` with ``env_kwargs`` merged in, or None if unknown."""
+    """The EnvSpec of ``env_id`` in gymnasium's registry with ``env_kwargs`` merged in, or None if unknown.
+
+    madrep's own ids are there once ``madrep.envs`` is imported (it registers them): the collectors and
+    ``madrep datasets convert`` do so before they write; this floor imports no env."""
     if not env_id:
         return None
     import gymnasium as gym
 
-    with contextlib.suppress(ImportError):
-        import madrep.envs  # noqa: F401  (registers the madrep/ namespace)
     spec = None
     for name in (env_id, f"madrep/{env_id}"):
         try:
