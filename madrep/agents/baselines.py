@@ -10,7 +10,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from madrep.agents.common import run_episode
+from madrep.agents.common import greedy_random_ties, run_episode
 from madrep.agents.q_worker import EpsilonGreedy, Worker, ddqn_config, make_q_agent
 from madrep.agents.replay import PrioritizedReplayBuffer
 

@@ -31,7 +31,7 @@ import numpy as np
 import torch
 
 from madrep.data.dataset import Dataset
-from madrep.data.samplers import GraphPairSampler, PairSampler, PrioritizedPairSampler, TransitionSampler, transition_graph
+from madrep.data.samplers import GraphPairSampler, PairSampler, PrioritizedPairSampler, TransitionSampler, transition_graph, transition_scale
 from madrep.errors import BadInput
 from madrep.losses import loss_graph, loss_thesis_ch7, loss_thesis_ch8, qrl_objective
 

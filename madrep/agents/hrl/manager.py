@@ -26,11 +26,11 @@ from typing import Any, Callable, Hashable
 
 import numpy as np
 
-from madrep.agents.common import option_policy, run_episode
-from madrep.agents.common import greedy_fewest_ties
+from madrep.agents.common import greedy_fewest_ties, option_policy, run_episode
+from madrep.agents.q_worker import EpsilonGreedy
 
 from .smdp import EXPLORE, TaskSMDP
-from .workers import EpsilonGreedy, OptionWorkers
+from .workers import OptionWorkers
 
 RegionOf = Callable[[np.ndarray, np.ndarray], Hashable]  # (obs, integer state) -> region key
 
