@@ -155,6 +155,25 @@ def test_madrep_env_spec_is_recorded(minari_root):
     assert_same(ds, back)
 
 
+def test_datasets_convert_records_a_madrep_env_spec_in_a_fresh_process(minari_root, tmp_path):
+    """data/ imports no env: the convert command registers the madrep/ ids itself, so the Minari copy of a
+    dataset that names a madrep world still records that world's spec and spaces."""
+    import minari
+
+    from madrep.envs.grid_walks import grid_random_walks
+
+    envs = pytest.importorskip("madrep.envs")
+    env = envs.make("NineRooms0-v0")
+    src = write_dataset(grid_random_walks(env.unwrapped, 3, seed=1, max_steps=20), tmp_path / "nine.hdf5", env_id="NineRooms0-v0")
+    code = "import sys; from madrep.cli import main; sys.exit(main(sys.argv[1:]))"
+    out = subprocess.run([sys.executable, "-c", code, "datasets", "convert", str(src), "madrep/nine-copy-v0"],
+                         capture_output=True, text=True, timeout=120, env={**os.environ, "MINARI_DATASETS_PATH": str(minari_root)})
+    assert out.returncode == 0, out.stderr
+    md = minari.load_dataset("madrep/nine-copy-v0")
+    assert md.spec.env_spec.id == "madrep/NineRooms0-v0" and md.total_steps == load_dataset(src).n_steps
+    assert md.spec.observation_space == env.observation_space and md.spec.action_space == env.action_space
+
+
 def test_same_fingerprint_from_every_format(tmp_path):
     ds = make_dataset(seed=4)
     paths = [
