@@ -156,8 +156,8 @@ def test_madrep_env_spec_is_recorded(minari_root):
 
 
 def test_datasets_convert_records_a_madrep_env_spec_in_a_fresh_process(minari_root, tmp_path):
-    """data/ imports no env: the convert command registers the madrep/ ids itself, so the Minari copy of a
-    dataset that names a madrep world still records that world's spec and spaces."""
+    """data/ imports no env; the command line registers the madrep/ ids (it imports madrep.envs), so the
+    Minari copy of a dataset that names a madrep world still records that world's spec and spaces."""
     import minari
 
     from madrep.envs.grid_walks import grid_random_walks

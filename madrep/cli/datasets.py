@@ -50,7 +50,5 @@ def convert(
     from madrep.data import load_dataset, write_dataset
 
     ds = load_dataset(src)
-    if ds.metadata.get("env_id"):
-        import madrep.envs  # noqa: F401  (registers the madrep/ ids: the copy records a madrep env's spec)
     path = write_dataset(ds, dest, format=format, dataset_id=dataset_id, overwrite=overwrite, progress=progress_bar(quiet))
     typer.echo(f"wrote {path} ({ds.n_episodes} episodes, {ds.n_steps} steps, {ds.fingerprint()})")

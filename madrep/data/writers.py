@@ -156,8 +156,8 @@ def _stored_space(text: Any, arr: np.ndarray):
 def _env_spec(env_id: str | None, env_kwargs: dict):
     """The EnvSpec of ``env_id`` in gymnasium's registry with ``env_kwargs`` merged in, or None if unknown.
 
-    madrep's own ids are there once ``madrep.envs`` is imported (it registers them): the collectors and
-    ``madrep datasets convert`` do so before they write; this floor imports no env."""
+    madrep's own ids are there once ``madrep.envs`` is imported (it registers them), as the collectors and
+    the command line do before they write; this floor imports no env."""
     if not env_id:
         return None
     import gymnasium as gym
