@@ -259,3 +259,16 @@ def test_rooms_in_a_one_way_cycle(tmp_path):
     s = run.read_summary()
     assert s["objective"] == "graph" and run.read_config()["arch"]["head_groups"] == 2
     assert s["eval_pearson"] >= 0.99 and s["eval_ratio_cv"] <= 0.06, s
+
+
+def test_auto_steps_follow_the_datasets_size():
+    """--steps auto: 3000 gradient steps, 8000 from 500 000 transitions on (OGBench's 1M-step navigate data)."""
+    from madrep.train import EmbeddingConfig
+    from madrep.train.mad_embedding import auto_steps
+
+    def ds(n):
+        return Dataset(observations=np.zeros((n + 1, 1), np.float32), actions=np.zeros(n, np.int64), rewards=np.zeros(n),
+                       terminations=np.zeros(n, bool), truncations=np.zeros(n, bool), step_offsets=np.array([0, n]))
+
+    assert EmbeddingConfig().steps == 0  # the word auto
+    assert auto_steps(ds(499_999)) == 3000 and auto_steps(ds(500_000)) == 8000 and auto_steps(ds(30_000)) == 3000

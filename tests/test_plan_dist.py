@@ -142,7 +142,7 @@ def test_cli_waypoints_from_the_embeddings_dataset_and_a_named_one(runs, tmp_pat
     assert rc == 2 and len(err.splitlines()) == 1 and "missing.hdf5" in err
     rc, _ = _plan_cli(runs, tmp_path, "w4", "--waypoints", "1")
     err = capsys.readouterr().err.strip()
-    assert rc == 2 and len(err.splitlines()) == 1 and "--waypoints 1" in err
+    assert rc == 2 and len(err.splitlines()) == 1 and "--waypoints" in err and "at least 2" in err
 
 
 def test_waypoint_data_of_another_env_or_empty_is_refused(runs, tmp_path, capsys):
@@ -188,3 +188,30 @@ def test_plan_dist_with_waypoints_still_reaches_goals_on_small_grid(runs):
     plan = goal_metrics(run_goal_episodes(small_grid, planner.act, 24, seed=100))
     rand = goal_metrics(run_goal_episodes(small_grid, random_actor(0), 24, seed=100))
     assert plan["success_rate"] >= 0.9 and plan["mean_path_length"] < 0.6 * rand["mean_path_length"], (plan, rand)
+
+
+def test_auto_waypoints_follow_the_embedding_runs_dataset(tmp_path):
+    """--waypoints auto: 2000 landmarks when the run's own dataset is at hand and holds >= 500 000 transitions,
+    and then N = 256 sequences; otherwise no waypoints and N = 1024. Explicit values are kept."""
+    from types import SimpleNamespace
+
+    from madrep.algorithms.configs import PlanDistConfig
+    from madrep.algorithms.plan_dist import resolve_auto
+
+    data = tmp_path / "big.hdf5"
+    data.write_bytes(b"")
+
+    def run(n_steps, source=str(data)):
+        return SimpleNamespace(config={"dataset": {"source": source, "n_steps": n_steps}})
+
+    auto = PlanDistConfig()
+    assert (auto.waypoints, auto.n_sequences) == (-1, 0)  # the words auto
+    got = resolve_auto(auto, run(1_000_000))
+    assert (got.waypoints, got.n_sequences) == (2000, 256)
+    assert (resolve_auto(auto, run(499_999)).waypoints, resolve_auto(auto, run(499_999)).n_sequences) == (0, 1024)
+    gone = resolve_auto(auto, run(1_000_000, str(tmp_path / "gone.hdf5")))
+    assert (gone.waypoints, gone.n_sequences) == (0, 1024)
+    assert resolve_auto(PlanDistConfig(), SimpleNamespace(config={})).waypoints == 0  # a run that records no dataset
+    kept = resolve_auto(PlanDistConfig(waypoints=0, n_sequences=64), run(1_000_000))
+    assert (kept.waypoints, kept.n_sequences) == (0, 64)
+    assert resolve_auto(PlanDistConfig(waypoints=300), run(10)).n_sequences == 256

@@ -209,7 +209,7 @@ def test_old_run_directories_load_and_embed_identically(tmp_path):
 
     import madrep
     import madrep.envs as envs
-    from madrep.collect.grid_walks import grid_random_walks
+    from madrep.envs.grid_walks import grid_random_walks
     from madrep.train import EmbeddingConfig, train_embedding
     from madrep.train.dynamics import train_dynamics
     from madrep.train.compression import train_compression

@@ -19,12 +19,18 @@ class PlanDistConfig:
     step (mean 0, std half the box at first, clipped to the box), keeps the ``elites`` best and refits
     mean and std to them, ``cem_iters`` times, and acts on the first action of the best sequence seen.
 
+    ``auto`` (:func:`madrep.algorithms.plan_dist.resolve_auto`): waypoints K = 2000 on datasets of at least
+    500 000 transitions whose file the embedding run names (OGBench's point mazes: 1000-step episodes, where
+    the learned distance has shallow local minima in dead-end pockets), else none; N = 256 with waypoints
+    (measured: the same success at a quarter of the cost), else 1024.
+
     With ``waypoints`` K > 0 the planner aims at a subgoal instead of z_goal: the next landmark on the
     shortest path through a graph of K dataset landmarks whose edges are learned distances <= r
     (``waypoint_radius``), or g itself once d(s, g) <= r (``madrep.algorithms.waypoints``).
     """
 
-    n_sequences: int = option(1024, "N, sampled action sequences per step.", minimum=1)
+    n_sequences: int = option(0, "N, sampled action sequences per step; auto: 256 when the planner follows waypoints "
+                              "(its subgoals lie within --waypoint-radius), 1024 otherwise.", words={"auto": 0}, minimum=1)
     horizon: int = option(10, "H, length of each sequence.", minimum=1)
     bins: int = option(5, "Box actions, --search bins: K bins per dimension.", flag="--action-bins", old=("--bins",), minimum=2)
     search: str = option("bins", "Box actions: bins (i.i.d. over K^d bin centres, prefix-shared rollouts) | shooting "
@@ -32,9 +38,11 @@ class PlanDistConfig:
                          choices=("bins", "shooting", "cem"))
     cem_iters: int = option(3, "--search cem: iterations (each scores N sequences).", minimum=1)
     elites: int = option(32, "--search cem: sequences kept to refit the sampling distribution.", minimum=2)
-    waypoints: int = option(0, "K landmarks of a waypoint graph (0: off, plan straight at the goal). The planner aims at the "
-                            "next landmark on the graph's shortest path to the goal, whose edges are learned distances <= "
-                            "--waypoint-radius: this escapes dead ends where the long learned distance dips.", minimum=0)
+    waypoints: int = option(-1, "K landmarks of a waypoint graph. The planner aims at the next landmark on the graph's "
+                            "shortest path to the goal, whose edges are learned distances <= --waypoint-radius: this escapes "
+                            "dead ends where the long learned distance dips. auto: 2000 when the embedding run's own dataset "
+                            "is at hand and holds at least 500000 transitions (long episodes), off otherwise; none: off, plan "
+                            "straight at the goal.", words={"auto": -1, "none": 0}, minimum=2)
     waypoint_radius: float = option(15.0, "--waypoints: r, the longest learned distance trusted as one edge (and the distance at "
                                     "which the planner aims at the goal itself).", minimum=1e-6)
     waypoint_data: str = option("", "--waypoints: dataset the landmarks are drawn from (default: the embedding run's own dataset); not empty, and of the same env_id as that one where both record it.")

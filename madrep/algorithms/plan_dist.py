@@ -7,6 +7,8 @@ searched in the continuous box by random shooting or the cross-entropy method (`
 """
 from __future__ import annotations
 
+import dataclasses
+
 import itertools
 import os
 from dataclasses import dataclass, field
@@ -184,9 +186,28 @@ def load_planner(embedding_run: str | os.PathLike, dynamics_run: str | os.PathLi
     embedding = load_embedding(embedding_run, device)
     dyn = load_dynamics(dynamics_run, embedding.device)
     dyn.check_embedding(embedding)
-    cfg = config or PlanDistConfig()
+    cfg = resolve_auto(config or PlanDistConfig(), embedding)
     graph = waypoint_graph(embedding, cfg, seed) if cfg.waypoints else None
     return PlanDist(embedding, dyn, cfg, seed, waypoints=graph)
+
+
+AUTO_WAYPOINTS, AUTO_WAYPOINTS_MIN_STEPS = 2000, 500_000
+AUTO_N_SEQUENCES, AUTO_N_SEQUENCES_WAYPOINTS = 1024, 256
+
+
+def resolve_auto(cfg: PlanDistConfig, embedding: Embedding) -> PlanDistConfig:
+    """``cfg`` with ``--waypoints auto`` and ``--n-sequences auto`` decided (see :class:`PlanDistConfig`).
+
+    Waypoints come on when the embedding run's own dataset is still at hand (or ``--waypoint-data`` names
+    one) and the run records at least ``AUTO_WAYPOINTS_MIN_STEPS`` transitions."""
+    waypoints = cfg.waypoints
+    if waypoints == -1:
+        trained_on = embedding.config.get("dataset") or {}
+        source = cfg.waypoint_data or str(trained_on.get("source") or "")
+        big = int(trained_on.get("n_steps") or 0) >= AUTO_WAYPOINTS_MIN_STEPS
+        waypoints = AUTO_WAYPOINTS if big and source and os.path.exists(source) else 0
+    n = cfg.n_sequences or (AUTO_N_SEQUENCES_WAYPOINTS if waypoints else AUTO_N_SEQUENCES)
+    return dataclasses.replace(cfg, waypoints=waypoints, n_sequences=n)
 
 
 def waypoint_graph(embedding: Embedding, cfg: PlanDistConfig, seed: int = 0) -> WaypointGraph:

@@ -24,5 +24,10 @@ def evaluate_plan_dist(embedding_run: str | os.PathLike, dynamics_run: str | os.
     planner = load_planner(embedding_run, dynamics_run, cfg, run.seed, device=run.device)
     return evaluate_policy(planner.act, env_id, dynamics_run, planner.dynamics.obs_shape, planner.dynamics.action_spec, run,
                            method="plan-dist", env_kwargs=env_kwargs, plots=plots, report=report, progress=progress,
-                           extra={"n_sequences": cfg.n_sequences, "horizon": cfg.horizon,
-                                  **({"waypoints": cfg.waypoints, "waypoint_radius": cfg.waypoint_radius} if cfg.waypoints else {})})
+                           extra=planner_figures(planner.config))
+
+
+def planner_figures(cfg: PlanDistConfig) -> dict[str, Any]:
+    """The planner settings a report records (``auto`` already decided)."""
+    return {"n_sequences": cfg.n_sequences, "horizon": cfg.horizon,
+            **({"waypoints": cfg.waypoints, "waypoint_radius": cfg.waypoint_radius} if cfg.waypoints else {})}

@@ -174,7 +174,16 @@ def _start(config: EmbeddingConfig, dataset: Dataset) -> tuple[EmbeddingConfig, 
     _check_observations(dataset)
     set_threads(config.threads)
     distributed.start(dist, device)
-    return replace(config, world_size=dist.world_size), dist, device
+    return replace(config, world_size=dist.world_size, steps=config.steps or auto_steps(dataset)), dist, device
+
+
+AUTO_STEPS, AUTO_STEPS_LARGE, LARGE_DATASET = 3000, 8000, 500_000
+
+
+def auto_steps(dataset: Dataset) -> int:
+    """``--steps auto``: 3000 gradient steps, 8000 on datasets of at least 500 000 transitions (OGBench's 1M-step
+    navigate data: at 3000 steps the learned distance kept shallow local minima that trapped Plan-Dist)."""
+    return AUTO_STEPS_LARGE if dataset.n_steps >= LARGE_DATASET else AUTO_STEPS
 
 
 @dataclass
