@@ -1,15 +1,56 @@
 """Config of ``madrep train-agent`` (torch-free, so the command line builds without torch).
 
-One dataclass for every agent: the fields an agent does not use are recorded but ignored. The
-defaults are the thesis' (Tables 6.1, 6.2; §7.4) unless a comment says otherwise.
+One dataclass for every agent. Each field declares the agents whose code reads it (``agents=``);
+``madrep train-agent`` refuses a field given for another agent and groups ``--help`` by agent
+(:func:`help_panel`). The defaults are madrep's measured best; where they depart from the thesis
+the help says so, and ``--preset thesis`` (:mod:`madrep.agents.presets`) gives the thesis' values.
 """
 from __future__ import annotations
 
+import types
 from dataclasses import dataclass
+from typing import Any
 
-from madrep.config import option
+from madrep.config import field_default, option
 
 AGENTS = ("q", "skill-smdp", "hrl", "hrl-transfer", "ddqn-per", "sil", "sil-exp", "invariant-hrl")
+PRESETS = ("none", "thesis")
+
+HRL = ("hrl", "hrl-transfer")
+DDQN = (*HRL, "ddqn-per")  # the DDQN-PER workers of hrl and the flat baseline with the same hyper-parameters
+SIL = ("sil", "sil-exp", "invariant-hrl")  # A2C + SIL networks (invariant-hrl: its workers)
+TABULAR = ("q", "skill-smdp")
+
+# --help panels, smallest first: an option sits in the first panel whose agents include all of its own
+PANELS: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ("hrl-transfer (§6.2.3)", ("hrl-transfer",)),
+    ("skill-smdp (ch. 7)", ("skill-smdp",)),
+    ("invariant-hrl (ch. 5)", ("invariant-hrl",)),
+    ("hrl, hrl-transfer: manager (ch. 6, Alg. 6.1)", HRL),
+    ("Tabular Q-learning: q, skill-smdp, the invariant-hrl manager", (*TABULAR, "invariant-hrl")),
+    ("DDQN-PER: the hrl workers, ddqn-per, the skill-smdp options (Table 6.1)", (*DDQN, "skill-smdp")),
+    ("SIL: sil, sil-exp, the invariant-hrl workers (Table 5.1)", SIL),
+    ("Shared by several agents", AGENTS),
+)
+
+
+def help_panel(agents: tuple[str, ...]) -> str:
+    """The --help panel of an option that applies to ``agents`` ("Options", typer's own panel of --env,
+    --out, ..., for the options of every agent)."""
+    if set(agents) == set(AGENTS):
+        return "Options"
+    return next(title for title, members in PANELS if set(agents) <= set(members))
+
+
+def agent_option(default: Any, help: str, *, agents: tuple[str, ...] = AGENTS, **kw: Any) -> Any:
+    """:func:`madrep.config.option` of the agents whose code reads the field; its help starts with them
+    unless every agent does (``madrep.cli.agents`` refuses the option for any other agent)."""
+    unknown = set(agents) - set(AGENTS)
+    assert not unknown, unknown
+    agents = tuple(a for a in AGENTS if a in agents)
+    f = option(default, (help if agents == AGENTS else f"{', '.join(agents)}: {help}"), **kw)
+    f.metadata = types.MappingProxyType({**f.metadata, "agents": agents})
+    return f
 
 
 @dataclass
@@ -27,141 +68,178 @@ class AgentConfig:
     eq. 5.1 + β/√N(s), failed options relabelled in hindsight; --controllability adds ρ = G/K (eq. 5.2).
     """
 
-    agent: str = option("hrl", "Agent: q (flat tabular Q-learning) | skill-smdp (ch. 7) | hrl | hrl-transfer (ch. 6) | ddqn-per | sil (flat) | "
-                        "sil-exp (SIL + count bonus, §5.3.1) | invariant-hrl (ch. 5).", choices=AGENTS)
-    steps: int = option(20_000, "Environment steps (the thesis runs 100000 iterations).", minimum=1)
-    seed: int = option(0, "Seed: same seed, same result on CPU.")
-    partition: str = option("", "hrl: a train-partition or train-compression run giving g(obs) -> region, or 'known' for the world's own rooms / has-key flag (an oracle).")
-    threads: int = option(1, "torch CPU threads (1: fastest for small MLPs).", minimum=1)
+    agent: str = agent_option("hrl", "Agent: q (flat tabular Q-learning) | skill-smdp (ch. 7) | hrl | hrl-transfer (ch. 6) | ddqn-per | sil (flat) | "
+                              "sil-exp (SIL + count bonus, §5.3.1) | invariant-hrl (ch. 5).", choices=AGENTS)
+    preset: str = agent_option("none", "Settings to start from: none (madrep's defaults, its measured best) or thesis (the thesis' "
+                               "hyper-parameters for --agent: Tables 5.1, 6.1, 6.2 and §7.4, madrep.agents.presets.thesis_preset); "
+                               "options given on the command line override the preset.", choices=PRESETS)
+    steps: int = agent_option(20_000, "Environment steps (the thesis runs 100000 iterations).", minimum=1)
+    seed: int = agent_option(0, "Seed: same seed, same result on CPU.")
+    partition: str = agent_option("", "A train-partition or train-compression run giving g(obs) -> region, or 'known' for the world's own "
+                                  "rooms / has-key flag (an oracle).", agents=HRL)
+    threads: int = agent_option(1, "torch CPU threads (1: fastest for small MLPs).", minimum=1)
     # tabular Q-learning (FLAT and the Skill-SMDP level), §7.4
-    q_lr: float = option(0.1, "Tabular Q-learning step size.", minimum=1e-9)
-    q_gamma: float = option(0.99, "Tabular discount.", minimum=0.0, below=1.0)
-    eps_decay: float = option(0.9995, "Tabular agents: epsilon <- epsilon * eps_decay after every env step (§7.4).", minimum=0.0)
-    eps_min: float = option(0.01, "Smallest epsilon of the tabular agents and the workers.", minimum=0.0)
+    q_lr: float = agent_option(0.1, "Tabular Q-learning step size.", agents=TABULAR, minimum=1e-9)
+    q_gamma: float = agent_option(0.99, "Tabular discount (invariant-hrl: of the manager's SMDP Q-learning).", agents=(*TABULAR, "invariant-hrl"),
+                                  minimum=0.0, below=1.0)
+    eps_decay: float = agent_option(0.9995, "Epsilon <- epsilon * eps_decay after every env step (§7.4).", agents=TABULAR, minimum=0.0)
+    eps_min: float = agent_option(0.01, "Smallest epsilon of the tabular agents and the workers.", agents=(*TABULAR, *DDQN), minimum=0.0)
     # workers / DDQN-PER (Table 6.1)
-    hidden: tuple[int, ...] = option((64, 64), "Worker / DDQN MLP hidden layers for vector observations (images: Table 6.1's CNN).")
-    lr: float = option(1e-3, "Worker / DDQN Adam learning rate.", minimum=1e-12)
-    gamma: float = option(0.95, "Worker / DDQN discount (Table 6.1).", minimum=0.0, below=1.0)
-    batch_size: int = option(100, "Worker / DDQN batch size (Table 6.1).", minimum=1)
-    buffer_size: int = option(50_000, "Replay capacity per worker (Table 6.1: 5e5; 5e4 is more than a 100k-step run fills per option).", minimum=1)
-    tau: float = option(0.05, "Polyak rate of the target network (Table 6.1).", minimum=1e-9, below=1.0 + 1e-9)
-    worker_eps_decay: float = option(0.9998, "Worker / DDQN epsilon decay per step the worker acts (Table 6.1).", minimum=0.0)
-    per_alpha: float = option(0.6, "PER exponent alpha (Table 6.1).", minimum=0.0)
-    per_beta: float = option(0.1, "PER bias correction beta (Table 6.1).", minimum=0.0)
-    learning_starts: int = option(100, "Transitions a worker holds before it trains.", minimum=1)
-    input_bins: int = option(32, "Worker / DDQN-PER / SIL MLPs over vector observations (hrl, ddqn-per, sil, sil-exp, invariant-hrl): "
-                             "radial-basis features per coordinate, B centres spread over the observation box (the encoders' InputFeatures; "
-                             "not in the thesis, whose workers see images; measured faster on NineRooms2/3 for hrl and ddqn-per); 0: the raw, "
-                             "scaled coordinates (the earlier default).", minimum=0)
+    hidden: tuple[int, ...] = agent_option((64, 64), "MLP hidden layers of the workers, DDQN-PER, the skill-smdp options and the SIL "
+                                           "networks for vector observations (images: Table 6.1's CNN).", agents=AGENTS[1:])
+    lr: float = agent_option(1e-3, "Adam learning rate of the workers / DDQN-PER / the skill-smdp option network.", agents=(*DDQN, "skill-smdp"),
+                             minimum=1e-12)
+    gamma: float = agent_option(0.95, "Discount of the workers / DDQN-PER / SIL networks (Table 6.1).", agents=AGENTS[1:], minimum=0.0, below=1.0)
+    batch_size: int = agent_option(100, "Worker / DDQN batch size (Table 6.1).", agents=DDQN, minimum=1)
+    buffer_size: int = agent_option(50_000, "Replay capacity per worker (Table 6.1: 5e5; 5e4 is more than a 100k-step run fills per option).",
+                                    agents=(*DDQN, "skill-smdp"), minimum=1)
+    tau: float = agent_option(0.05, "Polyak rate of the target network (Table 6.1).", agents=(*DDQN, "skill-smdp"), minimum=1e-9, below=1.0 + 1e-9)
+    worker_eps_decay: float = agent_option(0.9998, "Worker / DDQN epsilon decay per step the worker acts (Table 6.1).", agents=DDQN, minimum=0.0)
+    per_alpha: float = agent_option(0.6, "PER exponent alpha (Tables 5.1, 6.1).", agents=(*DDQN, *SIL), minimum=0.0)
+    per_beta: float = agent_option(0.1, "PER bias correction beta (Table 6.1; Table 5.1: 0.4).", agents=(*DDQN, *SIL), minimum=0.0)
+    learning_starts: int = agent_option(100, "Transitions a worker holds before it trains.", agents=(*DDQN, "skill-smdp"), minimum=1)
+    input_bins: int = agent_option(32, "Radial-basis features per coordinate at the input of the worker / DDQN-PER / SIL MLPs over vector "
+                                   "observations: B centres spread over the observation box (the encoders' InputFeatures; not in the thesis, "
+                                   "whose workers see images; measured faster on NineRooms2/3 for hrl and ddqn-per); 0: the raw, scaled "
+                                   "coordinates.", agents=(*DDQN, *SIL), minimum=0)
     # manager (Table 6.1)
-    manager_gamma: float = option(0.95, "Manager discount per option (Table 6.1).", minimum=0.0, below=1.0)
-    manager_eps_decay: float = option(0.995, "Manager epsilon decay (Table 6.1), per --manager-eps-per unit.", minimum=0.0)
-    manager_eps_per: str = option("step", "hrl: the manager's epsilon decays once per env step, i.e. per iteration of Algorithm 6.1 (the unit of "
-                                  "the thesis' budgets and of the workers' decay), or once per option choice ('option', the earlier default).",
-                                  choices=("step", "option"))
-    manager_eps_min: float = option(0.005, "Smallest manager epsilon (Table 6.1 gives none; Table 5.1's manager epsilon ends at 0.005).", minimum=0.0)
-    manager_ties: str = option("visits", "hrl: how the manager breaks ties among equal-valued options (before the first reward all values are 0): "
-                               "'visits' (toward the option whose target region, its own for the exploration option, has seen the fewest "
-                               "env steps; count-based, not in the thesis; once values differ it changes nothing; NineRooms3 found its goal "
-                               "in 2 of 2 seeds instead of 0) or 'random' (the thesis' epsilon-greedy, the earlier default).", choices=("visits", "random"))
-    worker_updates: str = option("region", "hrl: which workers take a DDQN-PER step after each env step: 'region' (every option of the current "
-                                 "region; each holds the transition, hindsight relabelled, §6.2.2) or 'active' (only the running option's, "
-                                 "TRAINOPTION of Alg. 6.1 read literally; exploration trains one option of the region).", choices=("region", "active"))
-    worker_eps_per: str = option("update", "hrl: the workers' shared epsilon decays by --worker-eps-decay once per worker gradient step "
-                                 "('update': with --worker-updates region about 1-3 per env step, as many as workers learn; Table 6.1 gives the "
-                                 "decay without a unit) or once per env step ('step', the earlier default; DDQN-PER's single learner takes one "
-                                 "gradient step per env step, so both units coincide for it).", choices=("update", "step"))
-    worker_stack: bool = option(True, "hrl: the DDQN-PER steps of all workers of a region (--worker-updates region) run as one stacked numpy "
-                                "update instead of one call per worker: the same batches and the same floats, fewer numpy calls.")
-    worker_obs_table: bool = option(True, "hrl: the workers' memories hold ids of distinct observations whose mapped inputs (scaled "
-                                    "coordinates, radial-basis features) are computed once, instead of re-mapping every batch: the same floats, "
-                                    "one stored row per distinct observation (vector observations).")
-    option_steps: int = option(20, "Budget of env steps of one option (exploration and region transitions; the thesis sets none: 50 let one "
-                               "exploration option eat a 40-step KeyDoor episode, 20 measured faster on NineRooms2/3).", minimum=1)
+    manager_gamma: float = agent_option(0.95, "Manager discount per option (Table 6.1).", agents=HRL, minimum=0.0, below=1.0)
+    manager_eps_decay: float = agent_option(0.995, "Manager epsilon decay (Table 6.1), per --manager-eps-per unit.", agents=HRL, minimum=0.0)
+    manager_eps_per: str = agent_option("step", "The manager's epsilon decays once per env step, i.e. per iteration of Algorithm 6.1 (the "
+                                        "unit of the thesis' budgets and of the workers' decay), or once per option choice ('option').",
+                                        agents=HRL, choices=("step", "option"))
+    manager_eps_min: float = agent_option(0.005, "Smallest manager epsilon (Table 6.1 gives none; Table 5.1's manager epsilon ends at 0.005).",
+                                          agents=HRL, minimum=0.0)
+    manager_ties: str = agent_option("visits", "How the manager breaks ties among equal-valued options (before the first reward all values "
+                                     "are 0): 'visits' (toward the option whose target region, its own for the exploration option, has seen "
+                                     "the fewest env steps; count-based, not in the thesis; once values differ it changes nothing; NineRooms3 "
+                                     "found its goal in 2 of 2 seeds instead of 0) or 'random' (the thesis' epsilon-greedy).",
+                                     agents=HRL, choices=("visits", "random"))
+    worker_updates: str = agent_option("region", "Which workers take a DDQN-PER step after each env step: 'region' (every option of the "
+                                       "current region; each holds the transition, hindsight relabelled, §6.2.2) or 'active' (only the "
+                                       "running option's, TRAINOPTION of Alg. 6.1 read literally; exploration trains one option of the region).",
+                                       agents=HRL, choices=("region", "active"))
+    worker_eps_per: str = agent_option("update", "The workers' shared epsilon decays by --worker-eps-decay once per worker gradient step "
+                                       "('update': with --worker-updates region about 1-3 per env step, as many as workers learn; Table 6.1 "
+                                       "gives the decay without a unit) or once per env step ('step'; DDQN-PER's single learner takes one "
+                                       "gradient step per env step, so both units coincide for it).", agents=HRL, choices=("update", "step"))
+    # implementation only (the same floats either way, tests/test_hrl_speed.py): Python API, not command-line options
+    worker_stack: bool = agent_option(True, "The DDQN-PER steps of all workers of a region (--worker-updates region) run as one stacked "
+                                      "numpy update instead of one call per worker: the same batches and the same floats, fewer numpy calls.",
+                                      agents=HRL, cli=False)
+    worker_obs_table: bool = agent_option(True, "The workers' memories hold ids of distinct observations whose mapped inputs (scaled "
+                                          "coordinates, radial-basis features) are computed once, instead of re-mapping every batch: the same "
+                                          "floats, one stored row per distinct observation (vector observations).", agents=HRL, cli=False)
+    option_steps: int = agent_option(20, "Budget of env steps of one option (exploration and region transitions; the thesis sets none: 50 let "
+                                     "one exploration option eat a 40-step KeyDoor episode, 20 measured faster on NineRooms2/3).",
+                                     agents=(*HRL, "skill-smdp"), minimum=1)
     # hrl-transfer (§6.2.3)
-    pretrain_env: str = option("NineRooms0-v0", "hrl-transfer: reward-free world the options are pretrained on.")
-    pretrain_steps: int = option(20_000, "hrl-transfer: pretraining steps (manager explores only).", minimum=0)
-    tasks: str = option("NineRooms1-v0,NineRooms2-v0", "hrl-transfer: tasks solved before --env, in order; the SMDP and workers carry over, manager values reset per task.")
-    task_steps: int = option(0, "hrl-transfer / --transfer: env steps on each earlier task (0: --steps).", minimum=0)
+    pretrain_env: str = agent_option("NineRooms0-v0", "Reward-free world the options are pretrained on.", agents=("hrl-transfer",))
+    pretrain_steps: int = agent_option(20_000, "Pretraining steps (manager explores only).", agents=("hrl-transfer",), minimum=0)
+    tasks: str = agent_option("NineRooms1-v0,NineRooms2-v0", "Tasks solved before --env, in order; the SMDP and workers carry over, manager "
+                              "values reset per task.", agents=("hrl-transfer",))
+    task_steps: int = agent_option(0, "Env steps on each earlier task (--tasks; --transfer) (0: --steps).",
+                                   agents=("hrl-transfer", "sil-exp", "invariant-hrl"), minimum=0)
     # skill-smdp (§7.2, §7.4)
-    threshold: float = option(6.0, "skill-smdp: centroid threshold d_t (Algorithm 7.1), in --threshold-unit units.", minimum=0.0)
-    threshold_unit: str = option("step", "skill-smdp: unit of --threshold: 'step' (the learned length of one step, the mean d_MAD(s_t, s_t+1) "
-                                 "over the dataset, re-measured after each retraining: loss 7.11 on random-walk data overestimates MAD, "
-                                 "about 2x at mad_gamma 0.9, and this calibrates d_t to it) or 'learned' (raw learned-distance units, the earlier "
-                                 "default, with --threshold 12).", choices=("step", "learned"))
-    refine: str = option("add", "skill-smdp: Alg. 7.1's 'Refine C' after each retraining of d_MAD: 'add' (visited states, in first-visit "
-                         "order, farther than d_t from every centroid under the retrained d_MAD join C), 'farthest' (C re-chosen by farthest-first "
-                         "traversal of the visited states from the initial state, a d_t-cover whose centroids sit at the explored extremes; "
-                         "options re-derived from the stored region changes) or 'off'.", choices=("add", "farthest", "off"))
-    option_goal: str = option("centroid", "skill-smdp: where an option o_{c,c'} ends and what its reward (eq. 7.14) pays: 'region' (entering c''s region, "
-                              "the thesis) or 'centroid' (reaching the centroid state c' itself; eq. 7.14 with the centroid for its region).",
-                              choices=("region", "centroid"))
-    option_bins: int = option(32, "skill-smdp: radial-basis features per coordinate of (s, c) at the option network's input (as --input-bins "
-                              "for the workers); 0: the raw scaled coordinates (the earlier agent).", minimum=0)
-    train_every: int = option(100, "skill-smdp: env steps between training rounds (--mad-updates steps of d_MAD, Refine C, --option-updates "
-                              "steps of the options), each at the end of the episode in which they pass (1: after every episode, Alg. 7.1).", minimum=1)
-    option_updates: int = option(50, "skill-smdp: DDQN steps of the option network per training round (batch --option-batch); the earlier "
-                                 "agent took one step of --batch-size after every env step.", minimum=0)
-    option_batch: int = option(128, "skill-smdp: hindsight-relabelled transitions per DDQN step of the option network.", minimum=1)
-    intra_option: str = option("primitive", "skill-smdp: intra-option Q-learning (Sutton, Precup & Singh 1999) on each env step: 'primitive' "
-                               "(the primitive action an option takes updates Q(s, a)) or 'all' (also every option whose policy takes that "
-                               "action in s: Q(s, o) += alpha [r + gamma U(s', o) - Q(s, o)], U = Q(s', o), or max_b Q(s', b) where o ends).",
-                               choices=("primitive", "all"))
-    q_replay: int = option(50, "skill-smdp: minibatches of --option-batch stored transitions replayed per training round through the "
-                           "one-step Q-learning update of their primitive action (and of the consistent options with --intra-option all), "
-                           "so that the primitive values reach the shortest path's and beat the options that detour; not in the thesis "
-                           "(FLAT replays nothing); 0: none (the earlier agent).", minimum=0)
-    smdp_ties: str = option("visits", "skill-smdp: how epsilon-greedy over A u O breaks ties among equal values while learning (all values are 0 "
-                            "before the first reward): 'visits' (toward the column whose target region, a primitive action's own region, has "
-                            "seen the fewest env steps; count-based, not in the thesis, as --manager-ties of hrl; EmptyGridWorld found its goal "
-                            "in 5 of 5 seeds instead of 4) or 'random' (the thesis, the earlier default); the final greedy policy breaks ties "
-                            "at random either way.", choices=("visits", "random"))
-    mad_updates: int = option(20, "skill-smdp: gradient steps of loss 7.11 on the growing dataset per training round (--train-every).", minimum=0)
-    mad_batch: int = option(128, "skill-smdp: pairs per MAD gradient step.", minimum=1)
-    mad_gamma: float = option(0.9, "skill-smdp: gamma of the gamma^d_TD weight of loss 7.11 (0.9 keeps it closer to the shortest d_TD).", minimum=0.0, below=1.0 + 1e-9)
+    threshold: float = agent_option(6.0, "Centroid threshold d_t (Algorithm 7.1), in --threshold-unit units.", agents=("skill-smdp",), minimum=0.0)
+    threshold_unit: str = agent_option("step", "Unit of --threshold: 'step' (the learned length of one step, the mean d_MAD(s_t, s_t+1) "
+                                       "over the dataset, re-measured after each retraining: loss 7.11 on random-walk data overestimates "
+                                       "MAD, about 2x at mad_gamma 0.9, and this calibrates d_t to it) or 'learned' (raw learned-distance "
+                                       "units, compared with d_MAD as Algorithm 7.1 does).", agents=("skill-smdp",), choices=("step", "learned"))
+    refine: str = agent_option("add", "Alg. 7.1's 'Refine C' after each retraining of d_MAD: 'add' (visited states, in first-visit order, "
+                               "farther than d_t from every centroid under the retrained d_MAD join C), 'farthest' (C re-chosen by "
+                               "farthest-first traversal of the visited states from the initial state, a d_t-cover whose centroids sit at "
+                               "the explored extremes; options re-derived from the stored region changes) or 'off'.",
+                               agents=("skill-smdp",), choices=("add", "farthest", "off"))
+    option_goal: str = agent_option("centroid", "Where an option o_{c,c'} ends and what its reward (eq. 7.14) pays: 'region' (entering c''s "
+                                    "region, the thesis) or 'centroid' (reaching the centroid state c' itself; eq. 7.14 with the centroid for "
+                                    "its region).", agents=("skill-smdp",), choices=("region", "centroid"))
+    option_bins: int = agent_option(32, "Radial-basis features per coordinate of (s, c) at the option network's input (as --input-bins for "
+                                    "the workers; not in the thesis); 0: the raw scaled coordinates.", agents=("skill-smdp",), minimum=0)
+    train_every: int = agent_option(100, "Env steps between training rounds (--mad-updates steps of d_MAD, Refine C, --option-updates steps "
+                                    "of the options), each at the end of the episode in which they pass (1: after every episode, Alg. 7.1).",
+                                    agents=("skill-smdp",), minimum=1)
+    option_updates: int = agent_option(50, "DDQN steps of the option network per training round (batch --option-batch).",
+                                       agents=("skill-smdp",), minimum=0)
+    option_batch: int = agent_option(128, "Hindsight-relabelled transitions per DDQN step of the option network.", agents=("skill-smdp",), minimum=1)
+    intra_option: str = agent_option("primitive", "Intra-option Q-learning (Sutton, Precup & Singh 1999) on each env step: 'primitive' "
+                                     "(the primitive action an option takes updates Q(s, a)) or 'all' (also every option whose policy takes "
+                                     "that action in s: Q(s, o) += alpha (r + gamma U(s', o) - Q(s, o)), U = Q(s', o), or max_b Q(s', b) where "
+                                     "o ends).", agents=("skill-smdp",), choices=("primitive", "all"))
+    q_replay: int = agent_option(50, "Minibatches of --option-batch stored transitions replayed per training round through the one-step "
+                                 "Q-learning update of their primitive action (and of the consistent options with --intra-option all), so "
+                                 "that the primitive values reach the shortest path's and beat the options that detour; not in the thesis "
+                                 "(FLAT replays nothing); 0: no replay.", agents=("skill-smdp",), minimum=0)
+    smdp_ties: str = agent_option("visits", "How epsilon-greedy over A u O breaks ties among equal values while learning (all values are 0 "
+                                  "before the first reward): 'visits' (toward the column whose target region, a primitive action's own "
+                                  "region, has seen the fewest env steps; count-based, not in the thesis, as --manager-ties of hrl; "
+                                  "EmptyGridWorld found its goal in 5 of 5 seeds instead of 4) or 'random' (the thesis); the final greedy "
+                                  "policy breaks ties at random either way.", agents=("skill-smdp",), choices=("visits", "random"))
+    mad_updates: int = agent_option(20, "Gradient steps of loss 7.11 on the growing dataset per training round (--train-every).",
+                                    agents=("skill-smdp",), minimum=0)
+    mad_batch: int = agent_option(128, "Pairs per MAD gradient step.", agents=("skill-smdp",), minimum=1)
+    mad_gamma: float = agent_option(0.9, "Gamma of the gamma^d_TD weight of loss 7.11 (0.9 keeps it closer to the shortest d_TD).",
+                                    agents=("skill-smdp",), minimum=0.0, below=1.0 + 1e-9)
     # sil (Oh et al. 2018; Tables 5.1, 6.2)
-    sil_lr: float = option(7e-4, "sil: Adam learning rate (Table 5.1).", minimum=1e-12)
-    sil_n_steps: int = option(6, "sil: A2C steps per iteration (Table 5.1).", minimum=1)
-    sil_entropy: float = option(0.01, "sil: entropy regularisation alpha (Table 5.1).", minimum=0.0)
-    sil_updates: int = option(4, "sil: SIL updates per iteration M (Table 5.1).", minimum=0)
-    sil_batch: int = option(512, "sil: SIL batch size (Table 5.1).", minimum=1)
-    sil_value_weight: float = option(0.01, "sil: SIL value-loss weight beta^sil (Table 5.1).", minimum=0.0)
-    sil_buffer: int = option(10_000, "sil: SIL replay capacity (Table 5.1).", minimum=1)
-    sil_backend: str = option("numpy", "sil / sil-exp / invariant-hrl workers (vector observations): 'numpy' (the A2C and SIL gradients by hand, "
-                              "madrep.agents.numpy_ac; same losses and initial weights, ~4x faster) or 'torch' (autograd, the earlier path; images always).",
-                              choices=("numpy", "torch"))
+    sil_lr: float = agent_option(7e-4, "Adam learning rate (Table 5.1).", agents=SIL, minimum=1e-12)
+    sil_n_steps: int = agent_option(6, "A2C steps per iteration (Table 5.1).", agents=SIL, minimum=1)
+    sil_entropy: float = agent_option(0.01, "Entropy regularisation alpha (Table 5.1).", agents=SIL, minimum=0.0)
+    sil_updates: int = agent_option(4, "SIL updates per iteration M (Table 5.1).", agents=("sil", "sil-exp"), minimum=0)
+    sil_batch: int = agent_option(512, "SIL batch size (Table 5.1).", agents=SIL, minimum=1)
+    sil_value_weight: float = agent_option(0.01, "SIL value-loss weight beta^sil (Table 5.1).", agents=SIL, minimum=0.0)
+    sil_buffer: int = agent_option(10_000, "SIL replay capacity (Table 5.1).", agents=SIL, minimum=1)
+    sil_backend: str = agent_option("numpy", "Networks over vector observations: 'numpy' (the A2C and SIL gradients by hand, "
+                                    "madrep.agents.numpy_ac; the same losses and initial weights, ~4x faster; the floats round differently, "
+                                    "so curves differ from torch's) or 'torch' (autograd; images always).", agents=SIL, choices=("numpy", "torch"))
     # sil-exp / invariant-hrl (ch. 5, Table 5.1)
-    count_beta: float = option(0.2, "sil-exp / invariant-hrl workers: beta of the count-based bonus beta/sqrt(N(s)) (Table 5.1).", minimum=0.0)
-    cell: int = option(6, "invariant-hrl: d of the oracle compression f(x, y) = (floor(x/d), floor(y/d)) of the location obs[0:2] (Fig. 5.2); "
-                       "the rest of the observation is the task state (6: the four rooms of KeyDoorTreasure, 2 x 2 regions).", minimum=1)
-    option_limit: int = option(100, "invariant-hrl: time limit of one option in env steps (§5.1.3: 100; a time-out pays -0.1).", minimum=1)
-    inv_eps: tuple[float, ...] = option((0.05, 0.005), "invariant-hrl: manager epsilon-greedy, linear from the first to the second value over --steps (Table 5.1).")
-    inv_q_lr: float = option(0.5, "invariant-hrl: step size alpha of the manager's SMDP Q-learning (not in Table 5.1; 0.1 propagated the sparse "
-                             "treasure too slowly at 30k steps).", minimum=1e-9)
-    inv_ties: str = option("visits", "invariant-hrl: how the manager breaks ties among equal-valued options (all values are 0 before the first "
-                           "treasure): 'visits' (toward the option whose target abstract state (z', s) / (z, s') / its own for exploration has seen "
-                           "the fewest env steps; count-based, not in the thesis, as --manager-ties of hrl) or 'random' (the thesis' epsilon-greedy, "
-                           "the earlier default).",
-                           choices=("random", "visits"))
-    inv_keep_visits: bool = option(False, "invariant-hrl --transfer: keep the manager's --inv-ties visit counts across tasks (the first "
-                                   "version did; reset with the manager's values, KeyDoorTreasure1 -> 2 reached 2.7 sooner in 2 of 2 seeds).")
-    inv_sil_returns: str = option("option", "invariant-hrl: returns of the workers' SIL replay: 'option' (of eq. 5.1 (+ rho) alone: a success "
-                                  "is imitated for how soon it reached the target; the bonus still drives A2C; not in the thesis) or 'bonus' (of "
-                                  "eq. 5.1 + beta/sqrt(N(s')), the A2C rewards; the earlier default, whose successes wandered ~4x the shortest path).",
-                                  choices=("option", "bonus"))
-    inv_manager_bonus: float = option(0.0, "invariant-hrl: beta_m of a count bonus beta_m/sqrt(N(x')) added to the manager's SMDP reward when an "
-                                      "option ends alive in abstract state x' (N: option ends there so far; none on a terminal step), so novelty "
-                                      "propagates to the frontier and options that kill or time out lose value (not in the thesis: its manager "
-                                      "learns from the task reward alone; 0 = off).", minimum=0.0)
-    inv_sil_updates: int = option(4, "invariant-hrl: SIL updates of a worker per sil_n_steps steps of its option, run when the option ends (Table 5.1: HRL M in [1, 4]).", minimum=0)
-    controllability: bool = option(False, "invariant-hrl: add rho = G/K (eq. 5.2) to a region option's success reward, G the successes among the "
-                                   "K options run after it (HRL-CO).")
-    controllability_k: int = option(10, "invariant-hrl: horizon K of eq. 5.2 (the thesis: 10).", minimum=1)
-    inv_rho_end: str = option("fail", "invariant-hrl --controllability: eq. 5.2 when the episode ends before K options followed a success: "
-                              "'fail' (a lost life: the options that never ran count as failures, K stays fixed as in the thesis; a time "
-                              "limit or the goal: K = the options that followed) or 'followed' (K = the options that followed in every "
-                              "case, the earlier default, which gave a success followed by a fall through two regions to its death 2/3).",
-                              choices=("fail", "followed"))
-    transfer: str = option("", "invariant-hrl / sil-exp: worlds learned first, in order, --task-steps each (0: --steps), with the same --env-kwargs "
-                           "(Fig. 5.6); then --env with regions and region options kept, manager and task options reset (invariant-hrl), "
-                           "or with the replay cleared (sil-exp).")
+    count_beta: float = agent_option(0.2, "Beta of the count-based bonus beta/sqrt(N(s)) (Table 5.1; invariant-hrl: of its workers).",
+                                     agents=("sil-exp", "invariant-hrl"), minimum=0.0)
+    cell: int = agent_option(6, "d of the oracle compression f(x, y) = (floor(x/d), floor(y/d)) of the location obs[0:2] (Fig. 5.2); the "
+                             "rest of the observation is the task state (6: the four rooms of KeyDoorTreasure, 2 x 2 regions).",
+                             agents=("invariant-hrl",), minimum=1)
+    option_limit: int = agent_option(100, "Time limit of one option in env steps (§5.1.3: 100; a time-out pays -0.1).", agents=("invariant-hrl",),
+                                     minimum=1)
+    inv_eps: tuple[float, ...] = agent_option((0.05, 0.005), "Manager epsilon-greedy, linear from the first to the second value over --steps "
+                                              "(Table 5.1).", agents=("invariant-hrl",))
+    inv_q_lr: float = agent_option(0.5, "Step size alpha of the manager's SMDP Q-learning (not in Table 5.1; 0.1 propagated the sparse "
+                                   "treasure too slowly at 30k steps).", agents=("invariant-hrl",), minimum=1e-9)
+    inv_ties: str = agent_option("visits", "How the manager breaks ties among equal-valued options (all values are 0 before the first "
+                                 "treasure): 'visits' (toward the option whose target abstract state (z', s) / (z, s') / its own for "
+                                 "exploration has seen the fewest env steps; count-based, not in the thesis, as --manager-ties of hrl) or "
+                                 "'random' (the thesis' epsilon-greedy).", agents=("invariant-hrl",), choices=("random", "visits"))
+    inv_keep_visits: bool = agent_option(False, "With --transfer: keep the manager's --inv-ties visit counts across tasks instead of "
+                                         "resetting them with the manager's values (resetting, KeyDoorTreasure1 -> 2 reached 2.7 sooner in 2 "
+                                         "of 2 seeds).", agents=("invariant-hrl",))
+    inv_sil_returns: str = agent_option("option", "Returns of the workers' SIL replay: 'option' (of eq. 5.1 (+ rho) alone: a success is "
+                                        "imitated for how soon it reached the target; the bonus still drives A2C; not in the thesis) or "
+                                        "'bonus' (of eq. 5.1 + beta/sqrt(N(s')), the A2C rewards; its successes wandered ~4x the shortest "
+                                        "path).", agents=("invariant-hrl",), choices=("option", "bonus"))
+    inv_manager_bonus: float = agent_option(0.0, "beta_m of a count bonus beta_m/sqrt(N(x')) added to the manager's SMDP reward when an "
+                                            "option ends alive in abstract state x' (N: option ends there so far; none on a terminal step), "
+                                            "so novelty propagates to the frontier and options that kill or time out lose value (not in the "
+                                            "thesis: its manager learns from the task reward alone; 0 = off).", agents=("invariant-hrl",),
+                                            minimum=0.0)
+    inv_sil_updates: int = agent_option(4, "SIL updates of a worker per sil_n_steps steps of its option, run when the option ends (Table 5.1: "
+                                        "HRL M in [1, 4]).", agents=("invariant-hrl",), minimum=0)
+    controllability: bool = agent_option(False, "Add rho = G/K (eq. 5.2) to a region option's success reward, G the successes among the "
+                                         "K options run after it (HRL-CO).", agents=("invariant-hrl",))
+    controllability_k: int = agent_option(10, "Horizon K of eq. 5.2 (the thesis: 10).", agents=("invariant-hrl",), minimum=1)
+    inv_rho_end: str = agent_option("fail", "With --controllability, eq. 5.2 when the episode ends before K options followed a success: "
+                                    "'fail' (a lost life: the options that never ran count as failures, K stays fixed as in the thesis; a "
+                                    "time limit or the goal: K = the options that followed) or 'followed' (K = the options that followed in "
+                                    "every case; it scored a success followed by a fall through two regions to its death 2/3).",
+                                    agents=("invariant-hrl",), choices=("fail", "followed"))
+    transfer: str = agent_option("", "Worlds learned first, in order, --task-steps each, with the same --env-kwargs (Fig. 5.6); then --env "
+                                 "with regions and region options kept, manager and task options reset (invariant-hrl), or with the "
+                                 "replay cleared (sil-exp).", agents=("sil-exp", "invariant-hrl"))
+
+
+def applies(name: str, agent: str) -> bool:
+    """Whether the field ``name`` of :class:`AgentConfig` is read by ``agent``'s code."""
+    return agent in AgentConfig.__dataclass_fields__[name].metadata["agents"]
+
+
+def set_for_another_agent(cfg: AgentConfig, names: tuple[str, ...]) -> list[str]:
+    """The fields among ``names`` that differ from their default although ``cfg.agent`` does not read them."""
+    fields = AgentConfig.__dataclass_fields__
+    return [n for n in names if not applies(n, cfg.agent) and getattr(cfg, n) != field_default(fields[n])]

@@ -1,5 +1,6 @@
 """Agent configs per task: the defaults of :class:`DDQNConfig` / :class:`DDPGConfig`, tuned presets
-for tasks where they do not learn in a dataset's budget, and user overrides on top.
+for tasks where they do not learn in a dataset's budget, and user overrides on top; and the thesis'
+settings of the ``train-agent`` agents (:func:`thesis_preset`, ``--preset thesis``).
 
 MountainCar's reward is −1 until the flag, so ε-greedy DDQN with the generic defaults never leaves
 the valley (all of 400 episodes at −200, measured). Its preset follows rl-baselines3-zoo's tuned
@@ -98,3 +99,64 @@ def _coerce(key: str, value: Any, default: Any) -> Any:
     if not math.isfinite(out) or out < 0 or (key in ("lr", "actor_lr", "critic_lr", "batch_size", "buffer_size", "train_freq") and out <= 0):
         raise BadInput(f"agent option {key!r}: must be positive, got {value!r}")
     return out
+
+
+# --------------------------------------------------------------------------- train-agent --preset thesis
+# The thesis' tables as AgentConfig fields (tests/test_agent_options.py holds them against the rows).
+TABLE_6_1_WORKER = {  # Table 6.1, "Worker Hyperparameters" (the CNN's fully connected layers FC1(32), FC2(32))
+    "hidden": (32, 32), "lr": 1e-3, "worker_eps_decay": 0.9998, "batch_size": 100, "tau": 0.05, "gamma": 0.95,
+    "buffer_size": 500_000, "per_alpha": 0.6, "per_beta": 0.1,
+}
+TABLE_6_1_MANAGER = {"manager_eps_decay": 0.995, "manager_gamma": 0.95}  # Table 6.1, "Manager Hyperparameters"
+TABLE_6_2_SIL = {"hidden": (32, 32), "gamma": 0.95, "per_alpha": 0.6, "per_beta": 0.1}  # Table 6.2, "SIL Hyperparameters"
+TABLE_5_1 = {  # Table 5.1 (SIL, SIL-EXP and HRL-SIL of ch. 5); "HRL: [1, 4]" SIL updates: the upper end
+    "hidden": (64, 64), "sil_lr": 7e-4, "sil_n_steps": 6, "sil_entropy": 0.01, "sil_updates": 4, "inv_sil_updates": 4,
+    "sil_batch": 512, "sil_value_weight": 0.01, "sil_buffer": 10_000, "per_alpha": 0.6, "per_beta": 0.4,
+    "inv_eps": (0.05, 0.005), "count_beta": 0.2,
+}
+SECTION_7_4 = {"eps_decay": 0.9995}  # §7.4: "epsilon_decay = 0.9995 updated at each step"
+# the thesis' algorithm where madrep's default adds to it (each option's help says "not in the thesis" or "the thesis")
+THESIS_ALGORITHM = {
+    "input_bins": 0, "option_bins": 0,  # raw observations at the networks' input
+    "manager_ties": "random", "smdp_ties": "random", "inv_ties": "random",  # epsilon-greedy, random ties
+    "option_goal": "region", "q_replay": 0, "threshold_unit": "learned", "train_every": 1,  # Algorithm 7.1, eq. 7.14
+    "inv_sil_returns": "bonus",  # SIL on the rewards the workers get (eq. 5.1 + the count bonus)
+}
+THESIS_TABLES: dict[str, tuple[dict[str, Any], ...]] = {
+    "q": (SECTION_7_4,),
+    "skill-smdp": (SECTION_7_4, THESIS_ALGORITHM),
+    "hrl": (TABLE_6_1_WORKER, TABLE_6_1_MANAGER, THESIS_ALGORITHM),
+    "hrl-transfer": (TABLE_6_1_WORKER, TABLE_6_1_MANAGER, THESIS_ALGORITHM),
+    "ddqn-per": (TABLE_6_1_WORKER, THESIS_ALGORITHM),  # Table 6.2: "DQN-PER Hyperparameters: Same as Worker"
+    "sil": (TABLE_5_1, THESIS_ALGORITHM),
+    "sil-exp": (TABLE_5_1, THESIS_ALGORITHM),
+    "invariant-hrl": (TABLE_5_1, THESIS_ALGORITHM),
+}
+CHAPTER_6_WORLDS = ("NineRooms", "KeyDoor0", "KeyDoor-v0")  # where sil is ch. 6's baseline (Table 6.2)
+
+
+def thesis_preset(agent: str, env_id: str = "") -> dict[str, Any]:
+    """The thesis' settings of ``agent`` as AgentConfig fields: its tables' rows, filtered to the fields the
+    agent reads. sil on a chapter-6 world (NineRooms, KeyDoor) takes Table 6.2 on top of Table 5.1, whose
+    values are the SIL paper's that Table 6.2 refers to ("Same as reported in Self Imitation Learning paper")."""
+    from madrep.agents.configs import applies
+
+    tables = THESIS_TABLES[agent]
+    if agent == "sil" and env_id.split("/", 1)[-1].startswith(CHAPTER_6_WORLDS):
+        tables = (*tables, TABLE_6_2_SIL)
+    out: dict[str, Any] = {}
+    for table in tables:
+        out.update({k: v for k, v in table.items() if applies(k, agent)})
+    return out
+
+
+def preset_config(name: str, env_id: str = "", **fields: Any):
+    """An AgentConfig from preset ``name`` (none | thesis) for ``fields["agent"]`` on ``env_id``, then ``fields``
+    on top; ``preset`` records the name. The CLI passes the options given on the command line as ``fields``."""
+    from madrep.agents.configs import PRESETS, AgentConfig
+
+    if name not in PRESETS:
+        raise BadInput(f"--preset: unknown {name!r} (choose from {', '.join(PRESETS)})")
+    agent = fields.get("agent", AgentConfig.agent)
+    base = thesis_preset(agent, env_id) if name == "thesis" else {}
+    return AgentConfig(**{**base, **fields, "preset": name})

@@ -17,7 +17,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from madrep.agents.configs import AgentConfig
+from madrep.agents.configs import AgentConfig, applies, set_for_another_agent
 from madrep.atomic import atomic_path, write_json
 from madrep.config import check_config
 from madrep.errors import BadInput
@@ -107,12 +107,12 @@ def train_agent(env_id: str, out: str | os.PathLike, config: AgentConfig | None 
     check_config(cfg)
     if cfg.agent in ("hrl", "hrl-transfer") and not cfg.partition:
         raise BadInput("--partition: hrl needs a partition run (train-partition / train-compression) or 'known'")
-    if cfg.transfer and cfg.agent not in ("invariant-hrl", "sil-exp"):
+    if set_for_another_agent(cfg, ("transfer",)):
         raise BadInput(f"--transfer: only invariant-hrl and sil-exp transfer this way, not {cfg.agent} (hrl-transfer: --tasks)")
     set_threads(cfg.threads)
     seed_everything(cfg.seed)
     env = make_world(env_id, env_kwargs)
-    regions, part_rec = (region_function(cfg.partition, env) if cfg.partition else (None, {}))
+    regions, part_rec = (region_function(cfg.partition, env) if applies("partition", cfg.agent) else (None, {}))
     run = RunDir.create(out, kind=KIND, config=asdict(cfg), seed=cfg.seed, overwrite=overwrite,
                         extra={"env_id": env_id, "env_kwargs": env_kwargs or {}, **part_rec})
     rows: list[tuple[int, int, float, int]] = []
@@ -127,7 +127,7 @@ def train_agent(env_id: str, out: str | os.PathLike, config: AgentConfig | None 
     if cfg.agent == "hrl-transfer":
         extra = _transfer_phases(agent, cfg, shape, env_id)
         agent.new_task(regions)
-    elif cfg.transfer:
+    elif applies("transfer", cfg.agent) and cfg.transfer:
         extra = _earlier_tasks(agent, cfg, env_kwargs, shape, env_id)
     agent.learn(env, cfg.steps, on_episode, seed=cfg.seed)
     wall = time.perf_counter() - t0
