@@ -7,8 +7,8 @@
 # (mz: Fig. 5.5, HRL vs HRL-CO (invariant-hrl without / with --controllability) in Montezuma's first room, SEEDS_MZ x STEPS_MZ, timed;
 #  mzrandom: the same with the thesis' random manager ties, --inv-ties random)
 # (nine3full: the issue's 5-seed NineRooms3 comparison of HRL, DDQN-PER, HRL-TRANSFER and SIL, timed; JOBS=2 runs two agents at a time)
-# (raw: DDQN-PER on the raw scaled (x, y), --input-bins 0, on NineRooms2/3; ch5raw: the KeyDoorTreasure1 sparse runs of ch5
-# with --input-bins 0; the others run the defaults, radial-basis inputs)
+# (raw: DDQN-PER on the raw scaled (x, y), --input-bins none, on NineRooms2/3; ch5raw: the KeyDoorTreasure1 sparse runs of ch5
+# with --input-bins none; the others run the defaults, radial-basis inputs)
 # Budgets: STEPS_CH5, STEPS_CH5_2 (KeyDoorTreasure2 and the second task of the transfer), STEPS_CH5_SPARSE1, SEEDS_CH5_SPARSE1, SEEDS_CH5_BASE1, SEEDS_CH5_INV, SEEDS_CH5_BASE, SEEDS_CH5_TR_INV, SEEDS_CH5_TR_BASE,
 # SEEDS_MZ, STEPS_MZ, SKIP_DONE=1 (keep runs that have a summary.json), SEEDS_KD, STEPS_KD, SEEDS_NR, STEPS_NR (NineRooms3), STEPS_TASK, STEPS_PRE, SEEDS_NR2, STEPS_NR2, SEEDS_CH7, STEPS_EMPTY, STEPS_KDGW, SKILL_EMPTY_ARGS.
 set -euo pipefail
@@ -78,9 +78,9 @@ nine2)  # Fig. 6.6 middle
   for s in $(seq 0 $((SEEDS_NR2 - 1))); do agent hrl NineRooms2-v0 $s $STEPS_NR2 "$OUT/nr2-hrl-$s" --partition "$OUT/comp-nine"; done
   for s in $(seq 0 $((SEEDS_NR2 - 1))); do agent ddqn-per NineRooms2-v0 $s $STEPS_NR2 "$OUT/nr2-ddqn-$s"; done
   wait; $M eval agents "$OUT"/nr2-hrl-? "$OUT"/nr2-ddqn-? --report "$OUT/nine2.json" --plots "$OUT/plots-nine2" ;;
-raw)  # DDQN-PER without the radial-basis input features (--input-bins 0, the earlier default)
-  for s in $(seq 0 $((SEEDS_NR2 - 1))); do agent ddqn-per NineRooms2-v0 $s $STEPS_NR2 "$OUT/nr2-ddqn-raw-$s" --input-bins 0; done
-  for s in $(seq 0 $((SEEDS_NR - 1))); do agent ddqn-per NineRooms3-v0 $s $STEPS_NR "$OUT/nr3-ddqn-raw-$s" --input-bins 0; done
+raw)  # DDQN-PER without the radial-basis input features (--input-bins none)
+  for s in $(seq 0 $((SEEDS_NR2 - 1))); do agent ddqn-per NineRooms2-v0 $s $STEPS_NR2 "$OUT/nr2-ddqn-raw-$s" --input-bins none; done
+  for s in $(seq 0 $((SEEDS_NR - 1))); do agent ddqn-per NineRooms3-v0 $s $STEPS_NR "$OUT/nr3-ddqn-raw-$s" --input-bins none; done
   wait; $M eval agents "$OUT"/nr2-ddqn-raw-? --report "$OUT/nine2-ddqn-raw.json"
   wait; $M eval agents "$OUT"/nr3-ddqn-raw-? --report "$OUT/nine3-ddqn-raw.json" ;;
 sil)  # the SIL baseline of Figs 6.5, 6.6 (then every comparison again, with it)
@@ -106,9 +106,9 @@ ch5)  # Figs 5.3, 5.4 (KeyDoorTreasure1 sparse at STEPS_CH5_SPARSE1, dense at ST
     agent sil-exp KeyDoorTreasure2-v0 $s $STEPS_CH5_2 "$OUT/tr-sil-exp-$s" --transfer KeyDoorTreasure1-v0 --task-steps $STEPS_CH5; done
   wait; $M eval agents "$OUT"/tr-inv-? "$OUT"/kdt2-dense-inv-? "$OUT"/tr-sil-exp-? "$OUT"/kdt2-dense-sil-exp-? --window 20 --report "$OUT/transfer.json" \
       --plots "$OUT/plots-transfer" > "$OUT/transfer.txt" ;;
-ch5raw)  # KeyDoorTreasure1 sparse with the raw scaled inputs of the SIL networks (--input-bins 0); reports one per agent
+ch5raw)  # KeyDoorTreasure1 sparse with the raw scaled inputs of the SIL networks (--input-bins none); reports one per agent
   for a in invariant-hrl sil sil-exp; do
-    for s in $(seq 0 $((SEEDS_CH5_SPARSE1 - 1))); do agent $a KeyDoorTreasure1-v0 $s $STEPS_CH5_SPARSE1 "$OUT/kdt1-sparse-raw-$a-$s" --env-kwargs '{"sparse": true}' --input-bins 0; done
+    for s in $(seq 0 $((SEEDS_CH5_SPARSE1 - 1))); do agent $a KeyDoorTreasure1-v0 $s $STEPS_CH5_SPARSE1 "$OUT/kdt1-sparse-raw-$a-$s" --env-kwargs '{"sparse": true}' --input-bins none; done
     wait; $M eval agents "$OUT"/kdt1-sparse-raw-$a-? --window 20 --report "$OUT/kdt1-sparse-raw-$a.json" > "$OUT/kdt1-sparse-raw-$a.txt"
   done ;;
 nine3full)  # the issue's "full 5-seed NineRooms3 comparison" (Fig. 6.6 right with SIL), at STEPS_NR steps, timed

@@ -11,7 +11,7 @@ import types
 from dataclasses import dataclass
 from typing import Any
 
-from madrep.config import field_default, option
+from madrep.config import field_default, option, seed_option, threads_option
 
 AGENTS = ("q", "skill-smdp", "hrl", "hrl-transfer", "ddqn-per", "sil", "sil-exp", "invariant-hrl")
 PRESETS = ("none", "thesis")
@@ -43,13 +43,19 @@ def help_panel(agents: tuple[str, ...]) -> str:
 
 
 def agent_option(default: Any, help: str, *, agents: tuple[str, ...] = AGENTS, **kw: Any) -> Any:
-    """:func:`madrep.config.option` of the agents whose code reads the field; its help starts with them
-    unless every agent does (``madrep.cli.agents`` refuses the option for any other agent)."""
+    """:func:`madrep.config.option` of the agents whose code reads the field (``madrep.cli.agents`` refuses
+    the option for any other agent)."""
+    return for_agents(option(default, help, **kw), agents)
+
+
+def for_agents(f: Any, agents: tuple[str, ...] = AGENTS) -> Any:
+    """The config field ``f`` (from :func:`madrep.config.option`) read by ``agents``; its help starts with
+    them unless every agent reads it."""
     unknown = set(agents) - set(AGENTS)
     assert not unknown, unknown
     agents = tuple(a for a in AGENTS if a in agents)
-    f = option(default, (help if agents == AGENTS else f"{', '.join(agents)}: {help}"), **kw)
-    f.metadata = types.MappingProxyType({**f.metadata, "agents": agents})
+    help = f.metadata["help"] if agents == AGENTS else f"{', '.join(agents)}: {f.metadata['help']}"
+    f.metadata = types.MappingProxyType({**f.metadata, "help": help, "agents": agents})
     return f
 
 
@@ -74,10 +80,10 @@ class AgentConfig:
                                "hyper-parameters for --agent: Tables 5.1, 6.1, 6.2 and §7.4, madrep.agents.presets.thesis_preset); "
                                "options given on the command line override the preset.", choices=PRESETS)
     steps: int = agent_option(20_000, "Environment steps (the thesis runs 100000 iterations).", minimum=1)
-    seed: int = agent_option(0, "Seed: same seed, same result on CPU.")
+    seed: int = for_agents(seed_option())
     partition: str = agent_option("", "A train-partition or train-compression run giving g(obs) -> region, or 'known' for the world's own "
-                                  "rooms / has-key flag (an oracle).", agents=HRL)
-    threads: int = agent_option(1, "torch CPU threads (1: fastest for small MLPs).", minimum=1)
+                                  "rooms / has-key flag (an oracle); none: no partition.", agents=HRL, words={"none": ""})
+    threads: int = for_agents(threads_option())
     # tabular Q-learning (FLAT and the Skill-SMDP level), §7.4
     q_lr: float = agent_option(0.1, "Tabular Q-learning step size.", agents=TABULAR, minimum=1e-9)
     q_gamma: float = agent_option(0.99, "Tabular discount (invariant-hrl: of the manager's SMDP Q-learning).", agents=(*TABULAR, "invariant-hrl"),
@@ -100,8 +106,8 @@ class AgentConfig:
     learning_starts: int = agent_option(100, "Transitions a worker holds before it trains.", agents=(*DDQN, "skill-smdp"), minimum=1)
     input_bins: int = agent_option(32, "Radial-basis features per coordinate at the input of the worker / DDQN-PER / SIL MLPs over vector "
                                    "observations: B centres spread over the observation box (the encoders' InputFeatures; not in the thesis, "
-                                   "whose workers see images; measured faster on NineRooms2/3 for hrl and ddqn-per); 0: the raw, scaled "
-                                   "coordinates.", agents=(*DDQN, *SIL), minimum=0)
+                                   "whose workers see images; measured faster on NineRooms2/3 for hrl and ddqn-per); none: the raw, "
+                                   "scaled coordinates.", agents=(*DDQN, *SIL), words={"none": 0}, minimum=1)
     # manager (Table 6.1)
     manager_gamma: float = agent_option(0.95, "Manager discount per option (Table 6.1).", agents=HRL, minimum=0.0, below=1.0)
     manager_eps_decay: float = agent_option(0.995, "Manager epsilon decay (Table 6.1), per --manager-eps-per unit.", agents=HRL, minimum=0.0)
@@ -138,14 +144,16 @@ class AgentConfig:
     pretrain_steps: int = agent_option(20_000, "Pretraining steps (manager explores only).", agents=("hrl-transfer",), minimum=0)
     tasks: str = agent_option("NineRooms1-v0,NineRooms2-v0", "Tasks solved before --env, in order; the SMDP and workers carry over, manager "
                               "values reset per task.", agents=("hrl-transfer",))
-    task_steps: int = agent_option(0, "Env steps on each earlier task (--tasks; --transfer) (0: --steps).",
-                                   agents=("hrl-transfer", "sil-exp", "invariant-hrl"), minimum=0)
+    task_steps: int = agent_option(0, "Env steps on each earlier task (--tasks; --transfer); auto: --steps.",
+                                   agents=("hrl-transfer", "sil-exp", "invariant-hrl"), words={"auto": 0}, minimum=1)
     # skill-smdp (§7.2, §7.4)
-    threshold: float = agent_option(6.0, "Centroid threshold d_t (Algorithm 7.1), in --threshold-unit units.", agents=("skill-smdp",), minimum=0.0)
-    threshold_unit: str = agent_option("step", "Unit of --threshold: 'step' (the learned length of one step, the mean d_MAD(s_t, s_t+1) "
+    threshold: float = agent_option(6.0, "Centroid distance threshold d_t (Algorithm 7.1), in --distance-threshold-unit units.",
+                                    agents=("skill-smdp",), flag="--distance-threshold", old=("--threshold",), minimum=0.0)
+    threshold_unit: str = agent_option("step", "Unit of --distance-threshold: 'step' (the learned length of one step, the mean d_MAD(s_t, s_t+1) "
                                        "over the dataset, re-measured after each retraining: loss 7.11 on random-walk data overestimates "
                                        "MAD, about 2x at mad_gamma 0.9, and this calibrates d_t to it) or 'learned' (raw learned-distance "
-                                       "units, compared with d_MAD as Algorithm 7.1 does).", agents=("skill-smdp",), choices=("step", "learned"))
+                                       "units, compared with d_MAD as Algorithm 7.1 does).", agents=("skill-smdp",),
+                                       flag="--distance-threshold-unit", old=("--threshold-unit",), choices=("step", "learned"))
     refine: str = agent_option("add", "Alg. 7.1's 'Refine C' after each retraining of d_MAD: 'add' (visited states, in first-visit order, "
                                "farther than d_t from every centroid under the retrained d_MAD join C), 'farthest' (C re-chosen by "
                                "farthest-first traversal of the visited states from the initial state, a d_t-cover whose centroids sit at "
@@ -155,18 +163,20 @@ class AgentConfig:
                                     "region, the thesis) or 'centroid' (reaching the centroid state c' itself; eq. 7.14 with the centroid for "
                                     "its region).", agents=("skill-smdp",), choices=("region", "centroid"))
     option_bins: int = agent_option(32, "Radial-basis features per coordinate of (s, c) at the option network's input (as --input-bins for "
-                                    "the workers; not in the thesis); 0: the raw scaled coordinates.", agents=("skill-smdp",), minimum=0)
+                                    "the workers; not in the thesis); none: the raw scaled coordinates.", agents=("skill-smdp",),
+                                    flag="--option-input-bins", old=("--option-bins",), words={"none": 0}, minimum=1)
     train_every: int = agent_option(100, "Env steps between training rounds (--mad-updates steps of d_MAD, Refine C, --option-updates steps "
                                     "of the options), each at the end of the episode in which they pass (1: after every episode, Alg. 7.1).",
                                     agents=("skill-smdp",), minimum=1)
-    option_updates: int = agent_option(50, "DDQN steps of the option network per training round (batch --option-batch).",
+    option_updates: int = agent_option(50, "DDQN steps of the option network per training round (batch --option-batch-size).",
                                        agents=("skill-smdp",), minimum=0)
-    option_batch: int = agent_option(128, "Hindsight-relabelled transitions per DDQN step of the option network.", agents=("skill-smdp",), minimum=1)
+    option_batch: int = agent_option(128, "Hindsight-relabelled transitions per DDQN step of the option network.", agents=("skill-smdp",),
+                                     flag="--option-batch-size", old=("--option-batch",), minimum=1)
     intra_option: str = agent_option("primitive", "Intra-option Q-learning (Sutton, Precup & Singh 1999) on each env step: 'primitive' "
                                      "(the primitive action an option takes updates Q(s, a)) or 'all' (also every option whose policy takes "
                                      "that action in s: Q(s, o) += alpha (r + gamma U(s', o) - Q(s, o)), U = Q(s', o), or max_b Q(s', b) where "
                                      "o ends).", agents=("skill-smdp",), choices=("primitive", "all"))
-    q_replay: int = agent_option(50, "Minibatches of --option-batch stored transitions replayed per training round through the one-step "
+    q_replay: int = agent_option(50, "Minibatches of --option-batch-size stored transitions replayed per training round through the one-step "
                                  "Q-learning update of their primitive action (and of the consistent options with --intra-option all), so "
                                  "that the primitive values reach the shortest path's and beat the options that detour; not in the thesis "
                                  "(FLAT replays nothing); 0: no replay.", agents=("skill-smdp",), minimum=0)
@@ -177,7 +187,8 @@ class AgentConfig:
                                   "policy breaks ties at random either way.", agents=("skill-smdp",), choices=("visits", "random"))
     mad_updates: int = agent_option(20, "Gradient steps of loss 7.11 on the growing dataset per training round (--train-every).",
                                     agents=("skill-smdp",), minimum=0)
-    mad_batch: int = agent_option(128, "Pairs per MAD gradient step.", agents=("skill-smdp",), minimum=1)
+    mad_batch: int = agent_option(128, "Pairs per MAD gradient step.", agents=("skill-smdp",), flag="--mad-batch-size",
+                                  old=("--mad-batch",), minimum=1)
     mad_gamma: float = agent_option(0.9, "Gamma of the gamma^d_TD weight of loss 7.11 (0.9 keeps it closer to the shortest d_TD).",
                                     agents=("skill-smdp",), minimum=0.0, below=1.0 + 1e-9)
     # sil (Oh et al. 2018; Tables 5.1, 6.2)
@@ -185,9 +196,10 @@ class AgentConfig:
     sil_n_steps: int = agent_option(6, "A2C steps per iteration (Table 5.1).", agents=SIL, minimum=1)
     sil_entropy: float = agent_option(0.01, "Entropy regularisation alpha (Table 5.1).", agents=SIL, minimum=0.0)
     sil_updates: int = agent_option(4, "SIL updates per iteration M (Table 5.1).", agents=("sil", "sil-exp"), minimum=0)
-    sil_batch: int = agent_option(512, "SIL batch size (Table 5.1).", agents=SIL, minimum=1)
+    sil_batch: int = agent_option(512, "SIL batch size (Table 5.1).", agents=SIL, flag="--sil-batch-size", old=("--sil-batch",), minimum=1)
     sil_value_weight: float = agent_option(0.01, "SIL value-loss weight beta^sil (Table 5.1).", agents=SIL, minimum=0.0)
-    sil_buffer: int = agent_option(10_000, "SIL replay capacity (Table 5.1).", agents=SIL, minimum=1)
+    sil_buffer: int = agent_option(10_000, "SIL replay capacity (Table 5.1).", agents=SIL, flag="--sil-buffer-size", old=("--sil-buffer",),
+                                   minimum=1)
     sil_backend: str = agent_option("numpy", "Networks over vector observations: 'numpy' (the A2C and SIL gradients by hand, "
                                     "madrep.agents.numpy_ac; the same losses and initial weights, ~4x faster; the floats round differently, "
                                     "so curves differ from torch's) or 'torch' (autograd; images always).", agents=SIL, choices=("numpy", "torch"))
@@ -231,7 +243,7 @@ class AgentConfig:
                                     agents=("invariant-hrl",), choices=("fail", "followed"))
     transfer: str = agent_option("", "Worlds learned first, in order, --task-steps each, with the same --env-kwargs (Fig. 5.6); then --env "
                                  "with regions and region options kept, manager and task options reset (invariant-hrl), or with the "
-                                 "replay cleared (sil-exp).", agents=("sil-exp", "invariant-hrl"))
+                                 "replay cleared (sil-exp); none: no earlier world.", agents=("sil-exp", "invariant-hrl"), words={"none": ""})
 
 
 def applies(name: str, agent: str) -> bool:

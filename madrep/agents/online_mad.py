@@ -62,7 +62,7 @@ class OnlineMAD:
     @torch.no_grad()
     def one_step(self, n: int = 1024) -> float:
         """Mean learned d_MAD(s_t, s_{t+1}) over up to ``n`` transitions of the dataset (1.0 before any):
-        the learned length of one step, the unit of ``--threshold-unit step``."""
+        the learned length of one step, the unit of ``--distance-threshold-unit step``."""
         anchors = self._anchors()
         if len(anchors) == 0:
             return 1.0

@@ -75,7 +75,7 @@ class SkillSMDP(IntraOptionLearning):
         self.rng = np.random.default_rng([seed, 13])
         self.eps = 1.0
         self.trained = False  # no centroid but the first before d_MAD has been trained once
-        self.unit = 1.0  # the learned length of one step (--threshold-unit step), re-measured after each retraining
+        self.unit = 1.0  # the learned length of one step (--distance-threshold-unit step), re-measured after each retraining
         self.centroids: list[np.ndarray] = []
         self.cent_code: list[int] = []  # state id of each centroid
         # per state id: its observation, whether visited, d_MAD to each centroid, g(s, C), option actions per target
@@ -118,7 +118,7 @@ class SkillSMDP(IntraOptionLearning):
     # ------------------------------------------------------------------ partition (tables per state id)
     @property
     def threshold(self) -> float:
-        """d_t in the learned distance's units (``--threshold`` times the learned one-step length with --threshold-unit step)."""
+        """d_t in the learned distance's units (``--distance-threshold`` times the learned one-step length with --distance-threshold-unit step)."""
         return float(self.cfg.threshold) * (self.unit if self.cfg.threshold_unit == "step" else 1.0)
 
     def _visit(self, code: int, obs: np.ndarray) -> None:

@@ -7,8 +7,8 @@ one of their replay memories; a new option starts from the region's history. Vec
 use an MLP, images the CNN of Table 6.1: CONV(32, 7×7, stride 1) - FC(32) - FC(32).
 
 Speed (same numbers): the workers of a region take their DDQN-PER steps as one stacked numpy update
-(``--worker-stack``, :func:`madrep.agents.numpy_q.stacked_update`), and their memories hold ids of an
-:class:`ObsTable` of mapped inputs (``--worker-obs-table``). Exploration: one ε-greedy schedule shared by all
+(``worker_stack``, :func:`madrep.agents.numpy_q.stacked_update`), and their memories hold ids of an
+:class:`ObsTable` of mapped inputs (``worker_obs_table``). Exploration: one ε-greedy schedule shared by all
 workers, ε ← max(ε_min, 0.9998 ε) once per worker gradient step (``--worker-eps-per update``) or per env step.
 """
 from __future__ import annotations
@@ -72,7 +72,7 @@ class ObsTable:
     """Distinct observations -> rows of their mapped network inputs (the workers' shared input map: scaled
     coordinates and radial-basis features, ``NumpyMLP.input_map``), computed once per distinct observation.
 
-    With it (``--worker-obs-table``) the replay memories hold row ids, and a batch's inputs are one gather
+    With it (``worker_obs_table``) the replay memories hold row ids, and a batch's inputs are one gather
     ``rows[ids]`` instead of the feature map of 2 x batch observations per gradient step; the rows are the same
     floats (the map is element-wise). One row per distinct observation: a few hundred in a grid world.
     """
