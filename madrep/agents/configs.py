@@ -144,7 +144,7 @@ class AgentConfig:
     pretrain_steps: int = agent_option(20_000, "Pretraining steps (manager explores only).", agents=("hrl-transfer",), minimum=0)
     tasks: str = agent_option("NineRooms1-v0,NineRooms2-v0", "Tasks solved before --env, in order; the SMDP and workers carry over, manager "
                               "values reset per task.", agents=("hrl-transfer",))
-    task_steps: int = agent_option(0, "Env steps on each earlier task (--tasks; --transfer); auto: --steps.",
+    task_steps: int = agent_option(0, "Env steps on each task learned before --env (--tasks; --transfer); auto: --steps.",
                                    agents=("hrl-transfer", "sil-exp", "invariant-hrl"), words={"auto": 0}, minimum=1)
     # skill-smdp (§7.2, §7.4)
     threshold: float = agent_option(6.0, "Centroid distance threshold d_t (Algorithm 7.1), in --distance-threshold-unit units.",
@@ -243,7 +243,7 @@ class AgentConfig:
                                     agents=("invariant-hrl",), choices=("fail", "followed"))
     transfer: str = agent_option("", "Worlds learned first, in order, --task-steps each, with the same --env-kwargs (Fig. 5.6); then --env "
                                  "with regions and region options kept, manager and task options reset (invariant-hrl), or with the "
-                                 "replay cleared (sil-exp); none: no earlier world.", agents=("sil-exp", "invariant-hrl"), words={"none": ""})
+                                 "replay cleared (sil-exp); none: --env alone.", agents=("sil-exp", "invariant-hrl"), words={"none": ""})
 
 
 def applies(name: str, agent: str) -> bool:
