@@ -364,7 +364,8 @@ def load_agent_run(run_dir: str | os.PathLike) -> AgentRun:
         graph = json.loads((run.path / "option_graph.json").read_text())
         conf = cfg["config"]
         name = str(conf["agent"]) + ("-co" if conf.get("controllability") and conf["agent"] == "invariant-hrl" else "")
-        name += "+transfer" if conf.get("transfer") else ""  # ch. 5 labels: HRL-CO, transfer vs from scratch (Figs 5.5, 5.6)
+        # ch. 5 labels: HRL-CO, transfer vs from scratch (Figs 5.5, 5.6); hrl-transfer says so in its name
+        name += "+transfer" if conf.get("transfer") not in (None, "", "auto") and conf["agent"] != "hrl-transfer" else ""
         return AgentRun(run.path, name, str(cfg["env_id"]), int(conf["seed"]), int(conf["steps"]), curve,
                         run.read_summary(), graph)
     except FileNotFoundError as e:

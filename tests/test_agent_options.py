@@ -23,7 +23,7 @@ def declared(agent: str) -> set[str]:
 # ------------------------------------------------------------------ applicability = what the agent's code reads
 def _fields_read(agent: str, env_id: str, env_kwargs: dict, tmp_path: Path, **fields) -> set[str]:
     """The AgentConfig fields read while ``agent`` trains (train_agent and the agent's modules; not the
-    config's own checks and records: madrep.config, madrep.agents.configs, dataclasses.asdict)."""
+    config's own checks and records: madrep.config, dataclasses.asdict, set_for_another_agent)."""
     from madrep.train.agent import train_agent
 
     read: set[str] = set()
@@ -31,8 +31,9 @@ def _fields_read(agent: str, env_id: str, env_kwargs: dict, tmp_path: Path, **fi
 
     class Tracked(AgentConfig):
         def __getattribute__(self, name):
-            if name in names and not sys._getframe(1).f_globals.get("__name__", "").startswith(
-                    ("dataclasses", "madrep.config", "madrep.agents.configs")):
+            frame = sys._getframe(1)
+            if (name in names and frame.f_code.co_name != "set_for_another_agent"
+                    and not frame.f_globals.get("__name__", "").startswith(("dataclasses", "madrep.config"))):
                 read.add(name)
             return object.__getattribute__(self, name)
 
@@ -44,7 +45,7 @@ RUNS = {  # each agent on a world where its branches run: transfer phases, optio
     "q": ("madrep/NineRooms2-v0", {}, {}),
     "ddqn-per": ("madrep/NineRooms2-v0", {}, {}),
     "hrl": ("madrep/NineRooms2-v0", {}, {"partition": "known"}),
-    "hrl-transfer": ("madrep/NineRooms2-v0", {}, {"partition": "known", "pretrain_steps": 200, "tasks": "madrep/NineRooms1-v0",
+    "hrl-transfer": ("madrep/NineRooms2-v0", {}, {"partition": "known", "pretrain_steps": 200, "transfer": "madrep/NineRooms1-v0",
                                                   "task_steps": 200}),
     "skill-smdp": ("madrep/EmptyGridWorld-v0", {}, {}),
     "sil": ("madrep/KeyDoorTreasure1-v0", {}, {}),
@@ -99,7 +100,7 @@ def _err(capsys, argv: list[str]) -> str:
 @pytest.mark.parametrize("agent, option, value, owners", [
     ("hrl", "--smdp-ties", "visits", "skill-smdp"),
     ("q", "--partition", "known", "hrl, hrl-transfer"),
-    ("sil", "--transfer", "madrep/KeyDoorTreasure1-v0", "sil-exp, invariant-hrl"),
+    ("sil", "--transfer", "madrep/KeyDoorTreasure1-v0", "hrl-transfer, sil-exp, invariant-hrl"),
     ("invariant-hrl", "--sil-updates", "2", "sil, sil-exp"),
     ("ddqn-per", "--manager-ties", "random", "hrl, hrl-transfer"),
     ("skill-smdp", "--input-bins", "none", "hrl, hrl-transfer, ddqn-per, sil, sil-exp, invariant-hrl"),
@@ -259,11 +260,13 @@ def _config(tmp_path, capsys, *args) -> tuple[dict, list[str]]:
     ("skill-smdp", ["--option-bins", "0"], ["--option-input-bins", "none"], "option_bins", 0,
      "--option-bins 0 is deprecated, use --option-input-bins none"),
     ("hrl-transfer", ["--task-steps", "0"], ["--task-steps", "auto"], "task_steps", 0, "--task-steps 0 is deprecated, use --task-steps auto"),
+    ("hrl-transfer", ["--tasks", "madrep/NineRooms1-v0"], ["--transfer", "madrep/NineRooms1-v0"], "transfer", "madrep/NineRooms1-v0",
+     "--tasks is deprecated, use --transfer"),
     ("hrl", ["--partition", "known", "--partition", ""], ["--partition", "none"], "partition", "",
      "--partition '' is deprecated, use --partition none"),
 ])
 def test_old_spellings_act_as_the_new_ones_with_one_warning(agent, old, new, field, value, warning, tmp_path, capsys):
-    extra = ["--partition", "known", "--pretrain-steps", "10", "--tasks", "madrep/NineRooms1-v0"] if agent == "hrl-transfer" else []
+    extra = ["--partition", "known", "--pretrain-steps", "10", "--transfer", "madrep/NineRooms1-v0"] if agent == "hrl-transfer" else []
     if field == "partition":  # hrl refuses to train without one: the parsed config is what is compared
         from madrep.cli import main
 
@@ -285,9 +288,9 @@ def test_sentinel_words_are_the_defaults_shown():
 
     cmd = typer.main.get_command(app).commands["train-agent"]
     default = {p.name: p.default for p in cmd.params}
-    assert (default["partition"], default["transfer"], default["task_steps"], default["input_bins"]) == ("none", "none", "auto", 32)
+    assert (default["partition"], default["transfer"], default["task_steps"], default["input_bins"]) == ("none", "auto", "auto", 32)
     hidden = {o for p in cmd.params if p.hidden for o in p.opts}
-    assert hidden == {"--threshold", "--threshold-unit", "--option-batch", "--mad-batch", "--option-bins", "--sil-batch", "--sil-buffer"}
+    assert hidden == {"--threshold", "--threshold-unit", "--option-batch", "--mad-batch", "--option-bins", "--sil-batch", "--sil-buffer", "--tasks"}
 
 
 def test_an_old_spelling_for_another_agent_is_refused(tmp_path, capsys):

@@ -221,7 +221,7 @@ def test_train_agent_builds_the_world_twice(tmp_path, monkeypatch):
     built.clear()
     agent_mod.train_agent("NineRooms1-v0", tmp_path / "t", AgentConfig(agent="hrl-transfer", partition="known", steps=200, seed=0,
                                                                    pretrain_env="NineRooms0-v0", pretrain_steps=100,
-                                                                   tasks="NineRooms2-v0", task_steps=100))
+                                                                   transfer="NineRooms2-v0", task_steps=100))
     assert sorted(built) == ["NineRooms0-v0", "NineRooms1-v0", "NineRooms1-v0", "NineRooms2-v0"]
 
 

@@ -142,9 +142,7 @@ class AgentConfig:
     # hrl-transfer (§6.2.3)
     pretrain_env: str = agent_option("NineRooms0-v0", "Reward-free world the options are pretrained on.", agents=("hrl-transfer",))
     pretrain_steps: int = agent_option(20_000, "Pretraining steps (manager explores only).", agents=("hrl-transfer",), minimum=0)
-    tasks: str = agent_option("NineRooms1-v0,NineRooms2-v0", "Tasks solved before --env, in order; the SMDP and workers carry over, manager "
-                              "values reset per task.", agents=("hrl-transfer",))
-    task_steps: int = agent_option(0, "Env steps on each task learned before --env (--tasks; --transfer); auto: --steps.",
+    task_steps: int = agent_option(0, "Env steps on each world of --transfer; auto: --steps.",
                                    agents=("hrl-transfer", "sil-exp", "invariant-hrl"), words={"auto": 0}, minimum=1)
     # skill-smdp (§7.2, §7.4)
     threshold: float = agent_option(6.0, "Centroid distance threshold d_t (Algorithm 7.1), in --distance-threshold-unit units.",
@@ -241,9 +239,21 @@ class AgentConfig:
                                     "time limit or the goal: K = the options that followed) or 'followed' (K = the options that followed in "
                                     "every case; it scored a success followed by a fall through two regions to its death 2/3).",
                                     agents=("invariant-hrl",), choices=("fail", "followed"))
-    transfer: str = agent_option("", "Worlds learned first, in order, --task-steps each, with the same --env-kwargs (Fig. 5.6); then --env "
-                                 "with regions and region options kept, manager and task options reset (invariant-hrl), or with the "
-                                 "replay cleared (sil-exp); none: --env alone.", agents=("sil-exp", "invariant-hrl"), words={"none": ""})
+    transfer: str = agent_option("auto", "Worlds learned before --env, in order, --task-steps each: hrl-transfer (§6.2.3) after pretraining "
+                                 "on --pretrain-env, the SMDP and workers carried over, manager values reset per world; invariant-hrl "
+                                 "(Fig. 5.6) with the same --env-kwargs, regions and region options kept, manager and task options "
+                                 "reset; sil-exp with the replay cleared. auto: NineRooms1-v0,NineRooms2-v0 for hrl-transfer, none for "
+                                 "the others; none: --env alone.", agents=("hrl-transfer", "sil-exp", "invariant-hrl"),
+                                 old=("--tasks",), words={"auto": "auto", "none": ""})
+
+
+HRL_TRANSFER_TASKS = "NineRooms1-v0,NineRooms2-v0"  # §6.2.3: NineRooms1 and 2 before NineRooms3
+
+
+def transfer_worlds(cfg: AgentConfig) -> list[str]:
+    """The worlds ``cfg.agent`` learns before its env (``--transfer``, ``auto`` resolved)."""
+    text = (HRL_TRANSFER_TASKS if cfg.agent == "hrl-transfer" else "") if cfg.transfer == "auto" else cfg.transfer
+    return [t.strip() for t in text.split(",") if t.strip()]
 
 
 def applies(name: str, agent: str) -> bool:
@@ -252,6 +262,9 @@ def applies(name: str, agent: str) -> bool:
 
 
 def set_for_another_agent(cfg: AgentConfig, names: tuple[str, ...]) -> list[str]:
-    """The fields among ``names`` that differ from their default although ``cfg.agent`` does not read them."""
-    fields = AgentConfig.__dataclass_fields__
-    return [n for n in names if not applies(n, cfg.agent) and getattr(cfg, n) != field_default(fields[n])]
+    """The fields among ``names`` set although ``cfg.agent`` does not read them (not their default nor a word's value such as none)."""
+    fields, out = AgentConfig.__dataclass_fields__, []
+    for n in names:
+        if not applies(n, cfg.agent) and getattr(cfg, n) not in (field_default(fields[n]), *fields[n].metadata.get("words", {}).values()):
+            out.append(n)
+    return out

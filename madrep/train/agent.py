@@ -17,7 +17,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from madrep.agents.configs import AgentConfig, applies, set_for_another_agent
+from madrep.agents.configs import AgentConfig, applies, set_for_another_agent, transfer_worlds
 from madrep.atomic import atomic_path, write_json
 from madrep.config import check_config
 from madrep.errors import BadInput
@@ -108,7 +108,7 @@ def train_agent(env_id: str, out: str | os.PathLike, config: AgentConfig | None 
     if cfg.agent in ("hrl", "hrl-transfer") and not cfg.partition:
         raise BadInput("--partition: hrl needs a partition run (train-partition / train-compression) or 'known'")
     if set_for_another_agent(cfg, ("transfer",)):
-        raise BadInput(f"--transfer: only invariant-hrl and sil-exp transfer this way, not {cfg.agent} (hrl-transfer: --tasks)")
+        raise BadInput(f"--transfer: only hrl-transfer, invariant-hrl and sil-exp transfer, not {cfg.agent}")
     set_threads(cfg.threads)
     seed_everything(cfg.seed)
     env = make_world(env_id, env_kwargs)
@@ -127,7 +127,7 @@ def train_agent(env_id: str, out: str | os.PathLike, config: AgentConfig | None 
     if cfg.agent == "hrl-transfer":
         extra = _transfer_phases(agent, cfg, shape, env_id)
         agent.new_task(regions)
-    elif applies("transfer", cfg.agent) and cfg.transfer:
+    elif applies("transfer", cfg.agent) and transfer_worlds(cfg):
         extra = _earlier_tasks(agent, cfg, env_kwargs, shape, env_id)
     agent.learn(env, cfg.steps, on_episode, seed=cfg.seed)
     wall = time.perf_counter() - t0
@@ -164,7 +164,7 @@ def final_evaluation(agent: Any, env: Any, seed: int, episodes: int = 5) -> tupl
 
 def _transfer_phases(agent: Any, cfg: AgentConfig, shape: tuple[int, ...], env_id: str) -> dict[str, Any]:
     """HRL-TRANSFER (§6.2.3): options pretrained on a reward-free world (manager explores only), then
-    the earlier tasks in order; the SMDP graph and workers carry over, manager values reset per task."""
+    the ``--transfer`` worlds in order; the SMDP graph and workers carry over, manager values reset per world."""
     out: dict[str, Any] = {}
     if cfg.pretrain_steps:
         pre = make_world(cfg.pretrain_env)
@@ -174,7 +174,7 @@ def _transfer_phases(agent: Any, cfg: AgentConfig, shape: tuple[int, ...], env_i
         agent.explore_only = False
         out["pretrain_options"] = agent.smdp.n_options
         out["pretrain_steps"] = cfg.pretrain_steps
-    for i, task in enumerate(t for t in cfg.tasks.split(",") if t.strip()):
+    for i, task in enumerate(transfer_worlds(cfg)):
         agent.new_task()
         ep: list[float] = []
         agent.learn(make_world(task.strip()), cfg.task_steps or cfg.steps, lambda s, r, n: ep.append(r), seed=cfg.seed + 2000 + i)
@@ -187,7 +187,7 @@ def _earlier_tasks(agent: Any, cfg: AgentConfig, env_kwargs: dict | None, shape:
     """Transfer of ch. 5 (Fig. 5.6): learn the ``--transfer`` worlds in order, then ``agent.new_task()``
     before each next one (invariant-hrl: manager and task options reset; sil-exp: replay cleared)."""
     out: dict[str, Any] = {"task_steps": 0}
-    for i, task in enumerate(t.strip() for t in cfg.transfer.split(",") if t.strip()):
+    for i, task in enumerate(transfer_worlds(cfg)):
         world = make_world(task, env_kwargs)
         check_obs_shape(world.observation_space.shape, shape, task, env_id)
         ep: list[float] = []
