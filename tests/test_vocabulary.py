@@ -109,8 +109,7 @@ def _commands():
         else:
             yield " ".join(path), cmd
 
-    # train-agent is skipped until its rows join the table (helper h4 reworks that command per agent)
-    return {name: cmd for name, cmd in leaves(typer.main.get_command(app)) if name != "train-agent"}
+    return dict(leaves(typer.main.get_command(app)))
 
 
 def _options(cmd, hidden):
@@ -166,7 +165,7 @@ def _resolved(argv, monkeypatch, capsys):
     def invoke(fn, **kwargs):
         if getattr(fn, "_madrep_wrapper", False):
             return fn(**kwargs)
-        seen.append(kwargs)
+        seen.append({k: v for k, v in kwargs.items() if not hasattr(v, "get_parameter_source")})  # a click context (train-agent): new per call
 
     monkeypatch.setattr(options, "_invoke", invoke)
     rc = main(argv)
