@@ -77,7 +77,7 @@ class AgentConfig:
     agent: str = agent_option("hrl", "Agent: q (flat tabular Q-learning) | skill-smdp (ch. 7) | hrl | hrl-transfer (ch. 6) | ddqn-per | sil (flat) | "
                               "sil-exp (SIL + count bonus, §5.3.1) | invariant-hrl (ch. 5).", choices=AGENTS)
     preset: str = agent_option("none", "Settings to start from: none (madrep's defaults, its measured best) or thesis (the thesis' "
-                               "hyper-parameters for --agent: Tables 5.1, 6.1, 6.2 and §7.4, madrep.agents.presets.thesis_preset); "
+                               "hyper-parameters for --agent: Tables 5.1, 6.1, 6.2 and §7.4, madrep.agents.presets.thesis_preset; Python: preset_config); "
                                "options given on the command line override the preset.", choices=PRESETS)
     steps: int = agent_option(20_000, "Environment steps (the thesis runs 100000 iterations).", minimum=1)
     seed: int = for_agents(seed_option())
