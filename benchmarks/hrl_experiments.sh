@@ -5,7 +5,7 @@
 # Fig. 5.6 (transfer KeyDoorTreasure1 -> 2: invariant-hrl keeping regions and options, sil-exp with its replay cleared).
 # Usage: bash benchmarks/hrl_experiments.sh [OUT_DIR] [GROUP ...]   groups: partitions keydoor nine3 ch7 nine2 sil ch5 ch5raw raw nine3full mz mzrandom
 # (mz: Fig. 5.5, HRL vs HRL-CO (invariant-hrl without / with --controllability) in Montezuma's first room, SEEDS_MZ x STEPS_MZ, timed;
-#  mzrandom: the same with the thesis' random manager ties, --inv-ties random)
+#  mzrandom: the same with the thesis' random manager ties, --manager-ties random)
 # (nine3full: the issue's 5-seed NineRooms3 comparison of HRL, DDQN-PER, HRL-TRANSFER and SIL, timed; JOBS=2 runs two agents at a time)
 # (raw: DDQN-PER on the raw scaled (x, y), --input-bins none, on NineRooms2/3; ch5raw: the KeyDoorTreasure1 sparse runs of ch5
 # with --input-bins none; the others run the defaults, radial-basis inputs)
@@ -123,7 +123,7 @@ nine3full)  # the issue's "full 5-seed NineRooms3 comparison" (Fig. 6.6 right wi
   echo "nine3full: $SEEDS_NR seeds x 4 agents x $STEPS_NR steps, JOBS=${JOBS:-1}: $(( $(date +%s) - t_all )) s wall" ;;
 mz)  # Fig. 5.5: the thesis' 4e5 steps x 5 seeds by default (about 20 min a run on one core)
   mz_fig55 mz ;;
-mzrandom)  # Fig. 5.5 with the thesis' manager: epsilon-greedy with random ties (--inv-ties random), not the default visits tie-break
-  mz_fig55 mz-rt --inv-ties random ;;
+mzrandom)  # Fig. 5.5 with the thesis' manager: epsilon-greedy with random ties (--manager-ties random), not the default visits tie-break
+  mz_fig55 mz-rt --manager-ties random ;;
 *) echo "unknown group $g" >&2; exit 2 ;;
 esac; done

@@ -102,7 +102,7 @@ def _err(capsys, argv: list[str]) -> str:
     ("q", "--partition", "known", "hrl, hrl-transfer"),
     ("sil", "--transfer", "madrep/KeyDoorTreasure1-v0", "hrl-transfer, sil-exp, invariant-hrl"),
     ("invariant-hrl", "--sil-updates", "2", "sil, sil-exp"),
-    ("ddqn-per", "--manager-ties", "random", "hrl, hrl-transfer"),
+    ("ddqn-per", "--manager-ties", "random", "hrl, hrl-transfer, invariant-hrl"),
     ("skill-smdp", "--input-bins", "none", "hrl, hrl-transfer, ddqn-per, sil, sil-exp, invariant-hrl"),
 ])
 def test_an_option_of_another_agent_is_refused_and_nothing_is_written(agent, option, value, owners, tmp_path, capsys):
@@ -132,12 +132,12 @@ def test_help_panels_follow_the_agents():
     panel = {p.name: p.rich_help_panel for p in cmd.params}
     assert panel["smdp_ties"] == "skill-smdp (ch. 7)"
     assert panel["cell"] == "invariant-hrl (ch. 5)"
-    assert panel["manager_ties"] == panel["partition"] == "hrl, hrl-transfer: manager (ch. 6, Alg. 6.1)"
+    assert panel["manager_eps_per"] == panel["partition"] == "hrl, hrl-transfer: manager (ch. 6, Alg. 6.1)"
     assert panel["pretrain_env"] == "hrl-transfer (§6.2.3)"
     assert panel["sil_lr"] == panel["count_beta"] == "SIL: sil, sil-exp, the invariant-hrl workers (Table 5.1)"
     assert panel["batch_size"] == panel["lr"] == "DDQN-PER: the hrl workers, ddqn-per, the skill-smdp options (Table 6.1)"
     assert panel["steps"] == panel["seed"] == panel["preset"] == "Options"  # typer's own, beside --env and --out
-    assert panel["hidden"] == panel["eps_min"] == panel["task_steps"] == "Shared by several agents"
+    assert panel["hidden"] == panel["eps_min"] == panel["task_steps"] == panel["manager_ties"] == "Shared by several agents"
     for name, f in FIELDS.items():  # every option in a panel whose title agrees with its agents
         if f.metadata["cli"]:
             assert panel[name] == help_panel(f.metadata["agents"])
@@ -184,7 +184,7 @@ TABLE_5_1 = [  # "Table 5.1: Hyperparameters used in the experiments."
 ]
 SECTION_7_4 = [("epsilon_decay = 0.9995 updated at each step as epsilon = epsilon * epsilon_decay", "eps_decay", 0.9995)]
 # the thesis' algorithm where madrep adds to it: no radial-basis inputs, random ties, Algorithm 7.1 and eq. 7.14 as written
-ALGORITHM = {"input_bins": 0, "option_bins": 0, "manager_ties": "random", "smdp_ties": "random", "inv_ties": "random",
+ALGORITHM = {"input_bins": 0, "option_bins": 0, "manager_ties": "random", "smdp_ties": "random",
              "option_goal": "region", "q_replay": 0, "threshold_unit": "learned", "train_every": 1, "inv_sil_returns": "bonus"}
 
 
@@ -260,6 +260,8 @@ def _config(tmp_path, capsys, *args) -> tuple[dict, list[str]]:
     ("skill-smdp", ["--option-bins", "0"], ["--option-input-bins", "none"], "option_bins", 0,
      "--option-bins 0 is deprecated, use --option-input-bins none"),
     ("hrl-transfer", ["--task-steps", "0"], ["--task-steps", "auto"], "task_steps", 0, "--task-steps 0 is deprecated, use --task-steps auto"),
+    ("invariant-hrl", ["--inv-ties", "random"], ["--manager-ties", "random"], "manager_ties", "random",
+     "--inv-ties is deprecated, use --manager-ties"),
     ("hrl-transfer", ["--tasks", "madrep/NineRooms1-v0"], ["--transfer", "madrep/NineRooms1-v0"], "transfer", "madrep/NineRooms1-v0",
      "--tasks is deprecated, use --transfer"),
     ("hrl", ["--partition", "known", "--partition", ""], ["--partition", "none"], "partition", "",
@@ -290,7 +292,8 @@ def test_sentinel_words_are_the_defaults_shown():
     default = {p.name: p.default for p in cmd.params}
     assert (default["partition"], default["transfer"], default["task_steps"], default["input_bins"]) == ("none", "auto", "auto", 32)
     hidden = {o for p in cmd.params if p.hidden for o in p.opts}
-    assert hidden == {"--threshold", "--threshold-unit", "--option-batch", "--mad-batch", "--option-bins", "--sil-batch", "--sil-buffer", "--tasks"}
+    assert hidden == {"--threshold", "--threshold-unit", "--option-batch", "--mad-batch", "--option-bins", "--sil-batch", "--sil-buffer",
+                      "--tasks", "--inv-ties"}
 
 
 def test_an_old_spelling_for_another_agent_is_refused(tmp_path, capsys):

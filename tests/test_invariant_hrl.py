@@ -259,12 +259,12 @@ def test_train_agent_runs_invariant_hrl_with_transfer_and_sil_exp(tmp_path, caps
 
 
 def test_visit_ties_pick_the_least_visited_target():
-    """inv_ties='visits': among equal Q the manager picks the option whose target abstract state has the fewest
+    """manager_ties='visits': among equal Q the manager picks the option whose target abstract state has the fewest
     env steps; once Q differs the values decide; 'random' draws among all tied options."""
     from madrep.agents.hrl.invariant import InvariantHRL
 
     env = hand_world()
-    agent = InvariantHRL.create(env, light(inv_ties="visits", inv_eps=(0.0, 0.0)), 0)
+    agent = InvariantHRL.create(env, light(manager_ties="visits", inv_eps=(0.0, 0.0)), 0)
     m, x = agent.smdp, ((0, 0), (0,))
     for z in ((0, 0), (0, 1), (1, 0)):
         m.add_region(z)
@@ -276,7 +276,7 @@ def test_visit_ties_pick_the_least_visited_target():
     assert {agent.get_option(x) for _ in range(20)} == {key}  # (z, s') never visited
     agent.q[x] = {right: 0.5}
     assert {agent.get_option(x) for _ in range(20)} == {right}  # values first
-    agent.cfg.inv_ties, agent.q = "random", {}
+    agent.cfg.manager_ties, agent.q = "random", {}
     assert {agent.get_option(x) for _ in range(60)} == {m.explore_of[(0, 0)], right, down, key}
 
 

@@ -117,10 +117,11 @@ class AgentConfig:
     manager_eps_min: float = agent_option(0.005, "Smallest manager epsilon (Table 6.1 gives none; Table 5.1's manager epsilon ends at 0.005).",
                                           agents=HRL, minimum=0.0)
     manager_ties: str = agent_option("visits", "How the manager breaks ties among equal-valued options (before the first reward all values "
-                                     "are 0): 'visits' (toward the option whose target region, its own for the exploration option, has seen "
-                                     "the fewest env steps; count-based, not in the thesis; once values differ it changes nothing; NineRooms3 "
-                                     "found its goal in 2 of 2 seeds instead of 0) or 'random' (the thesis' epsilon-greedy).",
-                                     agents=HRL, choices=("visits", "random"))
+                                     "are 0): 'visits' (toward the option whose target, a region for hrl, an abstract state (z', s) / (z, s') "
+                                     "for invariant-hrl, its own for the exploration option, has seen the fewest env steps; count-based, not in "
+                                     "the thesis; once values differ it changes nothing; hrl on NineRooms3 found its goal in 2 of 2 seeds "
+                                     "instead of 0) or 'random' (the thesis' epsilon-greedy).", agents=(*HRL, "invariant-hrl"),
+                                     old=("--inv-ties",), choices=("visits", "random"))
     worker_updates: str = agent_option("region", "Which workers take a DDQN-PER step after each env step: 'region' (every option of the "
                                        "current region; each holds the transition, hindsight relabelled, §6.2.2) or 'active' (only the "
                                        "running option's, TRAINOPTION of Alg. 6.1 read literally; exploration trains one option of the region).",
@@ -213,11 +214,7 @@ class AgentConfig:
                                               "(Table 5.1).", agents=("invariant-hrl",))
     inv_q_lr: float = agent_option(0.5, "Step size alpha of the manager's SMDP Q-learning (not in Table 5.1; 0.1 propagated the sparse "
                                    "treasure too slowly at 30k steps).", agents=("invariant-hrl",), minimum=1e-9)
-    inv_ties: str = agent_option("visits", "How the manager breaks ties among equal-valued options (all values are 0 before the first "
-                                 "treasure): 'visits' (toward the option whose target abstract state (z', s) / (z, s') / its own for "
-                                 "exploration has seen the fewest env steps; count-based, not in the thesis, as --manager-ties of hrl) or "
-                                 "'random' (the thesis' epsilon-greedy).", agents=("invariant-hrl",), choices=("random", "visits"))
-    inv_keep_visits: bool = agent_option(False, "With --transfer: keep the manager's --inv-ties visit counts across tasks instead of "
+    inv_keep_visits: bool = agent_option(False, "With --transfer: keep the manager's --manager-ties visit counts across tasks instead of "
                                          "resetting them with the manager's values (resetting, KeyDoorTreasure1 -> 2 reached 2.7 sooner in 2 "
                                          "of 2 seeds).", agents=("invariant-hrl",))
     inv_sil_returns: str = agent_option("option", "Returns of the workers' SIL replay: 'option' (of eq. 5.1 (+ rho) alone: a success is "

@@ -30,7 +30,7 @@ def greedy_random_ties(values: np.ndarray, rng: np.random.Generator) -> int:
 
 def greedy_fewest_ties(values: np.ndarray, counts: Callable[[np.ndarray], np.ndarray], rng: np.random.Generator) -> int:
     """argmax with ties broken toward the fewest ``counts(tied positions)`` (count-based, not in the thesis: the
-    ``visits`` choice of --manager-ties / --inv-ties / --smdp-ties), then uniformly at random (one draw of ``rng``
+    ``visits`` choice of --manager-ties / --smdp-ties), then uniformly at random (one draw of ``rng``
     even without a tie, unlike ``greedy_random_ties``: the runs measured with it drew so)."""
     best = np.flatnonzero(values >= values.max() - 1e-12)
     if len(best) > 1:

@@ -118,7 +118,7 @@ SECTION_7_4 = {"eps_decay": 0.9995}  # §7.4: "epsilon_decay = 0.9995 updated at
 # the thesis' algorithm where madrep's default adds to it (each option's help says "not in the thesis" or "the thesis")
 THESIS_ALGORITHM = {
     "input_bins": 0, "option_bins": 0,  # raw observations at the networks' input
-    "manager_ties": "random", "smdp_ties": "random", "inv_ties": "random",  # epsilon-greedy, random ties
+    "manager_ties": "random", "smdp_ties": "random",  # epsilon-greedy, random ties
     "option_goal": "region", "q_replay": 0, "threshold_unit": "learned", "train_every": 1,  # Algorithm 7.1, eq. 7.14
     "inv_sil_returns": "bonus",  # SIL on the rewards the workers get (eq. 5.1 + the count bonus)
 }

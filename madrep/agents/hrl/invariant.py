@@ -16,7 +16,7 @@ An option runs until x changes, the episode ends or ``option_limit`` steps pass 
 Discovery (Alg. 5.1, 5.2): a new region z' adds o_{z'}^e; the first transition z -> z' adds o_{z,z'};
 the first change s -> s' inside z adds o_z^{s,s'}. The manager (Alg. 5.2, §5.2.1) is SMDP Q-learning
 over x with ε-greedy choice (ε linear over the run, Table 5.1: 0.05 -> 0.005; ties toward the option whose
-target abstract state has seen the fewest env steps, ``inv_ties`` 'visits', not in the thesis, or at random):
+target abstract state has seen the fewest env steps, ``manager_ties`` 'visits', not in the thesis, or at random):
 
     Q(x, o) ← Q(x, o) + α [R + γ^k (1 − term) max_o' Q(x', o') − Q(x, o)],   R = Σ_{t<k} γ^t r_t
 
@@ -133,7 +133,7 @@ class InvariantHRL:
         self.counts = VisitCounts(cfg.count_beta)
         self.pending: list[tuple[int, Trajectory, list[bool]]] = []  # eq. 5.2: successes await K more options
         self.eps = float(cfg.inv_eps[0])
-        self.visits: dict[tuple, int] = {}  # env steps spent in each abstract state (inv_ties="visits")
+        self.visits: dict[tuple, int] = {}  # env steps spent in each abstract state (manager_ties="visits")
         self.arrivals: dict[tuple, int] = {}  # option ends alive in each abstract state (inv_manager_bonus)
         self.outcomes: dict[int, dict[str, int]] = {}  # per option: how its runs ended (option_graph.json), over every task
 
@@ -156,12 +156,12 @@ class InvariantHRL:
         return np.array([qx.get(o, 0.0) for o in opts])
 
     def get_option(self, x: tuple, greedy: bool = False) -> int:
-        """GETOPTION: ε-greedy over the options applicable in x on Q (ties at random, or with ``inv_ties`` 'visits'
+        """GETOPTION: ε-greedy over the options applicable in x on Q (ties at random, or with ``manager_ties`` 'visits'
         toward the option whose target abstract state has seen the fewest env steps)."""
         opts = self.smdp.available(*x)
         if not greedy and self.rng.random() < self.eps:
             return opts[int(self.rng.integers(len(opts)))]
-        if self.cfg.inv_ties == "visits" and not greedy:
+        if self.cfg.manager_ties == "visits" and not greedy:
             def target_visits(best: np.ndarray) -> np.ndarray:
                 return np.array([self.visits.get(self._target(o, x), 0) for o in np.asarray(opts)[best]])
 
