@@ -57,20 +57,27 @@ for g in $GROUPS_; do
   hrl)  # thesis Fig. 6.5: HRL (a learned compression function's regions) against DDQN-PER on KeyDoor, 5 seeds
     $M collect --env madrep/KeyDoor0-v0 --policy random --episodes 1000 --format hdf5 --out "$W/keydoor0.hdf5" --overwrite $q
     $M train-compression "$W/keydoor0.hdf5" --regions 2 --w-h 0.2 --out "$W/comp-keydoor0" --overwrite $q
-    for s in 0 1 2 3 4; do
+    for s in 0 1 2 3 4; do  # madrep's defaults, then the thesis' settings (--preset thesis: Tables 6.1, 6.2)
       $M train-agent --agent hrl --env KeyDoor-v0 --partition "$W/comp-keydoor0" --steps 6000 --seed $s --out "$W/kd-hrl-$s" --overwrite $q >/dev/null
       $M train-agent --agent ddqn-per --env KeyDoor-v0 --steps 6000 --seed $s --out "$W/kd-ddqn-$s" --overwrite $q >/dev/null
+      $M train-agent --agent hrl --preset thesis --env KeyDoor-v0 --partition "$W/comp-keydoor0" --steps 6000 --seed $s \
+        --out "$W/kd-thesis-hrl-$s" --overwrite $q >/dev/null
+      $M train-agent --agent ddqn-per --preset thesis --env KeyDoor-v0 --steps 6000 --seed $s --out "$W/kd-thesis-ddqn-$s" --overwrite $q >/dev/null
     done
-    $M eval agents "$W"/kd-hrl-? "$W"/kd-ddqn-? --report "$R/hrl/keydoor.json" ;;
+    $M eval agents "$W"/kd-hrl-? "$W"/kd-ddqn-? --report "$R/hrl/keydoor.json"
+    $M eval agents "$W"/kd-thesis-hrl-? "$W"/kd-thesis-ddqn-? --report "$R/hrl/keydoor-thesis.json" ;;
   invariant)  # thesis Fig. 5.3: InvariantHRL against SIL and SIL-EXP on KeyDoorTreasure1 with sparse rewards, 5 seeds
     for s in 0 1 2 3 4; do
       for a in invariant-hrl sil sil-exp; do
         $M train-agent --agent $a --env KeyDoorTreasure1-v0 --env-kwargs '{"sparse": true}' --steps 20000 --seed $s \
           --out "$W/kdt1-sparse-$a-$s" --overwrite $q >/dev/null
       done
+      $M train-agent --agent invariant-hrl --preset thesis --env KeyDoorTreasure1-v0 --env-kwargs '{"sparse": true}' --steps 20000 \
+        --seed $s --out "$W/kdt1-sparse-thesis-invariant-hrl-$s" --overwrite $q >/dev/null
     done
     $M eval agents "$W"/kdt1-sparse-invariant-hrl-? "$W"/kdt1-sparse-sil-? "$W"/kdt1-sparse-sil-exp-? --window 20 \
-      --report "$R/invariant/kdt1-sparse.json" ;;
+      --report "$R/invariant/kdt1-sparse.json"
+    $M eval agents "$W"/kdt1-sparse-thesis-invariant-hrl-? --window 20 --report "$R/invariant/kdt1-sparse-thesis.json" ;;
   *) echo "unknown group $g (groups: embeddings continuous goal partitions ogbench hrl invariant)" >&2; exit 2 ;;
   esac
 done
