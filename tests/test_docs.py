@@ -18,22 +18,10 @@ def test_every_indexed_function_exists():
 
 def test_every_command_takes_quiet():
     """A script can pass -q to every madrep command: those with long work hide their progress bars, the rest accept it."""
-    import typer.main
+    from madrep.cli import leaf_commands, main
 
-    from madrep.cli import _register, app, main
-
-    _register()
-
-    def leaves(cmd, path=()):
-        subs = getattr(cmd, "commands", None)
-        if subs:
-            for name, sub in subs.items():
-                yield from leaves(sub, (*path, name))
-        else:
-            yield path, cmd
-
-    commands = dict(leaves(typer.main.get_command(app)))
+    commands = leaf_commands()
     assert len(commands) >= 20
-    missing = [" ".join(p) for p, c in commands.items() if not any("--quiet" in getattr(o, "opts", ()) and "-q" in getattr(o, "opts", ()) for o in c.params)]
+    missing = [p for p, c in commands.items() if not any("--quiet" in getattr(o, "opts", ()) and "-q" in getattr(o, "opts", ()) for o in c.params)]
     assert missing == []
     assert main(["envs", "-q"]) == 0

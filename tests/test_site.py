@@ -27,20 +27,9 @@ def _hook():
 
 def _commands():
     """{('eval', 'mad'): click command, ...} of every command and group, walked from the typer app."""
-    import typer.main
+    from madrep.cli import command_tree
 
-    from madrep.cli import _register, app
-
-    _register()
-    out = {}
-
-    def walk(cmd, path):
-        out[path] = cmd
-        for name, sub in (getattr(cmd, "commands", None) or {}).items():
-            walk(sub, (*path, name))
-
-    walk(typer.main.get_command(app), ())
-    return out
+    return dict(command_tree())
 
 
 def _visible_opts(cmd) -> set[str]:

@@ -95,21 +95,9 @@ def test_deprecated_spellings_are_hidden_from_help(capsys):
 
 # --------------------------------------------------------------------------- every command against the table
 def _commands():
-    import typer.main
+    from madrep.cli import leaf_commands
 
-    from madrep.cli import _register, app
-
-    _register()
-
-    def leaves(cmd, path=()):
-        subs = getattr(cmd, "commands", None)
-        if subs:
-            for name, sub in subs.items():
-                yield from leaves(sub, (*path, name))
-        else:
-            yield " ".join(path), cmd
-
-    return dict(leaves(typer.main.get_command(app)))
+    return leaf_commands()
 
 
 def _options(cmd, hidden):

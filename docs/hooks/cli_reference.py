@@ -35,18 +35,12 @@ def _app():
     return typer.main.get_command(app)
 
 
-def commands(root: Any = None) -> Iterator[tuple[tuple[str, ...], Any]]:
+def commands() -> list[tuple[tuple[str, ...], Any]]:
     """(path, command) of the root and every command and subcommand, depth first, names sorted."""
-    root = _app() if root is None else root
+    _app()
+    from madrep.cli import command_tree
 
-    def walk(cmd: Any, path: tuple[str, ...]) -> Iterator[tuple[tuple[str, ...], Any]]:
-        yield path, cmd
-        subs = getattr(cmd, "commands", None) or {}
-        for name in sorted(subs):
-            if not getattr(subs[name], "hidden", False):
-                yield from walk(subs[name], (*path, name))
-
-    yield from walk(root, ())
+    return command_tree()
 
 
 def visible_params(cmd: Any) -> list[Any]:
@@ -144,10 +138,9 @@ def _table(params: list[Any]) -> list[str]:
     return rows + [""]
 
 
-def render(root: Any = None) -> str:
+def render() -> str:
     """The Markdown of every command: headings ``madrep CMD [SUB]`` with stable anchors."""
-    root = _app() if root is None else root
-    all_cmds = list(commands(root))
+    all_cmds = commands()
     out = ["## Commands", "", "| command | what it does |", "|---|---|"]
     for path, cmd in all_cmds[1:]:
         short = (cmd.help or "").strip().split("\n\n")[0]

@@ -8,6 +8,7 @@ exit status 2.
 from __future__ import annotations
 
 import sys
+from typing import Any, Iterator
 
 import typer
 
@@ -34,6 +35,28 @@ def _register() -> None:
     for mod in pkgutil.iter_modules(__path__):
         if not mod.name.startswith("_"):
             importlib.import_module(f"{__name__}.{mod.name}")
+
+
+def command_tree() -> list[tuple[tuple[str, ...], Any]]:
+    """(path, click command) of ``madrep`` itself (path ``()``) and of every visible group and command below it,
+    depth first, names sorted: ``("eval", "mad")``. What ``--help`` lists, for the docs and the tests."""
+    import typer.main
+
+    _register()
+
+    def walk(cmd: Any, path: tuple[str, ...]) -> Iterator[tuple[tuple[str, ...], Any]]:
+        yield path, cmd
+        subs = getattr(cmd, "commands", None) or {}
+        for name in sorted(subs):
+            if not getattr(subs[name], "hidden", False):
+                yield from walk(subs[name], (*path, name))
+
+    return list(walk(typer.main.get_command(app), ()))
+
+
+def leaf_commands() -> dict[str, Any]:
+    """Every command that runs (no subcommands), by its name: ``{"eval mad": command, ...}``."""
+    return {" ".join(path): cmd for path, cmd in command_tree() if not getattr(cmd, "commands", None)}
 
 
 def main(argv: list[str] | None = None) -> int:
