@@ -53,7 +53,9 @@ for g in $GROUPS_; do
     $M eval mad "$W/ogb-emb" --env pointmaze-medium-navigate-v0 --dataset "$W/pm-medium-navigate.hdf5" --reference graph \
       --report "$R/ogbench/pointmaze-medium-navigate-mad.json"
     $M eval plan-dist --embedding "$W/ogb-emb" --dynamics "$W/ogb-dyn" --env pointmaze-medium-navigate-v0 \
-      --report "$R/ogbench/pointmaze-medium-navigate-plan-dist.json" ;;
+      --report "$R/ogbench/pointmaze-medium-navigate-plan-dist.json"
+    $M eval plan-dist --embedding "$W/ogb-emb" --dynamics "$W/ogb-dyn" --env pointmaze-medium-navigate-v0 --waypoints none \
+      --n-sequences 256 --report "$R/ogbench/pointmaze-medium-navigate-plan-dist-no-waypoints.json" ;;  # the departure's effect
   hrl)  # thesis Fig. 6.5: HRL (a learned compression function's regions) against DDQN-PER on KeyDoor, 5 seeds
     $M collect --env madrep/KeyDoor0-v0 --policy random --episodes 1000 --format hdf5 --out "$W/keydoor0.hdf5" --overwrite $q
     $M train-compression "$W/keydoor0.hdf5" --regions 2 --w-h 0.2 --out "$W/comp-keydoor0" --overwrite $q
