@@ -147,7 +147,16 @@ def test_docs_tell_no_history():
     hits = [f"{p.relative_to(ROOT)}:{i}: {line.strip()}" for p in sorted(DOCS.rglob("*")) if p.is_file() and p.suffix in (".md", ".py", ".yml")
             for i, line in enumerate(p.read_text().splitlines(), 1) if HISTORY.search(line)]
     hits += [f"mkdocs.yml:{i}" for i, line in enumerate((ROOT / "mkdocs.yml").read_text().splitlines(), 1) if HISTORY.search(line)]
+    hits += [f"README.md:{i}" for i, line in enumerate((ROOT / "README.md").read_text().splitlines(), 1) if HISTORY.search(line)]
+    hits += [f"generated CLI reference: {line.strip()}" for line in _hook().render().splitlines() if HISTORY.search(line)]  # every --help
     assert hits == []
+
+
+def test_readme_is_a_front_door():
+    """README.md fits on a screen or two: at most 150 lines, with the two set-up commands."""
+    text = (ROOT / "README.md").read_text()
+    assert len(text.splitlines()) <= 150
+    assert "bash scripts/demo.sh" in text and "bash scripts/test.sh" in text
 
 
 def _shown_commands():
