@@ -40,7 +40,7 @@ def _continuous_losses() -> tuple[str, ...]:
 class EmbeddingConfig:
     """Options of ``train_embedding``; the objectives and their losses are in ``objectives.py``.
 
-    Defaults chosen by measurement (full table in madrep/train/README_API.md): on random-walk
+    Defaults chosen by measurement (the grid-world table is docs/results/embeddings.md): on random-walk
     datasets of EmptyGridWorld, NineRooms0, CorridorMaze, CliffWalking, OneWayMaze and
     KeyDoorGridWorld the default reaches Pearson >= 0.996 and ratio CV <= 0.066 in 3000 steps,
     with and without jitter 0.3; td-regression gets Pearson 0.07-0.999 (CorridorMaze 0.07), the l1
@@ -105,7 +105,7 @@ class EmbeddingConfig:
     min_time_spread: float = option(0.0, "min-time: fraction (0-1) of the sources and goals drawn by farthest-point sampling over the "
                                     "observations (in steps), the rest at random: covers the state space's sparse corners (MountainCar, 0.5: "
                                     "with --head iqe-mono --dim 256 --hidden 256,256 better on both datasets; with --head iqe random starts better, "
-                                    "DDQN data worse; madrep/train/README_API.md).", minimum=0.0, maximum=1.0)
+                                    "DDQN data worse).", minimum=0.0, maximum=1.0)
     min_time_power: float = option(0.5, "min-time: loss (d - t)^2 / t^power (0.5: long times weigh more than with the graph objective's 1; "
                                    "MountainCar DDQN data 0.941 against 0.903 with --head iqe --dim 256 --hidden 256,256).", minimum=0.0, cli=False)
     min_time_support: float = option(3.0, "min-time: the search expands only cells within this many steps of an observation.", minimum=0.0)
