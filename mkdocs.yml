@@ -71,18 +71,16 @@ nav:
       - Add an objective: howto/add-objective.md
       - GPU and torchrun: howto/gpu-torchrun.md
       - Reproduce a thesis figure: howto/thesis-figures.md
-  # Results: the lead's docs/results/*.md; uncomment once those pages are in the tree.
-  # - Results:
-  #     - results/index.md
-  #     - Embeddings: results/embeddings.md
-  #     - Continuous states: results/continuous.md
-  #     - OGBench: results/ogbench.md
-  #     - Goal reaching: results/goal-reaching.md
-  #     - Partitions and bottlenecks: results/partitions.md
-  #     - HRL (ch. 6-7): results/hrl.md
-  #     - InvariantHRL (ch. 5): results/invariant-hrl.md
-  #     - Thesis budgets: results/thesis-budgets.md
-  #     - Departures from the thesis: results/departures.md
+  - Results:
+      - results/index.md
+      - Embeddings: results/embeddings.md
+      - Continuous states: results/continuous.md
+      - OGBench: results/ogbench.md
+      - Goal reaching: results/goal-reaching.md
+      - Partitions and bottlenecks: results/partitions.md
+      - HRL (ch. 6): results/hrl.md
+      - InvariantHRL (ch. 5): results/invariant-hrl.md
+      - Departures from the thesis: results/departures.md
   - Reference:
       - CLI: reference/cli.md
       - Python API: reference/api.md

@@ -8,7 +8,8 @@ whose figures are placeholders into the saved reports under ``docs/results/repor
     {{ agents/nine3.json:hrl.steps_to_threshold | int }}           -> 13398
 
 A placeholder is ``REPORT:KEY.PATH`` with an optional ``| FORMAT`` (a Python format spec, or ``int``,
-``pct`` for a percentage); the default prints floats with 3 decimals and the rest as they are. A list
+``pct`` for a percentage); the default prints floats with 3 decimals, a list as its items joined by
+commas (``None`` as –) and the rest as they are. A list
 index is a number in the path (``per_seed.0``); a last part ``(a,b,c)`` shows several keys of one object
 as ``a / b / c`` (``{{ embeddings/grid.json:NineRooms0.default.(pearson,spearman,ratio_cv) }}``). ``docs/results/src/NAME.md`` becomes
 ``docs/results/NAME.md``; ``docs/results/src/headline.md`` replaces the block between
@@ -67,6 +68,8 @@ def format_value(value: Any, spec: str | None) -> str:
         return str(int(round(value)))
     if spec == "pct":
         return f"{100 * value:.0f} %"
+    if isinstance(value, list):  # per-seed figures: 1477, –, 436
+        return ", ".join(format_value(v, spec) for v in value)
     if spec:
         return format(value, spec)
     if value is None:
