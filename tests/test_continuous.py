@@ -151,11 +151,12 @@ def test_stitch_on_a_dead_end_point_maze(tmp_path):
     s = json.loads((run.path / "summary.json").read_text())
     assert s["objective"] == "stitch" and s["head"] == "l1"
     assert s["eval_pearson"] >= 0.97 and s["eval_ratio_cv"] <= 0.15, s
+    from madrep.envs.world import resolve_world
+    from madrep.eval.mad import MadEvalConfig
     from madrep.eval.mad_continuous import evaluate_continuous
 
-    from madrep.eval.mad import MadEvalConfig
-
-    out = evaluate_continuous(madrep.load_embedding(run.path), "x", {"maze": "small-dead-ends"}, MadEvalConfig(reference="graph"), dataset=ds)
+    world = resolve_world("x", {"maze": "small-dead-ends"})
+    out = evaluate_continuous(madrep.load_embedding(run.path), world, MadEvalConfig(reference="graph"), dataset=ds)
     assert out["reference_pearson"] >= 0.97 and out["euclidean_pearson"] < out["pearson"]
 
 
@@ -185,14 +186,14 @@ def test_stitch_finalize_rescales_to_steps():
 def test_eval_mad_continuous_bad_input(tmp_path, capsys):
     from madrep.cli import main
     from madrep.errors import BadInput
-    from madrep.envs.truth import continuous_truth
+    from madrep.envs.world import resolve_world
     from madrep.eval.mad import MadEvalConfig
     from madrep.eval.mad_continuous import evaluate_continuous
 
     with pytest.raises(BadInput):
-        evaluate_continuous(None, "PointMaze_Medium-v3", {}, MadEvalConfig(at="sideways"))
+        evaluate_continuous(None, resolve_world("PointMaze_Medium-v3"), MadEvalConfig(at="sideways"))
     with pytest.raises(BadInput):
-        continuous_truth("PointMaze_Nowhere-v3")
+        resolve_world("PointMaze_Nowhere-v3").truth()
     assert main(["eval", "mad", str(tmp_path / "nope"), "--env", "PointMaze_Medium-v3"]) == 2
     assert capsys.readouterr().err.count("\n") == 1
 
@@ -342,11 +343,11 @@ def test_min_time_refuses_continuous_actions(tmp_path):
 
 @pytest.mark.parametrize("kw", [{"truth_refine": ["a"]}, {"truth_refine": 5}, {"truth_refine": [0]}, {"truth_tol": -1}])
 def test_mountaincar_truth_options_are_checked(kw):
-    from madrep.envs.truth import continuous_truth
+    from madrep.envs.world import resolve_world
     from madrep.errors import BadInput
 
     with pytest.raises(BadInput, match="--env-kwargs: truth_"):
-        continuous_truth("MountainCar-v0", kw)
+        resolve_world("MountainCar-v0", kw).truth()
 
 
 def test_min_time_spread_sample_covers_the_corners():

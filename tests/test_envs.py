@@ -72,6 +72,44 @@ def test_goal_envs_pass_check_env(env_id):
         assert info["goal_distance"] == pytest.approx(float(np.linalg.norm(obs - goal)), rel=1e-5)
 
 
+@pytest.mark.parametrize("env_id, kwargs, kind, tasks", [
+    ("madrep/NineRooms0-v0", {}, "exact", False),
+    ("PointMaze_Medium-v3", {}, "maze", False),
+    ("madrep/NineRooms0-v0", {"maze": "dead-ends"}, "maze", False),  # a maze kwarg names the truth
+    ("pointmaze-medium-navigate-v0", {}, "ogbench", True),
+    ("pointmaze-medium-navigate-v0", {"maze_map": [[1, 1, 1], [1, 0, 1], [1, 1, 1]]}, "maze", True),
+    ("MountainCar-v0", {}, "mountaincar", False),
+    ("madrep/ContinuousOneWayMaze-v0", {}, "continuous", False),
+    ("CartPole-v1", {}, "exact", False),  # resolving builds nothing: its truth fails when asked for
+])
+def test_resolve_world_reads_the_id_once(env_id, kwargs, kind, tasks):
+    from madrep.envs.world import resolve_world
+
+    world = resolve_world(env_id, kwargs)
+    assert (world.kind, world.continuous, world.has_tasks) == (kind, kind != "exact", tasks)
+    assert world.kwargs == kwargs and world.kwargs is not kwargs
+
+
+def test_world_truth_and_goal_env():
+    from madrep.envs.pointmaze import MEDIUM_MAZE
+    from madrep.envs.world import resolve_world
+
+    graph = resolve_world("NineRooms0-v0").truth()
+    assert graph.n_states == E.exact_mad("madrep/NineRooms0-v0").n_states and np.array_equal(graph.distances, E.exact_mad("NineRooms0-v0").distances)
+    cells = resolve_world("PointMaze_Medium-v3").truth()
+    assert cells.n_states == int((np.asarray(MEDIUM_MAZE) == 0).sum())
+    assert resolve_world("pointmaze-medium-navigate-v0").truth().n_states == 26  # OGBench's frame, same map
+    assert resolve_world("MountainCar-v0", {"truth_refine": [2, 3]}).truth().refine == (2.0, 3.0)
+    with pytest.raises(BadInput, match="unknown env"):
+        resolve_world("CartPole-v1").truth()
+    env = resolve_world("MountainCar-v0").goal_env()  # plain id -> its goal task
+    assert env.spec.id == "madrep/MountainCarGoal-v0"
+    env.close()
+    env = resolve_world("madrep/GridWorld40-v0", {"max_steps": 7}).goal_env()
+    assert env.unwrapped.max_steps == 7 and "goal" in env.reset(seed=0)[1]
+    env.close()
+
+
 def test_goal_states_of_the_thesis():
     expect = {"MountainCarGoal-v0": [0.50427865, 0.02712902], "CartPoleGoal-v0": [0, 0, 0, 0],
               "AcrobotGoal-v0": [-0.9661, 0.2581, 0.8875, 0.4607, -1.8354, -5.0], "PendulumGoal-v0": [1, 0, 0]}

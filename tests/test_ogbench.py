@@ -57,10 +57,11 @@ def test_cell_truth_numbers_and_ids():
     assert cm.n_states == 26 and len(vertex_cells(cm)) == 21
     assert ogbench_cell_maze("giant").n_states == 86
     assert parse_id("pointmaze-giant-stitch-v0") == ("giant", "stitch", None)
-    from madrep.envs.truth import continuous_truth, is_continuous_env
+    from madrep.envs.world import resolve_world
 
-    assert is_continuous_env("pointmaze-large-navigate-v0")
-    assert continuous_truth("pointmaze-large-navigate-v0").frame == (-4.0, 4.0, -4.0, 4.0)
+    world = resolve_world("pointmaze-large-navigate-v0")
+    assert world.continuous and world.has_tasks and world.kind == "ogbench" and world.ogbench == ("large", "navigate", None)
+    assert world.truth().frame == (-4.0, 4.0, -4.0, 4.0)
     with pytest.raises(BadInput, match="pointmaze-"):
         parse_id("pointmaze-huge-navigate-v0")
 

@@ -110,7 +110,7 @@ def test_plan_dist_reaches_fetch_reach_goals_from_random_data(tmp_path):
     from madrep.collect import collect
     from madrep.collect.core import CollectConfig
     from madrep.data import load_dataset
-    from madrep.envs.goal_env import make_goal_env
+    from madrep.envs.world import resolve_world
     from madrep.train import EmbeddingConfig, train_embedding
     from madrep.train.dynamics import DynamicsConfig, train_dynamics
 
@@ -120,7 +120,7 @@ def test_plan_dist_reaches_fetch_reach_goals_from_random_data(tmp_path):
     train_embedding(ds, tmp_path / "emb", EmbeddingConfig(steps=800, eval_every=800), progress=False)
     train_dynamics(ds, tmp_path / "dyn", DynamicsConfig(embedding=str(tmp_path / "emb"), steps=1500, log_every=1500), progress=False)
     planner = load_planner(tmp_path / "emb", tmp_path / "dyn", PlanDistConfig(n_sequences=256, horizon=5, bins=3), seed=0)
-    env_fn = lambda: make_goal_env("madrep/FetchReachXYZGoal-v0")  # noqa: E731
+    env_fn = resolve_world("madrep/FetchReachXYZGoal-v0").goal_env
     plan = goal_metrics(run_goal_episodes(env_fn, planner.act, 8, seed=100))
     rng = np.random.default_rng(0)
     rand = goal_metrics(run_goal_episodes(env_fn, lambda o, g, r: rng.uniform(-1, 1, (len(o), 4)).astype(np.float32), 8, seed=100))

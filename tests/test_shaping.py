@@ -78,10 +78,10 @@ def test_shortest_path_row_is_the_ceiling_on_grid_goals():
     """On the open 40x40 grid the MAD is the cell L1 distance; goals farther than the 50-step limit
     cannot be reached by any policy."""
     from madrep.eval.compare import shortest_path_row
-    from madrep.envs.goal_env import make_goal_env
+    from madrep.envs.world import resolve_world
 
     row = shortest_path_row("madrep/GridWorld40-v0", 100, 0)
-    env = make_goal_env("madrep/GridWorld40-v0")
+    env = resolve_world("madrep/GridWorld40-v0").goal_env()
     l1 = []
     for i in range(100):
         _, info = env.reset(seed=i)

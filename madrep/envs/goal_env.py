@@ -1,5 +1,6 @@
-"""Goal-reaching episodes' environment side: which env an id names, its time limit, its own distance
-to the goal and its success rule (shared by ``eval plan-dist``, ``eval gcsl`` and ``eval compare``)."""
+"""Goal-reaching episodes' environment side: the goal tasks plain ids map to, an env's time limit, its own
+distance to the goal and its success rule (shared by ``eval plan-dist``, ``eval gcsl`` and ``eval compare``;
+the env of an id is :meth:`madrep.envs.world.World.goal_env`)."""
 from __future__ import annotations
 
 from typing import Any
@@ -25,17 +26,6 @@ def base_task(env_id: str | None) -> str | None:
     name = env_id.split("/", 1)[1] if env_id.startswith("madrep/") else env_id
     name = GOAL_ALIASES.get(name, name)
     return BASE_TASKS.get(name, name)
-
-
-def make_goal_env(env_id: str, **kwargs: Any) -> gym.Env:
-    """A goal-reaching env: a madrep id (grid worlds, goal tasks) or a classic-control / FetchReach alias."""
-    from madrep.envs import make_env
-    from madrep.envs.ogbench_maze import is_ogbench_maze, make_task_env, parse_id
-
-    if is_ogbench_maze(env_id):  # OGBench point mazes: one evaluation task (its -singletask-taskK, else task 1)
-        return make_task_env(env_id, int(kwargs.get("task_id") or parse_id(env_id)[2] or 1))
-    name = env_id.split("/", 1)[1] if env_id.startswith("madrep/") else env_id
-    return make_env(GOAL_ALIASES.get(name, env_id), kwargs)
 
 
 def max_episode_steps(env: gym.Env) -> int:

@@ -30,12 +30,13 @@ def shortest_path_row(env_id: str, episodes: int, seed: int) -> dict[str, Any] |
     so success = exact MAD within the time limit, path = min(MAD, limit). None for other envs (or
     worlds with items, whose goal state is not a cell)."""
     from madrep.envs.mad import grid_state_graph
-    from madrep.envs.goal_env import is_grid, make_goal_env, max_episode_steps
-    from madrep.envs.ogbench_maze import is_ogbench_maze
+    from madrep.envs.goal_env import is_grid, max_episode_steps
+    from madrep.envs.world import resolve_world
 
-    if is_ogbench_maze(env_id):
+    world = resolve_world(env_id)
+    if world.has_tasks:
         return None
-    env = make_goal_env(env_id)
+    env = world.goal_env()
     if not is_grid(env) or env.unwrapped.n_items:
         env.close()
         return None

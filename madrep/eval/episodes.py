@@ -15,7 +15,7 @@ import numpy as np
 
 from madrep.config import check_config, device_option, option
 from madrep.data.actions import ActionSpec
-from madrep.envs.goal_env import make_goal_env
+from madrep.envs.world import resolve_world
 from madrep.eval.ogbench_tasks import evaluate_tasks
 from madrep.eval.rollouts import Actor, goal_metrics, per_episode, run_goal_episodes, save_episodes
 from madrep.runs import check_obs_shape, seed_everything, set_threads
@@ -68,12 +68,12 @@ def evaluate_policy(act: Actor, env_id: str, run_dir: str | os.PathLike, obs_sha
     The env must fit the run ``run_dir`` (its observation shape and action space), else BadInput.
     """
     from madrep.atomic import write_report
-    from madrep.envs.ogbench_maze import is_ogbench_maze
 
-    if is_ogbench_maze(env_id):
-        return evaluate_tasks(act, env_id, run_dir, obs_shape, action_spec, config, method=method, plots=plots,
+    world = resolve_world(env_id, env_kwargs)
+    if world.has_tasks:
+        return evaluate_tasks(act, world, run_dir, obs_shape, action_spec, config, method=method, plots=plots,
                               report=report, progress=progress, extra=extra)
-    env_fn = lambda: make_goal_env(env_id, **(env_kwargs or {}))  # noqa: E731
+    env_fn = world.goal_env
     probe = env_fn()
     check_obs_shape(probe.observation_space.shape, obs_shape, f"--env {env_id}", str(run_dir))
     action_spec.check_env(probe.action_space, str(run_dir))

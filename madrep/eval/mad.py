@@ -19,13 +19,6 @@ from madrep.metrics import asymmetry, mad_metrics
 from madrep.runs import check_obs_shape
 
 
-def exact_graph(env_id: str, env_kwargs: dict[str, Any] | None = None) -> Any:
-    """Exact MAD StateGraph of a registered discrete world (``madrep.envs.exact_mad``)."""
-    import madrep.envs as envs
-
-    return envs.exact_mad(env_id, **dict(env_kwargs or {}))
-
-
 def holdout_pairs(dataset: Any, n_pairs: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Observations (src, dst) and d_TD of ``n_pairs`` within-episode pairs of ``dataset``."""
     from madrep.data.samplers import PairSampler
@@ -65,11 +58,12 @@ def evaluate_mad(
     n_holdout_pairs, n_holdout_episodes, seed, reference = cfg.pairs, cfg.holdout_episodes, cfg.seed, cfg.reference
     emb = load_embedding(run_dir, cfg.device)
     env_kwargs = dict(env_kwargs or {})
-    from madrep.envs.truth import is_continuous_env
+    from madrep.envs.world import resolve_world
     from madrep.eval.mad_continuous import evaluate_continuous
 
-    if is_continuous_env(env_id, env_kwargs):  # point mazes, MountainCar, continuous one-way world
-        out = evaluate_continuous(emb, env_id, env_kwargs, cfg, dataset=dataset)
+    world = resolve_world(env_id, env_kwargs)
+    if world.continuous:  # point mazes, MountainCar, continuous one-way world
+        out = evaluate_continuous(emb, world, cfg, dataset=dataset)
         out["run_dir"] = str(run_dir)
         if dataset is not None:
             check_obs_shape(dataset.obs_shape, emb.obs_shape, "--dataset", f"the embedding {run_dir}")
@@ -85,7 +79,7 @@ def evaluate_mad(
         from madrep.errors import BadInput
 
         raise BadInput(f"--reference {reference}: the graph reference is for continuous worlds; {env_id} has exact MAD already")
-    graph = exact_graph(env_id, env_kwargs)
+    graph = world.truth()  # the exact MAD StateGraph
     obs = np.asarray(graph.observations)
     check_obs_shape(obs.shape[1:], emb.obs_shape, f"--env {env_id}", f"the embedding {run_dir}")
     pred = emb.pairwise(obs)

@@ -1,6 +1,6 @@
 """``madrep eval mad`` on continuous worlds: ground truths, the Euclidean floor and the graph reference.
 
-Ground truths (``continuous_truth``):
+Ground truths (:meth:`madrep.envs.world.World.truth`):
 
 - point mazes (gymnasium-robotics ``PointMaze_Medium-v3`` / ``PointMaze_Large-v3`` / ``PointMaze_UMaze-v3``,
   or any ``--env-kwargs '{"maze_map": [[1, 1, ...], ...]}'``; madrep's own layouts by name with
@@ -31,7 +31,8 @@ from typing import Any
 import numpy as np
 
 from madrep.config import check_config
-from madrep.envs.truth import MountainCarTruth, continuous_truth
+from madrep.envs.truth import MountainCarTruth
+from madrep.envs.world import World
 from madrep.errors import BadInput
 from madrep.eval.mad_config import MadEvalConfig
 from madrep.metrics import asymmetry, mad_metrics
@@ -54,8 +55,7 @@ def _dataset_grid(dataset: Any, n_src: int, n_dst: int, seed: int) -> tuple[np.n
             obs[rng.choice(len(obs), min(n_dst, len(obs)), replace=False)])  # at most every observation
 
 
-def evaluate_continuous(emb: Any, env_id: str, env_kwargs: dict[str, Any] | None, config: Any = None, *,
-                        dataset: Any | None = None) -> dict[str, Any]:
+def evaluate_continuous(emb: Any, world: World, config: Any = None, *, dataset: Any | None = None) -> dict[str, Any]:
     """Learned / Euclidean / reference metrics of ``emb`` against a continuous world's truth (flat dict).
 
     ``config`` is a :class:`madrep.eval.mad_config.MadEvalConfig` (its ``at``, ``reference``, ``seed`` and grid sizes)."""
@@ -63,7 +63,8 @@ def evaluate_continuous(emb: Any, env_id: str, env_kwargs: dict[str, Any] | None
     check_config(cfg)
     at, reference, seed = cfg.at, cfg.reference, cfg.seed
     n_src, n_dst = cfg.grid_sources, cfg.grid_goals
-    truth = continuous_truth(env_id, env_kwargs)
+    env_id = world.env_id
+    truth = world.truth()
     if at == "auto":
         at = "dataset" if truth.observations is None else "centres"
     if at == "centres" and truth.observations is None:

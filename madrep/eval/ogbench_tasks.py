@@ -14,16 +14,17 @@ from typing import Any
 
 import numpy as np
 
-from madrep.envs.ogbench_maze import EVAL_EPISODES, make_task_env
+from madrep.envs.ogbench_maze import EVAL_EPISODES
+from madrep.envs.world import World
 from madrep.errors import BadInput
 from madrep.eval.rollouts import goal_metrics, per_episode, run_goal_episodes, save_episodes
 from madrep.runs import check_obs_shape
 
 
-def evaluate_tasks(act: Any, env_id: str, run_dir: str | os.PathLike, obs_shape: tuple[int, ...], action_spec: Any, config: Any, *,
+def evaluate_tasks(act: Any, world: World, run_dir: str | os.PathLike, obs_shape: tuple[int, ...], action_spec: Any, config: Any, *,
                    method: str, plots: str | os.PathLike | None = None, report: str | os.PathLike | None = None,
                    progress: bool = False, extra: dict[str, Any] | None = None) -> dict[str, Any]:
-    """``evaluate_policy`` for ``pointmaze-*`` ids: ``config.episodes`` (default 50) episodes on each of ``config.tasks``.
+    """``evaluate_policy`` for the world of a ``pointmaze-*`` id: ``config.episodes`` (default 50) episodes on each of ``config.tasks``.
 
     The metrics are the mean over tasks (``success_rate`` etc.), ``task{k}_success_rate`` flat, and
     ``per_task``, one dict per task with the goal-episode metrics of that task."""
@@ -33,13 +34,14 @@ def evaluate_tasks(act: Any, env_id: str, run_dir: str | os.PathLike, obs_shape:
     if not tasks or any(not 1 <= t <= 5 for t in tasks):
         raise BadInput(f"--tasks: OGBench point mazes have tasks 1-5, got {','.join(map(str, tasks)) or 'none'}")
     n = int(config.episodes or EVAL_EPISODES)
-    probe = make_task_env(env_id, tasks[0])
+    env_id = world.env_id
+    probe = world.goal_env(tasks[0])
     check_obs_shape(probe.observation_space.shape, obs_shape, f"--env {env_id}", str(run_dir))
     action_spec.check_env(probe.action_space, str(run_dir))
     probe.close()
     rows, every = [], []
     for t in tasks:
-        eps = run_goal_episodes(lambda t=t: make_task_env(env_id, t), act, n, config.seed, parallel=min(n, 50), progress=progress,
+        eps = run_goal_episodes(lambda t=t: world.goal_env(t), act, n, config.seed, parallel=min(n, 50), progress=progress,
                                 desc=f"{method} task{t}")
         rows.append({"task": f"task{t}", "method": method, **goal_metrics(eps)})
         every += eps

@@ -61,9 +61,9 @@ def _learn(env_id: str, shaped: bool, seed: int, steps: int, embedding: Any, sca
     """One agent's learning curve: (env steps at the end of each episode, episode return with the env reward)."""
     from madrep.agents.loop import learn_episodes
     from madrep.agents.presets import agent_config
-    from madrep.envs.goal_env import make_goal_env
+    from madrep.envs.world import resolve_world
 
-    env = make_goal_env(env_id)
+    env = resolve_world(env_id).goal_env()
     _, info = env.reset(seed=seed)
     goal = np.asarray(info.get("goal", getattr(env.unwrapped, "goal_observation", None)))
     if goal is None or goal.ndim == 0:
@@ -107,7 +107,8 @@ def evaluate_shaping(embedding_run: str | os.PathLike, env_id: str, config: Shap
     from tqdm import tqdm
 
     from madrep.atomic import write_report
-    from madrep.envs.goal_env import base_task, make_goal_env
+    from madrep.envs.goal_env import base_task
+    from madrep.envs.world import resolve_world
     from madrep.load import load_embedding
     from madrep.runs import check_obs_shape, set_threads
 
@@ -115,7 +116,7 @@ def evaluate_shaping(embedding_run: str | os.PathLike, env_id: str, config: Shap
     check_config(cfg)
     set_threads(cfg.threads)
     embedding = load_embedding(embedding_run, cfg.device)
-    probe = make_goal_env(env_id)
+    probe = resolve_world(env_id).goal_env()
     check_obs_shape(probe.observation_space.shape, embedding.obs_shape, f"--env {env_id}", str(embedding_run))
     trained_on = (embedding.config.get("dataset") or {}).get("env_id")
     if trained_on and base_task(trained_on) != base_task(env_id) and not cfg.force:

@@ -210,17 +210,11 @@ def _prepare_data(config: EmbeddingConfig, dataset: Dataset) -> _Plan:
 def _evaluator(eval_graph: Any | None, config: EmbeddingConfig, arch: dict[str, Any], device: torch.device) -> _Evaluator | None:
     """The exact-MAD evaluator of ``eval_graph`` or of ``config.eval_env`` (None without either)."""
     if eval_graph is None and config.eval_env is not None:
-        import madrep.envs as envs
+        from madrep.envs.world import resolve_world
 
-        from madrep.envs.truth import continuous_truth, is_continuous_env
-
-        kw = dict(config.eval_env_kwargs or {})
-        if is_continuous_env(config.eval_env, kw):  # point mazes, continuous one-way world: truth at cell centres
-            eval_graph = continuous_truth(config.eval_env, kw)
-            if eval_graph.observations is None:
-                raise BadInput(f"--eval-env {config.eval_env}: no cell centres to evaluate at during training; use madrep eval mad --at dataset")
-        else:
-            eval_graph = envs.exact_mad(config.eval_env, **kw)
+        eval_graph = resolve_world(config.eval_env, config.eval_env_kwargs).truth()  # continuous worlds: at cell centres
+        if eval_graph.observations is None:
+            raise BadInput(f"--eval-env {config.eval_env}: no cell centres to evaluate at during training; use madrep eval mad --at dataset")
     if eval_graph is None:
         return None
     check_obs_shape(np.asarray(eval_graph.observations).shape[1:], arch["obs_shape"], "eval env", "the embedding being trained")
