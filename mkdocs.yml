@@ -8,6 +8,8 @@ docs_dir: docs
 site_dir: site
 exclude_docs: |
   hooks/
+  results/src/
+  results/reports/
 hooks:
   - docs/hooks/cli_reference.py
 extra_css:
