@@ -1,13 +1,13 @@
 #!/usr/bin/env bash
 # Make the saved reports behind the docs' results pages (docs/results/reports/), then regenerate the pages.
 # Usage: bash benchmarks/results.sh [WORK_DIR] [GROUP ...]
-# groups: embeddings continuous goal partitions ogbench hrl invariant (default: all, in that order)
+# groups: embeddings continuous goal partitions ogbench hrl ch7 invariant (default: all, in that order)
 # Runs go to WORK_DIR (default runs/results); each group copies its --report JSON into docs/results/reports/GROUP/
 # and `python scripts/results_pages.py` turns them into docs/results/*.md. Every command is seeded (seed 0).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 W=${1:-runs/results}; shift || true
-GROUPS_=${*:-embeddings continuous goal partitions ogbench hrl invariant}
+GROUPS_=${*:-embeddings continuous goal partitions ogbench hrl ch7 invariant}
 M=${MADREP:-madrep}
 R=docs/results/reports
 mkdir -p "$W"
@@ -68,6 +68,13 @@ for g in $GROUPS_; do
     done
     $M eval agents "$W"/kd-hrl-? "$W"/kd-ddqn-? --report "$R/hrl/keydoor.json"
     $M eval agents "$W"/kd-thesis-hrl-? "$W"/kd-thesis-ddqn-? --report "$R/hrl/keydoor-thesis.json" ;;
+  ch7)  # thesis Fig. 7.4: Skill-SMDP (online MAD centroids, Alg. 7.1) against flat Q-learning on EmptyGridWorld, 5 seeds
+    for s in 0 1 2 3 4; do
+      $M train-agent --agent skill-smdp --env EmptyGridWorld-v0 --steps 80000 --refine farthest --option-updates 100 --seed $s \
+        --out "$W/empty-skill-$s" --overwrite $q >/dev/null
+      $M train-agent --agent q --env EmptyGridWorld-v0 --steps 80000 --seed $s --out "$W/empty-flat-$s" --overwrite $q >/dev/null
+    done
+    $M eval agents "$W"/empty-skill-? "$W"/empty-flat-? --report "$R/ch7/empty.json" ;;
   invariant)  # thesis Fig. 5.3: InvariantHRL against SIL and SIL-EXP on KeyDoorTreasure1 with sparse rewards, 5 seeds
     for s in 0 1 2 3 4; do
       for a in invariant-hrl sil sil-exp; do
@@ -80,7 +87,7 @@ for g in $GROUPS_; do
     $M eval agents "$W"/kdt1-sparse-invariant-hrl-? "$W"/kdt1-sparse-sil-? "$W"/kdt1-sparse-sil-exp-? --window 20 \
       --report "$R/invariant/kdt1-sparse.json"
     $M eval agents "$W"/kdt1-sparse-thesis-invariant-hrl-? --window 20 --report "$R/invariant/kdt1-sparse-thesis.json" ;;
-  *) echo "unknown group $g (groups: embeddings continuous goal partitions ogbench hrl invariant)" >&2; exit 2 ;;
+  *) echo "unknown group $g (groups: embeddings continuous goal partitions ogbench hrl ch7 invariant)" >&2; exit 2 ;;
   esac
 done
 python scripts/results_pages.py --work-dir "$W"   # paths under WORK_DIR in the reports, then the pages
