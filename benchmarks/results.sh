@@ -10,6 +10,7 @@ W=${1:-runs/results}; shift || true
 GROUPS_=${*:-embeddings continuous goal partitions ogbench hrl ch7 invariant}
 M=${MADREP:-madrep}
 R=docs/results/reports
+P=docs/results/plots  # the pages show these PNGs
 mkdir -p "$W"
 q=--quiet
 
@@ -36,7 +37,7 @@ for g in $GROUPS_; do
   partitions)  # thesis Figs 6.1, 6.2 (compression functions), 7.1 and 7.2 (MAD centroids, bottlenecks)
     $M collect --env madrep/NineRooms0-v0 --policy random --episodes 1000 --format hdf5 --out "$W/nine.hdf5" --overwrite $q
     $M train-compression "$W/nine.hdf5" --regions 9 --out "$W/comp-nine" --overwrite $q
-    $M eval partition "$W/comp-nine" --env madrep/NineRooms0-v0 --report "$R/partitions/compression-nine.json"
+    $M eval partition "$W/comp-nine" --env madrep/NineRooms0-v0 --report "$R/partitions/compression-nine.json" --plots "$P/compression-nine"
     $M collect --env madrep/KeyDoor0-v0 --policy random --episodes 1000 --format hdf5 --out "$W/keydoor0.hdf5" --overwrite $q
     $M train-compression "$W/keydoor0.hdf5" --regions 2 --w-h 0.2 --out "$W/comp-keydoor0" --overwrite $q
     $M eval partition "$W/comp-keydoor0" --env madrep/KeyDoor0-v0 --report "$R/partitions/compression-keydoor0.json"
@@ -44,8 +45,9 @@ for g in $GROUPS_; do
       --format hdf5 --out "$W/four.hdf5" --overwrite $q
     $M train-embedding "$W/four.hdf5" --out "$W/emb-four" --overwrite $q
     $M eval partition --embedding "$W/emb-four" --dataset "$W/four.hdf5" --distance-threshold 4 --env madrep/FourRooms-v0 \
-      --env-kwargs '{"goal": null}' --report "$R/partitions/centroids-four.json"
-    $M eval bottleneck --embedding "$W/emb-four" --env madrep/FourRooms-v0 --env-kwargs '{"goal": null}' --report "$R/partitions/bottleneck-four.json" ;;
+      --env-kwargs '{"goal": null}' --report "$R/partitions/centroids-four.json" --plots "$P/centroids-four"
+    $M eval bottleneck --embedding "$W/emb-four" --env madrep/FourRooms-v0 --env-kwargs '{"goal": null}' --report "$R/partitions/bottleneck-four.json" \
+      --plots "$P/bottleneck-four" ;;
   ogbench)  # OGBench pointmaze-medium-navigate: regenerated data, learned MAD, Plan-Dist with the learned latent dynamics
     $M collect --env pointmaze-medium-navigate-v0 --policy ogbench --out "$W/pm-medium-navigate.hdf5" --overwrite $q
     $M train-embedding "$W/pm-medium-navigate.hdf5" --out "$W/ogb-emb" --overwrite $q
@@ -66,15 +68,15 @@ for g in $GROUPS_; do
         --out "$W/kd-thesis-hrl-$s" --overwrite $q >/dev/null
       $M train-agent --agent ddqn-per --preset thesis --env KeyDoor-v0 --steps 6000 --seed $s --out "$W/kd-thesis-ddqn-$s" --overwrite $q >/dev/null
     done
-    $M eval agents "$W"/kd-hrl-? "$W"/kd-ddqn-? --report "$R/hrl/keydoor.json"
-    $M eval agents "$W"/kd-thesis-hrl-? "$W"/kd-thesis-ddqn-? --report "$R/hrl/keydoor-thesis.json" ;;
+    $M eval agents "$W"/kd-hrl-? "$W"/kd-ddqn-? --report "$R/hrl/keydoor.json" --plots "$P/hrl-keydoor"
+    $M eval agents "$W"/kd-thesis-hrl-? "$W"/kd-thesis-ddqn-? --report "$R/hrl/keydoor-thesis.json" --plots "$P/hrl-keydoor-thesis" ;;
   ch7)  # thesis Fig. 7.4: Skill-SMDP (online MAD centroids, Alg. 7.1) against flat Q-learning on EmptyGridWorld, 5 seeds
     for s in 0 1 2 3 4; do
       $M train-agent --agent skill-smdp --env EmptyGridWorld-v0 --steps 80000 --refine farthest --option-updates 100 --seed $s \
         --out "$W/empty-skill-$s" --overwrite $q >/dev/null
       $M train-agent --agent q --env EmptyGridWorld-v0 --steps 80000 --seed $s --out "$W/empty-flat-$s" --overwrite $q >/dev/null
     done
-    $M eval agents "$W"/empty-skill-? "$W"/empty-flat-? --report "$R/ch7/empty.json" ;;
+    $M eval agents "$W"/empty-skill-? "$W"/empty-flat-? --report "$R/ch7/empty.json" --plots "$P/ch7-empty" ;;
   invariant)  # thesis Fig. 5.3: InvariantHRL against SIL and SIL-EXP on KeyDoorTreasure1 with sparse rewards, 5 seeds
     for s in 0 1 2 3 4; do
       for a in invariant-hrl sil sil-exp; do
@@ -85,7 +87,7 @@ for g in $GROUPS_; do
         --seed $s --out "$W/kdt1-sparse-thesis-invariant-hrl-$s" --overwrite $q >/dev/null
     done
     $M eval agents "$W"/kdt1-sparse-invariant-hrl-? "$W"/kdt1-sparse-sil-? "$W"/kdt1-sparse-sil-exp-? --window 20 \
-      --report "$R/invariant/kdt1-sparse.json"
+      --report "$R/invariant/kdt1-sparse.json" --plots "$P/invariant-kdt1-sparse"
     $M eval agents "$W"/kdt1-sparse-thesis-invariant-hrl-? --window 20 --report "$R/invariant/kdt1-sparse-thesis.json" ;;
   *) echo "unknown group $g (groups: embeddings continuous goal partitions ogbench hrl ch7 invariant)" >&2; exit 2 ;;
   esac
