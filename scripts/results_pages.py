@@ -63,7 +63,9 @@ def lookup(report: Any, path: str) -> Any:
 
 
 def format_value(value: Any, spec: str | None) -> str:
-    """A report value as the page shows it (see the module docstring)."""
+    """A report value as the page shows it (see the module docstring); None (a figure a run did not reach) is –."""
+    if value is None:
+        return "–"
     if spec == "int":
         return str(int(round(value)))
     if spec == "pct":
@@ -72,8 +74,6 @@ def format_value(value: Any, spec: str | None) -> str:
         return ", ".join(format_value(v, spec) for v in value)
     if spec:
         return format(value, spec)
-    if value is None:
-        return "–"
     if isinstance(value, bool):
         return "yes" if value else "no"
     if isinstance(value, float):

@@ -37,8 +37,9 @@ def test_placeholders_render_the_named_figures(tmp_path, monkeypatch):
                                                        "runs": [3, 4], "ok": True, "rate": 0.5, "first": [1477, None, 3.5]}))
     monkeypatch.setattr(pages, "REPORTS", tmp_path)
     text = ("{{ a/r.json:x.p }} {{ a/r.json:x.(p,q) }} {{a/r.json:x.p|.1f}} {{ a/r.json:x.n }} {{ a/r.json:runs.1 }} "
-            "{{ a/r.json:x.s }} {{ a/r.json:ok }} {{ a/r.json:rate | pct }} {{ a/r.json:x.p | int }} {{ a/r.json:first }}")
-    assert pages.render(text, "t.md", {}) == "0.988 0.988 / 0.100 1.0 400000 4 stitch yes 50 % 1 1477, –, 3.500"
+            "{{ a/r.json:x.s }} {{ a/r.json:ok }} {{ a/r.json:rate | pct }} {{ a/r.json:x.p | int }} {{ a/r.json:first }} "
+            "{{ a/r.json:first.1 | .1f }}")
+    assert pages.render(text, "t.md", {}) == "0.988 0.988 / 0.100 1.0 400000 4 stitch yes 50 % 1 1477, –, 3.500 –"
     with pytest.raises(pages.PageError, match=r"t.md: \{\{ a/r.json:x.missing \}\}: a/r.json has no x.missing"):
         pages.render("{{ a/r.json:x.missing }}", "t.md", {})
     with pytest.raises(pages.PageError, match="no report"):
