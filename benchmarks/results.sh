@@ -48,16 +48,19 @@ for g in $GROUPS_; do
       --env-kwargs '{"goal": null}' --report "$R/partitions/centroids-four.json" --plots "$P/centroids-four"
     $M eval bottleneck --embedding "$W/emb-four" --env madrep/FourRooms-v0 --env-kwargs '{"goal": null}' --report "$R/partitions/bottleneck-four.json" \
       --plots "$P/bottleneck-four" ;;
-  ogbench)  # OGBench pointmaze-medium-navigate: regenerated data, learned MAD, Plan-Dist with the learned latent dynamics
-    $M collect --env pointmaze-medium-navigate-v0 --policy ogbench --out "$W/pm-medium-navigate.hdf5" --overwrite $q
-    $M train-embedding "$W/pm-medium-navigate.hdf5" --out "$W/ogb-emb" --overwrite $q
-    $M train-dynamics "$W/pm-medium-navigate.hdf5" --embedding "$W/ogb-emb" --out "$W/ogb-dyn" --overwrite $q
-    $M eval mad "$W/ogb-emb" --env pointmaze-medium-navigate-v0 --dataset "$W/pm-medium-navigate.hdf5" --reference graph \
-      --report "$R/ogbench/pointmaze-medium-navigate-mad.json"
-    $M eval plan-dist --embedding "$W/ogb-emb" --dynamics "$W/ogb-dyn" --env pointmaze-medium-navigate-v0 \
-      --report "$R/ogbench/pointmaze-medium-navigate-plan-dist.json"
-    $M eval plan-dist --embedding "$W/ogb-emb" --dynamics "$W/ogb-dyn" --env pointmaze-medium-navigate-v0 --waypoints none \
-      --n-sequences 256 --report "$R/ogbench/pointmaze-medium-navigate-plan-dist-no-waypoints.json" ;;  # the departure's effect
+  ogbench)  # OGBench pointmaze-{medium,large}-navigate: regenerated data, learned MAD, Plan-Dist with the learned latent dynamics
+    for maze in medium large; do
+      id=pointmaze-$maze-navigate-v0
+      $M collect --env $id --policy ogbench --out "$W/pm-$maze-navigate.hdf5" --overwrite $q
+      $M train-embedding "$W/pm-$maze-navigate.hdf5" --out "$W/ogb-$maze-emb" --overwrite $q
+      $M train-dynamics "$W/pm-$maze-navigate.hdf5" --embedding "$W/ogb-$maze-emb" --out "$W/ogb-$maze-dyn" --overwrite $q
+      [ $maze = medium ] && $M eval mad "$W/ogb-$maze-emb" --env $id --dataset "$W/pm-$maze-navigate.hdf5" --reference graph \
+        --report "$R/ogbench/pointmaze-$maze-navigate-mad.json"
+      $M eval plan-dist --embedding "$W/ogb-$maze-emb" --dynamics "$W/ogb-$maze-dyn" --env $id \
+        --report "$R/ogbench/pointmaze-$maze-navigate-plan-dist.json"
+      $M eval plan-dist --embedding "$W/ogb-$maze-emb" --dynamics "$W/ogb-$maze-dyn" --env $id --waypoints none \
+        --n-sequences 256 --report "$R/ogbench/pointmaze-$maze-navigate-plan-dist-no-waypoints.json"  # the departure's effect
+    done ;;
   hrl)  # thesis Fig. 6.5: HRL (a learned compression function's regions) against DDQN-PER on KeyDoor, 5 seeds
     $M collect --env madrep/KeyDoor0-v0 --policy random --episodes 1000 --format hdf5 --out "$W/keydoor0.hdf5" --overwrite $q
     $M train-compression "$W/keydoor0.hdf5" --regions 2 --w-h 0.2 --out "$W/comp-keydoor0" --overwrite $q
