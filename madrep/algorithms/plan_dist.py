@@ -7,11 +7,9 @@ searched in the continuous box by random shooting or the cross-entropy method (`
 """
 from __future__ import annotations
 
-import dataclasses
-
 import itertools
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import torch
@@ -207,7 +205,7 @@ def resolve_auto(cfg: PlanDistConfig, embedding: Embedding) -> PlanDistConfig:
         big = int(trained_on.get("n_steps") or 0) >= AUTO_WAYPOINTS_MIN_STEPS
         waypoints = AUTO_WAYPOINTS if big and source and os.path.exists(source) else 0
     n = cfg.n_sequences or (AUTO_N_SEQUENCES_WAYPOINTS if waypoints else AUTO_N_SEQUENCES)
-    return dataclasses.replace(cfg, waypoints=waypoints, n_sequences=n)
+    return replace(cfg, waypoints=waypoints, n_sequences=n)
 
 
 def waypoint_graph(embedding: Embedding, cfg: PlanDistConfig, seed: int = 0) -> WaypointGraph:
