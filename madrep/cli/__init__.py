@@ -62,6 +62,7 @@ def leaf_commands() -> dict[str, Any]:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``madrep`` console script."""
     from madrep.errors import BadInput
+    from madrep.stopping import Stopped
 
     try:
         _register()
@@ -71,6 +72,9 @@ def main(argv: list[str] | None = None) -> int:
     except BadInput as e:
         print(f"madrep: error: {e}", file=sys.stderr)
         return 2
+    except Stopped as e:  # a signal: the run wrote its checkpoint (madrep.stopping)
+        print(f"madrep: {e}", file=sys.stderr)
+        return e.exit_code
     except OSError as e:  # a destination or input the file system refuses (permission, name too long, ...)
         if e.filename is None:
             raise
