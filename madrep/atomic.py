@@ -1,7 +1,11 @@
 """Write beside the destination, then rename into place: no half-written outputs.
 
 Also the destination rules every writer shares: one writer at a time (:func:`exclusive`), the
-umask honoured, temporaries of dead writers cleaned up, reports never written over a run's files.
+umask honoured, temporaries and locks of dead writers cleaned up, reports never written over a run's files,
+and a full disk (ENOSPC) or the file size limit (EFBIG, ``ulimit -f``) met with one line naming the
+destination (:class:`OutOfSpace`), the destination untouched and the temporaries removed. A library that
+cannot fail cleanly there (h5py crashes the interpreter inside Minari) writes in a child process
+(:func:`run_in_child`).
 """
 from __future__ import annotations
 
@@ -10,14 +14,87 @@ import errno
 import fcntl
 import json
 import os
+import pickle
+import re
+import resource
 import shutil
+import signal
+import sys
 import tempfile
+import traceback
 from pathlib import Path
 from typing import Any, Iterator
 
 from madrep.errors import BadInput
 
 RUN_FILES = ("config.json", "metrics.csv", "summary.json", "model.safetensors", "checkpoint.pt")
+SPACE_ERRORS = {errno.ENOSPC: "no space left on device", errno.EFBIG: "file too large", errno.EDQUOT: "disk quota exceeded"}
+
+
+class OutOfSpace(BadInput):
+    """A write the file system refused for want of room: ENOSPC (disk full), EFBIG (the file size limit,
+    ``ulimit -f``) or EDQUOT (quota). The message names the destination, not a temporary."""
+
+    def __init__(self, path: str | os.PathLike, code: int, note: str = "") -> None:
+        self.path, self.errno, self.note = Path(path), code, note
+        super().__init__(f"{path}: {SPACE_ERRORS[code]}{note}")
+
+    def __reduce__(self) -> Any:  # pickled back from run_in_child's child
+        return (OutOfSpace, (str(self.path), self.errno, self.note))
+
+
+def space_errno(e: BaseException | None) -> int | None:
+    """The ENOSPC / EFBIG / EDQUOT behind ``e`` (an OSError, or a library's error that quotes one, such as
+    h5py's ``errno = 27`` or safetensors' ``File too large``), looking through its causes; else None."""
+    seen: set[int] = set()
+    while e is not None and id(e) not in seen and not isinstance(e, BadInput):
+        seen.add(id(e))
+        if isinstance(e, OSError) and e.errno in SPACE_ERRORS:
+            return e.errno
+        text = str(e).lower()
+        for m in re.finditer(r"errno\s*(?:=\s*)?(\d+)", text):
+            if int(m.group(1)) in SPACE_ERRORS:
+                return int(m.group(1))
+        for code, words in SPACE_ERRORS.items():
+            if words in text:
+                return code
+        e = e.__cause__ or e.__context__
+    return None
+
+
+@contextlib.contextmanager
+def space_guard(path: str | os.PathLike) -> Iterator[None]:
+    """Turn a write's ENOSPC / EFBIG / EDQUOT (:func:`space_errno`) into :class:`OutOfSpace` naming ``path``."""
+    try:
+        yield
+    except BadInput:
+        raise
+    except Exception as e:
+        code = space_errno(e)
+        if code is None:
+            raise
+        raise OutOfSpace(path, code) from None
+
+
+def free_bytes(path: str | os.PathLike) -> int:
+    """Bytes an unprivileged writer may still use on the file system holding ``path`` (or its nearest
+    existing parent)."""
+    p = Path(path).absolute()
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    st = os.statvfs(p)
+    return st.f_bavail * st.f_frsize
+
+
+def check_room(dest: str | os.PathLike, file_bytes: int, total_bytes: int | None = None) -> None:
+    """OutOfSpace before writing when the largest file (``file_bytes``, a lower bound) cannot fit under the
+    file size limit, or all the files (``total_bytes``, default ``file_bytes``) cannot fit on the disk."""
+    soft = resource.getrlimit(resource.RLIMIT_FSIZE)[0]
+    if soft != resource.RLIM_INFINITY and file_bytes > soft:
+        raise OutOfSpace(dest, errno.EFBIG, f" (it needs at least {file_bytes} bytes; the file size limit is {soft})")
+    need = file_bytes if total_bytes is None else total_bytes
+    if need > free_bytes(dest):
+        raise OutOfSpace(dest, errno.ENOSPC, f" (it needs at least {need} bytes; {free_bytes(dest)} are free)")
 
 
 def _umask() -> int:
@@ -36,16 +113,74 @@ def _alive(pid: int) -> bool:
     return True
 
 
+def _remove(p: Path) -> None:
+    shutil.rmtree(p, ignore_errors=True) if p.is_dir() and not p.is_symlink() else p.unlink(missing_ok=True)
+
+
+def _dead_lock(p: Path) -> bool:
+    """Whether lock file ``p`` is held by no process (its writer died): then it is removed, under the lock."""
+    if str(p.parent.resolve() / p.name) in _HELD:
+        return False
+    try:
+        fd = os.open(p, os.O_RDWR)
+    except OSError:
+        return False
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        os.close(fd)
+        return False
+    try:  # held now: a writer that opened it meanwhile finds it gone and makes a new one (exclusive checks)
+        if os.stat(p).st_ino == os.fstat(fd).st_ino:
+            p.unlink()
+        return True
+    except OSError:
+        return False
+    finally:
+        os.close(fd)
+
+
+_LEFTOVER = re.compile(r"^\.(?P<name>.+)\.(?:tmp-(?P<tmp>\d+)-.*|old-(?P<old>\d+)|(?P<lock>lock))$")
+
+
+def clean_dir(folder: str | os.PathLike, name: str | None = None) -> list[Path]:
+    """Remove what dead writers left in ``folder`` (of destination ``name`` only, if given): temporaries
+    ``.NAME.tmp-PID-*``, replaced copies ``.NAME.old-PID`` of processes that no longer run, and lock files
+    ``.NAME.lock`` that no process holds. Returns what it removed."""
+    folder = Path(folder)
+    removed: list[Path] = []
+    try:
+        entries = list(folder.iterdir())
+    except OSError:
+        return removed
+    for p in entries:
+        m = _LEFTOVER.match(p.name)
+        if m is None or (name is not None and m["name"] != name):
+            continue
+        pid = m["tmp"] or m["old"]
+        if pid is not None:
+            if int(pid) == os.getpid() or _alive(int(pid)):
+                continue
+            _remove(p)
+            removed.append(p)
+        elif _dead_lock(p):
+            removed.append(p)
+    return removed
+
+
 def clean_stale(dest: Path) -> None:
-    """Remove ``.NAME.tmp-PID-*`` / ``.NAME.old-PID`` leftovers beside ``dest`` of writers that died."""
-    for p in dest.parent.glob(f".{dest.name}.tmp-*") if dest.parent.is_dir() else ():
-        parts = p.name[len(f".{dest.name}.tmp-"):].split("-", 1)
-        if parts[0].isdigit() and not _alive(int(parts[0])):
-            shutil.rmtree(p, ignore_errors=True) if p.is_dir() else p.unlink(missing_ok=True)
-    for p in dest.parent.glob(f".{dest.name}.old-*") if dest.parent.is_dir() else ():
-        pid = p.name.rsplit("-", 1)[-1]
-        if pid.isdigit() and not _alive(int(pid)):
-            shutil.rmtree(p, ignore_errors=True) if p.is_dir() else p.unlink(missing_ok=True)
+    """Remove the leftovers of dead writers of ``dest`` beside it (:func:`clean_dir`)."""
+    clean_dir(Path(dest).parent, Path(dest).name)
+
+
+def clean_tree(root: str | os.PathLike) -> list[Path]:
+    """:func:`clean_dir` on ``root`` and each folder below it that is not hidden and not a dataset (a
+    Minari root: the namespaces, where the locks and temporaries of every id lie)."""
+    removed: list[Path] = []
+    for here, dirs, _ in os.walk(root):
+        removed += clean_dir(here)
+        dirs[:] = [d for d in dirs if not d.startswith(".") and d != "data" and not os.path.isdir(os.path.join(here, d, "data"))]
+    return removed
 
 
 _HELD: dict[str, int] = {}  # lock file -> fd, for the locks this process holds (re-entrant)
@@ -56,7 +191,8 @@ def exclusive(dest: str | os.PathLike) -> Iterator[None]:
     """Hold an exclusive lock on ``dest`` (a lock file ``.NAME.lock`` beside it) while writing.
 
     A second writer of the same destination gets BadInput at once, naming the holder's pid. The
-    lock is re-entrant within one process and released when the process ends, however it ends.
+    lock is re-entrant within one process and released when the process ends, however it ends; a
+    lock file left by a dead process is taken over (and removed by :func:`clean_dir`).
     """
     dest = Path(dest).expanduser()
     dest.parent.mkdir(parents=True, exist_ok=True)
@@ -64,17 +200,27 @@ def exclusive(dest: str | os.PathLike) -> Iterator[None]:
     if str(lock) in _HELD:
         yield
         return
-    fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o666)
-    try:
+    while True:
+        with space_guard(lock):
+            fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o666)
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError as e:
+            holder = os.pread(fd, 32, 0).decode(errors="replace").strip() or "?"
+            os.close(fd)
             if e.errno not in (errno.EWOULDBLOCK, errno.EAGAIN):
                 raise
-            holder = os.pread(fd, 32, 0).decode(errors="replace").strip() or "?"
             raise BadInput(f"{dest}: is being written by another madrep process (pid {holder}); wait for it or choose another destination") from None
+        try:  # the file we locked may have been removed by its releaser or a cleaner meanwhile: lock the new one
+            if os.stat(lock).st_ino == os.fstat(fd).st_ino:
+                break
+        except FileNotFoundError:
+            pass
+        os.close(fd)
+    try:
         os.ftruncate(fd, 0)
-        os.pwrite(fd, str(os.getpid()).encode(), 0)
+        with contextlib.suppress(OSError):  # the pid is for the message above only; a full disk may refuse it
+            os.pwrite(fd, str(os.getpid()).encode(), 0)
         _HELD[str(lock)] = fd
         yield
     finally:
@@ -105,41 +251,114 @@ def atomic_path(dest: str | os.PathLike, *, is_dir: bool = False) -> Iterator[Pa
     """Yield a temporary path next to ``dest``; on success rename it onto ``dest``.
 
     On any exception (KeyboardInterrupt included) the temporary path is removed and ``dest``
-    is left as it was. For directories an existing ``dest`` is replaced only after the new
-    one is complete.
+    is left as it was; a full disk or the file size limit becomes :class:`OutOfSpace` naming ``dest``.
+    For directories an existing ``dest`` is replaced only after the new one is complete.
     """
     dest = Path(dest)
-    dest.parent.mkdir(parents=True, exist_ok=True)
-    clean_stale(dest)
-    prefix = f".{dest.name}.tmp-{os.getpid()}-"
-    mask = _umask()
-    if is_dir:
-        tmp = Path(tempfile.mkdtemp(prefix=prefix, dir=dest.parent))
-        os.chmod(tmp, 0o777 & ~mask)  # mkdtemp makes 0700 whatever the umask
-    else:
-        fd, name = tempfile.mkstemp(prefix=prefix, dir=dest.parent, suffix=dest.suffix)
-        os.fchmod(fd, 0o666 & ~mask)  # mkstemp makes 0600 whatever the umask
-        os.close(fd)
-        tmp = Path(name)
-    try:
-        yield tmp
+    with space_guard(dest):
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        clean_stale(dest)
+        prefix = f".{dest.name}.tmp-{os.getpid()}-"
+        mask = _umask()
         if is_dir:
-            if dest.exists():
-                old = dest.with_name(f".{dest.name}.old-{os.getpid()}")
-                os.replace(dest, old)
-                os.replace(tmp, dest)
-                shutil.rmtree(old, ignore_errors=True)
+            tmp = Path(tempfile.mkdtemp(prefix=prefix, dir=dest.parent))
+            os.chmod(tmp, 0o777 & ~mask)  # mkdtemp makes 0700 whatever the umask
+        else:
+            fd, name = tempfile.mkstemp(prefix=prefix, dir=dest.parent, suffix=dest.suffix)
+            os.fchmod(fd, 0o666 & ~mask)  # mkstemp makes 0600 whatever the umask
+            os.close(fd)
+            tmp = Path(name)
+        try:
+            yield tmp
+            if is_dir:
+                if dest.exists():
+                    old = dest.with_name(f".{dest.name}.old-{os.getpid()}")
+                    os.replace(dest, old)
+                    os.replace(tmp, dest)
+                    shutil.rmtree(old, ignore_errors=True)
+                else:
+                    os.replace(tmp, dest)
             else:
                 os.replace(tmp, dest)
-        else:
-            os.replace(tmp, dest)
-    except BaseException:
-        if tmp.is_dir():
-            shutil.rmtree(tmp, ignore_errors=True)
-        else:
-            with contextlib.suppress(FileNotFoundError):
-                tmp.unlink()
+        except BaseException:
+            if tmp.is_dir():
+                shutil.rmtree(tmp, ignore_errors=True)
+            else:
+                with contextlib.suppress(FileNotFoundError):
+                    tmp.unlink()
+            raise
+
+
+def run_in_child(fn: Any, dest: str | os.PathLike, need: int = 0) -> None:
+    """Run ``fn()`` in a forked child process and wait for it; its exception, if any, is raised here.
+
+    For writers in libraries that cannot fail cleanly (h5py, inside Minari, crashes the interpreter when
+    a write meets a full disk or the file size limit): the child writes (into a temporary the caller
+    removes), this process survives whatever happens to it. A child killed by a signal is reported as
+    :class:`OutOfSpace` when the file size limit is finite or fewer than ``need`` bytes (an estimate of
+    what it writes) are free, else as a one-line BadInput naming ``dest``. The child dumps no core.
+    """
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(Exception):
+            stream.flush()
+    r, w = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the child: never returns
+        code = 0
+        try:
+            os.close(r)
+            resource.setrlimit(resource.RLIMIT_CORE, (0, resource.getrlimit(resource.RLIMIT_CORE)[1]))
+            ignored: list[BaseException] = []  # h5py prints the writes that failed while closing, and goes on
+            sys.unraisablehook = lambda u: ignored.append(u.exc_value)
+            sys.excepthook = lambda t, v, tb: ignored.append(v)
+            fn()
+            for e in ignored:
+                if space_errno(e) is not None:
+                    raise e
+        except BaseException as e:
+            code = 1
+            with contextlib.suppress(BaseException):
+                try:
+                    payload = pickle.dumps((e, traceback.format_exc()))
+                except Exception:
+                    payload = pickle.dumps((RuntimeError(f"{type(e).__name__}: {e}"), traceback.format_exc()))
+                with os.fdopen(w, "wb") as f:
+                    f.write(payload)
+        finally:
+            for stream in (sys.stdout, sys.stderr):
+                with contextlib.suppress(BaseException):
+                    stream.flush()
+            os._exit(code)
+    os.close(w)
+    try:
+        with os.fdopen(r, "rb") as f:
+            data = f.read()
+        _, status = os.waitpid(pid, 0)
+    except BaseException:  # interrupted here: the child goes too
+        with contextlib.suppress(OSError):
+            os.kill(pid, signal.SIGKILL)
+            os.waitpid(pid, 0)
         raise
+    if data:
+        try:
+            exc, tb = pickle.loads(data)
+        except Exception:
+            exc, tb = RuntimeError(f"{dest}: the writer's child process failed (unreadable report)"), ""
+        code = space_errno(exc)
+        if code is not None:
+            raise OutOfSpace(dest, code) from None
+        if not isinstance(exc, (BadInput, KeyboardInterrupt)) and tb:
+            exc.add_note(f"in madrep's writer process:\n{tb}")
+        raise exc
+    if os.WIFSIGNALED(status) or os.waitstatus_to_exitcode(status) != 0:
+        how = f"signal {os.WTERMSIG(status)}" if os.WIFSIGNALED(status) else f"exit status {os.WEXITSTATUS(status)}"
+        if os.WIFSIGNALED(status) and os.WTERMSIG(status) in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
+            raise BadInput(f"{dest}: the writer was stopped ({how}); nothing was written there")
+        if resource.getrlimit(resource.RLIMIT_FSIZE)[0] != resource.RLIM_INFINITY:
+            raise OutOfSpace(dest, errno.EFBIG, f" (the writer crashed at the file size limit, {how})")
+        if free_bytes(dest) < max(need, 1 << 20):
+            raise OutOfSpace(dest, errno.ENOSPC, f" (the writer crashed, {how})")
+        raise BadInput(f"{dest}: the writer crashed ({how}); nothing was written there")
 
 
 def write_json(path: str | os.PathLike, obj: Any) -> None:

@@ -14,22 +14,25 @@ Every file is written beside its destination and renamed into place (:mod:`madre
 """
 from __future__ import annotations
 
+import contextlib
 import csv
 import hashlib
 import importlib.metadata
+import io
 import json
 import os
 import platform
 import random
 import shlex
+import shutil
 import sys
 import time
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Iterator, Mapping
 
 import numpy as np
 
-from madrep.atomic import atomic_path, exclusive, write_json
+from madrep.atomic import OutOfSpace, atomic_path, exclusive, space_errno, space_guard, write_json
 from madrep.data.writers import SUFFIX_FORMATS
 from madrep.errors import BadInput, RunDirError
 
@@ -91,6 +94,21 @@ def sha256_file(path: str | os.PathLike) -> str:
 
 
 RESUME_FREE = ("device", "amp", "world_size")  # config keys a resumed run may change
+_WRITING: list["RunDir"] = []  # the runs this process holds the writer lock of
+
+
+def out_of_space(e: BaseException) -> OutOfSpace | None:
+    """For a full disk or the file size limit met anywhere (``e``: :class:`OutOfSpace`, or an OSError):
+    the one-line error, after the runs this process was writing were dealt with
+    (:meth:`RunDir.out_of_space`); None for any other error."""
+    code = e.errno if isinstance(e, OutOfSpace) else space_errno(e) if isinstance(e, OSError) else None
+    if code is None:
+        return None
+    where = getattr(e, "filename", None) or (_WRITING[-1].path if _WRITING else "a file being written")
+    err = e if isinstance(e, OutOfSpace) else OutOfSpace(where, code)
+    for run in list(reversed(_WRITING)):
+        err = run.out_of_space(err)
+    return err
 
 
 def _widths(config: dict) -> dict:
@@ -111,13 +129,48 @@ class RunDir:
     def lock(self) -> None:
         """Hold the run's exclusive writer lock until this process exits (a second writer: exit 2)."""
         if getattr(self, "_lock", None) is None:
-            self._lock = exclusive(self.path)
-            self._lock.__enter__()
+            lock = exclusive(self.path)
+            lock.__enter__()
+            self._lock = lock
+            _WRITING.append(self)
 
     def unlock(self) -> None:
         if getattr(self, "_lock", None) is not None:
             self._lock.__exit__(None, None, None)
             self._lock = None
+            if self in _WRITING:
+                _WRITING.remove(self)
+
+    def _wrote(self, name: str) -> None:
+        """Record a file this process made in the run (removed again if the disk fills before it ends)."""
+        self.__dict__.setdefault("_written", set()).add(name)
+
+    def out_of_space(self, err: OutOfSpace) -> OutOfSpace:
+        """The disk filled (or the file size limit was met) while this run was written: a run with a
+        checkpoint, or one this process continued, is kept to be resumed; else the files this process
+        made are removed (the directory too, if it made it). Returns ``err`` with what happened added."""
+        if getattr(self, "_lock", None) is None:
+            return err
+        if (self.path / CHECKPOINT).exists() or getattr(self, "_resumed", False):
+            note = f"; {self.path} is kept unfinished: free some space and continue it with --resume"
+        else:
+            if getattr(self, "_made_dir", False):
+                shutil.rmtree(self.path, ignore_errors=True)
+            else:
+                for name in self.__dict__.get("_written", ()):
+                    (self.path / name).unlink(missing_ok=True)
+            note = f"; nothing was kept in {self.path}"
+        self.unlock()
+        return OutOfSpace(err.path, err.errno, err.note + note)
+
+    @contextlib.contextmanager
+    def _writing(self, name: str) -> Iterator[None]:
+        """Write file ``name`` of the run: a full disk there is :meth:`out_of_space`."""
+        try:
+            with space_guard(self.path / name):
+                yield
+        except OutOfSpace as e:
+            raise self.out_of_space(e) from None
 
     # a RunDir stands for its path wherever one is taken: open(run / "summary.json"), Path(run)
     def __fspath__(self) -> str:
@@ -176,6 +229,7 @@ class RunDir:
                         a, b = ({k: v for k, v in _widths(c).items() if k not in RESUME_FREE} for c in (a, b))
                     if a != b:
                         raise RunDirError(f"{run.path / CONFIG}: cannot resume, '{key}' differs from this command's")
+                run._resumed = True
                 return run
             if not overwrite:
                 raise RunDirError(f"{run.path}: already exists (use --overwrite to replace it or --resume to continue it)")
@@ -185,9 +239,11 @@ class RunDir:
             for name in (CONFIG, METRICS, SUMMARY, WEIGHTS, CHECKPOINT):
                 (run.path / name).unlink(missing_ok=True)
         run._made_dir = not run.path.exists()
-        run.path.mkdir(parents=True, exist_ok=True)
         record.update({"command": command_line(), "versions": package_versions(), "created": time.strftime("%Y-%m-%dT%H:%M:%S%z")})
-        write_json(run.path / CONFIG, record)
+        with run._writing(CONFIG):
+            run.path.mkdir(parents=True, exist_ok=True)
+            write_json(run.path / CONFIG, record)
+        run._wrote(CONFIG)
         return run
 
     def discard(self) -> None:
@@ -201,16 +257,27 @@ class RunDir:
     def log_metrics(self, row: Mapping[str, Any]) -> None:
         """Append one row to metrics.csv (flushed; a crash loses at most the current row)."""
         p = self.path / METRICS
-        if self._metric_fields is None:
-            if p.exists() and p.stat().st_size:
-                with open(p, newline="") as f:
-                    self._metric_fields = next(csv.reader(f))
-            else:
-                self._metric_fields = list(row)
-                with open(p, "w", newline="") as f:
-                    csv.writer(f).writerow(self._metric_fields)
-        with open(p, "a", newline="") as f:
-            csv.writer(f).writerow([_fmt(row.get(k, "")) for k in self._metric_fields])
+        with self._writing(METRICS):
+            if self._metric_fields is None:
+                if p.exists() and p.stat().st_size:
+                    with open(p, newline="") as f:
+                        self._metric_fields = next(csv.reader(f))
+                else:
+                    self._metric_fields = list(row)
+                    self._wrote(METRICS)
+                    with open(p, "w", newline="") as f:
+                        csv.writer(f).writerow(self._metric_fields)
+            line = io.StringIO()
+            csv.writer(line).writerow([_fmt(row.get(k, "")) for k in self._metric_fields])
+            data = line.getvalue().encode()
+            with open(p, "ab", buffering=0) as f:
+                end = f.seek(0, os.SEEK_END)
+                try:
+                    while data:
+                        data = data[f.write(data):]
+                except OSError:  # no half row: the file ends with its last whole one
+                    os.truncate(p, end)
+                    raise
 
     def truncate_metrics(self, after_step: int, step_key: str = "step") -> None:
         """Drop metric rows logged after ``after_step`` (used on resume from a checkpoint)."""
@@ -237,23 +304,25 @@ class RunDir:
         if bad:
             raise BadInput(f"training diverged: weights {bad[0]!r} hold NaN or inf; the run is not saved (try a smaller --lr)")
         dest = self.path / name
-        with atomic_path(dest) as tmp:
+        with self._writing(name), atomic_path(dest) as tmp:
             save_file({k: v.detach().contiguous().cpu() for k, v in tensors.items()}, str(tmp), metadata=dict(metadata or {}))
+        self._wrote(name)
         return sha256_file(dest)
 
     def save_checkpoint(self, state: Mapping[str, Any]) -> None:
         """Write resumable state (tensors, numbers, strings, nested dicts/lists) atomically."""
         import torch
 
-        with atomic_path(self.path / CHECKPOINT) as tmp:
-            torch.save(dict(state), tmp)
+        with self._writing(CHECKPOINT), atomic_path(self.path / CHECKPOINT) as tmp, open(tmp, "wb") as f:
+            torch.save(dict(state), f)  # a file object: a full disk surfaces as its OSError (a path gives torch's own)
 
     def write_summary(self, summary: Mapping[str, Any], weights: Mapping[str, str] | None = None) -> None:
         """Write summary.json last: final metrics plus ``{"weights_sha256": {file: sha}}``; release the lock."""
         out = dict(summary)
         if weights is not None:
             out["weights_sha256"] = dict(weights)
-        write_json(self.path / SUMMARY, out)
+        with self._writing(SUMMARY):
+            write_json(self.path / SUMMARY, out)
         self.unlock()
 
     # ----------------------------------------------------------------- reading
@@ -269,7 +338,7 @@ class RunDir:
         if kind is not None and cfg.get("kind") != kind:
             raise RunDirError(f"{run.path / CONFIG}: kind is '{cfg.get('kind')}', expected a '{kind}' run")
         if finished and not (run.path / SUMMARY).exists():
-            raise RunDirError(f"{run.path}: run did not finish (no {SUMMARY}); continue it with --resume")
+            raise RunDirError(unfinished(run.path, cfg.get("kind")))
         return run
 
     def read_config(self) -> dict[str, Any]:
@@ -325,6 +394,14 @@ class RunDir:
             return []
         with open(p, newline="") as f:
             return list(csv.DictReader(f))
+
+
+def unfinished(path: str | os.PathLike, kind: Any) -> str:
+    """The one line every reader gives for a run directory without its summary.json: a process that was
+    stopped or killed left it; how to continue or replace it."""
+    command = f"madrep train-{kind}" if isinstance(kind, str) and kind.isidentifier() else "its training command"
+    return (f"{path}: unfinished run (it did not finish: no {SUMMARY}, the process writing it was stopped or killed); continue it with "
+            f"`{command} ... --out {path} --resume`, or replace it with `--overwrite`")
 
 
 def check_obs_shape(got: Any, expected: Any, source: str, consumer: str) -> None:

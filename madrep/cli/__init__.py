@@ -70,12 +70,16 @@ def main(argv: list[str] | None = None) -> int:
         if rv == 130:  # typer turns KeyboardInterrupt into Exit(130) and returns its code
             raise KeyboardInterrupt
     except BadInput as e:
-        print(f"madrep: error: {e}", file=sys.stderr)
+        print(f"madrep: error: {_out_of_space(e) or e}", file=sys.stderr)
         return 2
     except Stopped as e:  # a signal: the run wrote its checkpoint (madrep.stopping)
         print(f"madrep: {e}", file=sys.stderr)
         return e.exit_code
     except OSError as e:  # a destination or input the file system refuses (permission, name too long, ...)
+        full = _out_of_space(e)
+        if full is not None:
+            print(f"madrep: error: {full}", file=sys.stderr)
+            return 2
         if e.filename is None:
             raise
         print(f"madrep: error: {e.filename}: {e.strerror or type(e).__name__}", file=sys.stderr)
@@ -108,6 +112,17 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         _leave_process_group()
     return 0
+
+
+def _out_of_space(e: BaseException) -> Any:
+    """A full disk or the file size limit: the error after the runs being written were dealt with, else None."""
+    from madrep.atomic import OutOfSpace, space_errno
+
+    if not isinstance(e, OutOfSpace) and not (isinstance(e, OSError) and space_errno(e) is not None):
+        return None
+    from madrep.runs import out_of_space
+
+    return out_of_space(e)
 
 
 def _leave_process_group() -> None:

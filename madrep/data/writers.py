@@ -13,7 +13,7 @@ from typing import Any, Iterator
 
 import numpy as np
 
-from madrep.atomic import _json_default, atomic_path, clean_stale, exclusive
+from madrep.atomic import _json_default, atomic_path, check_room, clean_dir, clean_tree, exclusive, run_in_child, space_guard
 from madrep.data.dataset import Dataset
 from madrep.data.flat import FLAT_FIELDS, FLAT_FILE, FLAT_LAYOUT, write_flat
 from madrep.data.readers import is_dataset_path, looks_like_id, main_file_stamp, minari_root
@@ -110,7 +110,7 @@ def write_dataset(
 
     if format == "minari":
         if flat_companion is None:
-            flat_companion = sum(getattr(dataset, k).nbytes for k in FLAT_FIELDS) <= FLAT_MAX_BYTES
+            flat_companion = _nbytes(dataset) <= FLAT_MAX_BYTES
         return _write_minari(
             dataset, dest, dataset_id, env_spec, policy, info, madrep_meta, obs_space, act_space, overwrite, progress, flat_companion
         )
@@ -121,12 +121,19 @@ def write_dataset(
     madrep_meta.update(
         dataset_id=dataset_id, observation_space=serialize(obs_space), action_space=serialize(act_space), **info
     )
+    nbytes = _nbytes(dataset)
+    check_room(dest, nbytes)
     with exclusive(dest), atomic_path(dest) as tmp:
-        if format == "hdf5":
-            _write_hdf5(dataset, tmp, madrep_meta, progress, layout)
+        if format == "hdf5":  # h5py may crash the interpreter on a full disk: it writes in a child
+            run_in_child(lambda: _write_hdf5(dataset, tmp, madrep_meta, progress, layout), dest, nbytes)
         else:
             _write_npz(dataset, tmp, madrep_meta)
     return dest
+
+
+def _nbytes(ds: Dataset) -> int:
+    """The bytes of the dataset's arrays: what a file holding them, uncompressed, needs at least."""
+    return int(sum(getattr(ds, k).nbytes for k in FLAT_FIELDS))
 
 
 # --------------------------------------------------------------------------- helpers
@@ -230,8 +237,10 @@ def _write_minari(ds, dest, dataset_id, env_spec, policy, info, madrep_meta, obs
     if dataset_id is not None and not looks_like_id(dataset_id):
         raise BadInput(f"dataset_id: {dataset_id!r} is not a Minari id like 'madrep/grid-random-v0' (needs a -vN suffix)")
     check_replace(final, overwrite)
-    final.parent.mkdir(parents=True, exist_ok=True)
+    with space_guard(final):
+        final.parent.mkdir(parents=True, exist_ok=True)
     with exclusive(final):
+        clean_tree(root) if root is not None else clean_dir(final.parent)  # what crashed writers left, of any id
         return _build_minari(ds, final, root, dataset_id, env_spec, policy, info, madrep_meta, obs_space, act_space, progress, flat)
 
 
@@ -246,62 +255,75 @@ def check_replace(dest: Path, overwrite: bool) -> None:
 
 
 def _build_minari(ds, final, root, dataset_id, env_spec, policy, info, madrep_meta, obs_space, act_space, progress, flat) -> Path:
-    clean_stale(final)
-    tmp_root = Path(tempfile.mkdtemp(prefix=f".{final.name}.tmp-{os.getpid()}-", dir=final.parent))
+    """Minari builds in a hidden temporary root beside ``final``, in a child process (h5py inside Minari
+    crashes the interpreter when a write meets a full disk); this process renames the result into place."""
+    nbytes = _nbytes(ds)
+    check_room(final, nbytes, 2 * nbytes if flat else nbytes)
+    with space_guard(final):
+        tmp_root = Path(tempfile.mkdtemp(prefix=f".{final.name}.tmp-{os.getpid()}-", dir=final.parent))
+    built = tmp_root / dataset_id
     try:
-        import minari
-        from minari.data_collector import EpisodeBuffer
-
-        buffers = (EpisodeBuffer(id=e, **ds.episode(e)) for e in _episodes(ds, progress, f"writing {dataset_id}"))
-        n_ep, n = ds.n_episodes, ds.n_steps
-        description = info.get("description") or (
-            f"{n_ep} episodes ({n} steps) of policy {policy or 'unknown'} on {madrep_meta['env_id'] or 'an unnamed environment'}, written by madrep"
-        )
-        with _minari_datasets_path(tmp_root), warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            minari.create_dataset_from_buffers(
-                dataset_id=dataset_id,
-                buffer=buffers,
-                env=env_spec,
-                algorithm_name=policy or "unknown",
-                author=_as_set(info.get("author", "madrep")),
-                author_email=_as_set(info.get("author_email")),
-                code_permalink=info.get("code_permalink"),
-                observation_space=obs_space,
-                action_space=act_space,
-                description=description,
-                requirements=info.get("requirements"),
-                data_format="hdf5",
-                jpeg_encoding=False,
-            )
-        built = tmp_root / dataset_id
-        meta_file = built / "data" / "metadata.json"
-        saved = json.loads(meta_file.read_text())
-        saved["madrep_metadata"] = madrep_meta
-        if flat:
-            _write_flat(ds, built / "data")
-        saved["dataset_size"] = float(np.round(sum(p.stat().st_size for p in (built / "data").iterdir()) / 1e6, 1))
-        meta_file.write_text(json.dumps(saved))
-        if final.exists():
-            old = tmp_root / ".old"
-            os.replace(final, old)
-            try:
+        run_in_child(lambda: _minari_files(ds, tmp_root, dataset_id, env_spec, policy, info, madrep_meta, obs_space, act_space,
+                                           progress, flat), final, 2 * nbytes if flat else nbytes)
+        with space_guard(final):
+            if final.exists():
+                old = tmp_root / ".old"
+                os.replace(final, old)
+                try:
+                    os.replace(built, final)
+                except BaseException:
+                    os.replace(old, final)
+                    raise
+            else:
                 os.replace(built, final)
-            except BaseException:
-                os.replace(old, final)
-                raise
-        else:
-            os.replace(built, final)
-        if root is not None:  # copy namespace metadata Minari made, where the real root lacks it
-            parts = dataset_id.split("/")[:-1]
-            for i in range(1, len(parts) + 1):
-                ns = "/".join(parts[:i])
-                src, dst = tmp_root / ns / "namespace_metadata.json", root / ns / "namespace_metadata.json"
-                if src.exists() and not dst.exists():
-                    shutil.copyfile(src, dst)
+            if root is not None:  # copy namespace metadata Minari made, where the real root lacks it
+                parts = dataset_id.split("/")[:-1]
+                for i in range(1, len(parts) + 1):
+                    ns = "/".join(parts[:i])
+                    src, dst = tmp_root / ns / "namespace_metadata.json", root / ns / "namespace_metadata.json"
+                    if src.exists() and not dst.exists():
+                        with atomic_path(dst) as tmp:
+                            shutil.copyfile(src, tmp)
     finally:
         shutil.rmtree(tmp_root, ignore_errors=True)
     return final
+
+
+def _minari_files(ds, tmp_root, dataset_id, env_spec, policy, info, madrep_meta, obs_space, act_space, progress, flat) -> None:
+    """Write the Minari dataset ``dataset_id`` under ``tmp_root`` (with madrep's metadata and flat companion)."""
+    import minari
+    from minari.data_collector import EpisodeBuffer
+
+    buffers = (EpisodeBuffer(id=e, **ds.episode(e)) for e in _episodes(ds, progress, f"writing {dataset_id}"))
+    n_ep, n = ds.n_episodes, ds.n_steps
+    description = info.get("description") or (
+        f"{n_ep} episodes ({n} steps) of policy {policy or 'unknown'} on {madrep_meta['env_id'] or 'an unnamed environment'}, written by madrep"
+    )
+    with _minari_datasets_path(tmp_root), warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        minari.create_dataset_from_buffers(
+            dataset_id=dataset_id,
+            buffer=buffers,
+            env=env_spec,
+            algorithm_name=policy or "unknown",
+            author=_as_set(info.get("author", "madrep")),
+            author_email=_as_set(info.get("author_email")),
+            code_permalink=info.get("code_permalink"),
+            observation_space=obs_space,
+            action_space=act_space,
+            description=description,
+            requirements=info.get("requirements"),
+            data_format="hdf5",
+            jpeg_encoding=False,
+        )
+    built = tmp_root / dataset_id
+    meta_file = built / "data" / "metadata.json"
+    saved = json.loads(meta_file.read_text())
+    saved["madrep_metadata"] = madrep_meta
+    if flat:
+        _write_flat(ds, built / "data")
+    saved["dataset_size"] = float(np.round(sum(p.stat().st_size for p in (built / "data").iterdir()) / 1e6, 1))
+    meta_file.write_text(json.dumps(saved))
 
 
 def _write_flat(ds: Dataset, data_dir: Path) -> None:
