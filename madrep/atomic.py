@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import faulthandler
 import fcntl
 import json
 import os
@@ -308,6 +309,7 @@ def run_in_child(fn: Any, dest: str | os.PathLike, need: int = 0) -> None:
         try:
             os.close(r)
             resource.setrlimit(resource.RLIMIT_CORE, (0, resource.getrlimit(resource.RLIMIT_CORE)[1]))
+            faulthandler.disable()  # a crash is reported by this process, in one line
             ignored: list[BaseException] = []  # h5py prints the writes that failed while closing, and goes on
             sys.unraisablehook = lambda u: ignored.append(u.exc_value)
             sys.excepthook = lambda t, v, tb: ignored.append(v)
