@@ -14,27 +14,25 @@ Every file is written beside its destination and renamed into place (:mod:`madre
 """
 from __future__ import annotations
 
-import contextlib
 import csv
 import hashlib
 import importlib.metadata
-import io
 import json
 import os
 import platform
 import random
 import shlex
-import shutil
 import sys
 import time
 from pathlib import Path
-from typing import Any, Iterator, Mapping
+from typing import Any, Mapping
 
 import numpy as np
 
-from madrep.atomic import OutOfSpace, atomic_path, exclusive, space_errno, space_guard, write_json
+from madrep.atomic import atomic_path, exclusive, write_json
 from madrep.data.writers import SUFFIX_FORMATS
 from madrep.errors import BadInput, RunDirError
+from madrep.space import WRITERS, append_row, give_up, space_guard
 
 CONFIG, METRICS, SUMMARY, WEIGHTS, CHECKPOINT = "config.json", "metrics.csv", "summary.json", "model.safetensors", "checkpoint.pt"
 _PACKAGES = ("madrep", "torch", "numpy", "gymnasium", "minari", "h5py", "scipy", "scikit-learn", "safetensors")
@@ -94,21 +92,6 @@ def sha256_file(path: str | os.PathLike) -> str:
 
 
 RESUME_FREE = ("device", "amp", "world_size")  # config keys a resumed run may change
-_WRITING: list["RunDir"] = []  # the runs this process holds the writer lock of
-
-
-def out_of_space(e: BaseException) -> OutOfSpace | None:
-    """For a full disk or the file size limit met anywhere (``e``: :class:`OutOfSpace`, or an OSError):
-    the one-line error, after the runs this process was writing were dealt with
-    (:meth:`RunDir.out_of_space`); None for any other error."""
-    code = e.errno if isinstance(e, OutOfSpace) else space_errno(e) if isinstance(e, OSError) else None
-    if code is None:
-        return None
-    where = getattr(e, "filename", None) or (_WRITING[-1].path if _WRITING else "a file being written")
-    err = e if isinstance(e, OutOfSpace) else OutOfSpace(where, code)
-    for run in list(reversed(_WRITING)):
-        err = run.out_of_space(err)
-    return err
 
 
 def _widths(config: dict) -> dict:
@@ -125,52 +108,30 @@ class RunDir:
     def __init__(self, path: str | os.PathLike) -> None:
         self.path = Path(path)
         self._metric_fields: list[str] | None = None
+        self._written: set[str] = set()  # the files this process made here
 
     def lock(self) -> None:
         """Hold the run's exclusive writer lock until this process exits (a second writer: exit 2)."""
         if getattr(self, "_lock", None) is None:
-            lock = exclusive(self.path)
-            lock.__enter__()
-            self._lock = lock
-            _WRITING.append(self)
+            self._lock = exclusive(self.path)
+            self._lock.__enter__()
+            WRITERS.append(self)
 
     def unlock(self) -> None:
         if getattr(self, "_lock", None) is not None:
             self._lock.__exit__(None, None, None)
             self._lock = None
-            if self in _WRITING:
-                _WRITING.remove(self)
+            WRITERS.remove(self)
 
-    def _wrote(self, name: str) -> None:
-        """Record a file this process made in the run (removed again if the disk fills before it ends)."""
-        self.__dict__.setdefault("_written", set()).add(name)
-
-    def out_of_space(self, err: OutOfSpace) -> OutOfSpace:
-        """The disk filled (or the file size limit was met) while this run was written: a run with a
-        checkpoint, or one this process continued, is kept to be resumed; else the files this process
-        made are removed (the directory too, if it made it). Returns ``err`` with what happened added."""
+    def out_of_space(self, err: Any) -> Any:
+        """A write met a full disk: keep the run to be resumed if it has a checkpoint or was there before, else
+        remove what this process made (:func:`madrep.space.give_up`); release the lock."""
         if getattr(self, "_lock", None) is None:
             return err
-        if (self.path / CHECKPOINT).exists() or getattr(self, "_resumed", False):
-            note = f"; {self.path} is kept unfinished: free some space and continue it with --resume"
-        else:
-            if getattr(self, "_made_dir", False):
-                shutil.rmtree(self.path, ignore_errors=True)
-            else:
-                for name in self.__dict__.get("_written", ()):
-                    (self.path / name).unlink(missing_ok=True)
-            note = f"; nothing was kept in {self.path}"
+        keep = (self.path / CHECKPOINT).exists() or getattr(self, "_resumed", False)
+        err = give_up(self.path, err, keep=keep, made=getattr(self, "_made_dir", False), written=self._written)
         self.unlock()
-        return OutOfSpace(err.path, err.errno, err.note + note)
-
-    @contextlib.contextmanager
-    def _writing(self, name: str) -> Iterator[None]:
-        """Write file ``name`` of the run: a full disk there is :meth:`out_of_space`."""
-        try:
-            with space_guard(self.path / name):
-                yield
-        except OutOfSpace as e:
-            raise self.out_of_space(e) from None
+        return err
 
     # a RunDir stands for its path wherever one is taken: open(run / "summary.json"), Path(run)
     def __fspath__(self) -> str:
@@ -240,10 +201,10 @@ class RunDir:
                 (run.path / name).unlink(missing_ok=True)
         run._made_dir = not run.path.exists()
         record.update({"command": command_line(), "versions": package_versions(), "created": time.strftime("%Y-%m-%dT%H:%M:%S%z")})
-        with run._writing(CONFIG):
+        with space_guard(run.path / CONFIG, run.out_of_space):
             run.path.mkdir(parents=True, exist_ok=True)
             write_json(run.path / CONFIG, record)
-        run._wrote(CONFIG)
+        run._written.add(CONFIG)
         return run
 
     def discard(self) -> None:
@@ -257,27 +218,16 @@ class RunDir:
     def log_metrics(self, row: Mapping[str, Any]) -> None:
         """Append one row to metrics.csv (flushed; a crash loses at most the current row)."""
         p = self.path / METRICS
-        with self._writing(METRICS):
+        with space_guard(p, self.out_of_space):  # a full disk: the file ends with its last whole row
             if self._metric_fields is None:
                 if p.exists() and p.stat().st_size:
                     with open(p, newline="") as f:
                         self._metric_fields = next(csv.reader(f))
                 else:
                     self._metric_fields = list(row)
-                    self._wrote(METRICS)
-                    with open(p, "w", newline="") as f:
-                        csv.writer(f).writerow(self._metric_fields)
-            line = io.StringIO()
-            csv.writer(line).writerow([_fmt(row.get(k, "")) for k in self._metric_fields])
-            data = line.getvalue().encode()
-            with open(p, "ab", buffering=0) as f:
-                end = f.seek(0, os.SEEK_END)
-                try:
-                    while data:
-                        data = data[f.write(data):]
-                except OSError:  # no half row: the file ends with its last whole one
-                    os.truncate(p, end)
-                    raise
+                    self._written.add(METRICS)
+                    append_row(p, self._metric_fields)
+            append_row(p, [_fmt(row.get(k, "")) for k in self._metric_fields])
 
     def truncate_metrics(self, after_step: int, step_key: str = "step") -> None:
         """Drop metric rows logged after ``after_step`` (used on resume from a checkpoint)."""
@@ -304,24 +254,24 @@ class RunDir:
         if bad:
             raise BadInput(f"training diverged: weights {bad[0]!r} hold NaN or inf; the run is not saved (try a smaller --lr)")
         dest = self.path / name
-        with self._writing(name), atomic_path(dest) as tmp:
+        with space_guard(dest, self.out_of_space), atomic_path(dest) as tmp:
             save_file({k: v.detach().contiguous().cpu() for k, v in tensors.items()}, str(tmp), metadata=dict(metadata or {}))
-        self._wrote(name)
+        self._written.add(name)
         return sha256_file(dest)
 
     def save_checkpoint(self, state: Mapping[str, Any]) -> None:
         """Write resumable state (tensors, numbers, strings, nested dicts/lists) atomically."""
         import torch
 
-        with self._writing(CHECKPOINT), atomic_path(self.path / CHECKPOINT) as tmp, open(tmp, "wb") as f:
-            torch.save(dict(state), f)  # a file object: a full disk surfaces as its OSError (a path gives torch's own)
+        with space_guard(self.path / CHECKPOINT, self.out_of_space), atomic_path(self.path / CHECKPOINT) as tmp, open(tmp, "wb") as f:
+            torch.save(dict(state), f)  # to a file object: a full disk is its OSError (to a path, torch's own error)
 
     def write_summary(self, summary: Mapping[str, Any], weights: Mapping[str, str] | None = None) -> None:
         """Write summary.json last: final metrics plus ``{"weights_sha256": {file: sha}}``; release the lock."""
         out = dict(summary)
         if weights is not None:
             out["weights_sha256"] = dict(weights)
-        with self._writing(SUMMARY):
+        with space_guard(self.path / SUMMARY, self.out_of_space):
             write_json(self.path / SUMMARY, out)
         self.unlock()
 
@@ -338,7 +288,9 @@ class RunDir:
         if kind is not None and cfg.get("kind") != kind:
             raise RunDirError(f"{run.path / CONFIG}: kind is '{cfg.get('kind')}', expected a '{kind}' run")
         if finished and not (run.path / SUMMARY).exists():
-            raise RunDirError(unfinished(run.path, cfg.get("kind")))
+            command = f"madrep train-{cfg['kind']}" if isinstance(cfg.get("kind"), str) else "its training command"
+            raise RunDirError(f"{run.path}: unfinished run (it did not finish: no {SUMMARY}, the process writing it was stopped or "
+                              f"killed); continue it with `{command} ... --out {run.path} --resume`, or replace it with `--overwrite`")
         return run
 
     def read_config(self) -> dict[str, Any]:
@@ -394,14 +346,6 @@ class RunDir:
             return []
         with open(p, newline="") as f:
             return list(csv.DictReader(f))
-
-
-def unfinished(path: str | os.PathLike, kind: Any) -> str:
-    """The one line every reader gives for a run directory without its summary.json: a process that was
-    stopped or killed left it; how to continue or replace it."""
-    command = f"madrep train-{kind}" if isinstance(kind, str) and kind.isidentifier() else "its training command"
-    return (f"{path}: unfinished run (it did not finish: no {SUMMARY}, the process writing it was stopped or killed); continue it with "
-            f"`{command} ... --out {path} --resume`, or replace it with `--overwrite`")
 
 
 def check_obs_shape(got: Any, expected: Any, source: str, consumer: str) -> None:

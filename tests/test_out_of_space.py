@@ -21,7 +21,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from madrep.atomic import OutOfSpace, clean_tree, exclusive, run_in_child, space_errno
+from madrep.atomic import clean_tree, exclusive
+from madrep.space import OutOfSpace, run_in_child, space_errno
 from madrep.errors import BadInput
 
 ROOT = Path(__file__).resolve().parents[1]

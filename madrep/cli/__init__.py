@@ -62,6 +62,7 @@ def leaf_commands() -> dict[str, Any]:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``madrep`` console script."""
     from madrep.errors import BadInput
+    from madrep.space import out_of_space  # a full disk: the runs being written are dealt with first
     from madrep.stopping import Stopped
 
     try:
@@ -70,13 +71,13 @@ def main(argv: list[str] | None = None) -> int:
         if rv == 130:  # typer turns KeyboardInterrupt into Exit(130) and returns its code
             raise KeyboardInterrupt
     except BadInput as e:
-        print(f"madrep: error: {_out_of_space(e) or e}", file=sys.stderr)
+        print(f"madrep: error: {out_of_space(e) or e}", file=sys.stderr)
         return 2
     except Stopped as e:  # a signal: the run wrote its checkpoint (madrep.stopping)
         print(f"madrep: {e}", file=sys.stderr)
         return e.exit_code
     except OSError as e:  # a destination or input the file system refuses (permission, name too long, ...)
-        full = _out_of_space(e)
+        full = out_of_space(e)
         if full is not None:
             print(f"madrep: error: {full}", file=sys.stderr)
             return 2
@@ -112,17 +113,6 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         _leave_process_group()
     return 0
-
-
-def _out_of_space(e: BaseException) -> Any:
-    """A full disk or the file size limit: the error after the runs being written were dealt with, else None."""
-    from madrep.atomic import OutOfSpace, space_errno
-
-    if not isinstance(e, OutOfSpace) and not (isinstance(e, OSError) and space_errno(e) is not None):
-        return None
-    from madrep.runs import out_of_space
-
-    return out_of_space(e)
 
 
 def _leave_process_group() -> None:

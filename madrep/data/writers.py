@@ -13,7 +13,8 @@ from typing import Any, Iterator
 
 import numpy as np
 
-from madrep.atomic import _json_default, atomic_path, check_room, clean_dir, clean_tree, exclusive, run_in_child, space_guard
+from madrep.atomic import _json_default, atomic_path, clean_dir, clean_tree, exclusive
+from madrep.space import check_room, run_in_child, space_guard
 from madrep.data.dataset import Dataset
 from madrep.data.flat import FLAT_FIELDS, FLAT_FILE, FLAT_LAYOUT, write_flat
 from madrep.data.readers import is_dataset_path, looks_like_id, main_file_stamp, minari_root
