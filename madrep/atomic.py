@@ -125,7 +125,7 @@ def exclusive(dest: str | os.PathLike) -> Iterator[None]:
         yield
         return
     while True:
-        with space_guard(lock):
+        with space_guard(dest):
             fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o666)
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)

@@ -153,11 +153,23 @@ def run_in_child(fn: Any, dest: str | os.PathLike, need: int = 0) -> None:
         with contextlib.suppress(Exception):
             stream.flush()
     r, w = os.pipe()
-    pid = os.fork()
+    parent = os.getpid()
+    try:
+        pid = os.fork()
+    except OSError:  # no memory to fork a large process: write here
+        os.close(r)
+        os.close(w)
+        return fn()
     if pid == 0:  # the child: never returns
         code = 0
         try:
             os.close(r)
+            with contextlib.suppress(Exception):  # Linux: die with this process (PR_SET_PDEATHSIG)
+                import ctypes
+
+                ctypes.CDLL(None).prctl(1, signal.SIGKILL)
+            if os.getppid() != parent:
+                os._exit(1)
             resource.setrlimit(resource.RLIMIT_CORE, (0, resource.getrlimit(resource.RLIMIT_CORE)[1]))
             faulthandler.disable()  # a crash is reported by this process, in one line
             ignored: list[BaseException] = []  # h5py prints the writes that failed while closing, and goes on
