@@ -115,13 +115,13 @@ class RunDir:
         if getattr(self, "_lock", None) is None:
             self._lock = exclusive(self.path)
             self._lock.__enter__()
-            WRITERS.append(self)
+            WRITERS.add(self)
 
     def unlock(self) -> None:
         if getattr(self, "_lock", None) is not None:
             self._lock.__exit__(None, None, None)
             self._lock = None
-            WRITERS.remove(self)
+            WRITERS.discard(self)
 
     def out_of_space(self, err: Any) -> Any:
         """A write met a full disk: keep the run to be resumed if it has a checkpoint or was there before, else

@@ -20,6 +20,7 @@ import shutil
 import signal
 import sys
 import traceback
+import weakref
 from pathlib import Path
 from typing import Any, Iterator
 
@@ -76,7 +77,7 @@ def space_guard(path: str | os.PathLike, on_full: Any = None) -> Iterator[None]:
         raise (on_full or (lambda err: err))(OutOfSpace(path, code)) from None
 
 
-WRITERS: list[Any] = []  # what this process is writing (run directories): each has out_of_space(err) -> err
+WRITERS: weakref.WeakSet = weakref.WeakSet()  # what this process writes (run directories), each with out_of_space(err) -> err
 
 
 def out_of_space(e: BaseException) -> OutOfSpace | None:
@@ -85,9 +86,9 @@ def out_of_space(e: BaseException) -> OutOfSpace | None:
     code = e.errno if isinstance(e, OutOfSpace) else space_errno(e) if isinstance(e, OSError) else None
     if code is None:
         return None
-    where = getattr(e, "filename", None) or (WRITERS[-1].path if WRITERS else "a file being written")
+    where = getattr(e, "filename", None) or next((w.path for w in WRITERS), "a file being written")
     err = e if isinstance(e, OutOfSpace) else OutOfSpace(where, code)
-    for writer in list(reversed(WRITERS)):
+    for writer in list(WRITERS):
         err = writer.out_of_space(err)
     return err
 
