@@ -95,6 +95,15 @@ def test_collect_refused_before_writing_when_the_arrays_cannot_fit(dest, tmp_pat
     assert need > 200 * 200 * 4 * 2  # 40000 observations of int32 (x, y) at least
 
 
+def test_collect_to_minari_survives_h5py_at_the_limit(tmp_path):
+    """Above the arrays' bytes, below Minari's file: h5py fails inside Minari (where it crashes the interpreter,
+    measured: signal 11 in the writer's child) and the command still ends with one line and exit 2."""
+    minari = tmp_path / "minari"
+    proc = run_limited(["-m", "madrep", "collect", "--env", ENV, "--episodes", "200", "--max-steps", "200", "--out",
+                        "madrep/big-v0", "-q"], 1_126_400, tmp_path, {"MINARI_DATASETS_PATH": str(minari)})
+    assert_refused(proc, minari / "madrep/big-v0", tmp_path)
+
+
 @pytest.mark.parametrize("dest", ["out.hdf5", "out.npz", "madrep/out-v0", "outdir"])
 def test_convert_fails_cleanly_while_writing(dest, nine, tmp_path):
     """The limit lies above the arrays' bytes (the pre-check passes) and below the file: the write itself fails."""
