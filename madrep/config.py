@@ -49,6 +49,8 @@ AMP_HELP = ("Automatic mixed precision (bfloat16 autocast) on CUDA; refused on t
 
 SEED_HELP = "Seed: same seed, same result on CPU."
 THREADS_HELP = "torch CPU threads (1: fastest for small MLPs)."
+FORCE_HELP = ("Evaluate a run made on another environment than --env (its dataset's env id, or an agent run's); "
+              "the observation shapes must match all the same.")
 WORLD_SIZE_HELP = "Processes training together (set by torchrun's WORLD_SIZE; recorded, not an option)."
 
 
@@ -73,6 +75,11 @@ def device_option() -> Any:
     """The ``--device`` field of every trainer and network evaluator config: default and help written here once
     (resolved and checked by ``madrep.device.resolve_device``)."""
     return option("auto", DEVICE_HELP)
+
+
+def force_option() -> Any:
+    """The ``--force`` field of every evaluator that takes a run and an --env (the rule: ``madrep.load.check_env``)."""
+    return option(False, FORCE_HELP)
 
 
 def amp_option() -> Any:

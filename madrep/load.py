@@ -4,11 +4,12 @@
 from config.json's ``arch`` and load sha256-checked safetensors weights: no code from the run
 directory is ever executed. Each returns one runtime object with a numpy face (what scripts and
 evaluators use) and, where a planner needs it, a torch face. A missing, unfinished, tampered or
-malformed run raises :class:`~madrep.errors.RunDirError` (one line, exit status 2 in the CLI).
+malformed run raises :class:`~madrep.errors.RunDirError` (one line, exit status 2 in the CLI): every
+file is checked against its schema (:mod:`madrep.schemas`) as it is read, so the loaders index checked
+records. :func:`check_env` is the one rule for a run used on an environment it was not made on.
 """
 from __future__ import annotations
 
-import math
 import os
 import warnings
 from dataclasses import dataclass
@@ -134,17 +135,13 @@ def load_embedding(run_dir: str | os.PathLike, device: str | torch.device = "cpu
     from madrep.models import build_mad_net
 
     run, cfg = _open(run_dir, "embedding")
-    if "arch" not in cfg:
-        raise RunDirError(f"{run.path / 'config.json'}: no 'arch' entry; not a train-embedding run")
     try:
         net = build_mad_net(cfg["arch"])
-    except (KeyError, TypeError, ValueError) as e:
+    except (KeyError, TypeError, ValueError) as e:  # the schema checks types; a head name it cannot check
         raise _malformed(run, "embedding", e) from None
     run.load_into(net)
-    summary = run.read_summary()
+    summary = run.read_summary()  # distance_cap, when recorded, is a positive finite number (schema)
     cap = summary.get("distance_cap")
-    if cap is not None and (isinstance(cap, bool) or not isinstance(cap, (int, float)) or not math.isfinite(cap) or cap <= 0):
-        raise RunDirError(f"{run.path / 'summary.json'}: distance_cap must be a positive number, got {cap!r}")
     return Embedding(net, cfg, run.path, summary.get("weights_sha256") or {}, resolve_device(device), cap)
 
 
@@ -181,13 +178,13 @@ def load_dynamics(run_dir: str | os.PathLike, device: str | torch.device = "cpu"
     try:
         spec = ActionSpec.from_dict(cfg["action_spec"])
         arch = cfg["arch"]
-        model = TransitionModel(int(cfg["latent_dim"]), spec.dim, spec.discrete, hidden_widths(arch),
-                                str(arch.get("activation", "silu")))  # runs before the option were SiLU
-    except (KeyError, TypeError, ValueError) as e:
+        model = TransitionModel(cfg["latent_dim"], spec.dim, spec.discrete, hidden_widths(arch),
+                                arch.get("activation", "silu"))  # runs before the option were SiLU
+    except (KeyError, TypeError, ValueError) as e:  # an activation name the schema cannot check
         raise _malformed(run, "dynamics", e) from None
     run.load_into(model)
     model.to(resolve_device(device)).eval().requires_grad_(False)
-    return Dynamics(run.path, model, spec, dict(cfg.get("embedding") or {}), tuple(cfg.get("obs_shape") or ()), cfg)
+    return Dynamics(run.path, model, spec, dict(cfg["embedding"]), tuple(cfg.get("obs_shape", ())), cfg)
 
 
 # --------------------------------------------------------------------------- GCSL
@@ -222,25 +219,23 @@ def load_gcsl(run_dir: str | os.PathLike, device: str | torch.device = "cpu") ->
     from madrep.models.policy import GCSLPolicy
 
     run, cfg = _open(run_dir, "gcsl")
-    try:
-        spec = ActionSpec.from_dict(cfg["action_spec"])
-        arch = cfg["arch"]
-        policy = GCSLPolicy(int(arch["obs_dim"]), spec.dim, spec.discrete, tuple(arch["hidden"]), bool(cfg["tvp"]), int(arch["horizon"]))
-    except (KeyError, TypeError, ValueError) as e:
-        raise _malformed(run, "gcsl", e) from None
+    spec = ActionSpec.from_dict(cfg["action_spec"])
+    arch = cfg["arch"]
+    policy = GCSLPolicy(arch["obs_dim"], spec.dim, spec.discrete, tuple(arch["hidden"]), cfg["tvp"], arch["horizon"])
     run.load_into(policy)
     dev = resolve_device(device)
     policy.to(dev).eval().requires_grad_(False)
-    return GCSL(run.path, policy, spec, tuple(cfg.get("obs_shape") or ()), bool(cfg["tvp"]), int(arch["horizon"]), cfg, dev)
+    return GCSL(run.path, policy, spec, tuple(cfg.get("obs_shape", ())), cfg["tvp"], arch["horizon"], cfg, dev)
 
 
 # --------------------------------------------------------------------------- compression
 class Compression:
     """A trained compression function: ``probs(obs)`` = f_psi(.|s), ``region(obs)`` = g(s) = argmax (§6.1.2)."""
 
-    def __init__(self, net: torch.nn.Module, arch: dict[str, Any], source: str = "", device: torch.device | None = None) -> None:
+    def __init__(self, net: torch.nn.Module, arch: dict[str, Any], source: str = "", device: torch.device | None = None,
+                 config: dict[str, Any] | None = None) -> None:
         self.device = device or next(net.parameters()).device
-        self.net, self.arch, self.source = net.to(self.device).eval(), dict(arch), source
+        self.net, self.arch, self.source, self.config = net.to(self.device).eval(), dict(arch), source, dict(config or {})
         self.obs_shape = tuple(int(k) for k in arch["obs_shape"])
         self.n_regions = int(arch["n_regions"])
 
@@ -270,15 +265,13 @@ def load_compression(run_dir: str | os.PathLike, device: str | torch.device = "c
     from madrep.models.compression import build_compression_net
 
     run, cfg = _open(run_dir, "compression")
-    arch = cfg.get("arch")
-    if not isinstance(arch, dict):
-        raise RunDirError(f"{run.path / 'config.json'}: no 'arch' record")
+    arch = cfg["arch"]
     try:
         net = build_compression_net(arch)
-    except (KeyError, TypeError, ValueError) as e:
+    except (KeyError, TypeError, ValueError) as e:  # live of the wrong length: the schema checks each entry
         raise _malformed(run, "compression", e) from None
     run.load_into(net)
-    return Compression(net, arch, source=str(run.path), device=resolve_device(device))
+    return Compression(net, arch, source=str(run.path), device=resolve_device(device), config=cfg)
 
 
 # --------------------------------------------------------------------------- partitions
@@ -317,11 +310,8 @@ def load_partition(run_dir: str | os.PathLike) -> RegionFunction:
         return RegionFunction("compression", comp.n_regions, comp.obs_shape, comp.region, str(run.path), {"dataset": cfg.get("dataset")})
     if kind != "partition":
         raise RunDirError(f"{run.path / 'config.json'}: kind is '{kind}', expected a 'partition' or 'compression' run")
-    try:
-        emb_rec = dict(cfg["embedding"])
-        emb = load_embedding(emb_rec["path"])
-    except (KeyError, TypeError) as e:
-        raise _malformed(run, "partition", e) from None
+    emb_rec = cfg["embedding"]
+    emb = load_embedding(emb_rec["path"])
     if emb.weights_sha256 != emb_rec.get("weights_sha256"):
         raise RunDirError(f"{run.path / 'config.json'}: embedding {emb_rec['path']} changed since the partition was built (weights sha256 differs)")
     cent = run.load_weights("centroids.safetensors")["centroids"].numpy()
@@ -354,18 +344,25 @@ def load_agent_run(run_dir: str | os.PathLike) -> AgentRun:
     import csv
     import json
 
+    from madrep.schemas import OptionGraph, check
+
     run, cfg = _open(run_dir, "agent")
     p = run.path / "curve.csv"
     try:
         with open(p, newline="") as f:
             rows = list(csv.DictReader(f))
         curve = {k: np.array([float(r[k]) for r in rows], dtype=np.float64) for k in ("step", "episode", "return", "length")}
-        graph = json.loads((run.path / "option_graph.json").read_text())
+        g = run.path / "option_graph.json"
+        try:
+            graph = json.loads(g.read_text())
+        except ValueError as e:
+            raise RunDirError(f"{g}: not valid JSON ({type(e).__name__})") from None
+        check(OptionGraph, graph, g)
         conf = cfg["config"]
         name = str(conf["agent"]) + ("-co" if conf.get("controllability") and conf["agent"] == "invariant-hrl" else "")
         # ch. 5 labels: HRL-CO, transfer vs from scratch (Figs 5.5, 5.6); hrl-transfer says so in its name
         name += "+transfer" if conf.get("transfer") not in (None, "", "auto") and conf["agent"] != "hrl-transfer" else ""
-        return AgentRun(run.path, name, str(cfg["env_id"]), int(conf["seed"]), int(conf["steps"]), curve,
+        return AgentRun(run.path, name, cfg["env_id"], conf["seed"], conf["steps"], curve,
                         run.read_summary(), graph)
     except FileNotFoundError as e:
         raise RunDirError(f"{e.filename}: missing from the agent run") from None

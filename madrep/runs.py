@@ -24,6 +24,7 @@ import random
 import shlex
 import sys
 import time
+import warnings
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -151,6 +152,9 @@ class RunDir:
         ``dataset`` (a :class:`madrep.data.Dataset`) contributes its fingerprint, source and shapes.
         An existing finished run is refused unless ``overwrite``.
         """
+        if resume and overwrite:
+            raise BadInput("--resume and --overwrite contradict each other: --resume continues the run at --out, "
+                           "--overwrite replaces it; give one")
         run = cls(path)
         if run.path.exists() and not run.path.is_dir():
             raise RunDirError(f"{run.path}: is an existing file, expected a run directory")
@@ -166,7 +170,7 @@ class RunDir:
             **(dict(extra) if extra else {}),
         }
         if run.path.exists() and any(run.path.iterdir()):
-            old = run.read_config() if (run.path / CONFIG).exists() else None
+            old = _read_json(run.path / CONFIG) if (run.path / CONFIG).exists() else None  # compared, not used: no schema
             if resume:
                 if old is None:
                     raise RunDirError(f"{run.path}: --resume given but there is no {CONFIG} to resume from")
@@ -273,10 +277,22 @@ class RunDir:
         return run
 
     def read_config(self) -> dict[str, Any]:
-        return _read_json(self.path / CONFIG)
+        """config.json, checked against its kind's schema (:mod:`madrep.schemas`; one line naming the field)."""
+        from madrep.schemas import check_run_config
+
+        value = _read_json(self.path / CONFIG)
+        self._kind = check_run_config(value, self.path / CONFIG).kind
+        return value
 
     def read_summary(self) -> dict[str, Any]:
-        return _read_json(self.path / SUMMARY)
+        """summary.json, checked against its kind's schema."""
+        from madrep.schemas import check_summary
+
+        if getattr(self, "_kind", None) is None:
+            self.read_config()
+        value = _read_json(self.path / SUMMARY)
+        check_summary(value, self.path / SUMMARY, self._kind)
+        return value
 
     def load_weights(self, name: str = WEIGHTS) -> dict[str, Any]:
         """Load safetensors weights after checking the sha256 recorded in summary.json."""
@@ -285,7 +301,7 @@ class RunDir:
         p = self.path / name
         if not p.exists():
             raise RunDirError(f"{p}: weights file is missing")
-        expected = self.read_summary().get("weights_sha256", {}).get(name) if (self.path / SUMMARY).exists() else None
+        expected = (self.read_summary().get("weights_sha256") or {}).get(name) if (self.path / SUMMARY).exists() else None
         if expected is None:
             raise RunDirError(f"{self.path / SUMMARY}: no sha256 recorded for {name}")
         if sha256_file(p) != expected:
@@ -312,7 +328,9 @@ class RunDir:
         if not p.exists():
             return None
         try:
-            state = torch.load(p, map_location="cpu", weights_only=True)
+            with warnings.catch_warnings():  # torch warns (many lines) about pickle protocols before refusing
+                warnings.simplefilter("ignore")
+                state = torch.load(p, map_location="cpu", weights_only=True)
         except Exception as e:
             raise RunDirError(f"{p}: unreadable checkpoint ({type(e).__name__}: {str(e).splitlines()[0][:120]})") from None
         if not isinstance(state, dict):

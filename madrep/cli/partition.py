@@ -8,6 +8,7 @@ import typer
 
 from madrep.cli import app, eval_app
 from madrep.cli._options import Device, EnvKwargs, NoProgress, Quiet, Report, config_options, deprecated_flags, json_object, progress_bar, trainer_command, check_plots
+from madrep.config import FORCE_HELP
 from madrep.errors import BadInput
 from madrep.runs import check_obs_shape
 from madrep.eval.bottleneck import BottleneckConfig
@@ -36,6 +37,7 @@ def eval_partition_cmd(
     device: Device = "auto",
     plots: Optional[str] = typer.Option(None, "--plots", callback=check_plots, help="Directory for regions.png, the region map: with --env over the grid, one panel per inventory value (Fig. 6.1, 6.2); without, over the 2-D box of --dataset's observations (MountainCar position x velocity, Fig. 6.7). Default: none."),
     quiet: NoProgress = False,
+    force: bool = typer.Option(False, "--force", help=FORCE_HELP),
 ) -> None:
     """Evaluate a state partition: number of regions, max subMDP size M (Def. 2), exit states |E| (Def. 4),
     strong connectivity (Def. 5), candidate equivalent subMDPs (Def. 3), agreement with the known rooms."""
@@ -52,16 +54,16 @@ def eval_partition_cmd(
             raise BadInput("--embedding needs --dataset (states that propose centroids) and --distance-threshold d_t")
         emb = _embedding(embedding, ds, device)
         part = centroid_partition(emb, ds.observations, distance_threshold)
-        shape, source = emb.obs_shape, embedding
+        shape, source, made = emb.obs_shape, embedding, emb.config
     else:
         from madrep.load import load_compression
 
         comp = load_compression(run_dir, device)
         if ds is not None:
             check_obs_shape(ds.obs_shape, comp.obs_shape, str(dataset), f"the compression run {run_dir}")
-        part, shape, source = CompressionPartition(comp), comp.obs_shape, run_dir
+        part, shape, source, made = CompressionPartition(comp), comp.obs_shape, run_dir, comp.config
     result = evaluate_partition(part, env_id=env, dataset=ds, obs_shape=shape, env_kwargs=json_object(env_kwargs, "--env-kwargs"),
-                                plot=_in_dir(plots, "regions.png"))
+                                plot=_in_dir(plots, "regions.png"), run=source, run_config=made, force=force)
     result = {"source": str(source), **result}
     typer.echo(format_table(list(result.items()), align="ll"))
     if report is not None:

@@ -89,7 +89,7 @@ VOCABULARY: tuple[tuple[str, str, str], ...] = (
     ("running mean", "--window", "episodes in a running mean"),
     ("return threshold", "--return-threshold", "a fraction of the largest return (not a distance)"),
     ("shaping scale", "--scale", "multiplier of the shaping reward F"),
-    ("foreign embedding", "--force", "use an embedding trained on another env"),
+    ("foreign run", "--force", "evaluate a run made on another env"),
     # planning (Plan-Dist) and goal-conditioned policies
     ("sequences", "--n-sequences", "N, sampled action sequences per step"),
     ("horizon", "--horizon", "H, steps looked ahead (a plan's length, GCSL's largest relabelling offset)"),

@@ -7,7 +7,7 @@ from typing import Any
 import numpy as np
 
 from madrep.data.dataset import Dataset
-from madrep.data.validate import check_dtype, json_object
+from madrep.data.validate import check_dtype, dataset_metadata
 from madrep.errors import DatasetError
 
 READ_ERRORS = (OSError, KeyError, ValueError, RuntimeError, TypeError, EOFError)
@@ -50,7 +50,7 @@ def read_npz(path: Path) -> Dataset:
     check_dtype(name, "terminals", terminals, allow_bool=True)
     meta: dict[str, Any] = {"env_id": None, "env_kwargs": {}, "policy": None, "dataset_id": None}
     if "madrep_metadata" in arrays:
-        meta.update(json_object(str(arrays["madrep_metadata"]), f"{name}: madrep_metadata"))
+        meta.update(dataset_metadata(str(arrays["madrep_metadata"]), f"{name}: madrep_metadata"))
     meta["format"] = "npz"
     meta["_file"] = name
     if "next_observations" in arrays:  # regular layout: every row is (s, a, s'); terminals ends a trajectory

@@ -11,7 +11,6 @@ one ``episode_<i>`` group per episode, each read straight into its slice of the 
 from __future__ import annotations
 
 import io
-import json
 import os
 import re
 from pathlib import Path
@@ -21,7 +20,7 @@ import numpy as np
 
 from madrep.data.dataset import Dataset
 from madrep.data.ogbench import READ_ERRORS, first_line, read_npz
-from madrep.data.validate import check_dtype, json_object, validate_dataset
+from madrep.data.validate import check_dtype, dataset_metadata, json_object, validate_dataset
 from madrep.errors import DatasetError
 
 MINARI_ID = re.compile(r"^[\w.-]+(/[\w.-]+)*-v\d+$")
@@ -134,22 +133,17 @@ def _read_minari(data_dir: Path, *, use_flat: bool = True, mmap: bool | None = N
         text = meta_file.read_text()
     except (OSError, ValueError) as e:
         raise DatasetError(f"{meta_file}: unreadable ({first_line(e)})") from None
+    from madrep.schemas import EnvSpecRecord, MinariMetadata, check
+
     raw = json_object(text, str(meta_file))
-    fmt = raw.get("data_format", "hdf5")
-    if fmt != "hdf5":
-        raise DatasetError(f"{meta_file}: data_format {fmt!r} is not supported (madrep reads Minari's hdf5 storage)")
+    checked = check(MinariMetadata, raw, meta_file, DatasetError)
+    if checked.data_format != "hdf5":
+        raise DatasetError(f"{meta_file}: data_format {checked.data_format!r} is not supported (madrep reads Minari's hdf5 storage)")
     env_id, env_kwargs = None, {}
-    if raw.get("env_spec"):
-        try:
-            spec = json.loads(raw["env_spec"])
-            env_id, env_kwargs = spec.get("id"), spec.get("kwargs") or {}
-        except (ValueError, AttributeError, TypeError):
-            pass
-        if not isinstance(env_kwargs, dict):
-            env_kwargs = {}
+    if checked.env_spec:
+        spec = check(EnvSpecRecord, json_object(checked.env_spec, f"{meta_file}: env_spec"), f"{meta_file}: env_spec", DatasetError)
+        env_id, env_kwargs = spec.id, spec.kwargs or {}
     extra = raw.get("madrep_metadata") or {}
-    if not isinstance(extra, dict):
-        raise DatasetError(f"{meta_file}: madrep_metadata: expected a JSON object, got {type(extra).__name__}")
     meta: dict[str, Any] = {
         "env_id": env_id,
         "env_kwargs": env_kwargs,
@@ -167,8 +161,8 @@ def _read_minari(data_dir: Path, *, use_flat: bool = True, mmap: bool | None = N
     if arrays is not None:
         meta["_file"] = str(data_dir / FLAT_FILE)
         return Dataset(**arrays, metadata=meta)
-    return _read_episodes(data_dir / "main_data.hdf5", meta, jpeg=bool(raw.get("jpeg_encoding", True)),
-                          total_steps=raw.get("total_steps"))
+    jpeg = checked.jpeg_encoding if checked.jpeg_encoding is not None else True
+    return _read_episodes(data_dir / "main_data.hdf5", meta, jpeg=jpeg, total_steps=checked.total_steps)
 
 
 def _read_hdf5_file(path: Path, mmap: bool | None = None) -> Dataset:
@@ -180,7 +174,7 @@ def _read_hdf5_file(path: Path, mmap: bool | None = None) -> Dataset:
             layout = f.attrs.get("madrep_layout")
             extra: dict[str, Any] = {}
             if text is not None:
-                extra = json_object(text, f"{path}: madrep_metadata attribute")
+                extra = dataset_metadata(text, f"{path}: madrep_metadata attribute")
             meta = {"env_id": None, "env_kwargs": {}, "policy": None, "dataset_id": None, **extra, "format": "hdf5"}
             if layout is not None:
                 if (layout.decode() if isinstance(layout, bytes) else str(layout)) != FLAT_LAYOUT:

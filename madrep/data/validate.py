@@ -129,6 +129,14 @@ def check_actions(ds: Dataset, name: str) -> None:
         raise DatasetError(f"{name}: actions: shape {a.shape[1:]} per step, but the action space is {space}")
 
 
+def dataset_metadata(text: Any, where: str) -> dict[str, Any]:
+    """The ``madrep_metadata`` JSON of an HDF5 or npz file, checked against its schema
+    (:class:`madrep.schemas.DatasetMetadata`): DatasetError naming ``where`` and the field otherwise."""
+    from madrep.schemas import check_dataset_metadata
+
+    return check_dataset_metadata(json_object(text, where), where)
+
+
 def json_object(text: Any, where: str) -> dict[str, Any]:
     """A JSON text (str / bytes) that must hold an object: DatasetError naming ``where`` otherwise."""
     import json

@@ -12,13 +12,12 @@ from typing import Any
 import numpy as np
 
 from madrep.algorithms.centrality import RANKINGS, SYMMETRIZE, centrality, mad_betweenness, rank_scores, symmetrize
-from madrep.config import check_config, device_option, option
+from madrep.config import check_config, device_option, force_option, option
 from madrep.algorithms.partition import distance_matrix
 from madrep.data.samplers import observation_ids
 from madrep.envs.regions import world_graph
 from madrep.errors import BadInput
 from madrep.eval.plots import plot_region_map
-from madrep.runs import check_obs_shape
 from madrep.tables import format_table
 
 def top_k(scores: np.ndarray, k: int) -> np.ndarray:
@@ -65,6 +64,7 @@ class BottleneckConfig:
     max_states: int = option(2000, "Without --env: at most this many distinct dataset states (a seeded random subset).", minimum=2)
     seed: int = option(0, "Seed of the pair sample and the state subset.")
     device: str = device_option()
+    force: bool = force_option()
 
 
 def evaluate_bottlenecks(
@@ -90,7 +90,10 @@ def evaluate_bottlenecks(
         mode = "image" if obs_shape is not None and len(obs_shape) == 3 else "vector"
         env, graph = world_graph(env_id, obs_mode=mode, **(env_kwargs or {}))
         if obs_shape is not None:
-            check_obs_shape(graph.observations.shape[1:], obs_shape, f"--env {env_id}", "the embedding")
+            from madrep.eval.env_rule import check_env
+
+            check_env(getattr(metric, "path", "the embedding"), getattr(metric, "config", {}), env_id, graph.observations.shape[1:],
+                      obs_shape, force=cfg.force)
         obs = graph.observations
         learned = symmetrize(distance_matrix(metric, obs, obs), how)
         exact = symmetrize(graph.distances, how)

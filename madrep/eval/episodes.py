@@ -13,12 +13,12 @@ from typing import Any, Optional
 
 import numpy as np
 
-from madrep.config import check_config, device_option, option
+from madrep.config import check_config, device_option, force_option, option
 from madrep.data.actions import ActionSpec
 from madrep.envs.world import resolve_world
 from madrep.eval.ogbench_tasks import evaluate_tasks
 from madrep.eval.rollouts import Actor, goal_metrics, per_episode, run_goal_episodes, save_episodes
-from madrep.runs import check_obs_shape, seed_everything, set_threads
+from madrep.runs import seed_everything, set_threads
 from madrep.tables import format_table
 
 
@@ -33,6 +33,7 @@ class GoalEvalConfig:
     seed: int = option(0, "Seed: same seed, same result on CPU.")
     threads: int = option(1, "torch CPU threads (1: fastest for small MLPs).", minimum=1)
     device: str = device_option()
+    force: bool = force_option()
 
 
 def format_metrics(rows: dict[str, dict[str, float]]) -> str:
@@ -62,20 +63,23 @@ def expand_tasks(rows: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
 def evaluate_policy(act: Actor, env_id: str, run_dir: str | os.PathLike, obs_shape: tuple[int, ...], action_spec: ActionSpec,
                     config: GoalEvalConfig, *, method: str, env_kwargs: dict[str, Any] | None = None,
                     plots: str | os.PathLike | None = None, report: str | os.PathLike | None = None,
-                    progress: bool = False, extra: dict[str, Any] | None = None) -> dict[str, Any]:
+                    progress: bool = False, extra: dict[str, Any] | None = None, run_config: dict[str, Any] | None = None) -> dict[str, Any]:
     """Run ``act`` on ``config.episodes`` goal episodes of ``env_id``; return (and optionally write) the metrics.
 
-    The env must fit the run ``run_dir`` (its observation shape and action space), else BadInput.
+    The env must fit the run ``run_dir`` (made on it unless ``config.force``, :func:`madrep.load.check_env`, with
+    its observation shape and action space; ``run_config`` its config.json), else BadInput.
     """
     from madrep.atomic import write_report
 
     world = resolve_world(env_id, env_kwargs)
     if world.has_tasks:
         return evaluate_tasks(act, world, run_dir, obs_shape, action_spec, config, method=method, plots=plots,
-                              report=report, progress=progress, extra=extra)
+                              report=report, progress=progress, extra=extra, run_config=run_config)
+    from madrep.eval.env_rule import check_env
+
     env_fn = world.goal_env
     probe = env_fn()
-    check_obs_shape(probe.observation_space.shape, obs_shape, f"--env {env_id}", str(run_dir))
+    check_env(run_dir, run_config or {}, env_id, probe.observation_space.shape, obs_shape, force=config.force)
     action_spec.check_env(probe.action_space, str(run_dir))
     episodes = run_goal_episodes(env_fn, act, config.episodes or 20, config.seed, progress=progress, desc=method)
     metrics = {"method": method, "env_id": env_id, **goal_metrics(episodes), **(extra or {}), "seed": config.seed}

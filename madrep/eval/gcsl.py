@@ -21,4 +21,4 @@ def evaluate_gcsl(run_dir: str | os.PathLike, env_id: str, run: GoalEvalConfig |
     policy = load_gcsl(run_dir, run.device)
     return evaluate_policy(policy.act, env_id, run_dir, policy.obs_shape, policy.action_spec, run,
                            method="gcsl-tvp" if policy.tvp else "gcsl", env_kwargs=env_kwargs, plots=plots, report=report,
-                           progress=progress)
+                           progress=progress, run_config=policy.config)

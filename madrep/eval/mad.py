@@ -51,6 +51,7 @@ def evaluate_mad(
     fresh random-walk rollout of the env seeded with ``seed``; a violation is a prediction above
     d_TD + 1e-3.
     """
+    from madrep.eval.env_rule import check_env
     from madrep.load import load_embedding
 
     cfg = config or MadEvalConfig()
@@ -63,6 +64,7 @@ def evaluate_mad(
 
     world = resolve_world(env_id, env_kwargs)
     if world.continuous:  # point mazes, MountainCar, continuous one-way world
+        check_env(run_dir, emb.config, env_id, None, emb.obs_shape, force=cfg.force)  # shapes: Embedding.embed checks them
         out = evaluate_continuous(emb, world, cfg, dataset=dataset)
         out["run_dir"] = str(run_dir)
         if dataset is not None:
@@ -81,7 +83,7 @@ def evaluate_mad(
         raise BadInput(f"--reference {reference}: the graph reference is for continuous worlds; {env_id} has exact MAD already")
     graph = world.truth()  # the exact MAD StateGraph
     obs = np.asarray(graph.observations)
-    check_obs_shape(obs.shape[1:], emb.obs_shape, f"--env {env_id}", f"the embedding {run_dir}")
+    check_env(run_dir, emb.config, env_id, obs.shape[1:], emb.obs_shape, force=cfg.force)
     pred = emb.pairwise(obs)
     true = graph.distances
     out: dict[str, Any] = {"env_id": env_id, "run_dir": str(run_dir), "n_states": int(graph.n_states)}

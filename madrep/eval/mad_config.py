@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from madrep.config import device_option, option
+from madrep.config import device_option, force_option, option
 
 
 @dataclass
@@ -25,4 +25,5 @@ class MadEvalConfig:
                             "Euclidean_* rows (the floor: Euclidean distance in steps of --dataset) are always shown.",
                             choices=("none", "graph"))
     device: str = device_option()
+    force: bool = force_option()
     holdout_episodes: int = option(100, "Episodes of the fresh random-walk rollout when no --dataset is given.", cli=False, minimum=1)

@@ -18,12 +18,11 @@ from madrep.envs.ogbench_maze import EVAL_EPISODES
 from madrep.envs.world import World
 from madrep.errors import BadInput
 from madrep.eval.rollouts import goal_metrics, per_episode, run_goal_episodes, save_episodes
-from madrep.runs import check_obs_shape
 
 
 def evaluate_tasks(act: Any, world: World, run_dir: str | os.PathLike, obs_shape: tuple[int, ...], action_spec: Any, config: Any, *,
                    method: str, plots: str | os.PathLike | None = None, report: str | os.PathLike | None = None,
-                   progress: bool = False, extra: dict[str, Any] | None = None) -> dict[str, Any]:
+                   progress: bool = False, extra: dict[str, Any] | None = None, run_config: dict[str, Any] | None = None) -> dict[str, Any]:
     """``evaluate_policy`` for the world of a ``pointmaze-*`` id: ``config.episodes`` (default 50) episodes on each of ``config.tasks``.
 
     The metrics are the mean over tasks (``success_rate`` etc.), ``task{k}_success_rate`` flat, and
@@ -35,8 +34,10 @@ def evaluate_tasks(act: Any, world: World, run_dir: str | os.PathLike, obs_shape
         raise BadInput(f"--tasks: OGBench point mazes have tasks 1-5, got {','.join(map(str, tasks)) or 'none'}")
     n = int(config.episodes or EVAL_EPISODES)
     env_id = world.env_id
+    from madrep.eval.env_rule import check_env
+
     probe = world.goal_env(tasks[0])
-    check_obs_shape(probe.observation_space.shape, obs_shape, f"--env {env_id}", str(run_dir))
+    check_env(run_dir, run_config or {}, env_id, probe.observation_space.shape, obs_shape, force=config.force)
     action_spec.check_env(probe.action_space, str(run_dir))
     probe.close()
     rows, every = [], []

@@ -30,7 +30,6 @@ from madrep.eval.plots import plot_region_map, plot_region_plane
 from madrep.data.samplers import observation_ids
 from madrep.envs.regions import doorway_states, reference_regions, world_graph
 from madrep.errors import BadInput
-from madrep.runs import check_obs_shape
 
 
 # ---------------------------------------------------------------------- properties (§4.2)
@@ -178,8 +177,14 @@ def evaluate_partition(
     env_kwargs: dict[str, Any] | None = None,
     plot: str | os.PathLike | None = None,
     title: str = "",
+    run: Any = "the partition",
+    run_config: dict[str, Any] | None = None,
+    force: bool = False,
 ) -> dict[str, Any]:
     """Partition properties on ``env_id``'s state graph and/or region statistics over ``dataset``.
+
+    ``run`` (its config.json ``run_config``) is what the partition came from: on an ``env_id`` it was not made on it
+    is refused unless ``force`` (:func:`madrep.load.check_env`).
 
     Returns a flat dict of figures (the ``--report`` JSON).
     """
@@ -192,7 +197,9 @@ def evaluate_partition(
         mode = "image" if obs_shape is not None and len(obs_shape) == 3 else "vector"
         env, graph = world_graph(env_id, obs_mode=mode, **(env_kwargs or {}))
         if obs_shape is not None:
-            check_obs_shape(graph.observations.shape[1:], obs_shape, f"--env {env_id}", "the partition")
+            from madrep.eval.env_rule import check_env
+
+            check_env(run, run_config or {}, env_id, graph.observations.shape[1:], obs_shape, force=force)
         labels = partition.assign(graph.observations)
         ref = reference_regions(env, graph)
         doors = doorway_states(env, graph) if ref is not None and env.grid_spec.regions == "rooms" else None

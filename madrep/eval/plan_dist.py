@@ -24,7 +24,7 @@ def evaluate_plan_dist(embedding_run: str | os.PathLike, dynamics_run: str | os.
     planner = load_planner(embedding_run, dynamics_run, cfg, run.seed, device=run.device)
     return evaluate_policy(planner.act, env_id, dynamics_run, planner.dynamics.obs_shape, planner.dynamics.action_spec, run,
                            method="plan-dist", env_kwargs=env_kwargs, plots=plots, report=report, progress=progress,
-                           extra=planner_figures(planner.config))
+                           extra=planner_figures(planner.config), run_config=planner.dynamics.config)
 
 
 def planner_figures(cfg: PlanDistConfig) -> dict[str, Any]:

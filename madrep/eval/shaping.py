@@ -15,7 +15,7 @@ from typing import Any, Callable
 import gymnasium as gym
 import numpy as np
 
-from madrep.config import check_config, device_option, option
+from madrep.config import check_config, device_option, force_option, option
 from madrep.errors import BadInput
 from madrep.tables import format_table
 
@@ -36,7 +36,7 @@ class ShapingConfig:
     window: int = option(10, "Episodes in the moving average of the curves.", minimum=1)
     threads: int = option(1, "torch CPU threads (1: fastest for small MLPs).", minimum=1)
     device: str = device_option()
-    force: bool = option(False, "Shape with an embedding whose dataset came from another environment than --env.")
+    force: bool = force_option()
 
 
 def shaping_reward(d_s: np.ndarray, d_next: np.ndarray, gamma: float) -> np.ndarray:
@@ -107,20 +107,17 @@ def evaluate_shaping(embedding_run: str | os.PathLike, env_id: str, config: Shap
     from tqdm import tqdm
 
     from madrep.atomic import write_report
-    from madrep.envs.goal_env import base_task
     from madrep.envs.world import resolve_world
+    from madrep.eval.env_rule import check_env
     from madrep.load import load_embedding
-    from madrep.runs import check_obs_shape, set_threads
+    from madrep.runs import set_threads
 
     cfg = config or ShapingConfig()
     check_config(cfg)
     set_threads(cfg.threads)
     embedding = load_embedding(embedding_run, cfg.device)
     probe = resolve_world(env_id).goal_env()
-    check_obs_shape(probe.observation_space.shape, embedding.obs_shape, f"--env {env_id}", str(embedding_run))
-    trained_on = (embedding.config.get("dataset") or {}).get("env_id")
-    if trained_on and base_task(trained_on) != base_task(env_id) and not cfg.force:
-        raise BadInput(f"{embedding_run}: learned on {trained_on}, not on --env {env_id}; pass --force to shape with it anyway")
+    check_env(embedding_run, embedding.config, env_id, probe.observation_space.shape, embedding.obs_shape, force=cfg.force)
     discrete = isinstance(probe.action_space, gym.spaces.Discrete)
     probe.close()
     base = "DDQN" if discrete else "DDPG"
