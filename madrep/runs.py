@@ -19,6 +19,7 @@ import hashlib
 import importlib.metadata
 import json
 import os
+import pickle
 import platform
 import random
 import shlex
@@ -331,6 +332,8 @@ class RunDir:
             with warnings.catch_warnings():  # torch warns (many lines) about pickle protocols before refusing
                 warnings.simplefilter("ignore")
                 state = torch.load(p, map_location="cpu", weights_only=True)
+        except pickle.UnpicklingError:
+            raise RunDirError(f"{p}: not a checkpoint of tensors, numbers and strings (refused unread: loading it could run code)") from None
         except Exception as e:
             raise RunDirError(f"{p}: unreadable checkpoint ({type(e).__name__}: {str(e).splitlines()[0][:120]})") from None
         if not isinstance(state, dict):

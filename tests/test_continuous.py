@@ -291,7 +291,7 @@ def test_min_time_learns_mountaincar_from_random_starts(tmp_path):
     bad = json.loads((run.path / "summary.json").read_text())
     bad["distance_cap"] = "far"
     (run.path / "summary.json").write_text(json.dumps(bad))
-    with pytest.raises(RunDirError, match=r"summary.json: distance_cap must be a positive number, got 'far'"):
+    with pytest.raises(RunDirError, match=r"summary.json: field distance_cap: expected a number, got \"far\""):
         madrep.load_embedding(run.path)
     s["distance_cap"] = mt["largest"] + 1
     (run.path / "summary.json").write_text(json.dumps(s))

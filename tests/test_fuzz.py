@@ -19,6 +19,19 @@ from madrep.data import write_dataset
 ENV = "madrep/FourRooms-v0"
 
 
+@pytest.fixture(scope="module", autouse=True)
+def _command_built_once():
+    """madrep.cli.main(argv) as the console script runs it, but typer's click command is built once for the module,
+    not on every call (0.05-0.1 s each, most of a refused case's time): the command tree is the same every time."""
+    import functools
+
+    import typer.main
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(typer.main, "get_command", functools.lru_cache(maxsize=None)(typer.main.get_command))
+        yield
+
+
 # --------------------------------------------------------------------------- one good dataset and runs
 @pytest.fixture(scope="module")
 def good(tmp_path_factory):
@@ -263,3 +276,299 @@ def test_one_step_episodes_are_valid_data_but_no_pairs(tmp_path, capsys):
     assert "5 episodes, 5 steps" in capsys.readouterr().out
     err = _exit_2_one_line(capsys, ["train-embedding", str(src), "--out", str(tmp_path / "emb"), "--steps", "5", "-q"])
     assert "single step" in err and not (tmp_path / "emb").exists()
+
+
+# --------------------------------------------------------------------------- every field of every file, fuzzed by type
+# The cases come from madrep.schemas: each field a schema names (nested ones too) is set to each value of FUZZ; a
+# document the schema refuses must be refused by every reader of that file with one line naming the file and field.
+HUGE_FLOAT = "__fuzz_1e309__"  # written as the JSON number 1e309 (inf once parsed)
+FUZZ = {"string": "x", "list": [1, "a"], "null": None, "object": {"k": {"n": 1}}, "1e309": HUGE_FLOAT, "10**30": 10**30, "negative": -7}
+
+
+def _dumps(doc) -> str:
+    return json.dumps(doc).replace(f'"{HUGE_FLOAT}"', "1e309")
+
+
+def _loads_back(doc):
+    return json.loads(_dumps(doc))
+
+
+def _submodels(annotation):
+    """(nested schema, is it a list of them) inside a field's annotation (Optional, unions, lists unwrapped)."""
+    import typing
+
+    from madrep.schemas import Schema
+
+    if isinstance(annotation, type) and issubclass(annotation, Schema):
+        return [(annotation, False)]
+    out = []
+    origin = typing.get_origin(annotation)
+    for arg in typing.get_args(annotation):
+        out += [(m, True) if origin is list else (m, listed) for m, listed in _submodels(arg)]
+    return out
+
+
+def schema_paths(model, prefix=()):
+    """Every field path a schema declares: ("arch", "hidden"), ("options", 0, "outcomes"), ..."""
+    for name, field in model.model_fields.items():
+        yield (*prefix, name)
+        for sub, listed in _submodels(field.annotation):
+            yield from schema_paths(sub, (*prefix, name, 0) if listed else (*prefix, name))
+
+
+def _with(doc, path, value):
+    """A copy of ``doc`` with ``value`` at ``path``; None when a parent of the path is not in the document."""
+    out = json.loads(json.dumps(doc))
+    node = out
+    for part in path[:-1]:
+        ok = part in node if isinstance(node, dict) else isinstance(node, list) and part < len(node)
+        if not ok or not isinstance(node[part], (dict, list)):
+            return None
+        node = node[part]
+    if isinstance(node, list) and path[-1] >= len(node):
+        return None
+    node[path[-1]] = value
+    return out
+
+
+def fuzz_cases(doc, model, refuses):
+    """(field path, fuzz name, mutated document) for every declared field x FUZZ value the schema refuses."""
+    out = []
+    for path in dict.fromkeys(schema_paths(model)):
+        for name, value in FUZZ.items():
+            bad = _with(doc, path, value)
+            if bad is not None and refuses(_loads_back(bad)):
+                out.append((path, name, bad))
+    return out
+
+
+def _refused(check):
+    from madrep.errors import BadInput
+
+    def refuses(doc):
+        try:
+            check(doc)
+        except BadInput:
+            return True
+        return False
+    return refuses
+
+
+@pytest.fixture(scope="module")
+def typed(good, tmp_path_factory):
+    """The good runs of every kind (a partition and an agent run besides), copied once: each case edits one file
+    in place and puts it back."""
+    from madrep.agents.configs import AgentConfig
+    from madrep.data import load_dataset
+    from madrep.train.agent import train_agent
+    from madrep.train.configs import PartitionConfig
+    from madrep.train.partition import train_partition
+
+    root, paths, runs = good
+    work = tmp_path_factory.mktemp("typed")
+    copies = {k: work / k for k in runs}
+    for k, src in runs.items():
+        shutil.copytree(src, copies[k])
+    copies["part"] = work / "part"
+    train_partition(load_dataset(paths["hdf5"]), copies["part"], PartitionConfig(embedding=str(copies["emb"]), threshold=3.0))
+    train_agent(ENV, work / "agent", AgentConfig(agent="q", steps=40, seed=0))
+    copies["agent"] = work / "agent"
+    data = {k: work / Path(p).name for k, p in paths.items()}
+    for k, p in paths.items():
+        (shutil.copytree if Path(p).is_dir() else shutil.copyfile)(p, data[k])
+    return work, copies, data
+
+
+def _run_readers(runs: dict, data: str, tmp: Path) -> dict[str, list[tuple[str, list[str]]]]:
+    """run kind -> [(reader name, argv)]: every command that reads that kind of run."""
+    ev = _evaluators(runs, data, tmp)
+    hrl = ["train-agent", "--agent", "hrl", "--env", ENV, "--steps", "5", "--out", str(tmp / "ag2")]
+    return {
+        "emb": [(k, ev[k][1]) for k in ("eval-mad", "eval-partition-embedding", "eval-bottleneck", "eval-plan-dist-embedding",
+                                        "eval-shaping", "train-dynamics-embedding")]
+               + [("train-partition", ["train-partition", data, "--embedding", str(runs["emb"]), "--out", str(tmp / "p2")])],
+        "dyn": [("eval-plan-dist", ev["eval-plan-dist-dynamics"][1]),
+                ("eval-compare", ["eval", "compare", "--env", "madrep/GridWorld40-v0", "--embedding", str(runs["emb"]),
+                                  "--dynamics", str(runs["dyn"]), "--episodes", "1", "-q"])],
+        "gcsl": [(k, ev[k][1]) for k in ("eval-gcsl", "eval-compare-gcsl")],
+        "comp": [("eval-partition", ev["eval-partition-compression"][1]), ("train-agent-hrl", [*hrl, "--partition", str(runs["comp"])])],
+        "part": [("train-agent-hrl", [*hrl, "--partition", str(runs["part"])])],
+        "agent": [("eval-agents", ["eval", "agents", str(runs["agent"])])],
+    }
+
+
+KIND_OF = {"emb": "embedding", "dyn": "dynamics", "gcsl": "gcsl", "comp": "compression", "part": "partition", "agent": "agent"}
+
+
+def _run_file_cases():
+    """(run, file, field path, fuzz name) for every run file; the documents are built from the good runs at test time
+    (the field list is the schema's, so it is known here)."""
+    from madrep import schemas as S
+
+    out = []
+    for run, kind in KIND_OF.items():
+        out += [(run, "config.json", p) for p in dict.fromkeys(schema_paths(S.CONFIGS[kind]))]
+        out += [(run, "summary.json", p) for p in dict.fromkeys(schema_paths(S.SUMMARIES.get(kind, S.Summary)))]
+    out += [("agent", "option_graph.json", p) for p in dict.fromkeys(schema_paths(S.OptionGraph))]
+    return out
+
+
+def _file_check(run: str, name: str):
+    from madrep import schemas as S
+
+    if name == "config.json":
+        return lambda d: S.check_run_config(d, name)
+    if name == "summary.json":
+        return lambda d: S.check_summary(d, name, KIND_OF[run])
+    return lambda d: S.check(S.OptionGraph, d, name)
+
+
+def _expect_refusal(capsys, argv, where: str, path) -> None:
+    err = _exit_2_one_line(capsys, argv)
+    dotted = ".".join(map(str, path))
+    assert where in err and (f"field {dotted}" in err or path == ("kind",)), (argv, err)
+
+
+@pytest.mark.parametrize("run,name,path", _run_file_cases(), ids=lambda v: ".".join(map(str, v)) if isinstance(v, tuple) else str(v))
+def test_run_file_fields_fuzzed_by_type(typed, tmp_path, capsys, run, name, path):
+    work, copies, data = typed
+    f = copies[run] / name
+    original = f.read_text()
+    doc = json.loads(original)
+    if run == "agent" and name == "option_graph.json" and not doc["options"]:  # give the nested fields something to sit in
+        doc = {**doc, "options": [{"id": 0, "kind": "region", "outcomes": {"success": 1}}]}
+    from madrep import schemas as S
+
+    model = {"config.json": S.CONFIGS[KIND_OF[run]], "summary.json": S.SUMMARIES.get(KIND_OF[run], S.Summary)}.get(name, S.OptionGraph)
+    cases = [c for c in fuzz_cases(doc, model, _refused(_file_check(run, name))) if c[0] == path]
+    readers = _run_readers(copies, str(data["hdf5"]), tmp_path)[run]
+    try:
+        for i, (_, fuzz, bad) in enumerate(cases):
+            f.write_text(_dumps(bad))
+            reader, argv = readers[(i + len(path)) % len(readers)]  # each reader takes its turn
+            _expect_refusal(capsys, argv, name, path)
+    finally:
+        f.write_text(original)
+    assert not (tmp_path / "ag2").exists() and not (tmp_path / "p2").exists() and not (tmp_path / "dyn2").exists()
+
+
+DATASET_FILES = ("minari", "hdf5", "npz")
+
+
+def _metadata_cases():
+    from madrep import schemas as S
+
+    out = [("minari", p) for p in dict.fromkeys(schema_paths(S.MinariMetadata))]
+    return out + [(fmt, p) for fmt in ("hdf5", "npz") for p in dict.fromkeys(schema_paths(S.DatasetMetadata))]
+
+
+def _read_metadata(fmt: str, target: Path) -> dict:
+    if fmt == "minari":
+        return json.loads((target / "data" / "metadata.json").read_text())
+    if fmt == "hdf5":
+        with h5py.File(target, "r") as f:
+            return json.loads(f.attrs["madrep_metadata"])
+    with np.load(target) as z:
+        return json.loads(str(z["madrep_metadata"]))
+
+
+def _write_metadata(fmt: str, target: Path, doc) -> None:
+    text = _dumps(doc)
+    if fmt == "minari":
+        (target / "data" / "metadata.json").write_text(text)
+    elif fmt == "hdf5":
+        _h5(target, lambda f: f.attrs.__setitem__("madrep_metadata", text))
+    else:
+        _npz(target, lambda a: a.__setitem__("madrep_metadata", np.array(text)))
+
+
+@pytest.mark.parametrize("fmt,path", _metadata_cases(), ids=lambda v: ".".join(map(str, v)) if isinstance(v, tuple) else str(v))
+def test_dataset_metadata_fields_fuzzed_by_type(typed, tmp_path, capsys, fmt, path):
+    from madrep import schemas as S
+    from madrep.errors import DatasetError
+
+    work, copies, data = typed
+    target = data[fmt]
+    saved = (target / "data" / "metadata.json").read_bytes() if fmt == "minari" else target.read_bytes()
+    doc = _read_metadata(fmt, target)
+    model = S.MinariMetadata if fmt == "minari" else S.DatasetMetadata
+    cases = [c for c in fuzz_cases(doc, model, _refused(lambda d: S.check(model, d, fmt, DatasetError))) if c[0] == path]
+    consumers = _consumers(str(target), tmp_path, copies)
+    where = "metadata.json" if fmt == "minari" else str(target)
+    try:
+        for i, (_, fuzz, bad) in enumerate(cases):
+            _write_metadata(fmt, target, bad)
+            _expect_refusal(capsys, consumers[CONSUMERS[(i + len(path)) % len(CONSUMERS)]], where, path)
+    finally:
+        if fmt == "minari":
+            (target / "data" / "metadata.json").write_bytes(saved)
+        else:
+            target.write_bytes(saved)
+    assert not (tmp_path / "converted.hdf5").exists() and not (tmp_path / "emb").exists()
+
+
+def test_the_type_fuzz_covers_every_file_and_hundreds_of_cases(typed):
+    """Every run kind's config and summary, the option graph and the three dataset metadata carry refused cases."""
+    from madrep import schemas as S
+
+    work, copies, data = typed
+    total = 0
+    for run, kind in KIND_OF.items():
+        for name in ("config.json", "summary.json"):
+            doc = json.loads((copies[run] / name).read_text())
+            model = S.CONFIGS[kind] if name == "config.json" else S.SUMMARIES.get(kind, S.Summary)
+            n = len(fuzz_cases(doc, model, _refused(_file_check(run, name))))
+            assert n >= 5, (run, name, n)
+            total += n
+    for fmt in DATASET_FILES:
+        model = S.MinariMetadata if fmt == "minari" else S.DatasetMetadata
+        n = len(fuzz_cases(_read_metadata(fmt, data[fmt]), model, _refused(lambda d: S.check(model, d, fmt))))
+        assert n >= 30, (fmt, n)
+        total += n
+    assert total >= 600, total
+
+
+# --------------------------------------------------------------------------- contradictory options, foreign checkpoints
+def test_resume_with_overwrite_is_refused_in_one_place(typed, tmp_path, capsys):
+    """RunDir.create refuses the pair, so every command with both options inherits the refusal."""
+    from madrep.errors import BadInput
+    from madrep.runs import RunDir
+
+    work, copies, data = typed
+    before = sorted(p.name for p in copies["emb"].iterdir())
+    err = _exit_2_one_line(capsys, ["train-embedding", str(data["hdf5"]), "--out", str(copies["emb"]), "--steps", "5",
+                                    "--resume", "--overwrite", "-q"])
+    assert "--resume and --overwrite" in err
+    assert sorted(p.name for p in copies["emb"].iterdir()) == before and (copies["emb"] / "summary.json").exists()
+    with pytest.raises(BadInput, match="contradict"):
+        RunDir.create(tmp_path / "new", kind="gcsl", config={}, resume=True, overwrite=True)
+    assert not (tmp_path / "new").exists()
+
+
+@pytest.mark.parametrize("content", ["pickle", "list", "text"])
+def test_a_checkpoint_that_is_no_weights_file_is_one_line_without_warnings(tmp_path, content):
+    """A raw pickle (torch warns about its protocol in several lines before refusing it), a pickled list, text."""
+    import fractions
+    import pickle
+    import warnings
+
+    import torch
+
+    from madrep.errors import RunDirError
+    from madrep.runs import RunDir
+
+    (tmp_path / "config.json").write_text(json.dumps({"kind": "embedding"}))
+    p = tmp_path / "checkpoint.pt"
+    if content == "pickle":
+        p.write_bytes(pickle.dumps({"step": 3, "lr": fractions.Fraction(1, 3)}, protocol=4))
+    elif content == "list":
+        torch.save([torch.zeros(2)], p)
+    else:
+        p.write_text("not a checkpoint\n")
+    with warnings.catch_warnings(record=True) as seen:
+        warnings.simplefilter("always")
+        with pytest.raises(RunDirError) as e:
+            RunDir(tmp_path).load_checkpoint()
+    assert seen == [] and "\n" not in str(e.value) and str(p) in str(e.value), (seen, e.value)
+    if content == "pickle":
+        assert "not a checkpoint of tensors" in str(e.value)
