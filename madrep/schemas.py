@@ -111,7 +111,7 @@ class DynamicsRunConfig(RunConfig):
 
 
 class GCSLArch(Schema):
-    hidden: Annotated[list[Width], Field(min_length=1)]
+    hidden: list[Width]
     obs_dim: Positive
     horizon: Positive
 

@@ -29,8 +29,8 @@ def check_env(run: Any, config: dict[str, Any], env_id: str, got: Any | None, ex
     environment is taken as made on any. The env's observations (shape ``got``; None: checked where they are
     embedded) must fit the run's (``expected``) in every case, ``force`` or not. RunDirError (one line, exit 2) otherwise.
     """
+    if got is not None:  # first: no --force helps here
+        check_obs_shape(got, expected, f"--env {env_id}", str(run))
     trained = made_on(config)
     if trained and base_task(trained) != base_task(env_id) and not force:
         raise RunDirError(f"{run}: made on {trained}, not on --env {env_id}; pass --force to evaluate it there anyway")
-    if got is not None:
-        check_obs_shape(got, expected, f"--env {env_id}", str(run))
