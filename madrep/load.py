@@ -6,7 +6,7 @@ directory is ever executed. Each returns one runtime object with a numpy face (w
 evaluators use) and, where a planner needs it, a torch face. A missing, unfinished, tampered or
 malformed run raises :class:`~madrep.errors.RunDirError` (one line, exit status 2 in the CLI): every
 file is checked against its schema (:mod:`madrep.schemas`) as it is read, so the loaders index checked
-records. :func:`check_env` is the one rule for a run used on an environment it was not made on.
+records.
 """
 from __future__ import annotations
 
@@ -221,7 +221,10 @@ def load_gcsl(run_dir: str | os.PathLike, device: str | torch.device = "cpu") ->
     run, cfg = _open(run_dir, "gcsl")
     spec = ActionSpec.from_dict(cfg["action_spec"])
     arch = cfg["arch"]
-    policy = GCSLPolicy(arch["obs_dim"], spec.dim, spec.discrete, tuple(arch["hidden"]), cfg["tvp"], arch["horizon"])
+    try:
+        policy = GCSLPolicy(arch["obs_dim"], spec.dim, spec.discrete, tuple(arch["hidden"]), cfg["tvp"], arch["horizon"])
+    except (TypeError, ValueError, RuntimeError) as e:  # sizes the schema lets through but torch refuses (0 actions)
+        raise _malformed(run, "gcsl", e) from None
     run.load_into(policy)
     dev = resolve_device(device)
     policy.to(dev).eval().requires_grad_(False)
