@@ -153,9 +153,7 @@ class RunDir:
         ``dataset`` (a :class:`madrep.data.Dataset`) contributes its fingerprint, source and shapes.
         An existing finished run is refused unless ``overwrite``.
         """
-        if resume and overwrite:
-            raise BadInput("--resume and --overwrite contradict each other: --resume continues the run at --out, "
-                           "--overwrite replaces it; give one")
+        check_resume(resume, overwrite)
         run = cls(path)
         if run.path.exists() and not run.path.is_dir():
             raise RunDirError(f"{run.path}: is an existing file, expected a run directory")
@@ -286,14 +284,11 @@ class RunDir:
         return value
 
     def read_summary(self) -> dict[str, Any]:
-        """summary.json, checked against its kind's schema."""
+        """summary.json, checked against its run kind's schema."""
         from madrep.schemas import check_summary
 
-        if getattr(self, "_kind", None) is None:
-            self.read_config()
-        value = _read_json(self.path / SUMMARY)
-        check_summary(value, self.path / SUMMARY, self._kind)
-        return value
+        kind = getattr(self, "_kind", None) or self.read_config()["kind"]
+        return check_summary(_read_json(self.path / SUMMARY), self.path / SUMMARY, kind)
 
     def load_weights(self, name: str = WEIGHTS) -> dict[str, Any]:
         """Load safetensors weights after checking the sha256 recorded in summary.json."""
@@ -346,6 +341,12 @@ class RunDir:
             return []
         with open(p, newline="") as f:
             return list(csv.DictReader(f))
+
+
+def check_resume(resume: bool, overwrite: bool) -> None:
+    """BadInput (one line, exit 2) for ``--resume`` with ``--overwrite``: every writer that has both calls this."""
+    if resume and overwrite:
+        raise BadInput("--resume and --overwrite contradict each other: --resume continues what is at --out, --overwrite replaces it")
 
 
 def check_obs_shape(got: Any, expected: Any, source: str, consumer: str) -> None:

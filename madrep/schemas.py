@@ -320,8 +320,10 @@ def check_run_config(data: Any, where: Any) -> RunConfig:
     return check(CONFIGS[base.kind], data, where) if base.kind in CONFIGS else base
 
 
-def check_summary(data: Any, where: Any, kind: str | None) -> Summary:
-    return check(SUMMARIES.get(kind or "", Summary), data, where)
+def check_summary(data: Any, where: Any, kind: str | None) -> dict[str, Any]:
+    """summary.json of a run of ``kind``, checked; returned as the dict it was."""
+    check(SUMMARIES.get(kind or "", Summary), data, where)
+    return data
 
 
 def check_dataset_metadata(data: Any, where: Any) -> dict[str, Any]:
