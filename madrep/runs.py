@@ -90,7 +90,7 @@ def sha256_file(path: str | os.PathLike) -> str:
     return h.hexdigest()
 
 
-RESUME_FREE = ("device", "amp", "world_size")  # config keys a resumed run may change
+RESUME_FREE = ("device", "amp", "world_size", "checkpoint_every")  # config keys a resumed run may change
 
 
 def _widths(config: dict) -> dict:
@@ -212,8 +212,9 @@ class RunDir:
         with open(p, "a", newline="") as f:
             csv.writer(f).writerow([_fmt(row.get(k, "")) for k in self._metric_fields])
 
-    def truncate_metrics(self, after_step: int, step_key: str = "step") -> None:
-        """Drop metric rows logged after ``after_step`` (used on resume from a checkpoint)."""
+    def truncate_metrics(self, after_step: Any, step_key: str | tuple[str, ...] = "step") -> None:
+        """Drop metric rows logged after ``after_step`` (used on resume from a checkpoint). With a tuple of keys
+        (``("restart", "step")``), ``after_step`` is a tuple too and rows compare in that order."""
         p = self.path / METRICS
         if not p.exists():
             return
@@ -222,8 +223,11 @@ class RunDir:
         if not rows:
             return
         header, body = rows[0], rows[1:]
-        i = header.index(step_key) if step_key in header else None
-        keep = [r for r in body if i is None or (r[i] and float(r[i]) <= after_step)]
+        keys, after = (step_key, (after_step,)) if isinstance(step_key, str) else (tuple(step_key), tuple(after_step))
+        idx = [header.index(k) for k in keys if k in header]
+        if len(idx) != len(keys):
+            idx = []
+        keep = [r for r in body if not idx or (all(r[i] for i in idx) and tuple(float(r[i]) for i in idx) <= after)]
         with atomic_path(p) as tmp, open(tmp, "w", newline="") as f:
             w = csv.writer(f)
             w.writerow(header)

@@ -7,7 +7,7 @@ A metric is anything with ``distance(src_obs, dst_obs)`` (a loaded embedding, or
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any, Callable, Protocol
 
 import numpy as np
 
@@ -65,7 +65,8 @@ def unique_in_order(observations: np.ndarray) -> np.ndarray:
     return np.sort(observation_ids(np.asarray(observations))[1])
 
 
-def mad_centroids(metric: Metric, observations: np.ndarray, threshold: float, chunk: int = 4096) -> np.ndarray:
+def mad_centroids(metric: Metric, observations: np.ndarray, threshold: float, chunk: int = 4096, *,
+                  scan: dict[str, Any] | None = None, after: Callable[[dict[str, Any]], None] | None = None) -> np.ndarray:
     """Algorithm 7.1: indices of the centroids C chosen among ``observations`` taken in order.
 
     State s becomes a centroid iff d_MAD(c, s) > d_t for every centroid c chosen before it (the
@@ -74,6 +75,10 @@ def mad_centroids(metric: Metric, observations: np.ndarray, threshold: float, ch
     d_t, and adding it costs one batched distance call over the states after it. (Algorithm 7.1
     tests s but adds s'; we test and add the same state. The online re-training of d_MAD and the
     unspecified "Refine C" step are not part of this offline version.)
+
+    ``after(scan)`` is called after each centroid with the scan's state ``{"i", "best", "centroids"}``
+    (the next state to test, the running minimum, the centroids so far); passing such a state as
+    ``scan`` continues the scan from it, with the same result (``train-partition --resume``).
     """
     obs = np.asarray(observations)
     n = len(obs)
@@ -89,9 +94,9 @@ def mad_centroids(metric: Metric, observations: np.ndarray, threshold: float, ch
             return np.asarray(metric.distance_z(z[i][None], z[lo:hi]), dtype=np.float64).reshape(-1)
         return distance_matrix(metric, obs[i : i + 1], obs[lo:hi])[0]
 
-    best = np.full(n, np.inf)
-    centroids: list[int] = []
-    i = 0
+    best = np.full(n, np.inf) if scan is None else np.array(scan["best"], dtype=np.float64)
+    centroids: list[int] = [] if scan is None else [int(c) for c in scan["centroids"]]
+    i = 0 if scan is None else int(scan["i"])
     while i < n:
         centroids.append(i)
         if i + 1 >= n:
@@ -102,6 +107,8 @@ def mad_centroids(metric: Metric, observations: np.ndarray, threshold: float, ch
         if len(far) == 0:
             break
         i = i + 1 + int(far[0])
+        if after is not None:
+            after({"i": i, "best": best, "centroids": centroids})
     return np.asarray(centroids, dtype=np.int64)
 
 
@@ -121,15 +128,15 @@ class CentroidPartition:
         return nearest_centroid(distance_matrix(self.metric, self.centroids, np.asarray(obs)))
 
 
-def centroid_partition(metric: Metric, observations: np.ndarray, threshold: float) -> CentroidPartition:
+def centroid_partition(metric: Metric, observations: np.ndarray, threshold: float, **resume: Any) -> CentroidPartition:
     """Algorithm 7.1 over the distinct observations of a dataset, in trajectory order.
 
     Repeats of an observation cannot add a centroid (d_MAD(s, s) = 0 <= d_t), so only first
-    occurrences are scanned.
+    occurrences are scanned. ``resume``: ``scan`` / ``after`` of :func:`mad_centroids`.
     """
     obs = np.asarray(observations)
     first = unique_in_order(obs)
-    idx = mad_centroids(metric, obs[first], threshold)
+    idx = mad_centroids(metric, obs[first], threshold, **resume)
     return CentroidPartition(metric, obs[first[idx]], float(threshold))
 
 

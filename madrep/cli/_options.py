@@ -268,6 +268,8 @@ def _report_callback(value: Optional[str]) -> Optional[str]:
 DatasetArg = Annotated[str, typer.Argument(help=DATASET_HELP, show_default=False)]
 Out = Annotated[str, typer.Option("--out", help=OUT_HELP, show_default=False, callback=lambda v: check_destination(v))]
 Overwrite = Annotated[bool, typer.Option("--overwrite", help=OVERWRITE_HELP)]
+RESUME_HELP = "Continue an unfinished run in --out from its checkpoint (same options required)."
+Resume = Annotated[bool, typer.Option("--resume", help=RESUME_HELP)]
 Quiet = Annotated[bool, typer.Option("--quiet", "-q", help=QUIET_HELP)]
 # commands with no long work take -q too, so that a script can pass it to every command
 NoProgress = Annotated[bool, typer.Option("--quiet", "-q", help="Accepted on every command; this one draws no progress bar.")]
@@ -284,7 +286,7 @@ def check_plots(value: Optional[str]) -> Optional[str]:
 
 def trainer_command(app: typer.Typer, name: str, cls: type, train: str, describe: str, doc: str,
                     defaults: dict[str, Any] | None = None) -> None:
-    """Register ``madrep NAME DATASET --out RUN [options of cls]``: load the dataset, call ``train``
+    """Register ``madrep NAME DATASET --out RUN [--resume] [options of cls]``: load the dataset, call ``train``
     (``"module:function"``, imported when the command runs), print ``describe(summary)``."""
     import importlib
 
@@ -292,10 +294,11 @@ def trainer_command(app: typer.Typer, name: str, cls: type, train: str, describe
         module, fn = target.split(":")
         return getattr(importlib.import_module(module), fn)
 
-    def command(dataset: DatasetArg, out: Out, overwrite: Overwrite = False, quiet: Quiet = False, config: Any = None) -> None:
+    def command(dataset: DatasetArg, out: Out, resume: Resume = False, overwrite: Overwrite = False, quiet: Quiet = False,
+                config: Any = None) -> None:
         from madrep.data import load_dataset
 
-        run = resolve(train)(load_dataset(dataset), out, config, overwrite=overwrite, progress=progress_bar(quiet))
+        run = resolve(train)(load_dataset(dataset), out, config, resume=resume, overwrite=overwrite, progress=progress_bar(quiet))
         if not is_main_process():
             return
         typer.echo(resolve(describe)(run.read_summary()))

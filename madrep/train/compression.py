@@ -26,10 +26,10 @@ from madrep.errors import BadInput
 from madrep.load import Compression
 from madrep.models.compression import build_compression_net
 from madrep.models.encoders import default_bins
-from madrep.runs import WEIGHTS, RunDir, seed_everything, set_threads
+from madrep.runs import CHECKPOINT, WEIGHTS, RunDir, seed_everything, set_threads
 from madrep.tables import format_table
 
-from ._common import check_loss
+from ._common import TrainLoop, check_loss
 from .configs import CompressionConfig
 
 KIND = "compression"
@@ -79,10 +79,12 @@ def train_compression(
     out: str | os.PathLike,
     config: CompressionConfig | None = None,
     *,
+    resume: bool = False,
     overwrite: bool = False,
     progress: bool = False,
 ) -> RunDir:
-    """Train f_psi with loss 6.1 on ``dataset``; write a ``compression`` run directory at ``out``."""
+    """Train f_psi with loss 6.1 on ``dataset``; write a ``compression`` run directory at ``out``. With ``resume``,
+    continue an unfinished run from its checkpoint: the restart in progress, and the best of the finished ones."""
     from tqdm import tqdm
 
     cfg = config or CompressionConfig()
@@ -94,21 +96,40 @@ def train_compression(
     stats = _stats(dataset.observations) if arch["encoder"] == "mlp" else None
     if stats is not None:
         arch["live"] = ((stats["high"] - stats["low"]) > 1e-6).tolist()
-    run = RunDir.create(out, kind=KIND, config=asdict(cfg), dataset=dataset, seed=cfg.seed, overwrite=overwrite,
+    run = RunDir.create(out, kind=KIND, config=asdict(cfg), dataset=dataset, seed=cfg.seed, resume=resume, overwrite=overwrite,
                         extra={"arch": arch, "env_kwargs": dataset.metadata.get("env_kwargs"), "device": describe(device)})
     obs = torch.as_tensor(dataset.observations)  # on the CPU: only the gathered batches move to the device
     first = torch.as_tensor(dataset.step_obs_index())  # s_t of every transition; s_{t+1} = first + 1
-    bar = tqdm(total=cfg.steps * cfg.restarts, desc="train-compression", disable=not progress, leave=False)
-    best: tuple[float, int, torch.nn.Module] | None = None
-    losses = []
-    for r in range(cfg.restarts):
-        net = _train_one(cfg, arch, stats, obs, first, cfg.seed + r, r, run, bar, device)
-        full = replay_loss(net, obs, first, cfg)  # loss 6.1 over every transition of the replay memory
-        losses.append(full)
-        if best is None or full["loss"] < best[0]:
-            best = (full["loss"], r, net)
+    # one loop over steps x restarts; its metric rows are keyed (restart, step)
+    loop = TrainLoop(run, cfg.steps * cfg.restarts, cfg.checkpoint_every, resume=resume, step_key=("restart", "step"),
+                     metrics_at=lambda g: ((g - 1) // cfg.steps, (g - 1) % cfg.steps + 1) if g else (0, 0))
+    ck = loop.saved()
+    g0 = ck["step"] if ck is not None else 0
+    r0 = (g0 - 1) // cfg.steps if g0 else 0  # the restart in progress at the checkpoint
+    bar = tqdm(total=cfg.steps * cfg.restarts, initial=g0, desc="train-compression", disable=not progress, leave=False)
+    losses: list[dict[str, float]] = []
+    best: tuple[float, int, dict[str, torch.Tensor]] | None = None  # (loss 6.1 over the memory, restart, weights)
+    with loop:
+        for r in range(r0, cfg.restarts):
+            rng = seed_everything(cfg.seed + r)
+            net = build_compression_net(arch, stats).to(device)
+            opt = torch.optim.AdamW(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+            parts = {"net": net, "opt": opt, "rng": rng, "losses": losses, "best": best}
+            start = r * cfg.steps
+            if r == r0 and g0:
+                start = loop.restore(parts)
+                losses, best = list(loop.checkpoint["parts"]["losses"]), loop.checkpoint["parts"]["best"]
+                best = tuple(best) if best is not None else None
+            _train_one(cfg, net, opt, rng, obs, first, r, start, loop, run, bar, device,
+                       lambda: {"net": net, "opt": opt, "rng": rng, "losses": losses, "best": best})
+            full = replay_loss(net, obs, first, cfg)  # loss 6.1 over every transition of the replay memory
+            losses.append(full)
+            if best is None or full["loss"] < best[0]:
+                best = (full["loss"], r, state_dict_cpu(net))
     bar.close()
-    _, chosen, net = best
+    _, chosen, weights = best
+    net = build_compression_net(arch, stats).to(device)
+    net.load_state_dict(weights)
     used = np.bincount(Compression(net.eval(), arch).region(dataset.observations), minlength=cfg.n_regions)
     sha = run.save_weights(state_dict_cpu(net))
     run.write_summary(
@@ -116,6 +137,7 @@ def train_compression(
          "restart_losses": [round(x["loss"], 6) for x in losses], "regions_used": int((used > 0).sum()), "steps": cfg.steps},
         weights={WEIGHTS: sha},
     )
+    (run.path / CHECKPOINT).unlink(missing_ok=True)
     return run
 
 
@@ -124,15 +146,15 @@ def format_compression_summary(summary: dict[str, Any]) -> str:
     return format_table([(k, v) for k, v in summary.items() if k != "weights_sha256"], align="ll")
 
 
-def _train_one(cfg: CompressionConfig, arch: dict[str, Any], stats: dict[str, torch.Tensor] | None, obs: torch.Tensor,
-               first: torch.Tensor, seed: int, restart: int, run: RunDir, bar: Any, device: torch.device) -> torch.nn.Module:
-    """One training run of f_psi: ``cfg.steps`` AdamW steps on batches drawn uniformly from the replay memory."""
-    rng = seed_everything(seed)
-    net = build_compression_net(arch, stats).to(device)
-    opt = torch.optim.AdamW(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+def _train_one(cfg: CompressionConfig, net: torch.nn.Module, opt: torch.optim.Optimizer, rng: np.random.Generator, obs: torch.Tensor,
+               first: torch.Tensor, restart: int, start: int, loop: TrainLoop, run: RunDir, bar: Any, device: torch.device,
+               parts: Any) -> torch.nn.Module:
+    """One training run of f_psi: AdamW steps on batches drawn uniformly from the replay memory, from the loop's
+    step ``start`` + 1 to the end of restart ``restart`` (steps count over every restart)."""
     m = cfg.batch
     net.train()
-    for step in range(1, cfg.steps + 1):
+    for g in loop.steps(start + 1, (restart + 1) * cfg.steps, parts):
+        step = g - restart * cfg.steps
         idx = first[torch.as_tensor(rng.integers(len(first), size=m))]
         logits = net(torch.cat([obs[idx], obs[idx + 1]]).to(device))
         loss, terms = compression_loss(logits[:m], logits[m:], cfg.w_h, cfg.w_d)
@@ -142,9 +164,9 @@ def _train_one(cfg: CompressionConfig, arch: dict[str, Any], stats: dict[str, to
         opt.step()
         bar.update(1)
         if step % cfg.log_every == 0 or step == cfg.steps:
-            parts = {k: float(v) for k, v in terms.items()}
-            run.log_metrics({"restart": restart, "step": step, **parts})
-            bar.set_postfix(loss=f"{parts['loss']:.3f}")
+            terms_f = {k: float(v) for k, v in terms.items()}
+            run.log_metrics({"restart": restart, "step": step, **terms_f})
+            bar.set_postfix(loss=f"{terms_f['loss']:.3f}")
     return net.eval()
 
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from madrep.config import amp_option, as_widths, check_config, device_option, option, seed_option, threads_option, world_size_option
+from madrep.stopping import checkpoint_option
 
 ENCODERS = ("auto", "mlp", "cnn")  # of the compression function
 
@@ -152,6 +153,7 @@ class DynamicsConfig:
     holdout: float = option(0.1, "Fraction of episodes held out for the multi-step prediction errors.", minimum=0.0, below=1.0)
     eval_horizons: tuple[int, ...] = option((1, 5, 10), "Multi-step prediction errors reported.", cli=False)
     log_every: int = option(250, "Steps between metric rows.", cli=False, minimum=1)
+    checkpoint_every: float = checkpoint_option()
     seed: int = seed_option()
     threads: int = threads_option()
     device: str = device_option()
@@ -183,6 +185,7 @@ class GCSLConfig:
     continuous_loss: str = option("mse", "Box actions: mse or gaussian (NLL with learned sigma).", choices=_continuous_losses)
     holdout: float = option(0.1, "Fraction of episodes held out for the validation loss.", minimum=0.0, below=1.0)
     log_every: int = option(250, "Steps between metric rows.", cli=False, minimum=1)
+    checkpoint_every: float = checkpoint_option()
     seed: int = seed_option()
     threads: int = threads_option()
     device: str = device_option()
@@ -238,6 +241,7 @@ class CompressionConfig:
     threads: int = threads_option()
     device: str = device_option()
     log_every: int = option(100, "Iterations between metric rows.", cli=False, minimum=1)
+    checkpoint_every: float = checkpoint_option()
 
     def __post_init__(self) -> None:
         self.hidden = as_widths(self.hidden)
@@ -256,3 +260,4 @@ class PartitionConfig:
     threshold: float = option(4.0, "Distance threshold d_t of Algorithm 7.1: a state farther than d_t from every centroid becomes one.",
                               flag="--distance-threshold", old=("--threshold", "-t"), minimum=0.0)
     seed: int = seed_option("Seed (recorded; the scan is deterministic).")
+    checkpoint_every: float = checkpoint_option()

@@ -23,11 +23,11 @@ from madrep.device import autocast, check_amp, describe, resolve_device, state_d
 from madrep.errors import BadInput
 from madrep.load import Embedding, load_embedding
 from madrep.models.dynamics import TransitionModel, transition_loss
-from madrep.runs import RunDir, check_obs_shape, seed_everything, set_threads
+from madrep.runs import CHECKPOINT, RunDir, check_obs_shape, seed_everything, set_threads
 from madrep.tables import format_table
 
 from . import distributed
-from ._common import check_loss
+from ._common import TrainLoop, check_loss
 from .configs import DynamicsConfig
 
 KIND = "dynamics"
@@ -68,9 +68,10 @@ def multistep_errors(model: TransitionModel, embedding: Embedding, Z: torch.Tens
 
 
 # ---------------------------------------------------------------------------- training
-def train_dynamics(dataset: Dataset, out: str | os.PathLike, config: DynamicsConfig, *, overwrite: bool = False,
-                   progress: bool = True) -> RunDir:
-    """Fit rho_zeta on a dataset over the frozen embedding ``config.embedding`` (eq. 8.7); write the run directory."""
+def train_dynamics(dataset: Dataset, out: str | os.PathLike, config: DynamicsConfig, *, resume: bool = False,
+                   overwrite: bool = False, progress: bool = True) -> RunDir:
+    """Fit rho_zeta on a dataset over the frozen embedding ``config.embedding`` (eq. 8.7); write the run directory.
+    With ``resume``, continue an unfinished run at ``out`` from its checkpoint (:class:`madrep.train._common.TrainLoop`)."""
     cfg = config
     check_config(cfg)
     if not cfg.embedding:
@@ -99,7 +100,7 @@ def train_dynamics(dataset: Dataset, out: str | os.PathLike, config: DynamicsCon
         a_low=None if spec.discrete else torch.tensor(spec.low), a_high=None if spec.discrete else torch.tensor(spec.high),
     ).to(device)
     run = distributed.open_run(dist, out, kind=KIND, config=asdict(cfg), dataset=dataset, seed=cfg.seed,
-                               overwrite=overwrite, extra={"embedding": embedding.identity, "action_spec": spec.to_dict(),
+                               resume=resume, overwrite=overwrite, extra={"embedding": embedding.identity, "action_spec": spec.to_dict(),
                                                            "latent_dim": int(Z.shape[1]), "obs_shape": list(dataset.obs_shape),
                                                            "arch": {"hidden": list(cfg.hidden),
                                                                     "activation": cfg.activation},
@@ -108,24 +109,30 @@ def train_dynamics(dataset: Dataset, out: str | os.PathLike, config: DynamicsCon
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     train_steps_t = torch.as_tensor(train_steps)
     gen = torch.Generator().manual_seed(distributed.rank_seed(cfg.seed, dist))  # each rank its own stream
+    parts = {"model": model, "opt": opt, "gen": gen}
+    loop = TrainLoop(run, cfg.steps, cfg.checkpoint_every, resume=resume, dist=dist)
+    start = loop.restore(parts, reseed=lambda step: gen.manual_seed(distributed.rank_seed(cfg.seed + step, dist)))
     from tqdm import tqdm
 
-    bar = tqdm(range(1, cfg.steps + 1), desc="train-dynamics", disable=not progress or not dist.is_main, leave=False)
-    for step in bar:
-        i = train_steps_t[torch.randint(len(train_steps_t), (cfg.batch_size,), generator=gen)].to(device)
-        o = obs_idx[i]
-        with autocast(device, cfg.amp):
-            loss = transition_loss(ddp(Z[o], A[i]).float(), Z[o + 1])
-        check_loss(loss, step)
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        opt.step()
-        if step % cfg.log_every == 0 or step == cfg.steps:
-            model.eval()
-            val = multistep_errors(model, embedding, Z, A, dataset, hold_steps, (1,))
-            model.train()
-            run.log_metrics({"step": step, "loss": loss.item(), "val_mse_1": val.get("mse_1", float("nan"))})
-            bar.set_postfix(loss=f"{loss.item():.4g}")
+    bar = tqdm(total=cfg.steps, initial=start, desc="train-dynamics", disable=not progress or not dist.is_main, leave=False)
+    with loop:
+        for step in loop.steps(start + 1, cfg.steps, lambda: parts):
+            i = train_steps_t[torch.randint(len(train_steps_t), (cfg.batch_size,), generator=gen)].to(device)
+            o = obs_idx[i]
+            with autocast(device, cfg.amp):
+                loss = transition_loss(ddp(Z[o], A[i]).float(), Z[o + 1])
+            check_loss(loss, step)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            bar.update(1)
+            if step % cfg.log_every == 0 or step == cfg.steps:
+                model.eval()
+                val = multistep_errors(model, embedding, Z, A, dataset, hold_steps, (1,))
+                model.train()
+                run.log_metrics({"step": step, "loss": loss.item(), "val_mse_1": val.get("mse_1", float("nan"))})
+                bar.set_postfix(loss=f"{loss.item():.4g}")
+    bar.close()
     model.eval()
     errors = multistep_errors(model, embedding, Z, A, dataset, hold_steps if len(hold_steps) else train_steps, tuple(cfg.eval_horizons))
     sha = run.save_weights(state_dict_cpu(model))
@@ -139,6 +146,8 @@ def train_dynamics(dataset: Dataset, out: str | os.PathLike, config: DynamicsCon
         "latent_dim": int(Z.shape[1]),
     }
     run.write_summary(summary, weights={"model.safetensors": sha})
+    if dist.is_main:
+        (run.path / CHECKPOINT).unlink(missing_ok=True)
     dist.barrier()
     return run
 

@@ -19,10 +19,10 @@ from madrep.data.samplers import episode_steps, split_episodes
 from madrep.device import as_tensor, autocast, check_amp, describe, resolve_device, state_dict_cpu
 from madrep.errors import BadInput
 from madrep.models.policy import GCSLPolicy, gcsl_loss
-from madrep.runs import RunDir, seed_everything, set_threads
+from madrep.runs import CHECKPOINT, RunDir, seed_everything, set_threads
 
 from . import distributed
-from ._common import check_loss
+from ._common import TrainLoop, check_loss
 from .configs import GCSLConfig
 
 KIND = "gcsl"
@@ -48,9 +48,10 @@ class HindsightSampler:
         return self.obs[j], self.steps[j], self.obs[j] + k, k
 
 
-def train_gcsl(dataset: Dataset, out: str | os.PathLike, config: GCSLConfig | None = None, *, overwrite: bool = False,
-               progress: bool = True) -> RunDir:
-    """Fit a GCSL (or, with ``config.tvp``, GCSL-TVP) policy offline; write the run directory."""
+def train_gcsl(dataset: Dataset, out: str | os.PathLike, config: GCSLConfig | None = None, *, resume: bool = False,
+               overwrite: bool = False, progress: bool = True) -> RunDir:
+    """Fit a GCSL (or, with ``config.tvp``, GCSL-TVP) policy offline; write the run directory. With ``resume``,
+    continue an unfinished run at ``out`` from its checkpoint (:class:`madrep.train._common.TrainLoop`)."""
     cfg = config or GCSLConfig()
     check_config(cfg)
     if dataset.n_steps == 0:
@@ -75,7 +76,7 @@ def train_gcsl(dataset: Dataset, out: str | os.PathLike, config: GCSLConfig | No
         a_low=None if spec.discrete else torch.tensor(spec.low), a_high=None if spec.discrete else torch.tensor(spec.high),
     ).to(device)
     run = distributed.open_run(dist, out, kind=KIND, config=asdict(replace(cfg, horizon=horizon)), dataset=dataset,
-                               seed=cfg.seed, overwrite=overwrite,
+                               seed=cfg.seed, resume=resume, overwrite=overwrite,
                                extra={"action_spec": spec.to_dict(), "obs_shape": list(dataset.obs_shape), "tvp": bool(cfg.tvp),
                                       "arch": {"hidden": list(cfg.hidden), "obs_dim": int(obs.shape[1]), "horizon": horizon},
                                       "device": describe(device), "global_batch": cfg.batch_size * dist.world_size})
@@ -105,21 +106,30 @@ def train_gcsl(dataset: Dataset, out: str | os.PathLike, config: GCSLConfig | No
                 res["val_accuracy"] = float((out_.argmax(-1).cpu() == torch.as_tensor(A[val_batch[1]])).float().mean())
         return res
 
-    bar = tqdm(range(1, cfg.steps + 1), desc="train-gcsl-tvp" if cfg.tvp else "train-gcsl", disable=not progress or not dist.is_main, leave=False)
-    for step in bar:
-        loss, _ = batch_loss(sampler.sample(cfg.batch_size), ddp)
-        check_loss(loss, step)
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        opt.step()
-        if step % cfg.log_every == 0 or step == cfg.steps:
-            run.log_metrics({"step": step, "loss": loss.item(), **validate()})
-            bar.set_postfix(loss=f"{loss.item():.4g}")
+    parts = {"policy": policy, "opt": opt, "rng": rng}
+    loop = TrainLoop(run, cfg.steps, cfg.checkpoint_every, resume=resume, dist=dist)
+    start = loop.restore(parts, reseed=lambda step: distributed.rank_stream(rng, cfg.seed, dist, step))
+    bar = tqdm(total=cfg.steps, initial=start, desc="train-gcsl-tvp" if cfg.tvp else "train-gcsl", disable=not progress or not dist.is_main,
+               leave=False)
+    with loop:
+        for step in loop.steps(start + 1, cfg.steps, lambda: parts):
+            loss, _ = batch_loss(sampler.sample(cfg.batch_size), ddp)
+            check_loss(loss, step)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            bar.update(1)
+            if step % cfg.log_every == 0 or step == cfg.steps:
+                run.log_metrics({"step": step, "loss": loss.item(), **validate()})
+                bar.set_postfix(loss=f"{loss.item():.4g}")
+    bar.close()
     sha = run.save_weights(state_dict_cpu(policy))
     summary = {"train_loss": loss.item(), **validate(), "horizon": horizon, "tvp": bool(cfg.tvp),
                "n_train_transitions": int(len(train_steps)), "n_heldout_transitions": int(len(hold_steps)),
                "world_size": dist.world_size, "device": describe(device)}
     run.write_summary(summary, weights={"model.safetensors": sha})
+    if dist.is_main:
+        (run.path / CHECKPOINT).unlink(missing_ok=True)
     dist.barrier()
     return run
 

@@ -21,18 +21,20 @@ from madrep.algorithms.partition import centroid_partition
 from madrep.config import check_config
 from madrep.data.dataset import Dataset
 from madrep.errors import BadInput
-from madrep.runs import RunDir, check_obs_shape
+from madrep.runs import CHECKPOINT, RunDir, check_obs_shape
 from madrep.tables import format_table
 
+from ._common import TrainLoop
 from .configs import PartitionConfig
 
 KIND = "partition"
 CENTROIDS = "centroids.safetensors"
 
 
-def train_partition(dataset: Dataset, out: str | os.PathLike, config: PartitionConfig | None = None, *,
+def train_partition(dataset: Dataset, out: str | os.PathLike, config: PartitionConfig | None = None, *, resume: bool = False,
                     overwrite: bool = False, progress: bool = False) -> RunDir:
-    """Place MAD centroids over ``dataset`` with the learned distance of ``config.embedding``; write a run."""
+    """Place MAD centroids over ``dataset`` with the learned distance of ``config.embedding``; write a run. The scan
+    checkpoints after a centroid (every ``checkpoint_every`` seconds, and on SIGINT / SIGTERM); ``resume`` continues it."""
     from madrep.load import load_embedding
 
     cfg = config or PartitionConfig()
@@ -41,15 +43,37 @@ def train_partition(dataset: Dataset, out: str | os.PathLike, config: PartitionC
         raise BadInput("--embedding: a train-embedding run is required to place MAD centroids")
     emb = load_embedding(cfg.embedding)
     check_obs_shape(dataset.obs_shape, emb.obs_shape, dataset.source or "dataset", f"the embedding {cfg.embedding}")
-    part = centroid_partition(emb, dataset.observations, cfg.threshold)
-    run = RunDir.create(out, kind=KIND, config=asdict(cfg), dataset=dataset, seed=cfg.seed, overwrite=overwrite,
+    run = RunDir.create(out, kind=KIND, config=asdict(cfg), dataset=dataset, seed=cfg.seed, resume=resume, overwrite=overwrite,
                         extra={"method": "mad_centroids", "embedding": emb.identity, "obs_shape": list(emb.obs_shape),
                                "env_kwargs": dataset.metadata.get("env_kwargs")})
+    loop = TrainLoop(run, len(dataset.observations), cfg.checkpoint_every, resume=resume)
+    ck = loop.saved()
+    scan = ck["parts"]["scan"] if ck is not None else None
+    if scan is not None:
+        scan = {**scan, "best": scan["best"].numpy()}
+
+    def save(state: dict[str, Any]) -> dict[str, Any]:
+        return {"scan": {"i": int(state["i"]), "best": torch.from_numpy(state["best"].copy()), "centroids": list(state["centroids"])}}
+
+    def after(state: dict[str, Any]) -> None:
+        n = len(state["best"])  # the scan's position: among the distinct observations
+        loop.stop.raise_if_requested(state["i"], n, lambda i: loop.save(i, save(state)), what="state")
+        if loop.stop.checkpoint_due():
+            loop.save(state["i"], save(state))
+
+    try:
+        with loop:
+            part = centroid_partition(emb, dataset.observations, cfg.threshold, scan=scan, after=after)
+    except BadInput:
+        if scan is None:
+            run.discard()
+        raise
     cent = np.ascontiguousarray(part.centroids)
     sha = run.save_weights({"centroids": torch.as_tensor(cent)}, name=CENTROIDS)
     used = np.bincount(part.assign(dataset.observations), minlength=part.n_regions)
     run.write_summary({"n_regions": int(part.n_regions), "threshold": cfg.threshold, "regions_used": int((used > 0).sum()),
                        "largest_region_share": round(float(used.max() / used.sum()), 4)}, weights={CENTROIDS: sha})
+    (run.path / CHECKPOINT).unlink(missing_ok=True)
     return run
 
 

@@ -1,0 +1,124 @@
+"""Stop and resume: each command is stopped by SIGTERM at a seeded random moment (a subprocess, signalled once
+its first checkpoint is on disk), then continued with ``--resume`` (in process); its final files equal an
+uninterrupted run's byte for byte (CPU, one thread): weights sha256, metrics rows, summary, dataset fingerprint."""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from madrep.cli import main
+
+sys.path.insert(0, str(Path(__file__).parent))
+from _goal_helpers import small_grid  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[1]
+STOPPED = re.compile(r"^madrep: stopped at (step|state|episode) (\d+) of (\d+); continue with --resume$")
+
+
+@pytest.fixture(scope="module")
+def world(tmp_path_factory):
+    """A grid dataset (and a jittered copy, every observation distinct), a tiny embedding of each."""
+    from madrep.data import Dataset, load_dataset, write_dataset
+    from madrep.envs.grid_walks import grid_random_walks
+    from madrep.train import EmbeddingConfig, train_embedding
+
+    torch.set_num_threads(1)
+    root = tmp_path_factory.mktemp("resume")
+    ds = grid_random_walks(small_grid(), 120, seed=0)
+    write_dataset(ds, root / "d.hdf5", format="hdf5")
+    noisy = Dataset(**{k: getattr(ds, k) for k in ("actions", "rewards", "terminations", "truncations", "step_offsets")},
+                    observations=ds.observations + np.random.default_rng(0).normal(0, 0.3, ds.observations.shape).astype(np.float32),
+                    metadata=dict(ds.metadata))
+    write_dataset(noisy, root / "noisy.hdf5", format="hdf5")
+    cfg = EmbeddingConfig(objective="thesis-ch8", head="l1", bins=0, dim=16, hidden=(32,), steps=50, batch=64, eval_every=50, seed=0)
+    train_embedding(load_dataset(root / "d.hdf5"), root / "emb", cfg, progress=False)
+    train_embedding(load_dataset(root / "noisy.hdf5"), root / "emb_noisy", cfg, progress=False)
+    return root
+
+
+def sha(p: Path) -> str:
+    return hashlib.sha256(p.read_bytes()).hexdigest()
+
+
+def stop_then_resume(args: list[str], out: Path, seed: int, progress: str = "checkpoint.pt") -> tuple[int, int]:
+    """Run ``madrep ARGS --out OUT`` in a subprocess, SIGTERM it a seeded random moment after ``OUT/progress``
+    appears, check the one-line message and exit 143, then ``--resume`` in process; (step stopped at, of)."""
+    env = {**os.environ, "PYTHONPATH": str(REPO), "OMP_NUM_THREADS": "1"}
+    proc = subprocess.Popen([sys.executable, "-m", "madrep", *args, "--out", str(out), "--checkpoint-every", "0.05", "-q"],
+                            stderr=subprocess.PIPE, text=True, env=env)
+    marker = out / progress if not progress.startswith("/") else Path(progress)
+    deadline = time.monotonic() + 60
+    while not marker.exists() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.01)
+    time.sleep(np.random.default_rng(seed).uniform(0.0, 0.3))
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    lines = err.strip().splitlines()
+    assert proc.returncode == 143, err[-2000:]
+    m = STOPPED.match(lines[-1])
+    assert m, lines[-1]
+    step, total = int(m.group(2)), int(m.group(3))
+    assert 0 < step < total
+    assert main([*args, "--out", str(out), "--resume", "--checkpoint-every", "0.05", "-q"]) == 0
+    return step, total
+
+
+def same_run(a: Path, b: Path, weights: str = "model.safetensors") -> None:
+    assert sha(a / weights) == sha(b / weights)
+    assert (a / "summary.json").read_bytes() == (b / "summary.json").read_bytes()
+    if (a / "metrics.csv").exists():
+        assert (a / "metrics.csv").read_text() == (b / "metrics.csv").read_text()
+        assert len((a / "metrics.csv").read_text().splitlines()) >= 3  # header + rows before and after the stop
+    assert not (b / "checkpoint.pt").exists()
+
+
+TRAINERS = {
+    "dynamics": (["train-dynamics", "{root}/d.hdf5", "--embedding", "{root}/emb", "--steps", "600", "--batch-size", "64"], {"log_every": 100}),
+    "gcsl": (["train-gcsl", "{root}/d.hdf5", "--steps", "800", "--batch-size", "64", "--hidden", "32,32", "--tvp"], {}),
+    "compression": (["train-compression", "{root}/d.hdf5", "--steps", "200", "--restarts", "2", "--batch-size", "16", "--regions", "4"], {}),
+}
+
+
+@pytest.mark.parametrize("name", sorted(TRAINERS))
+def test_trainer_stopped_by_sigterm_resumes_to_the_same_files(world, tmp_path, name):
+    args = [a.format(root=world) for a in TRAINERS[name][0]]
+    assert main([*args, "--out", str(tmp_path / "ref"), "-q"]) == 0
+    step, total = stop_then_resume(args, tmp_path / "cut", seed=sorted(TRAINERS).index(name))
+    same_run(tmp_path / "ref", tmp_path / "cut")
+    rows = (tmp_path / "cut" / "metrics.csv").read_text().splitlines()
+    assert len(rows) == len(set(rows))  # no row logged twice across the stop
+
+
+def test_partition_scan_stopped_by_sigterm_resumes_to_the_same_centroids(world, tmp_path):
+    args = ["train-partition", f"{world}/noisy.hdf5", "--embedding", f"{world}/emb_noisy", "--distance-threshold", "0.02"]
+    assert main([*args, "--out", str(tmp_path / "ref"), "-q"]) == 0
+    n_regions = json.loads((tmp_path / "ref" / "summary.json").read_text())["n_regions"]
+    assert n_regions > 500
+    step, total = stop_then_resume(args, tmp_path / "cut", seed=7)
+    assert total == 3000  # distinct observations scanned
+    same_run(tmp_path / "ref", tmp_path / "cut", weights="centroids.safetensors")
+
+
+def test_resume_of_a_finished_run_or_a_changed_option_is_one_line(world, tmp_path, capsys):
+    args = [a.format(root=world) for a in TRAINERS["gcsl"][0]]
+    args[args.index("--steps") + 1] = "20"
+    assert main([*args, "--out", str(tmp_path / "g"), "-q"]) == 0
+    capsys.readouterr()
+    assert main([*args, "--out", str(tmp_path / "g"), "--resume", "-q"]) == 2
+    assert "run already finished" in capsys.readouterr().err
+    (tmp_path / "g" / "summary.json").unlink()
+    args[args.index("--steps") + 1] = "30"
+    assert main([*args, "--out", str(tmp_path / "g"), "--resume", "-q"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "cannot resume, 'config' differs" in err[0]
