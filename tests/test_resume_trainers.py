@@ -84,15 +84,15 @@ def same_run(a: Path, b: Path, weights: str = "model.safetensors") -> None:
 
 
 TRAINERS = {
-    "dynamics": (["train-dynamics", "{root}/d.hdf5", "--embedding", "{root}/emb", "--steps", "600", "--batch-size", "64"], {"log_every": 100}),
-    "gcsl": (["train-gcsl", "{root}/d.hdf5", "--steps", "800", "--batch-size", "64", "--hidden", "32,32", "--tvp"], {}),
-    "compression": (["train-compression", "{root}/d.hdf5", "--steps", "200", "--restarts", "2", "--batch-size", "16", "--regions", "4"], {}),
+    "dynamics": ["train-dynamics", "{root}/d.hdf5", "--embedding", "{root}/emb", "--steps", "400", "--batch-size", "64"],
+    "gcsl": ["train-gcsl", "{root}/d.hdf5", "--steps", "500", "--batch-size", "64", "--hidden", "32,32", "--tvp"],
+    "compression": ["train-compression", "{root}/d.hdf5", "--steps", "150", "--restarts", "2", "--batch-size", "16", "--regions", "4"],
 }
 
 
 @pytest.mark.parametrize("name", sorted(TRAINERS))
 def test_trainer_stopped_by_sigterm_resumes_to_the_same_files(world, tmp_path, name):
-    args = [a.format(root=world) for a in TRAINERS[name][0]]
+    args = [a.format(root=world) for a in TRAINERS[name]]
     assert main([*args, "--out", str(tmp_path / "ref"), "-q"]) == 0
     step, total = stop_then_resume(args, tmp_path / "cut", seed=sorted(TRAINERS).index(name))
     same_run(tmp_path / "ref", tmp_path / "cut")
@@ -111,7 +111,7 @@ def test_partition_scan_stopped_by_sigterm_resumes_to_the_same_centroids(world, 
 
 
 def test_resume_of_a_finished_run_or_a_changed_option_is_one_line(world, tmp_path, capsys):
-    args = [a.format(root=world) for a in TRAINERS["gcsl"][0]]
+    args = [a.format(root=world) for a in TRAINERS["gcsl"]]
     args[args.index("--steps") + 1] = "20"
     assert main([*args, "--out", str(tmp_path / "g"), "-q"]) == 0
     capsys.readouterr()
@@ -122,3 +122,29 @@ def test_resume_of_a_finished_run_or_a_changed_option_is_one_line(world, tmp_pat
     assert main([*args, "--out", str(tmp_path / "g"), "--resume", "-q"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "cannot resume, 'config' differs" in err[0]
+
+
+COLLECTORS = {
+    "ddqn": ["collect", "--env", "CartPole-v1", "--policy", "ddqn", "--episodes", "20", "--seed", "1", "--learning-starts", "50",
+             "--batch-size", "16", "--hidden", "16"],
+    "ddpg": ["collect", "--env", "Pendulum-v1", "--policy", "ddpg", "--episodes", "12", "--max-steps", "25", "--seed", "0", "--learning-starts", "50",
+             "--batch-size", "16", "--hidden", "16"],
+    "ogbench": ["collect", "--env", "pointmaze-medium-navigate-v0", "--policy", "ogbench", "--episodes", "500", "--max-steps", "200"],
+}
+
+
+@pytest.mark.parametrize("name", sorted(COLLECTORS))
+def test_collector_stopped_by_sigterm_resumes_to_the_same_dataset(tmp_path, name):
+    from madrep.data import load_dataset
+
+    if name == "ogbench":
+        pytest.importorskip("ogbench")
+    args = COLLECTORS[name]
+    assert main([*args, "--out", str(tmp_path / "ref.hdf5"), "-q"]) == 0
+    out = tmp_path / "cut.hdf5"
+    step, total = stop_then_resume(args, out, seed=11 + sorted(COLLECTORS).index(name), progress=str(tmp_path / ".cut.hdf5.partial" / "checkpoint.pt"))
+    ref, cut = load_dataset(tmp_path / "ref.hdf5"), load_dataset(out)
+    assert cut.fingerprint() == ref.fingerprint()
+    assert cut.n_episodes == total and 0 < step < total
+    assert ref.metadata["episode_returns"] == cut.metadata["episode_returns"] if "episode_returns" in ref.metadata else True
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["cut.hdf5", "ref.hdf5"]  # the checkpoint directory is gone

@@ -19,6 +19,7 @@ def collect_cmd(
     out: str = typer.Option(..., "--out", help="Destination: a Minari dataset id (madrep/cartpole-ddqn-v0, stored under $MINARI_DATASETS_PATH), a directory (minari) or a file path (hdf5)."),
     env_kwargs: EnvKwargs = None,
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace an existing dataset at --out (default: refuse)."),
+    resume: bool = typer.Option(False, "--resume", help="Continue a stopped ddqn / ddpg / scripted collection to --out from its checkpoint (.NAME.partial beside it; same options required)."),
     quiet: Quiet = False,
     agent_config: Optional[str] = typer.Option(None, "--agent-config", help="JSON object of any other agent config fields (see DDQNConfig / DDPGConfig), e.g. '{\"target_update_interval\": 500}'."),
     agent: AgentOptions = None,
@@ -37,5 +38,5 @@ def collect_cmd(
     check_config(agent)
     options = {**asdict(agent), **json_object(agent_config, "--agent-config")}
     result = collect(env, out, config, env_kwargs=json_object(env_kwargs, "--env-kwargs"), overwrite=overwrite,
-                     progress=not quiet, agent_options=options)
+                     progress=not quiet, agent_options=options, resume=resume)
     typer.echo(format_collect_summary(result.summary))

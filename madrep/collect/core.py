@@ -2,7 +2,8 @@
 
 Everything is collected in memory and written once through :func:`madrep.data.write_dataset`
 (built beside the destination, renamed into place), so an interrupted collect leaves nothing at
-the destination.
+the destination. The learning and the scripted collectors checkpoint by episode in ``.NAME.partial/``
+beside it and continue with ``resume`` (:mod:`madrep.collect.partial`).
 """
 from __future__ import annotations
 
@@ -16,10 +17,12 @@ from typing import Any, Callable, Optional
 import gymnasium as gym
 import numpy as np
 
+from madrep.collect.partial import Partial
 from madrep.collect.results import CollectResult, destination
 from madrep.config import check_config, option
 from madrep.envs import is_madrep_env, make_env
 from madrep.errors import BadInput
+from madrep.stopping import GracefulStop, checkpoint_option
 from madrep.tables import format_table
 
 POLICIES = ("random", "ddqn", "ddpg", "navigate", "random-start", "ogbench")
@@ -76,6 +79,7 @@ class CollectConfig:
     threads: int = option(1, "torch CPU threads for DDQN/DDPG.", minimum=1)
     warmup_episodes: int = option(0, "DDQN/DDPG: learn for this many episodes before recording starts; the recorded episodes are "
                                   "still played while learning (0: record from the first episode).", minimum=0)
+    checkpoint_every: float = checkpoint_option()
 
 
 def collect(
@@ -88,6 +92,7 @@ def collect(
     progress: bool = True,
     agent_options: dict[str, Any] | None = None,
     dataset_id: str | None = None,
+    resume: bool = False,
 ) -> CollectResult:
     """Collect ``episodes`` episodes of ``policy`` on ``env_id`` and write them to ``out``.
 
@@ -95,7 +100,8 @@ def collect(
     ``n_envs`` copies otherwise). ``ddqn`` / ``ddpg``: the agent learns online from its first step
     and every training episode is recorded (thesis §8.2.1); with ``warmup_episodes`` = K the agent
     first learns for K unrecorded episodes (MountainCar's DDQN needs a few hundred before it leaves
-    the valley). Same seed, same dataset on CPU.
+    the valley). Same seed, same dataset on CPU. ``resume``: continue a stopped ddqn / ddpg / scripted
+    collection from its checkpoint (:mod:`madrep.collect.partial`; random walks take seconds and start again).
     """
     from madrep.data import Dataset, write_dataset
 
@@ -117,7 +123,8 @@ def collect(
         from madrep.collect.special import collect_special  # continuous-state generators (point mazes, MountainCar)
 
         return collect_special(env_id, policy, episodes, out, seed=seed, format=format, env_kwargs=env_kwargs,
-                               max_steps=max_steps, overwrite=overwrite, n_envs=n_envs)
+                               max_steps=max_steps, overwrite=overwrite, n_envs=n_envs, resume=resume,
+                               checkpoint_every=cfg_.checkpoint_every)
     env = make_env(env_id, env_kwargs, max_steps)
     _check_inputs(env, env_id, policy, episodes, format, n_envs)
     if warmup_episodes < 0 or (warmup_episodes and policy == "random"):
@@ -146,9 +153,11 @@ def collect(
     if policy != "random":
         import torch
 
-        from madrep.agents import DDPGAgent, DDQNAgent, learn_episodes
+        from madrep.agents import DDPGAgent, DDQNAgent
+        from madrep.agents.loop import OnlineLearner
     t0 = time.perf_counter()
     env_steps = None  # environment steps taken, when more than the recorded ones (warm-up)
+    partial = None  # the checkpoint directory of a learning collection
     try:
         grid = _grid_world(env)
         # batched walks share one goal; per-episode goals (GridWorld40) step the env itself
@@ -175,12 +184,20 @@ def collect(
                                              obs_low=env.observation_space.low, obs_high=env.observation_space.high)
                 else:
                     agent = DDPGAgent.create(seed, obs_dim, env.action_space.low, env.action_space.high, cfg)
-                eps = learn_episodes(env, agent, warmup_episodes + episodes, seed=seed, on_episode=on_episode)
+                record = {"env_id": env_id, "env_kwargs": env_kwargs, "format": format, **dataclasses.asdict(cfg_),
+                          "agent": dataclasses.asdict(cfg)}
+                partial = Partial(dest, record, resume=resume, overwrite=overwrite)
+                eps = learn_resumably(OnlineLearner(env, agent, seed), warmup_episodes + episodes, partial,
+                                      cfg_.checkpoint_every, on_episode, bar)
                 env_steps = sum(len(ep["actions"]) for ep in eps)
                 eps = eps[warmup_episodes:]
             finally:
                 torch.set_num_threads(old_threads)
             ds = Dataset.from_episodes(eps)
+    except BaseException:
+        if partial is not None:
+            partial.release()  # the checkpoint stays on disk for --resume
+        raise
     finally:
         bar.close()
         env.close()
@@ -200,8 +217,14 @@ def collect(
         "episode_returns": returns.tolist(),
         "collect_seconds": round(seconds, 3),
     }
-    path = write_dataset(ds, out, format=format, dataset_id=dataset_id, env_id=full_env_id, env_kwargs=env_kwargs,
-                         policy=policy, metadata=metadata, overwrite=overwrite)
+    try:
+        path = write_dataset(ds, out, format=format, dataset_id=dataset_id, env_id=full_env_id, env_kwargs=env_kwargs,
+                             policy=policy, metadata=metadata, overwrite=overwrite)
+        if partial is not None:
+            partial.finish()  # the dataset is in place
+    finally:
+        if partial is not None:
+            partial.release()
     summary = {
         "path": str(path),
         "env_id": full_env_id,
@@ -217,6 +240,44 @@ def collect(
         "fingerprint": ds.fingerprint(),
     }
     return CollectResult(path=Path(path), summary=summary)
+
+
+def learn_resumably(learner: Any, total: int, partial: Any, every_s: float, on_episode: Callable[[int, float, int], None],
+                    bar: Any) -> list[dict[str, np.ndarray]]:
+    """``total`` episodes of ``learner`` (:class:`madrep.agents.loop.OnlineLearner`), continued from the checkpoint in
+    ``partial`` when there is one; checkpoints at episode boundaries every ``every_s`` seconds and on SIGINT / SIGTERM
+    (then :class:`madrep.stopping.Stopped`, ``what="episode"``)."""
+    import torch
+
+    from madrep.collect import partial as pt
+
+    eps: list[dict[str, np.ndarray]] = []
+    ck = partial.load()
+    if ck is not None:
+        try:
+            pt.restore(learner, ck["learner"])
+            pt.restore(learner.agent, ck["agent"])
+            pt.restore_env_streams(learner.env, ck["env"])
+            torch.set_rng_state(ck["torch_rng"])
+            eps = pt.episodes_from(ck["episodes"])
+        except (KeyError, TypeError, ValueError, RuntimeError, AttributeError) as e:
+            raise BadInput(f"{partial.path / pt.CHECKPOINT}: not a checkpoint of this collection ({type(e).__name__}); "
+                           "start again with --overwrite") from None
+        bar.update(len(eps))
+
+    def save(done: int) -> None:
+        partial.save({"done": done, "learner": pt.snapshot(learner), "agent": pt.snapshot(learner.agent),
+                      "env": pt.env_streams(learner.env), "torch_rng": torch.get_rng_state(), "episodes": pt.episodes_state(eps)})
+
+    with GracefulStop(every_s) as stop:
+        for e in range(len(eps), total):
+            eps.append(learner.episode())
+            on_episode(e, float(np.sum(eps[-1]["rewards"])), len(eps[-1]["rewards"]))
+            if e + 1 < total:
+                stop.raise_if_requested(e + 1, total, save, what="episode")
+                if stop.checkpoint_due():
+                    save(e + 1)
+    return eps
 
 
 def _full_id(env_id: str) -> str:

@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from madrep.collect import partial as pt
 from madrep.collect.results import CollectResult, destination, fixed_length_dataset
 from madrep.envs.ogbench_maze import (GOAL_TOL, MAZE_UNIT, add_noise, make_ogbench_env, next_cell_table, ogbench_cell_maze,
                                       parse_id, vertex_cells)
@@ -70,11 +71,13 @@ def touching_wall(xy: np.ndarray, cm: Any) -> np.ndarray:
 
 
 def collect_ogbench(env_id: str, episodes: int | None = None, steps: int | None = None, *, seed: int = 0, noise: float = 0.5,
-                    n_envs: int = 100, progress: bool = False):
+                    n_envs: int = 100, progress: bool = False, partial: Any = None, checkpoint_every: float = 60.0):
     """OGBench's navigate / stitch dataset of ``env_id`` (module docstring) as a :class:`madrep.data.Dataset`.
 
     Observations are (x, y) float32 (OGBench's ``observations``); ``qvel`` is kept in ``infos``-like
-    extra arrays only through the metadata (not recorded)."""
+    extra arrays only through the metadata (not recorded). With ``partial`` (:class:`madrep.collect.partial.Partial`),
+    it checkpoints after a batch of ``n_envs`` episodes (the stream, the arrays so far, each MuJoCo data's full
+    integration state) and continues from such a checkpoint."""
     import mujoco
     from tqdm import tqdm
 
@@ -97,7 +100,10 @@ def collect_ogbench(env_id: str, episodes: int | None = None, steps: int | None 
     act_all = np.zeros((episodes, steps, 2), np.float32)
     n_mujoco = 0
     bar = tqdm(total=episodes * steps, disable=not progress, desc="collect", unit="step", unit_scale=True, leave=False)
-    for e0 in range(0, episodes, B):
+    full = mujoco.mjtState.mjSTATE_INTEGRATION  # everything mj_step depends on (warm start included)
+
+    def run_batch(e0: int) -> None:
+        nonlocal n_mujoco
         ids = np.arange(e0, min(e0 + B, episodes))
         b = len(ids)
         init = rng.integers(cm.n_states, size=b)
@@ -142,6 +148,27 @@ def collect_ogbench(env_id: str, episodes: int | None = None, steps: int | None 
                     new = vertices[rng.integers(len(vertices), size=int(reached.sum()))]
                     goal_xy[reached] = add_noise(cm.observations[new].astype(np.float64), rng)
             bar.update(b)
+
+    def get_state(done: int) -> dict[str, Any]:
+        states = []
+        for d in datas:
+            st = np.empty(mujoco.mj_stateSize(model, full))
+            mujoco.mj_getState(model, d, st, full)
+            states.append(st)
+        return {"rng": pt.stream_state(rng), "n_mujoco": n_mujoco, "mujoco": pt.arrays_state({"s": np.stack(states)})["s"],
+                **pt.arrays_state({"obs": obs_all[:done], "act": act_all[:done]})}
+
+    def set_state(state: dict[str, Any]) -> None:
+        nonlocal n_mujoco
+        pt.set_stream(rng, state["rng"])
+        n_mujoco = int(state["n_mujoco"])
+        for d, st in zip(datas, state["mujoco"].numpy()):
+            mujoco.mj_setState(model, d, st, full)
+        done = len(state["obs"])
+        obs_all[:done], act_all[:done] = state["obs"].numpy(), state["act"].numpy()
+        bar.update(done * steps)
+
+    pt.resumable_batches(partial, checkpoint_every, episodes, B, run_batch, get_state, set_state)
     bar.close()
     env.close()
     return fixed_length_dataset(obs_all, act_all, {"policy": "ogbench", "ogbench_dataset_type": kind, "maze": maze, "noise": noise,
@@ -149,8 +176,9 @@ def collect_ogbench(env_id: str, episodes: int | None = None, steps: int | None 
 
 
 def collect_ogbench_dataset(env_id: str, episodes: int | None, out: Any, *, seed: int, format: str, max_steps: int | None,
-                            overwrite: bool, n_envs: int, noise: float = 0.5):
-    """``madrep collect --policy ogbench``: collect (module docstring) and write one dataset with its env metadata."""
+                            overwrite: bool, n_envs: int, noise: float = 0.5, resume: bool = False, checkpoint_every: float = 60.0):
+    """``madrep collect --policy ogbench``: collect (module docstring) and write one dataset with its env metadata;
+    checkpointed in ``.NAME.partial`` beside it (``resume`` continues)."""
     import time
     from pathlib import Path
 
@@ -158,14 +186,19 @@ def collect_ogbench_dataset(env_id: str, episodes: int | None, out: Any, *, seed
     from madrep.data.writers import check_replace
 
     maze, kind, _ = parse_id(env_id)
-    check_replace(destination(out, format), overwrite)
-    t0 = time.perf_counter()
-    ds = collect_ogbench(env_id, episodes, max_steps, seed=seed, noise=noise, n_envs=max(n_envs, 100))
-    seconds = time.perf_counter() - t0
-    meta = {k: v for k, v in ds.metadata.items() if k != "policy"}
-    meta.update({"episodes": int(ds.n_episodes), "max_steps": int(ds.n_steps // ds.n_episodes), "collect_seconds": round(seconds, 3),
-                 "ogbench_env": f"pointmaze-{maze}-v0", "ogbench_procedure": "data_gen_scripts/generate_locomaze.py (point actor)"})
-    path = write_dataset(ds, out, format=format, env_id=env_id, env_kwargs={}, policy="ogbench", metadata=meta, overwrite=overwrite)
+    dest = destination(out, format)
+    check_replace(dest, overwrite)
+    record = {"env_id": env_id, "policy": "ogbench", "episodes": episodes, "max_steps": max_steps, "seed": seed, "noise": noise,
+              "n_envs": max(n_envs, 100), "format": format}
+    with pt.claimed(dest, record, resume=resume, overwrite=overwrite) as partial:
+        t0 = time.perf_counter()
+        ds = collect_ogbench(env_id, episodes, max_steps, seed=seed, noise=noise, n_envs=max(n_envs, 100), partial=partial,
+                             checkpoint_every=checkpoint_every)
+        seconds = time.perf_counter() - t0
+        meta = {k: v for k, v in ds.metadata.items() if k != "policy"}
+        meta.update({"episodes": int(ds.n_episodes), "max_steps": int(ds.n_steps // ds.n_episodes), "collect_seconds": round(seconds, 3),
+                     "ogbench_env": f"pointmaze-{maze}-v0", "ogbench_procedure": "data_gen_scripts/generate_locomaze.py (point actor)"})
+        path = write_dataset(ds, out, format=format, env_id=env_id, env_kwargs={}, policy="ogbench", metadata=meta, overwrite=overwrite)
     summary = {"path": str(path), "env_id": env_id, "policy": "ogbench", "episodes": int(ds.n_episodes), "steps": int(ds.n_steps),
                "mean_return": 0.0, "max_return": 0.0, "min_return": 0.0, "seconds": seconds, "env_steps": int(ds.n_steps),
                "steps_per_s": ds.n_steps / max(seconds, 1e-9), "fingerprint": ds.fingerprint()}

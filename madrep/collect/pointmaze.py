@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from madrep.collect import partial as pt
 from madrep.collect.results import fixed_length_dataset
 from madrep.envs.pointmaze import as_maze_map, bfs_next_cell, cell_maze
 from madrep.errors import BadInput
@@ -33,11 +34,14 @@ def make_point_maze(maze: Any, seed: int | None = None, **kwargs: Any):
 
 
 def collect_point_maze(maze: Any, policy: str, episodes: int, steps: int, *, seed: int = 0, noise: float = 0.5,
-                       kp: float = 10.0, kd: float = 1.0, n_envs: int = 16, metadata: dict | None = None):
+                       kp: float = 10.0, kd: float = 1.0, n_envs: int = 16, metadata: dict | None = None,
+                       partial: Any = None, checkpoint_every: float = 60.0):
     """Roll out ``episodes`` episodes of ``steps`` steps of ``policy`` (navigate | random) on a point maze.
 
     Returns a :class:`madrep.data.Dataset` of (x, y) observations, float32 actions, zero rewards, every
-    episode truncated.
+    episode truncated. With ``partial`` (:class:`madrep.collect.partial.Partial`), it checkpoints after a
+    batch of ``n_envs`` episodes (each episode's env is reset with a seed from the stream, so the stream and
+    the arrays so far are the whole state) and continues from such a checkpoint.
     """
 
     if policy not in POLICIES:
@@ -51,7 +55,7 @@ def collect_point_maze(maze: Any, policy: str, episodes: int, steps: int, *, see
     envs = [make_point_maze(maze) for _ in range(n_envs)]
     obs_all = np.zeros((episodes, steps + 1, 2), np.float32)
     act_all = np.zeros((episodes, steps, 2), np.float32)
-    for e0 in range(0, episodes, n_envs):
+    def run_batch(e0: int) -> None:
         batch = list(range(e0, min(e0 + n_envs, episodes)))
         state = np.zeros((len(batch), 4))
         for k, e in enumerate(batch):
@@ -77,6 +81,16 @@ def collect_point_maze(maze: Any, policy: str, episodes: int, steps: int, *, see
                 state[k] = o["observation"]
             obs_all[batch, t + 1] = state[:, :2]
             act_all[batch, t] = a
+
+    def get_state(done: int) -> dict[str, Any]:
+        return {"rng": pt.stream_state(rng), **pt.arrays_state({"obs": obs_all[:done], "act": act_all[:done]})}
+
+    def set_state(state: dict[str, Any]) -> None:
+        pt.set_stream(rng, state["rng"])
+        done = len(state["obs"])
+        obs_all[:done], act_all[:done] = state["obs"].numpy(), state["act"].numpy()
+
+    pt.resumable_batches(partial, checkpoint_every, episodes, n_envs, run_batch, get_state, set_state)
     for env in envs:
         env.close()
     return fixed_length_dataset(obs_all, act_all, {"policy": f"pointmaze-{policy}", "maze_map": as_maze_map(maze), "noise": noise,
