@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -126,23 +127,26 @@ def test_keyboard_interrupt_midway_leaves_no_dataset(tmp_path, monkeypatch):
     assert not out.exists() and _leftovers(out.parent) == []
 
 
-def test_sigint_to_cli_leaves_no_dataset(tmp_path):
+def test_sigint_to_cli_leaves_no_dataset_only_its_checkpoint(tmp_path):
     out = tmp_path / "ds"
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     proc = subprocess.Popen(
         [sys.executable, "-m", "madrep", "collect", "--env", "CartPole-v1", "--policy", "ddqn", "--episodes", "100000",
-         "--out", str(out), "--seed", "0", "--learning-starts", "50", "--batch-size", "16", "--hidden", "16"],
+         "--out", str(out), "--seed", "0", "--learning-starts", "50", "--batch-size", "16", "--hidden", "16", "--checkpoint-every", "0.2"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),  # background shells ignore SIGINT
     )
-    time.sleep(8.0)  # imports done, learning under way
+    deadline = time.monotonic() + 60
+    while not (tmp_path / ".ds.partial" / "checkpoint.pt").exists() and time.monotonic() < deadline:
+        time.sleep(0.02)  # until learning is under way: its first checkpoint
     assert proc.poll() is None, proc.communicate()
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
-    # 130, or death by SIGINT itself (-2): a shell reports both as $? = 130
-    assert proc.returncode in (130, -signal.SIGINT), err
-    assert err.strip().splitlines()[-1] == "madrep: interrupted"
-    assert not out.exists() and _leftovers(tmp_path) == []
+    # the episode in progress ends, its checkpoint is written (madrep.collect.partial), exit 128 + SIGINT
+    assert proc.returncode == 130, err
+    assert re.fullmatch(r"madrep: stopped at episode \d+ of 100000; continue with --resume", err.strip().splitlines()[-1])
+    assert not out.exists() and _leftovers(tmp_path) == [".ds.partial"]
+    assert sorted(p.name for p in (tmp_path / ".ds.partial").iterdir()) == ["checkpoint.pt", "config.json"]
 
 
 @pytest.mark.parametrize("argv, needle", [

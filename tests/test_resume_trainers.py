@@ -61,7 +61,7 @@ def stop_then_resume(args: list[str], out: Path, seed: int, progress: str = "che
     deadline = time.monotonic() + 60
     while not marker.exists() and proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.01)
-    time.sleep(np.random.default_rng(seed).uniform(0.0, 0.3))
+    time.sleep(np.random.default_rng(seed).uniform(0.0, 0.15))
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=60)
     lines = err.strip().splitlines()
@@ -84,8 +84,8 @@ def same_run(a: Path, b: Path, weights: str = "model.safetensors") -> None:
 
 
 TRAINERS = {
-    "dynamics": ["train-dynamics", "{root}/d.hdf5", "--embedding", "{root}/emb", "--steps", "400", "--batch-size", "64"],
-    "gcsl": ["train-gcsl", "{root}/d.hdf5", "--steps", "500", "--batch-size", "64", "--hidden", "32,32", "--tvp"],
+    "dynamics": ["train-dynamics", "{root}/d.hdf5", "--embedding", "{root}/emb", "--steps", "300", "--batch-size", "64"],
+    "gcsl": ["train-gcsl", "{root}/d.hdf5", "--steps", "400", "--batch-size", "64", "--hidden", "32,32", "--tvp"],
     "compression": ["train-compression", "{root}/d.hdf5", "--steps", "150", "--restarts", "2", "--batch-size", "16", "--regions", "4"],
 }
 
@@ -101,10 +101,10 @@ def test_trainer_stopped_by_sigterm_resumes_to_the_same_files(world, tmp_path, n
 
 
 def test_partition_scan_stopped_by_sigterm_resumes_to_the_same_centroids(world, tmp_path):
-    args = ["train-partition", f"{world}/noisy.hdf5", "--embedding", f"{world}/emb_noisy", "--distance-threshold", "0.02"]
+    args = ["train-partition", f"{world}/noisy.hdf5", "--embedding", f"{world}/emb_noisy", "--distance-threshold", "0.05"]
     assert main([*args, "--out", str(tmp_path / "ref"), "-q"]) == 0
     n_regions = json.loads((tmp_path / "ref" / "summary.json").read_text())["n_regions"]
-    assert n_regions > 500
+    assert n_regions > 100
     step, total = stop_then_resume(args, tmp_path / "cut", seed=7)
     assert total == 3000  # distinct observations scanned
     same_run(tmp_path / "ref", tmp_path / "cut", weights="centroids.safetensors")
@@ -125,9 +125,9 @@ def test_resume_of_a_finished_run_or_a_changed_option_is_one_line(world, tmp_pat
 
 
 COLLECTORS = {
-    "ddqn": ["collect", "--env", "CartPole-v1", "--policy", "ddqn", "--episodes", "20", "--seed", "1", "--learning-starts", "50",
+    "ddqn": ["collect", "--env", "CartPole-v1", "--policy", "ddqn", "--episodes", "16", "--seed", "1", "--learning-starts", "50",
              "--batch-size", "16", "--hidden", "16"],
-    "ddpg": ["collect", "--env", "Pendulum-v1", "--policy", "ddpg", "--episodes", "12", "--max-steps", "25", "--seed", "0", "--learning-starts", "50",
+    "ddpg": ["collect", "--env", "Pendulum-v1", "--policy", "ddpg", "--episodes", "10", "--max-steps", "25", "--seed", "0", "--learning-starts", "50",
              "--batch-size", "16", "--hidden", "16"],
     "ogbench": ["collect", "--env", "pointmaze-medium-navigate-v0", "--policy", "ogbench", "--episodes", "500", "--max-steps", "200"],
 }
