@@ -12,13 +12,15 @@ then lets the loop overwrite the named parts with the checkpoint's::
             ...one update, its metrics row...
 
 After each update the loop writes a checkpoint when ``every_s`` seconds have passed, and on a signal
-writes one and raises :class:`madrep.stopping.Stopped`. ``restore`` drops the metric rows logged after
+writes one and raises :class:`madrep.stopping.Stopped`. Under torchrun the ranks agree on both after
+every update (one small all-reduce), since the checkpoint gathers every rank's streams. ``restore`` drops the metric rows logged after
 the checkpoint, so a resumed run ends with the files of an uninterrupted one (CPU, fixed threads).
 The last update is never checkpointed: the weights and summary follow it.
 """
 from __future__ import annotations
 
 import json
+import signal
 from typing import Any, Callable, Iterator, Mapping
 
 import numpy as np
@@ -75,9 +77,10 @@ def load_part(part: Any, state: Any) -> Any:
 class TrainLoop:
     """Checkpoint, resume and graceful stop around a trainer's update loop (module docstring)."""
 
-    def __init__(self, run: Any, total: int, every_s: float, *, resume: bool = False, dist: Any = None,
+    def __init__(self, run: Any, total: int, every_s: float, *, resume: bool = False, dist: Any = None, device: Any = "cpu",
                  step_key: str | tuple[str, ...] = "step", metrics_at: Callable[[int], Any] | None = None) -> None:
         self.run, self.total, self.every_s, self.resume, self.dist = run, int(total), float(every_s), resume, dist
+        self.device = device  # of the collective that makes every rank agree on checkpoints and stops
         self.step_key, self.metrics_at = step_key, metrics_at or (lambda step: step)
         self.stop = GracefulStop(every_s=self.every_s)
         self.checkpoint: dict[str, Any] | None = None
@@ -152,9 +155,15 @@ class TrainLoop:
             yield step
             if step >= self.total:  # the weights and the summary follow
                 continue
-            self.stop.raise_if_requested(step, self.total, lambda s: self.save(s, parts()))
-            if self.stop.checkpoint_due():
+            requested, due = self.stop.requested, self.stop.checkpoint_due()
+            if self.dist is not None and self.dist.enabled:  # every rank must reach the checkpoint's gather together
+                flags = torch.tensor([requested, due], dtype=torch.int64, device=self.device)
+                torch.distributed.all_reduce(flags, op=torch.distributed.ReduceOp.MAX)
+                requested, due = bool(flags[0]), bool(flags[1])
+            if requested or due:
                 self.save(step, parts())
+            if requested:
+                raise Stopped(step, self.total, self.stop.signum or signal.SIGTERM)
 
 
 __all__ = ["TrainLoop", "Stopped", "check_loss", "cpu_state", "load_part", "part_state"]

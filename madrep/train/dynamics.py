@@ -110,7 +110,7 @@ def train_dynamics(dataset: Dataset, out: str | os.PathLike, config: DynamicsCon
     train_steps_t = torch.as_tensor(train_steps)
     gen = torch.Generator().manual_seed(distributed.rank_seed(cfg.seed, dist))  # each rank its own stream
     parts = {"model": model, "opt": opt, "gen": gen}
-    loop = TrainLoop(run, cfg.steps, cfg.checkpoint_every, resume=resume, dist=dist)
+    loop = TrainLoop(run, cfg.steps, cfg.checkpoint_every, resume=resume, dist=dist, device=device)
     start = loop.restore(parts, reseed=lambda step: gen.manual_seed(distributed.rank_seed(cfg.seed + step, dist)))
     from tqdm import tqdm
 

@@ -107,7 +107,7 @@ def train_gcsl(dataset: Dataset, out: str | os.PathLike, config: GCSLConfig | No
         return res
 
     parts = {"policy": policy, "opt": opt, "rng": rng}
-    loop = TrainLoop(run, cfg.steps, cfg.checkpoint_every, resume=resume, dist=dist)
+    loop = TrainLoop(run, cfg.steps, cfg.checkpoint_every, resume=resume, dist=dist, device=device)
     start = loop.restore(parts, reseed=lambda step: distributed.rank_stream(rng, cfg.seed, dist, step))
     bar = tqdm(total=cfg.steps, initial=start, desc="train-gcsl-tvp" if cfg.tvp else "train-gcsl", disable=not progress or not dist.is_main,
                leave=False)
