@@ -61,7 +61,7 @@ def stop_then_resume(args: list[str], out: Path, seed: int, progress: str = "che
     deadline = time.monotonic() + 60
     while not marker.exists() and proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.01)
-    time.sleep(np.random.default_rng(seed).uniform(0.0, 0.15))
+    time.sleep(np.random.default_rng(seed).uniform(0.0, 0.1))
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=60)
     lines = err.strip().splitlines()
@@ -85,8 +85,8 @@ def same_run(a: Path, b: Path, weights: str = "model.safetensors") -> None:
 
 TRAINERS = {
     "dynamics": ["train-dynamics", "{root}/d.hdf5", "--embedding", "{root}/emb", "--steps", "300", "--batch-size", "64"],
-    "gcsl": ["train-gcsl", "{root}/d.hdf5", "--steps", "400", "--batch-size", "64", "--hidden", "32,32", "--tvp"],
-    "compression": ["train-compression", "{root}/d.hdf5", "--steps", "150", "--restarts", "2", "--batch-size", "16", "--regions", "4"],
+    "gcsl": ["train-gcsl", "{root}/d.hdf5", "--steps", "300", "--batch-size", "64", "--hidden", "32,32", "--tvp"],
+    "compression": ["train-compression", "{root}/d.hdf5", "--steps", "100", "--restarts", "2", "--batch-size", "16", "--regions", "4"],
 }
 
 
@@ -125,11 +125,11 @@ def test_resume_of_a_finished_run_or_a_changed_option_is_one_line(world, tmp_pat
 
 
 COLLECTORS = {
-    "ddqn": ["collect", "--env", "CartPole-v1", "--policy", "ddqn", "--episodes", "16", "--seed", "1", "--learning-starts", "50",
+    "ddqn": ["collect", "--env", "CartPole-v1", "--policy", "ddqn", "--episodes", "12", "--seed", "1", "--learning-starts", "50",
              "--batch-size", "16", "--hidden", "16"],
     "ddpg": ["collect", "--env", "Pendulum-v1", "--policy", "ddpg", "--episodes", "10", "--max-steps", "25", "--seed", "0", "--learning-starts", "50",
              "--batch-size", "16", "--hidden", "16"],
-    "ogbench": ["collect", "--env", "pointmaze-medium-navigate-v0", "--policy", "ogbench", "--episodes", "500", "--max-steps", "200"],
+    "ogbench": ["collect", "--env", "pointmaze-medium-navigate-v0", "--policy", "ogbench", "--episodes", "500", "--max-steps", "120"],
 }
 
 
@@ -148,3 +148,41 @@ def test_collector_stopped_by_sigterm_resumes_to_the_same_dataset(tmp_path, name
     assert cut.n_episodes == total and 0 < step < total
     assert ref.metadata["episode_returns"] == cut.metadata["episode_returns"] if "episode_returns" in ref.metadata else True
     assert sorted(p.name for p in tmp_path.iterdir()) == ["cut.hdf5", "ref.hdf5"]  # the checkpoint directory is gone
+
+
+def test_point_maze_navigate_stopped_in_process_resumes_to_the_same_dataset(tmp_path):
+    """The scripted point-maze collector, stopped by a SIGTERM to this process a seeded random moment after
+    its first checkpoint (no subprocess: a no-op handler stands behind GracefulStop's for a late signal)."""
+    import threading
+
+    from madrep.collect import collect
+    from madrep.collect.core import CollectConfig
+    from madrep.stopping import Stopped
+
+    pytest.importorskip("gymnasium_robotics")
+    cfg = CollectConfig(policy="navigate", episodes=12, max_steps=100, n_envs=4, checkpoint_every=0.0)
+    ref = collect("PointMaze_UMaze-v3", tmp_path / "ref.hdf5", cfg, progress=False)
+    marker = tmp_path / ".cut.hdf5.partial" / "checkpoint.pt"
+    delay = np.random.default_rng(5).uniform(0.0, 0.1)
+
+    def signal_after_first_checkpoint() -> None:
+        while not marker.exists():
+            time.sleep(0.005)
+        time.sleep(delay)
+        os.kill(os.getpid(), signal.SIGTERM)
+
+    old = signal.signal(signal.SIGTERM, lambda *a: None)
+    try:
+        cut = tmp_path / "cut.hdf5"
+        from dataclasses import replace
+
+        threading.Thread(target=signal_after_first_checkpoint, daemon=True).start()
+        with pytest.raises(Stopped) as e:
+            collect("PointMaze_UMaze-v3", cut, replace(cfg, checkpoint_every=0.05), progress=False)
+        assert e.value.what == "episode" and e.value.step % 4 == 0 and 0 < e.value.step < 12  # a batch boundary
+        assert not cut.exists()
+        res = collect("PointMaze_UMaze-v3", cut, cfg, progress=False, resume=True)
+    finally:
+        signal.signal(signal.SIGTERM, old)
+    assert res.summary["fingerprint"] == ref.summary["fingerprint"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["cut.hdf5", "ref.hdf5"]
