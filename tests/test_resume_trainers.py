@@ -12,6 +12,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -51,7 +52,8 @@ def sha(p: Path) -> str:
     return hashlib.sha256(p.read_bytes()).hexdigest()
 
 
-def stop_then_resume(args: list[str], out: Path, seed: int, progress: str = "checkpoint.pt") -> tuple[int, int]:
+def stop_then_resume(args: list[str], out: Path, seed: int, progress: str = "checkpoint.pt",
+                     before_resume: Any = None) -> tuple[int, int]:
     """Run ``madrep ARGS --out OUT`` in a subprocess, SIGTERM it a seeded random moment after ``OUT/progress``
     appears, check the one-line message and exit 143, then ``--resume`` in process; (step stopped at, of)."""
     env = {**os.environ, "PYTHONPATH": str(REPO), "OMP_NUM_THREADS": "1"}
@@ -70,6 +72,8 @@ def stop_then_resume(args: list[str], out: Path, seed: int, progress: str = "che
     assert m, lines[-1]
     step, total = int(m.group(2)), int(m.group(3))
     assert 0 < step < total
+    if before_resume is not None:
+        before_resume()
     assert main([*args, "--out", str(out), "--resume", "--checkpoint-every", "0.05", "-q"]) == 0
     return step, total
 
@@ -134,7 +138,7 @@ COLLECTORS = {
 
 
 @pytest.mark.parametrize("name", sorted(COLLECTORS))
-def test_collector_stopped_by_sigterm_resumes_to_the_same_dataset(tmp_path, name):
+def test_collector_stopped_by_sigterm_resumes_to_the_same_dataset(tmp_path, name, capsys):
     from madrep.data import load_dataset
 
     if name == "ogbench":
@@ -142,11 +146,22 @@ def test_collector_stopped_by_sigterm_resumes_to_the_same_dataset(tmp_path, name
     args = COLLECTORS[name]
     assert main([*args, "--out", str(tmp_path / "ref.hdf5"), "-q"]) == 0
     out = tmp_path / "cut.hdf5"
-    step, total = stop_then_resume(args, out, seed=11 + sorted(COLLECTORS).index(name), progress=str(tmp_path / ".cut.hdf5.partial" / "checkpoint.pt"))
+
+    def refusals() -> None:  # the checkpoint is neither ignored nor continued with other options
+        capsys.readouterr()
+        assert main([*args, "--out", str(out), "-q"]) == 2
+        assert "an unfinished collection to" in capsys.readouterr().err
+        other = [*args[:args.index("--seed")], "--seed", "9", *args[args.index("--seed") + 2:]] if "--seed" in args else [*args, "--seed", "9"]
+        assert main([*other, "--out", str(out), "--resume", "-q"]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "cannot resume, 'seed' differs" in err[0]
+
+    step, total = stop_then_resume(args, out, seed=11 + sorted(COLLECTORS).index(name), progress=str(tmp_path / ".cut.hdf5.partial" / "checkpoint.pt"),
+                                   before_resume=refusals)
     ref, cut = load_dataset(tmp_path / "ref.hdf5"), load_dataset(out)
     assert cut.fingerprint() == ref.fingerprint()
     assert cut.n_episodes == total and 0 < step < total
-    assert ref.metadata["episode_returns"] == cut.metadata["episode_returns"] if "episode_returns" in ref.metadata else True
+    assert ref.metadata.get("episode_returns") == cut.metadata.get("episode_returns")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["cut.hdf5", "ref.hdf5"]  # the checkpoint directory is gone
 
 

@@ -22,7 +22,7 @@ from madrep.collect.results import CollectResult, destination
 from madrep.config import check_config, option
 from madrep.envs import is_madrep_env, make_env
 from madrep.errors import BadInput
-from madrep.stopping import GracefulStop, checkpoint_option
+from madrep.stopping import checkpoint_option
 from madrep.tables import format_table
 
 POLICIES = ("random", "ddqn", "ddpg", "navigate", "random-start", "ogbench")
@@ -245,38 +245,30 @@ def collect(
 def learn_resumably(learner: Any, total: int, partial: Any, every_s: float, on_episode: Callable[[int, float, int], None],
                     bar: Any) -> list[dict[str, np.ndarray]]:
     """``total`` episodes of ``learner`` (:class:`madrep.agents.loop.OnlineLearner`), continued from the checkpoint in
-    ``partial`` when there is one; checkpoints at episode boundaries every ``every_s`` seconds and on SIGINT / SIGTERM
-    (then :class:`madrep.stopping.Stopped`, ``what="episode"``)."""
+    ``partial`` when there is one; checkpoints at episode boundaries (:func:`madrep.collect.partial.resumable_batches`)."""
     import torch
 
     from madrep.collect import partial as pt
 
     eps: list[dict[str, np.ndarray]] = []
-    ck = partial.load()
-    if ck is not None:
-        try:
-            pt.restore(learner, ck["learner"])
-            pt.restore(learner.agent, ck["agent"])
-            pt.restore_env_streams(learner.env, ck["env"])
-            torch.set_rng_state(ck["torch_rng"])
-            eps = pt.episodes_from(ck["episodes"])
-        except (KeyError, TypeError, ValueError, RuntimeError, AttributeError) as e:
-            raise BadInput(f"{partial.path / pt.CHECKPOINT}: not a checkpoint of this collection ({type(e).__name__}); "
-                           "start again with --overwrite") from None
+
+    def run_episode(e: int) -> None:
+        eps.append(learner.episode())
+        on_episode(e, float(np.sum(eps[-1]["rewards"])), len(eps[-1]["rewards"]))
+
+    def get_state(done: int) -> dict[str, Any]:
+        return {"learner": pt.snapshot(learner, skip=("agent", "env")), "agent": pt.snapshot(learner.agent), "env": pt.env_streams(learner.env),
+                "torch_rng": torch.get_rng_state(), "episodes": pt.episodes_state(eps)}
+
+    def set_state(state: dict[str, Any]) -> None:
+        pt.restore(learner, state["learner"])
+        pt.restore(learner.agent, state["agent"])
+        pt.restore_env_streams(learner.env, state["env"])
+        torch.set_rng_state(state["torch_rng"])
+        eps[:] = pt.episodes_from(state["episodes"])
         bar.update(len(eps))
 
-    def save(done: int) -> None:
-        partial.save({"done": done, "learner": pt.snapshot(learner), "agent": pt.snapshot(learner.agent),
-                      "env": pt.env_streams(learner.env), "torch_rng": torch.get_rng_state(), "episodes": pt.episodes_state(eps)})
-
-    with GracefulStop(every_s) as stop:
-        for e in range(len(eps), total):
-            eps.append(learner.episode())
-            on_episode(e, float(np.sum(eps[-1]["rewards"])), len(eps[-1]["rewards"]))
-            if e + 1 < total:
-                stop.raise_if_requested(e + 1, total, save, what="episode")
-                if stop.checkpoint_due():
-                    save(e + 1)
+    pt.resumable_batches(partial, every_s, total, 1, run_episode, get_state, set_state)
     return eps
 
 

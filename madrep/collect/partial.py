@@ -43,8 +43,17 @@ class Partial:
         self.dest, self.path = Path(dest), partial_dir(Path(dest))
         self._lock = exclusive(self.dest)  # the destination's own writer lock (write_dataset takes it again, re-entrant)
         self._lock.__enter__()
+        try:
+            self._claim(record, resume, overwrite)
+        except BaseException:
+            self.release()
+            raise
+
+    def _claim(self, record: Mapping[str, Any], resume: bool, overwrite: bool) -> None:
         record = json.loads(json.dumps(dict(record), default=str))
         old = self._read_config() if self.path.exists() else None
+        if old is None and resume and self.path.exists() and not overwrite:
+            raise BadInput(f"{self.path}: holds no {CONFIG}, not a checkpoint of a collection; start again with --overwrite")
         if old is not None and resume:
             a, b = ({k: v for k, v in r.items() if k not in RESUME_FREE} for r in (old, record))
             for key in sorted(set(a) | set(b)):
@@ -105,14 +114,17 @@ class Partial:
 
 
 # --------------------------------------------------------------------------- object state
-def snapshot(obj: Any) -> dict[str, Any]:
+def snapshot(obj: Any, skip: tuple[str, ...] = ()) -> dict[str, Any]:
     """The mutable state of an agent, a replay memory or an env (its attributes, recursively through madrep's own
     objects): torch modules and optimisers as state dicts, numpy arrays as tensors, numpy generators as their
-    JSON state, numbers, strings and None as themselves. What ``torch.load(weights_only=True)`` reads back."""
+    JSON state, numbers, strings and None as themselves (configs and the attributes named in ``skip`` are left
+    out). What ``torch.load(weights_only=True)`` reads back."""
     import torch
 
     out: dict[str, Any] = {}
     for k, v in vars(obj).items():
+        if k in skip:
+            continue
         if isinstance(v, (torch.nn.Module, torch.optim.Optimizer)):
             out[k] = v.state_dict()
         elif isinstance(v, np.ndarray):
@@ -199,15 +211,14 @@ def episodes_from(state: list[Mapping[str, Any]]) -> list[dict[str, np.ndarray]]
     return [{k: v.numpy() for k, v in ep.items()} for ep in state]
 
 
-Saver = Callable[[int], None]
-
 
 def resumable_batches(partial: "Partial | None", every_s: float, n_episodes: int, batch: int, run_batch: Callable[[int], None],
                       get_state: Callable[[int], dict[str, Any]], set_state: Callable[[dict[str, Any]], None]) -> None:
-    """The batch loop of a scripted collector that steps ``batch`` episodes together: ``run_batch(e0)`` fills
-    episodes ``e0 .. e0 + batch - 1``. Continues after the checkpoint's batches (``set_state``); checkpoints
-    ``get_state(done)`` after a batch every ``every_s`` seconds and on SIGINT / SIGTERM (then Stopped,
-    ``what="episode"``). Without ``partial``, a plain loop."""
+    """The one resumable loop of the collectors, over batches of ``batch`` episodes stepped together (the
+    learning collectors: batches of 1): ``run_batch(e0)`` fills episodes ``e0 .. e0 + batch - 1``. It continues
+    after the checkpoint's batches (``set_state``), and checkpoints ``get_state(done)`` after a batch every
+    ``every_s`` seconds and on SIGINT / SIGTERM (then :class:`madrep.stopping.Stopped`, ``what="episode"``).
+    Without ``partial``, a plain loop."""
     from madrep.stopping import GracefulStop
 
     start = 0
@@ -215,7 +226,7 @@ def resumable_batches(partial: "Partial | None", every_s: float, n_episodes: int
     if ck is not None:
         try:
             set_state(ck["state"])
-        except (KeyError, TypeError, ValueError, RuntimeError, IndexError) as e:
+        except (KeyError, TypeError, ValueError, RuntimeError, IndexError, AttributeError) as e:
             raise BadInput(f"{partial.path / CHECKPOINT}: not a checkpoint of this collection ({type(e).__name__}); "
                            "start again with --overwrite") from None
         start = ck["done"]
@@ -223,14 +234,15 @@ def resumable_batches(partial: "Partial | None", every_s: float, n_episodes: int
         for e0 in range(start, n_episodes, batch):
             run_batch(e0)
         return
+
+    def save(done: int) -> None:
+        partial.save({"done": done, "state": get_state(done)})
+
     with GracefulStop(every_s) as stop:
         for e0 in range(start, n_episodes, batch):
             run_batch(e0)
             done = min(e0 + batch, n_episodes)
             if done < n_episodes:
-                def save(d: int) -> None:
-                    partial.save({"done": d, "state": get_state(d)})
-
                 stop.raise_if_requested(done, n_episodes, save, what="episode")
                 if stop.checkpoint_due():
                     save(done)
