@@ -223,7 +223,7 @@ class RunDir:
         if not rows:
             return
         header, body = rows[0], rows[1:]
-        keys, after = (step_key, (after_step,)) if isinstance(step_key, str) else (tuple(step_key), tuple(after_step))
+        keys, after = ((step_key,), (after_step,)) if isinstance(step_key, str) else (tuple(step_key), tuple(after_step))
         idx = [header.index(k) for k in keys if k in header]
         if len(idx) != len(keys):
             idx = []

@@ -115,17 +115,24 @@ def test_partition_scan_stopped_by_sigterm_resumes_to_the_same_centroids(world, 
 
 
 def test_resume_of_a_finished_run_or_a_changed_option_is_one_line(world, tmp_path, capsys):
+    """A finished run is not resumed, nor one with other options; one killed before its first checkpoint
+    starts again without the metric rows it had logged."""
     args = [a.format(root=world) for a in TRAINERS["gcsl"]]
-    args[args.index("--steps") + 1] = "20"
-    assert main([*args, "--out", str(tmp_path / "g"), "-q"]) == 0
+    args[args.index("--steps") + 1] = "260"
+    run = tmp_path / "g"
+    assert main([*args, "--out", str(run), "-q"]) == 0
+    files = {name: (run / name).read_bytes() for name in ("model.safetensors", "metrics.csv", "summary.json")}
+    assert len(files["metrics.csv"].splitlines()) == 3
     capsys.readouterr()
-    assert main([*args, "--out", str(tmp_path / "g"), "--resume", "-q"]) == 2
+    assert main([*args, "--out", str(run), "--resume", "-q"]) == 2
     assert "run already finished" in capsys.readouterr().err
-    (tmp_path / "g" / "summary.json").unlink()
-    args[args.index("--steps") + 1] = "30"
-    assert main([*args, "--out", str(tmp_path / "g"), "--resume", "-q"]) == 2
+    (run / "summary.json").unlink()
+    changed = [*args[:-1], "30"] if args[-1] != "--tvp" else [*args, "--lr", "1e-3"]
+    assert main([*changed, "--out", str(run), "--resume", "-q"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "cannot resume, 'config' differs" in err[0]
+    assert main([*args, "--out", str(run), "--resume", "-q"]) == 0  # no checkpoint: from step 1, the old rows dropped
+    assert {name: (run / name).read_bytes() for name in files} == files
 
 
 COLLECTORS = {

@@ -1,7 +1,7 @@
 """What every trainer shares: the divergence check and the resumable step loop.
 
 :class:`TrainLoop` is the one checkpoint / resume loop of ``train-dynamics``, ``train-gcsl`` and
-``train-compression``. A trainer builds everything as a fresh run would (same seed, same order),
+``train-compression`` (and, through ``save`` / ``saved`` / ``stop``, of ``train-partition``'s scan). A trainer builds everything as a fresh run would (same seed, same order),
 then lets the loop overwrite the named parts with the checkpoint's::
 
     loop = TrainLoop(run, total=cfg.steps, every_s=cfg.checkpoint_every, resume=resume, dist=dist)
@@ -13,8 +13,9 @@ then lets the loop overwrite the named parts with the checkpoint's::
 
 After each update the loop writes a checkpoint when ``every_s`` seconds have passed, and on a signal
 writes one and raises :class:`madrep.stopping.Stopped`. Under torchrun the ranks agree on both after
-every update (one small all-reduce), since the checkpoint gathers every rank's streams. ``restore`` drops the metric rows logged after
-the checkpoint, so a resumed run ends with the files of an uninterrupted one (CPU, fixed threads).
+every update (one small all-reduce), since the checkpoint gathers every rank's streams. ``restore``
+drops the metric rows logged after the checkpoint, so a resumed run ends with the files of an
+uninterrupted one (CPU, fixed threads).
 The last update is never checkpointed: the weights and summary follow it.
 """
 from __future__ import annotations
@@ -91,10 +92,11 @@ class TrainLoop:
         continue after (0 without a checkpoint). ``reseed(step)`` gives a rank the checkpoint has no streams for its
         own (a larger world than the one that wrote it). Plain parts come back in ``self.checkpoint["parts"]``.
         Call it last before the loop: it also restores the global torch stream."""
-        ck = self.saved()
+        ck, run = self.saved(), self.run
         if ck is None:
+            if self.resume:  # killed before its first checkpoint: it starts again, without the rows it logged
+                run.truncate_metrics(self.metrics_at(0), step_key=self.step_key)
             return 0
-        run = self.run
         rank = self.dist.rank if self.dist is not None else 0
         try:
             step = int(ck["step"])

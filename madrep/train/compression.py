@@ -116,12 +116,13 @@ def train_compression(
             opt = torch.optim.AdamW(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
             parts = {"net": net, "opt": opt, "rng": rng, "losses": losses, "best": best}
             start = r * cfg.steps
-            if r == r0 and g0:
-                start = loop.restore(parts)
-                losses, best = list(loop.checkpoint["parts"]["losses"]), loop.checkpoint["parts"]["best"]
-                best = tuple(best) if best is not None else None
+            if r == r0:
+                start = loop.restore(parts)  # 0 without a checkpoint
+                if loop.checkpoint is not None:
+                    losses, best = list(loop.checkpoint["parts"]["losses"]), loop.checkpoint["parts"]["best"]
+                    best = tuple(best) if best is not None else None
             _train_one(cfg, net, opt, rng, obs, first, r, start, loop, run, bar, device,
-                       lambda: {"net": net, "opt": opt, "rng": rng, "losses": losses, "best": best})
+                       lambda: {**parts, "losses": losses, "best": best})
             full = replay_loss(net, obs, first, cfg)  # loss 6.1 over every transition of the replay memory
             losses.append(full)
             if best is None or full["loss"] < best[0]:
