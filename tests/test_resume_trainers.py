@@ -208,3 +208,17 @@ def test_point_maze_navigate_stopped_in_process_resumes_to_the_same_dataset(tmp_
         signal.signal(signal.SIGTERM, old)
     assert res.summary["fingerprint"] == ref.summary["fingerprint"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["cut.hdf5", "ref.hdf5"]
+
+
+def test_truncate_metrics_by_restart_then_step(tmp_path):
+    """Compression's rows are keyed (restart, step): a checkpoint at restart 1, step 100 keeps restart 0's rows."""
+    from madrep.runs import RunDir
+
+    run = RunDir(tmp_path)
+    for r in (0, 1):
+        for s in (100, 200):
+            run.log_metrics({"restart": r, "step": s, "loss": r + s / 1000})
+    run.truncate_metrics((1, 100), step_key=("restart", "step"))
+    assert (tmp_path / "metrics.csv").read_text().splitlines() == ["restart,step,loss", "0,100,0.1", "0,200,0.2", "1,100,1.1"]
+    run.truncate_metrics(150)
+    assert (tmp_path / "metrics.csv").read_text().splitlines() == ["restart,step,loss", "0,100,0.1", "1,100,1.1"]
