@@ -16,14 +16,9 @@ from __future__ import annotations
 
 import csv
 import hashlib
-import importlib.metadata
 import json
 import os
 import pickle
-import platform
-import random
-import shlex
-import sys
 import time
 import warnings
 from pathlib import Path
@@ -34,55 +29,10 @@ import numpy as np
 from madrep.atomic import atomic_path, exclusive, write_json
 from madrep.data.writers import SUFFIX_FORMATS
 from madrep.errors import BadInput, RunDirError
+from madrep.provenance import command_line, package_versions, seed_everything, set_threads  # noqa: F401 (madrep.runs API)
 from madrep.space import WRITERS, append_row, give_up, space_guard
 
 CONFIG, METRICS, SUMMARY, WEIGHTS, CHECKPOINT = "config.json", "metrics.csv", "summary.json", "model.safetensors", "checkpoint.pt"
-_PACKAGES = ("madrep", "torch", "numpy", "gymnasium", "minari", "h5py", "scipy", "scikit-learn", "safetensors")
-
-
-def seed_everything(seed: int) -> np.random.Generator:
-    """Seed Python, numpy and torch (CPU determinism); return a numpy Generator for the caller."""
-    random.seed(seed)
-    np.random.seed(seed % (2**32))
-    try:
-        import torch
-
-        torch.manual_seed(seed)
-    except ImportError:  # pragma: no cover
-        pass
-    return np.random.default_rng(seed)
-
-
-def set_threads(n: int | None) -> None:
-    """Set torch's intra-op threads and numpy's BLAS threads (1 is fastest for small MLPs on a 2-core
-    machine: a (200, 64) @ (64, 64) float32 matmul took 16 ms with OpenBLAS's 2 threads on the loaded
-    machine, 0.09 ms with 1)."""
-    import torch
-
-    if n:
-        torch.set_num_threads(int(n))
-        try:
-            from threadpoolctl import threadpool_limits
-
-            threadpool_limits(int(n))
-        except ImportError:  # pragma: no cover - threadpoolctl comes with scikit-learn
-            pass
-
-
-def package_versions() -> dict[str, str]:
-    """Versions of Python and the packages a run's results depend on."""
-    out = {"python": platform.python_version()}
-    for name in _PACKAGES:
-        try:
-            out[name] = importlib.metadata.version(name)
-        except importlib.metadata.PackageNotFoundError:
-            out[name] = "not installed"
-    return out
-
-
-def command_line() -> str:
-    """The command line that started this process, shell-quoted."""
-    return " ".join(shlex.quote(a) for a in [Path(sys.argv[0]).name, *sys.argv[1:]])
 
 
 def sha256_file(path: str | os.PathLike) -> str:
