@@ -90,7 +90,7 @@ def sha256_file(path: str | os.PathLike) -> str:
     return h.hexdigest()
 
 
-RESUME_FREE = ("device", "amp", "world_size")  # config keys a resumed run may change
+RESUME_FREE = ("device", "amp", "world_size", "checkpoint_every")  # config keys a resumed run may change
 
 
 def _widths(config: dict) -> dict:

@@ -10,7 +10,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from madrep.agents.common import greedy_random_ties, run_episode
+from madrep.agents.common import Boundary, greedy_random_ties, run_episode
 from madrep.agents.q_worker import EpsilonGreedy, Worker, ddqn_config, make_q_agent
 from madrep.agents.replay import PrioritizedReplayBuffer
 
@@ -42,11 +42,12 @@ class TabularQ:
             return int(self.rng.integers(self.q.shape[1]))
         return greedy_random_ties(self.q[s], self.rng)
 
-    def learn(self, env: Any, steps: int, on_episode: OnEpisode | None = None, *, seed: int = 0) -> None:
+    def learn(self, env: Any, steps: int, on_episode: OnEpisode | None = None, *, seed: int = 0, start: int = 0,
+              boundary: Boundary | None = None) -> None:
         cfg = self.cfg
-        _, info = env.reset(seed=seed)
+        _, info = env.reset(seed=seed if start == 0 else None)
         s, ep_ret, ep_len = self.encode(info["state"]), 0.0, 0
-        for step in range(1, steps + 1):
+        for step in range(start + 1, steps + 1):
             a = self.act(s)
             _, r, term, trunc, info = env.step(a)
             s2 = self.encode(info["state"])
@@ -56,6 +57,8 @@ class TabularQ:
             if term or trunc:
                 if on_episode is not None:
                     on_episode(step, ep_ret, ep_len)
+                if boundary is not None:
+                    boundary(step)
                 _, info = env.reset()
                 s, ep_ret, ep_len = self.encode(info["state"]), 0.0, 0
 
@@ -81,11 +84,12 @@ class DDQNPer:
     def create(cls, env: Any, cfg: Any, seed: int) -> "DDQNPer":
         return cls(env, cfg, seed)
 
-    def learn(self, env: Any, steps: int, on_episode: OnEpisode | None = None, *, seed: int = 0) -> None:
+    def learn(self, env: Any, steps: int, on_episode: OnEpisode | None = None, *, seed: int = 0, start: int = 0,
+              boundary: Boundary | None = None) -> None:
         w, cfg = self.worker, self.cfg
-        obs, _ = env.reset(seed=seed)
+        obs, _ = env.reset(seed=seed if start == 0 else None)
         ep_ret, ep_len = 0.0, 0
-        for step in range(1, steps + 1):
+        for step in range(start + 1, steps + 1):
             a = w.act(obs)
             w.explore.step()
             obs2, r, term, trunc, _ = env.step(a)
@@ -98,6 +102,8 @@ class DDQNPer:
             if term or trunc:
                 if on_episode is not None:
                     on_episode(step, ep_ret, ep_len)
+                if boundary is not None:
+                    boundary(step)
                 obs, _ = env.reset()
                 ep_ret, ep_len = 0.0, 0
 

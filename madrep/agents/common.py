@@ -1,5 +1,5 @@
 """Pieces shared by the agents: small MLPs, target-network updates, seeded construction, the greedy
-evaluation episode, argmax with tie-breaking rules."""
+evaluation episode, argmax with tie-breaking rules, the episode-boundary hook of ``learn``."""
 from __future__ import annotations
 
 import contextlib
@@ -12,6 +12,12 @@ from torch import nn
 from madrep.models.encoders import InputFeatures
 
 EVAL_EPS = 0.05  # ε of the "greedy" evaluation of neural policies (walls can trap a purely greedy network)
+
+# Every agent's ``learn(env, steps, on_episode, *, seed, start=0, boundary=None)`` calls ``boundary(step)`` at the end
+# of each episode, before the next ``env.reset()``: where ``madrep train-agent`` checkpoints (the agent holds no
+# episode in progress there, and a world continues from its generator). ``start`` > 0 continues such a checkpoint:
+# the loop resumes at step ``start + 1`` with ``env.reset()`` (no seed: the world's generator was restored).
+Boundary = Callable[[int], None]
 
 
 def mlp(in_dim: int, hidden: Sequence[int], out_dim: int, activation: type[nn.Module] = nn.ReLU) -> nn.Sequential:

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from madrep.config import field_default, option, seed_option, threads_option
+from madrep.stopping import checkpoint_option
 
 AGENTS = ("q", "skill-smdp", "hrl", "hrl-transfer", "ddqn-per", "sil", "sil-exp", "invariant-hrl")
 PRESETS = ("none", "thesis")
@@ -84,6 +85,7 @@ class AgentConfig:
     partition: str = agent_option("", "A train-partition or train-compression run giving g(obs) -> region, or 'known' for the world's own "
                                   "rooms / has-key flag (an oracle); none: no partition.", agents=HRL, words={"none": ""})
     threads: int = for_agents(threads_option())
+    checkpoint_every: float = for_agents(checkpoint_option())
     # tabular Q-learning (FLAT and the Skill-SMDP level), §7.4
     q_lr: float = agent_option(0.1, "Tabular Q-learning step size.", agents=TABULAR, minimum=1e-9)
     q_gamma: float = agent_option(0.99, "Tabular discount (invariant-hrl: of the manager's SMDP Q-learning).", agents=(*TABULAR, "invariant-hrl"),

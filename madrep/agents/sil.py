@@ -30,7 +30,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from madrep.agents.common import EVAL_EPS, input_map, mlp, run_episode, seeded
+from madrep.agents.common import EVAL_EPS, Boundary, input_map, mlp, run_episode, seeded
 from madrep.agents.q_worker import TableCNN
 from madrep.agents.replay import PrioritizedReplayBuffer
 
@@ -216,12 +216,13 @@ class SILAgent:
         if len(out) and out.max() > 0:  # (R − V)_+ can only be positive where some return was (values start near 0)
             self.buffer.add(np.stack(obs), np.asarray(actions, np.int64), out, np.stack(obs), np.zeros(len(out), np.float32))
 
-    def learn(self, env: Any, steps: int, on_episode: Callable[[int, float, int], None] | None = None, *, seed: int = 0) -> None:
+    def learn(self, env: Any, steps: int, on_episode: Callable[[int, float, int], None] | None = None, *, seed: int = 0,
+              start: int = 0, boundary: Boundary | None = None) -> None:
         cfg = self.cfg
-        obs, _ = env.reset(seed=seed)
+        obs, _ = env.reset(seed=seed if start == 0 else None)
         ep_obs, ep_act, ep_rew, ep_env = [], [], [], []
         roll_o, roll_a, roll_r = [], [], []
-        for step in range(1, steps + 1):
+        for step in range(start + 1, steps + 1):
             a = self.act(obs)
             obs2, r_env, term, trunc, _ = env.step(a)
             r = r_env + self.counts.visit(obs2) if self.bonus else r_env  # SIL-EXP: r + β/√N(s')
@@ -241,6 +242,8 @@ class SILAgent:
                 self._store_episode(ep_obs, ep_act, ep_rew)
                 if on_episode is not None:
                     on_episode(step, float(np.sum(ep_env)), len(ep_env))
+                if boundary is not None:
+                    boundary(step)
                 obs, _ = env.reset()
                 ep_obs, ep_act, ep_rew, ep_env = [], [], [], []
 

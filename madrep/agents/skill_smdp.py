@@ -31,7 +31,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from madrep.agents.common import ObsScale, mlp, run_episode, seeded
+from madrep.agents.common import Boundary, ObsScale, mlp, run_episode, seeded
 from madrep.agents.numpy_q import NumpyDDQN, NumpyMLP
 from madrep.agents.common import greedy_fewest_ties, greedy_random_ties
 from madrep.agents.intra_option import IntraOptionLearning
@@ -300,17 +300,19 @@ class SkillSMDP(IntraOptionLearning):
             self._visit(code, obs)
         return code
 
-    def learn(self, env: Any, steps: int, on_episode: Any = None, *, seed: int = 0) -> None:
+    def learn(self, env: Any, steps: int, on_episode: Any = None, *, seed: int = 0, start: int = 0, boundary: Boundary | None = None) -> None:
         cfg, g, lr, na = self.cfg, self.cfg.q_gamma, self.cfg.q_lr, self.n_actions
-        obs, info = env.reset(seed=seed)
+        obs, info = env.reset(seed=seed if start == 0 else None)
         code = self._observe(env, obs, info)
-        self.maybe_centroid(code)
+        if start == 0:
+            self.maybe_centroid(code)
+            self.last_round = 0  # the step of the last training round (--train-every)
         region = int(self.region_of[code])
         episode = [obs]
-        col, start, ret, disc, t_opt, ep_ret, last = None, None, 0.0, 1.0, 0, 0.0, 0
-        for step in range(1, steps + 1):
+        col, begin, ret, disc, t_opt, ep_ret = None, None, 0.0, 1.0, 0, 0.0
+        for step in range(start + 1, steps + 1):
             if col is None:
-                col, start, ret, disc, t_opt = self._choose(code, region, False), code, 0.0, 1.0, 0
+                col, begin, ret, disc, t_opt = self._choose(code, region, False), code, 0.0, 1.0, 0
             k = col - na
             a = col if k < 0 else int(self.pi[code, self.opt_dst[k]])
             obs2, r, term, trunc, info = env.step(a)
@@ -337,20 +339,22 @@ class SkillSMDP(IntraOptionLearning):
             if k < 0 or self.reached(k, code2, region2) or t_opt >= cfg.option_steps or term or trunc:
                 if k >= 0:
                     self.option_runs += (1, self.reached(k, code2, region2))
-                smdp_q_update(self.q, start, col, ret, disc, v2, lr)  # disc = γ^τ
+                smdp_q_update(self.q, begin, col, ret, disc, v2, lr)  # disc = γ^τ
                 col = None
             obs, code, region = obs2, code2, region2
             if term or trunc:
                 self.mad.add_episode(np.stack(episode))
-                if step - last >= cfg.train_every:  # Alg. 7.1: train d_MAD on D, refine C; then the options
+                if step - self.last_round >= cfg.train_every:  # Alg. 7.1: train d_MAD on D, refine C; then the options
                     self.mad.train(cfg.mad_updates)
                     self.trained = True
                     self._refresh()
                     self.train_options(cfg.option_updates)
                     self.replay_q(cfg.q_replay)
-                    last = step
+                    self.last_round = step
                 if on_episode is not None:
                     on_episode(step, ep_ret, len(episode) - 1)
+                if boundary is not None:
+                    boundary(step)
                 obs, info = env.reset()
                 code = self._observe(env, obs, info)
                 region = int(self.region_of[code])

@@ -268,6 +268,7 @@ def _report_callback(value: Optional[str]) -> Optional[str]:
 DatasetArg = Annotated[str, typer.Argument(help=DATASET_HELP, show_default=False)]
 Out = Annotated[str, typer.Option("--out", help=OUT_HELP, show_default=False, callback=lambda v: check_destination(v))]
 Overwrite = Annotated[bool, typer.Option("--overwrite", help=OVERWRITE_HELP)]
+Resume = Annotated[bool, typer.Option("--resume", help="Continue an unfinished run in --out from its checkpoint (same options required).")]
 Quiet = Annotated[bool, typer.Option("--quiet", "-q", help=QUIET_HELP)]
 # commands with no long work take -q too, so that a script can pass it to every command
 NoProgress = Annotated[bool, typer.Option("--quiet", "-q", help="Accepted on every command; this one draws no progress bar.")]

@@ -8,7 +8,7 @@ import typer
 
 from madrep.agents.configs import AgentConfig, applies, help_panel
 from madrep.cli import app, eval_app
-from madrep.cli._options import EnvKwargs, NoProgress, Out, Overwrite, Quiet, Report, check_plots, config_options, json_object, trainer_command
+from madrep.cli._options import EnvKwargs, NoProgress, Out, Overwrite, Quiet, Report, Resume, check_plots, config_options, json_object, trainer_command
 from madrep.config import flag_of
 from madrep.errors import BadInput
 from madrep.eval.agents import AgentEvalConfig
@@ -30,6 +30,7 @@ def train_agent_cmd(
     out: Out = ...,
     env_kwargs: EnvKwargs = None,
     overwrite: Overwrite = False,
+    resume: Resume = False,
     quiet: NoProgress = False,
     config: AgentConfig = None,
 ) -> None:
@@ -38,7 +39,9 @@ def train_agent_cmd(
     The options are grouped by the agents they apply to; an option given for another agent is refused.
     Example: madrep train-agent --agent hrl --env NineRooms3-v0 --partition runs/comp9 --steps 100000 --seed 0 --out runs/hrl3-s0;
     ch. 5: madrep train-agent --agent invariant-hrl --env KeyDoorTreasure1-v0 --env-kwargs '{"sparse": true}' --cell 6 --out runs/inv1;
-    the thesis' settings: madrep train-agent --agent ddqn-per --preset thesis --env NineRooms2-v0 --out runs/ddqn2
+    the thesis' settings: madrep train-agent --agent ddqn-per --preset thesis --env NineRooms2-v0 --out runs/ddqn2.
+    Ctrl-C (SIGINT) or SIGTERM checkpoints at the end of the episode in progress and stops; the same command with
+    --resume continues bit-identically (a checkpoint is also written every --checkpoint-every seconds).
     """
     from madrep.agents.presets import preset_config
     from madrep.train.agent import train_agent
@@ -52,7 +55,7 @@ def train_agent_cmd(
                            f"(it is an option of {', '.join(agents)})")
     if config.preset != "none":
         config = preset_config(config.preset, env, **{name: getattr(config, name) for name in ("agent", *given)})
-    run = train_agent(env, out, config, env_kwargs=json_object(env_kwargs, "--env-kwargs"), overwrite=overwrite)
+    run = train_agent(env, out, config, env_kwargs=json_object(env_kwargs, "--env-kwargs"), overwrite=overwrite, resume=resume)
     typer.echo(format_table([(k, v) for k, v in run.read_summary().items()], align="ll"))
     typer.echo(f"wrote {out}")
 

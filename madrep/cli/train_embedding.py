@@ -6,7 +6,7 @@ from typing import Optional
 import typer
 
 from madrep.cli import app
-from madrep.cli._options import DatasetArg, Out, Overwrite, Quiet, config_options, is_main_process, json_object, progress_bar
+from madrep.cli._options import DatasetArg, Out, Overwrite, Quiet, Resume, config_options, is_main_process, json_object, progress_bar
 from madrep.train.configs import EmbeddingConfig
 
 
@@ -17,7 +17,7 @@ def train_embedding_cmd(
     out: Out,
     eval_env: Optional[str] = typer.Option(None, "--eval-env", help="Env id with exact MAD (e.g. madrep/NineRooms0-v0; also the continuous truths of `madrep eval mad` that have cells: PointMaze_Medium-v3, pointmaze-medium-navigate-v0 (OGBench), madrep/ContinuousOneWayMaze-v0, a maze_map in --eval-env-kwargs): log pearson, spearman, ratio_cv, mse to metrics.csv during training. Default: none."),
     eval_env_kwargs: Optional[str] = typer.Option(None, "--eval-env-kwargs", help="JSON object of keyword arguments for --eval-env, e.g. '{\"random_start\": true}'. Default: the dataset's env_kwargs when --eval-env is its env, else none."),
-    resume: bool = typer.Option(False, "--resume", help="Continue an unfinished run in --out from its checkpoint (same options required)."),
+    resume: Resume = False,
     overwrite: Overwrite = False,
     quiet: Quiet = False,
     config: EmbeddingConfig = None,

@@ -43,7 +43,7 @@ VOCABULARY: tuple[tuple[str, str, str], ...] = (
     ("device", "--device", "auto | cpu | cuda | cuda:N"),
     ("mixed precision", "--amp", "bfloat16 autocast on CUDA"),
     ("metric rows", "--eval-every", "steps between metric rows"),
-    ("checkpoints", "--checkpoint-every", "steps between resumable checkpoints"),
+    ("checkpoints", "--checkpoint-every", "seconds between resumable checkpoints"),
     ("holdout", "--holdout", "the fraction of episodes held out for validation"),
     # networks and optimisation
     ("batch size", "--batch-size", "samples (pairs, transitions) per gradient step"),

@@ -17,11 +17,13 @@ from typing import Any, Callable
 
 import numpy as np
 
+from madrep.agents import snapshot
 from madrep.agents.configs import AgentConfig, applies, set_for_another_agent, transfer_worlds
 from madrep.atomic import atomic_path, write_json
 from madrep.config import check_config
-from madrep.errors import BadInput
-from madrep.runs import RunDir, check_obs_shape, seed_everything, set_threads
+from madrep.errors import BadInput, RunDirError
+from madrep.runs import CHECKPOINT, RunDir, check_obs_shape, seed_everything, set_threads
+from madrep.stopping import GracefulStop
 
 KIND = "agent"
 CURVE = "curve.csv"
@@ -101,8 +103,13 @@ def shortest_path_length(env: Any, env_id: str, env_kwargs: dict | None = None) 
 
 
 def train_agent(env_id: str, out: str | os.PathLike, config: AgentConfig | None = None, *, env_kwargs: dict | None = None,
-                overwrite: bool = False) -> RunDir:
-    """Train ``config.agent`` on ``env_id`` for ``config.steps`` env steps; write an ``agent`` run at ``out``."""
+                overwrite: bool = False, resume: bool = False) -> RunDir:
+    """Train ``config.agent`` on ``env_id`` for ``config.steps`` env steps; write an ``agent`` run at ``out``.
+
+    Checkpoints (``checkpoint.pt``, every ``config.checkpoint_every`` seconds, and on SIGINT / SIGTERM, which
+    then raise :class:`madrep.stopping.Stopped`) are taken at episode boundaries; ``resume`` continues the
+    unfinished run at ``out`` from its checkpoint, bit-identically.
+    """
     cfg = config or AgentConfig()
     check_config(cfg)
     if cfg.agent in ("hrl", "hrl-transfer") and not cfg.partition:
@@ -113,25 +120,51 @@ def train_agent(env_id: str, out: str | os.PathLike, config: AgentConfig | None 
     seed_everything(cfg.seed)
     env = make_world(env_id, env_kwargs)
     regions, part_rec = (region_function(cfg.partition, env) if applies("partition", cfg.agent) else (None, {}))
-    run = RunDir.create(out, kind=KIND, config=asdict(cfg), seed=cfg.seed, overwrite=overwrite,
+    run = RunDir.create(out, kind=KIND, config=asdict(cfg), seed=cfg.seed, overwrite=overwrite, resume=resume,
                         extra={"env_id": env_id, "env_kwargs": env_kwargs or {}, **part_rec})
-    rows: list[tuple[int, int, float, int]] = []
-
-    def on_episode(step: int, ret: float, length: int) -> None:
-        rows.append((step, len(rows), ret, length))
-
+    if resume and (run / "summary.json").exists():
+        raise RunDirError(f"{run.path}: run already finished (summary.json exists); nothing to resume")
     agent = build_agent(cfg.agent, env, cfg, cfg.seed, regions)
+    phases = _phases(cfg, env_id, env_kwargs, env, regions)
+    st = _Progress()
+    ck = run.load_checkpoint() if resume else None
+    if ck is not None:
+        agent = st.restore(ck, agent, run)
+    total = sum(ph.steps for ph in phases)
     t0 = time.perf_counter()
-    extra: dict[str, Any] = {}
-    shape = env.observation_space.shape
-    if cfg.agent == "hrl-transfer":
-        extra = _transfer_phases(agent, cfg, shape, env_id)
-        agent.new_task(regions)
-    elif applies("transfer", cfg.agent) and transfer_worlds(cfg):
-        extra = _earlier_tasks(agent, cfg, env_kwargs, shape, env_id)
-    agent.learn(env, cfg.steps, on_episode, seed=cfg.seed)
-    wall = time.perf_counter() - t0
-    total = cfg.steps + extra.get("pretrain_steps", 0) + extra.get("task_steps", 0)
+    with GracefulStop(every_s=cfg.checkpoint_every) as stop:
+        def save(step: int, began: bool = True) -> None:
+            st.step, st.began, st.elapsed_now = step, began, st.elapsed + time.perf_counter() - t0
+            run.save_checkpoint(st.checkpoint(agent, phases[st.phase].world if began else None))
+
+        for i, ph in enumerate(phases):
+            if i < st.phase:
+                continue
+            offset = sum(p.steps for p in phases[:i])
+
+            def boundary(step: int, offset: int = offset) -> None:
+                if stop.checkpoint_due():
+                    save(step)
+                stop.raise_if_requested(offset + step, total)
+
+            if ck is not None and i == st.phase and st.began:
+                world = ph.world = ph.make()
+                st.restore_env(world, run)
+                start = st.step
+            else:
+                st.phase, st.step, st.began, st.returns = i, 0, True, []
+                world = ph.world = ph.make()
+                ph.before(agent)
+                start = 0
+            on_episode = (lambda s, r, n: st.rows.append((s, len(st.rows), r, n))) if ph.kind == "main" else \
+                         (lambda s, r, n: st.returns.append(r)) if ph.kind == "task" else None
+            agent.learn(world, ph.steps, on_episode, seed=ph.seed, start=start, boundary=boundary)
+            ph.after(agent, st)
+            if i + 1 < len(phases) and stop.requested:  # between phases: the next one has not begun
+                st.phase = i + 1
+                stop.raise_if_requested(offset + ph.steps, total, lambda _: save(0, began=False))
+    wall = st.elapsed + time.perf_counter() - t0
+    extra, rows = st.extra, st.rows
     eval_env = make_world(env_id, env_kwargs)  # the one other build: a fresh world for the evaluation (env holds the last episode)
     shortest = shortest_path_length(eval_env, env_id, env_kwargs)
     g_ret, g_len = final_evaluation(agent, eval_env, cfg.seed + 1)
@@ -150,6 +183,7 @@ def train_agent(env_id: str, out: str | os.PathLike, config: AgentConfig | None 
         "wall_s": round(wall, 2), "total_env_steps": total, "env_steps_per_s": round(total / max(wall, 1e-9), 1), **extra,
     }
     run.write_summary(summary)
+    (run / CHECKPOINT).unlink(missing_ok=True)
     return run
 
 
@@ -162,37 +196,105 @@ def final_evaluation(agent: Any, env: Any, seed: int, episodes: int = 5) -> tupl
     return round(float(rets.mean()), 4), (round(float(np.mean(ok)), 2) if ok else None)
 
 
-def _transfer_phases(agent: Any, cfg: AgentConfig, shape: tuple[int, ...], env_id: str) -> dict[str, Any]:
-    """HRL-TRANSFER (§6.2.3): options pretrained on a reward-free world (manager explores only), then
-    the ``--transfer`` worlds in order; the SMDP graph and workers carry over, manager values reset per world."""
-    out: dict[str, Any] = {}
-    if cfg.pretrain_steps:
-        pre = make_world(cfg.pretrain_env)
-        check_obs_shape(pre.observation_space.shape, shape, cfg.pretrain_env, env_id)
-        agent.explore_only = True
-        agent.learn(pre, cfg.pretrain_steps, None, seed=cfg.seed + 1000)
-        agent.explore_only = False
-        out["pretrain_options"] = agent.smdp.n_options
-        out["pretrain_steps"] = cfg.pretrain_steps
-    for i, task in enumerate(transfer_worlds(cfg)):
-        agent.new_task()
-        ep: list[float] = []
-        agent.learn(make_world(task.strip()), cfg.task_steps or cfg.steps, lambda s, r, n: ep.append(r), seed=cfg.seed + 2000 + i)
-        out[f"task_{task.strip()}_mean_return"] = round(float(np.mean(ep)), 4) if ep else 0.0
-        out["task_steps"] = out.get("task_steps", 0) + (cfg.task_steps or cfg.steps)
-    return out
+class _Phase:
+    """One ``agent.learn`` of a run: the pretraining world, a world of ``--transfer``, or ``--env`` itself ("main")."""
+
+    def __init__(self, kind: str, name: str, make: Callable[[], Any], steps: int, seed: int,
+                 before: Callable[[Any], None] = lambda agent: None, after: Callable[[Any, "_Progress"], None] = lambda agent, st: None) -> None:
+        self.kind, self.name, self.make, self.steps, self.seed, self.before, self.after = kind, name, make, int(steps), int(seed), before, after
+        self.world: Any = None
 
 
-def _earlier_tasks(agent: Any, cfg: AgentConfig, env_kwargs: dict | None, shape: tuple[int, ...], env_id: str) -> dict[str, Any]:
-    """Transfer of ch. 5 (Fig. 5.6): learn the ``--transfer`` worlds in order, then ``agent.new_task()``
-    before each next one (invariant-hrl: manager and task options reset; sil-exp: replay cleared)."""
-    out: dict[str, Any] = {"task_steps": 0}
-    for i, task in enumerate(transfer_worlds(cfg)):
-        world = make_world(task, env_kwargs)
-        check_obs_shape(world.observation_space.shape, shape, task, env_id)
-        ep: list[float] = []
-        agent.learn(world, cfg.task_steps or cfg.steps, lambda s, r, n: ep.append(r), seed=cfg.seed + 2000 + i)
-        agent.new_task()
-        out[f"task_{task}_mean_return_last_100"] = round(float(np.mean(ep[-100:])), 4) if ep else 0.0
-        out["task_steps"] += cfg.task_steps or cfg.steps
-    return out
+def _phases(cfg: AgentConfig, env_id: str, env_kwargs: dict | None, env: Any, regions: Any) -> list[_Phase]:
+    """The learning phases of ``cfg.agent``, in order; the last learns ``env`` itself.
+
+    hrl-transfer (§6.2.3): options pretrained on a reward-free world (manager explores only), then the
+    ``--transfer`` worlds in order; the SMDP graph and workers carry over, manager values reset per world.
+    invariant-hrl, sil-exp (ch. 5, Fig. 5.6): the ``--transfer`` worlds in order, ``agent.new_task()`` after
+    each (invariant-hrl: manager and task options reset; sil-exp: replay cleared).
+    """
+    shape = env.observation_space.shape
+    main = _Phase("main", env_id, lambda: env, cfg.steps, cfg.seed)
+    n_task = cfg.task_steps or cfg.steps
+    out: list[_Phase] = []
+    if cfg.agent == "hrl-transfer":
+        if cfg.pretrain_steps:
+            def pre() -> Any:
+                world = make_world(cfg.pretrain_env)
+                check_obs_shape(world.observation_space.shape, shape, cfg.pretrain_env, env_id)
+                return world
+
+            def pre_before(agent: Any) -> None:
+                agent.explore_only = True
+
+            def pre_after(agent: Any, st: _Progress) -> None:
+                agent.explore_only = False
+                st.extra["pretrain_options"] = agent.smdp.n_options
+                st.extra["pretrain_steps"] = cfg.pretrain_steps
+
+            out.append(_Phase("pretrain", cfg.pretrain_env, pre, cfg.pretrain_steps, cfg.seed + 1000, pre_before, pre_after))
+        for i, task in enumerate(transfer_worlds(cfg)):
+            def after(agent: Any, st: _Progress, task: str = task) -> None:
+                st.extra[f"task_{task}_mean_return"] = round(float(np.mean(st.returns)), 4) if st.returns else 0.0
+                st.extra["task_steps"] = st.extra.get("task_steps", 0) + n_task
+
+            out.append(_Phase("task", task, lambda task=task: make_world(task), n_task, cfg.seed + 2000 + i, lambda agent: agent.new_task(), after))
+        main.before = lambda agent: agent.new_task(regions)
+    elif applies("transfer", cfg.agent) and transfer_worlds(cfg):
+        for i, task in enumerate(transfer_worlds(cfg)):
+            def make(task: str = task) -> Any:
+                world = make_world(task, env_kwargs)
+                check_obs_shape(world.observation_space.shape, shape, task, env_id)
+                return world
+
+            def after(agent: Any, st: _Progress, task: str = task) -> None:
+                agent.new_task()
+                st.extra[f"task_{task}_mean_return_last_100"] = round(float(np.mean(st.returns[-100:])), 4) if st.returns else 0.0
+                st.extra["task_steps"] = st.extra.get("task_steps", 0) + n_task
+
+            out.append(_Phase("task", task, make, n_task, cfg.seed + 2000 + i, after=after))
+    return out + [main]
+
+
+class _Progress:
+    """What a run has done so far, and its checkpoint: the phase and step (an episode boundary), the curve rows,
+    the current world's episode returns, the summary's extra fields, the seconds spent."""
+
+    FORMAT = 1
+
+    def __init__(self) -> None:
+        self.phase, self.step, self.began = 0, 0, True
+        self.rows: list[tuple[int, int, float, int]] = []
+        self.returns: list[float] = []
+        self.extra: dict[str, Any] = {}
+        self.elapsed = self.elapsed_now = 0.0
+        self._env: Any = None
+
+    def checkpoint(self, agent: Any, world: Any) -> dict[str, Any]:
+        """Everything a resumed run needs: the agent whole (networks, optimisers, replay memories with their
+        priorities, manager tables, option graphs, generators), the world's state, the global generators."""
+        return {"format": self.FORMAT, "phase": self.phase, "step": self.step, "began": self.began, "elapsed": self.elapsed_now,
+                "state": snapshot.pack({"agent": agent, "rows": self.rows, "returns": self.returns, "extra": self.extra}),
+                "env": snapshot.env_state(world) if world is not None else None, "rngs": snapshot.global_rngs()}
+
+    def restore(self, ck: dict[str, Any], fresh: Any, run: RunDir) -> Any:
+        """Load ``ck`` (:meth:`checkpoint`); return the agent, its live parts (world, region function) taken from ``fresh``."""
+        where = str(run / CHECKPOINT)
+        try:
+            if ck.get("format") != self.FORMAT:
+                raise KeyError("format")
+            self.phase, self.step, self.began, self.elapsed = int(ck["phase"]), int(ck["step"]), bool(ck["began"]), float(ck["elapsed"])
+            state = snapshot.unpack(ck["state"], {"agent": fresh}, where)
+            self.rows, self.returns, self.extra = list(state["rows"]), list(state["returns"]), dict(state["extra"])
+            snapshot.set_global_rngs(ck["rngs"], where)
+            self._env = ck["env"]
+            agent = state["agent"]
+        except (KeyError, TypeError, ValueError, IndexError, RuntimeError) as e:
+            raise RunDirError(f"{where}: not a checkpoint of this run ({type(e).__name__}: {e}); rerun with --overwrite") from None
+        if type(agent) is not type(fresh):
+            raise RunDirError(f"{where}: holds a {type(agent).__name__}, not this run's {type(fresh).__name__}; rerun with --overwrite")
+        return agent
+
+    def restore_env(self, world: Any, run: RunDir) -> None:
+        if self._env is not None:
+            snapshot.set_env_state(world, self._env, str(run / CHECKPOINT))

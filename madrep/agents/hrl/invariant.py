@@ -32,7 +32,7 @@ from typing import Any, Callable, Hashable
 
 import numpy as np
 
-from madrep.agents.common import option_policy, run_episode
+from madrep.agents.common import Boundary, option_policy, run_episode
 from madrep.agents.common import greedy_fewest_ties, greedy_random_ties
 from madrep.agents.sil import VisitCounts
 
@@ -255,15 +255,16 @@ class InvariantHRL:
         self.pending = keep
 
     # ------------------------------------------------------------------ learning
-    def learn(self, env: Any, steps: int, on_episode: Callable[[int, float, int], None] | None = None, *, seed: int = 0) -> None:
+    def learn(self, env: Any, steps: int, on_episode: Callable[[int, float, int], None] | None = None, *, seed: int = 0,
+              start: int = 0, boundary: Boundary | None = None) -> None:
         """Algorithms 5.1-5.3 for ``steps`` env steps; ``on_episode(step, return, length)`` after every episode."""
         cfg, gamma = self.cfg, self.cfg.q_gamma
         eps0, eps1 = float(cfg.inv_eps[0]), float(cfg.inv_eps[-1])
-        obs, _ = env.reset(seed=seed)
+        obs, _ = env.reset(seed=seed if start == 0 else None)
         x = abstract_state(obs, self.d)
         self.smdp.add_region(x[0])
         o, ep_ret, ep_len = None, 0.0, 0
-        for step in range(1, steps + 1):
+        for step in range(start + 1, steps + 1):
             if o is None:
                 self.eps = eps0 + (eps1 - eps0) * (step - 1) / max(1, steps - 1)
                 o, traj, ret, disc = self.get_option(x), Trajectory(), 0.0, 1.0
@@ -282,6 +283,8 @@ class InvariantHRL:
                 self._resolve(0, lost=term and outcome == WRONG)  # a lost life (a terminal step never times out), not the goal
                 if on_episode is not None:
                     on_episode(step, ep_ret, ep_len)
+                if boundary is not None:
+                    boundary(step)
                 obs, _ = env.reset()
                 x = abstract_state(obs, self.d)
                 self.smdp.add_region(x[0])

@@ -26,7 +26,7 @@ from typing import Any, Callable, Hashable
 
 import numpy as np
 
-from madrep.agents.common import greedy_fewest_ties, option_policy, run_episode
+from madrep.agents.common import Boundary, greedy_fewest_ties, option_policy, run_episode
 from madrep.agents.q_worker import EpsilonGreedy
 
 from .smdp import EXPLORE, TaskSMDP
@@ -114,15 +114,17 @@ class HRLAgent:
         return self.workers.act(o, obs, greedy)
 
     # ------------------------------------------------------------------ learning
-    def learn(self, env: Any, steps: int, on_episode: Callable[[int, float, int], None] | None = None, *, seed: int = 0) -> None:
+    def learn(self, env: Any, steps: int, on_episode: Callable[[int, float, int], None] | None = None, *, seed: int = 0,
+              start: int = 0, boundary: Boundary | None = None) -> None:
         """Algorithm 6.1 for ``steps`` env steps; ``on_episode(step, return, length)`` after every episode."""
         cfg, smdp = self.cfg, self.smdp
-        obs, info = env.reset(seed=seed)
+        obs, info = env.reset(seed=seed if start == 0 else None)
         key, _ = region_key(self.regions, obs, info["state"], False)
         z = self._region(key, False)
-        self.q = smdp.plan(cfg.manager_gamma)
+        if start == 0:  # a boundary (start > 0) has the values of the option that ended the episode
+            self.q = smdp.plan(cfg.manager_gamma)
         o, ret, t_opt, ep_ret, ep_len = None, 0.0, 0, 0.0, 0
-        for step in range(1, steps + 1):
+        for step in range(start + 1, steps + 1):
             if o is None:
                 o, ret, t_opt = self.choose(z), 0.0, 0
             a = self._act(o, obs, False)
@@ -156,6 +158,8 @@ class HRLAgent:
             if term or trunc:
                 if on_episode is not None:
                     on_episode(step, ep_ret, ep_len)
+                if boundary is not None:
+                    boundary(step)
                 obs, info = env.reset()
                 key, _ = region_key(self.regions, obs, info["state"], False)
                 z = self._region(key, False)
