@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from madrep.config import amp_option, as_widths, check_config, device_option, option, seed_option, threads_option, world_size_option
+from madrep.stopping import checkpoint_option
 
 ENCODERS = ("auto", "mlp", "cnn")  # of the compression function
 
@@ -118,7 +119,7 @@ class EmbeddingConfig:
                                   "mse to metrics.csv during training. Default: none.", cli=False)
     eval_env_kwargs: dict | None = option(None, "Keyword arguments of --eval-env.", cli=False)
     eval_every: int = option(250, "Steps between metric rows in metrics.csv.", minimum=1)
-    checkpoint_every: int = option(1000, "Steps between resumable checkpoints.", minimum=1)
+    checkpoint_every: float = checkpoint_option()
     seed: int = seed_option("Seed of initialisation and pair sampling; same seed, same weights.")
     threads: int = threads_option()
     device: str = device_option()

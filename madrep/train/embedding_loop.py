@@ -3,7 +3,10 @@ gradient steps with their metric rows and checkpoints, the final weights and sum
 
 A checkpoint holds every rank's sampler streams, so that a resumed run (same world size) continues
 bit-identically; the metrics mean and the checkpoint gather are collectives every rank reaches at
-the same step (``madrep.train.distributed``).
+the same step (``madrep.train.distributed``). Checkpoints are due every ``config.checkpoint_every``
+seconds and on SIGINT / SIGTERM (:class:`madrep.stopping.GracefulStop`; the step in progress finishes,
+its checkpoint is written, :class:`madrep.stopping.Stopped` is raised); under torchrun every rank
+takes rank 0's clock and any rank's signal, so that all reach the gather at the same step.
 """
 from __future__ import annotations
 
@@ -17,6 +20,7 @@ import torch
 
 from madrep.device import autocast, describe, state_dict_cpu
 from madrep.errors import BadInput, RunDirError
+from madrep.stopping import GracefulStop, Stopped
 
 from . import distributed
 from .configs import EmbeddingConfig
@@ -35,6 +39,7 @@ class EmbeddingLoop:
         self.t0 = self.eval_time = 0.0  # this process's training start; --eval-env seconds, excluded from time_s
         self.loss: torch.Tensor | None = None  # the last step's loss
         self.last_metrics: dict[str, float] = {}
+        self.loss_sum, self.loss_n = 0.0, 0  # the losses since the last metric row (a resumed row averages the same steps)
 
     def resume(self) -> None:
         """Continue from the run's checkpoint (if it has one): weights, optimiser, schedule, objective, streams."""
@@ -54,6 +59,7 @@ class EmbeddingLoop:
             if mine:
                 self.rng.bit_generator.state = json.loads(mine["rng"])
                 torch.set_rng_state(mine["torch_rng"])
+                self.loss_sum, self.loss_n = float(mine.get("loss_sum", 0.0)), int(mine.get("loss_n", 0))
             else:
                 distributed.rank_stream(self.rng, config.seed, dist, self.start_step)
         except (KeyError, TypeError, ValueError, RuntimeError, AttributeError, IndexError) as e:
@@ -65,7 +71,7 @@ class EmbeddingLoop:
     def save_checkpoint(self, step: int) -> None:
         """Gather every rank's streams and write the checkpoint of ``step`` (rank 0 writes)."""
         ranks = self.dist.gather({"objective": _cpu(self.objective.state_dict()), "rng": json.dumps(self.rng.bit_generator.state),
-                                  "torch_rng": torch.get_rng_state()})
+                                  "torch_rng": torch.get_rng_state(), "loss_sum": float(self.loss_sum), "loss_n": self.loss_n})
         if ranks is None:
             return
         self.run.save_checkpoint({
@@ -75,7 +81,21 @@ class EmbeddingLoop:
         })
 
     def train(self, step_fn: Any, progress: bool, stop_at_step: int | None) -> bool:
-        """The steps from ``start_step + 1`` to ``config.steps``; False when it stopped at ``stop_at_step``."""
+        """The steps from ``start_step + 1`` to ``config.steps``; False when it stopped at ``stop_at_step`` (after
+        writing that step's checkpoint, as a signal would). Raises :class:`Stopped` on SIGINT / SIGTERM."""
+        with GracefulStop(every_s=self.config.checkpoint_every) as stop:
+            return self._train(step_fn, progress, stop_at_step, stop)
+
+    def _poll(self, stop: GracefulStop) -> tuple[bool, int]:
+        """(a checkpoint is due, the signal to stop on or 0), the same on every rank: rank 0's clock, any rank's signal."""
+        due, signum = stop.checkpoint_due(), stop.signum or 0
+        if self.dist.enabled:
+            t = torch.tensor([int(due) if self.dist.is_main else 0, signum], dtype=torch.int64, device=self.device)
+            torch.distributed.all_reduce(t, op=torch.distributed.ReduceOp.MAX)
+            due, signum = bool(t[0]), int(t[1])
+        return due or bool(signum), signum
+
+    def _train(self, step_fn: Any, progress: bool, stop_at_step: int | None, stop: GracefulStop) -> bool:
         from tqdm import tqdm
 
         config, dist, device, objective, opt, sched = self.config, self.dist, self.device, self.objective, self.opt, self.sched
@@ -85,7 +105,7 @@ class EmbeddingLoop:
         t_last, step_last = self.t0, self.start_step
         # the loss sum and the first non-finite step stay on the device: read (a sync on CUDA) only at logging,
         # checkpoints and the end, before anything is evaluated or saved
-        loss_sum, loss_n = torch.zeros((), dtype=torch.float64, device=device), 0
+        self.loss_sum = torch.full((), float(self.loss_sum), dtype=torch.float64, device=device)
         diverged = torch.full((), -1, dtype=torch.int64, device=device)
         diverged_loss = torch.zeros((), device=device)
 
@@ -104,8 +124,8 @@ class EmbeddingLoop:
             loss.backward()
             opt.step()
             sched.step()
-            loss_sum += loss.detach()  # float64 on the device, as a Python float sum of the float32 losses
-            loss_n += 1
+            self.loss_sum += loss.detach()  # float64 on the device, as a Python float sum of the float32 losses
+            self.loss_n += 1
             self.loss = loss
             bar.update(1)
 
@@ -116,7 +136,7 @@ class EmbeddingLoop:
                 row: dict[str, Any] = {
                     "step": step,
                     "time_s": self.elapsed + (now - self.t0) - self.eval_time,
-                    "loss": dist.mean(float(loss_sum) / max(loss_n, 1), device),
+                    "loss": dist.mean(float(self.loss_sum) / max(self.loss_n, 1), device),
                     "steps_per_s": (step - step_last) / dt,
                     "pairs_per_s": (step - step_last) * b * objective.pairs_per_step * dist.world_size / dt,
                     "lr": sched.get_last_lr()[0],
@@ -129,15 +149,19 @@ class EmbeddingLoop:
                     row.update({k: self.last_metrics[k] for k in ("pearson", "spearman", "ratio_cv", "mse")})
                     bar.set_postfix(pearson=f"{self.last_metrics['pearson']:.3f}", ratio_cv=f"{self.last_metrics['ratio_cv']:.3f}")
                 self.run.log_metrics(row)
-                loss_sum, loss_n = torch.zeros_like(loss_sum), 0
+                self.loss_sum, self.loss_n = torch.zeros_like(self.loss_sum), 0
                 t_last, step_last = time.perf_counter(), step
-            if step % config.checkpoint_every == 0 and step < config.steps:
-                check_finite()
-                self.save_checkpoint(step)
-            if stop_at_step is not None and step >= stop_at_step:
-                bar.close()
-                check_finite()
-                return False
+            if step < config.steps:
+                due, signum = self._poll(stop)
+                stopping = signum or (stop_at_step is not None and step >= stop_at_step)
+                if due or stopping:
+                    check_finite()
+                    self.save_checkpoint(step)
+                if stopping:
+                    bar.close()
+                    if signum:
+                        raise Stopped(step, config.steps, signum)
+                    return False
         bar.close()
         check_finite()
         return True
@@ -197,6 +221,7 @@ def _cpu(state: Any) -> Any:
 def _rank_state(ck: dict[str, Any], rank: int) -> dict[str, Any] | None:
     """Rank ``rank``'s sampler streams in a checkpoint (rank 0: the top level; older checkpoints: rank 0 only)."""
     if rank == 0:
-        return {"objective": ck["objective"], "rng": ck["rng"], "torch_rng": ck["torch_rng"]}
+        return {"objective": ck["objective"], "rng": ck["rng"], "torch_rng": ck["torch_rng"],
+                **{k: ck[k] for k in ("loss_sum", "loss_n") if k in ck}}
     others = ck.get("ranks") or []
     return others[rank - 1] if rank - 1 < len(others) else None
