@@ -215,9 +215,9 @@ def _phases(cfg: AgentConfig, env_id: str, env_kwargs: dict | None, env: Any, re
     """
     shape = env.observation_space.shape
     main = _Phase("main", env_id, lambda: env, cfg.steps, cfg.seed)
-    n_task = cfg.task_steps or cfg.steps
     out: list[_Phase] = []
     if cfg.agent == "hrl-transfer":
+        n_task = cfg.task_steps or cfg.steps
         if cfg.pretrain_steps:
             def pre() -> Any:
                 world = make_world(cfg.pretrain_env)
@@ -241,6 +241,7 @@ def _phases(cfg: AgentConfig, env_id: str, env_kwargs: dict | None, env: Any, re
             out.append(_Phase("task", task, lambda task=task: make_world(task), n_task, cfg.seed + 2000 + i, lambda agent: agent.new_task(), after))
         main.before = lambda agent: agent.new_task(regions)
     elif applies("transfer", cfg.agent) and transfer_worlds(cfg):
+        n_task = cfg.task_steps or cfg.steps
         for i, task in enumerate(transfer_worlds(cfg)):
             def make(task: str = task) -> Any:
                 world = make_world(task, env_kwargs)
