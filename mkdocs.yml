@@ -72,6 +72,7 @@ nav:
       - Bring your own dataset: howto/own-dataset.md
       - Add an objective: howto/add-objective.md
       - GPU and torchrun: howto/gpu-torchrun.md
+      - Stop and resume long jobs: howto/long-jobs.md
       - Reproduce a thesis figure: howto/thesis-figures.md
   - Results:
       - results/index.md
