@@ -185,3 +185,21 @@ def test_train_embedding_sigterm_then_resume(tmp_path, walks, monkeypatch, capsy
     assert full.read_summary()["weights_sha256"] == again.read_summary()["weights_sha256"]
     # metrics.csv: the same rows, the same mean losses (the clock columns aside)
     assert [(r["step"], r["loss"]) for r in again.read_metrics()] == [(r["step"], r["loss"]) for r in full.read_metrics()]
+
+
+def test_resume_refuses_another_world_and_a_foreign_checkpoint(tmp_path, monkeypatch, capsys):
+    argv = ["train-agent", "--agent", "q", "--env", "NineRooms0-v0", "--steps", "1000", "--out", str(tmp_path / "r")]
+    _signal_at(monkeypatch, 2)
+    assert main(argv) == 143
+    monkeypatch.undo()
+    capsys.readouterr()
+    other = [a if a != "NineRooms0-v0" else "NineRooms1-v0" for a in argv]
+    assert main([*other, "--resume"]) == 2
+    assert "cannot resume, 'env_id' differs from this command's ('NineRooms0-v0', not 'NineRooms1-v0')" in capsys.readouterr().err
+    ck = RunDir(tmp_path / "r").load_checkpoint()
+    ck["state"] = {"t": "object", "id": 0, "cls": "os:system", "state": {"t": "dict", "id": 1, "factory": None, "k": [], "v": []}}
+    torch.save(ck, tmp_path / "r" / "checkpoint.pt")
+    assert main([*argv, "--resume"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == (f"madrep: error: {tmp_path / 'r' / 'checkpoint.pt'}: not a checkpoint of this run (class os:system is not one of "
+                   "madrep's, torch.nn's, torch.optim's or gymnasium.spaces'); rerun with --overwrite"), err

@@ -122,8 +122,13 @@ def train_agent(env_id: str, out: str | os.PathLike, config: AgentConfig | None 
     regions, part_rec = (region_function(cfg.partition, env) if applies("partition", cfg.agent) else (None, {}))
     run = RunDir.create(out, kind=KIND, config=asdict(cfg), seed=cfg.seed, overwrite=overwrite, resume=resume,
                         extra={"env_id": env_id, "env_kwargs": env_kwargs or {}, **part_rec})
-    if resume and (run / "summary.json").exists():
-        raise RunDirError(f"{run.path}: run already finished (summary.json exists); nothing to resume")
+    if resume:
+        if (run / "summary.json").exists():
+            raise RunDirError(f"{run.path}: run already finished (summary.json exists); nothing to resume")
+        old = run.read_config()
+        for key, now in (("env_id", env_id), ("env_kwargs", env_kwargs or {})):
+            if old.get(key) != now:
+                raise RunDirError(f"{run / 'config.json'}: cannot resume, '{key}' differs from this command's ({old.get(key)!r}, not {now!r})")
     agent = build_agent(cfg.agent, env, cfg, cfg.seed, regions)
     phases = _phases(cfg, env_id, env_kwargs, env, regions)
     st = _Progress()
