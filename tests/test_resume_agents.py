@@ -203,3 +203,65 @@ def test_resume_refuses_another_world_and_a_foreign_checkpoint(tmp_path, monkeyp
     err = capsys.readouterr().err.strip()
     assert err == (f"madrep: error: {tmp_path / 'r' / 'checkpoint.pt'}: not a checkpoint of this run (class os:system is not one of "
                    "madrep's, torch.nn's, torch.optim's or gymnasium.spaces'); rerun with --overwrite"), err
+
+
+def test_a_signal_after_the_last_episode_of_a_phase_stops_before_the_next(tmp_path, monkeypatch, capsys):
+    """hrl-transfer: SIGTERM as pretraining ends (after its last episode boundary): the checkpoint is of the next
+    phase, not yet begun; --resume begins it and ends as the uninterrupted run."""
+    from madrep.agents.hrl.manager import HRLAgent
+
+    argv = ["train-agent", "--agent", "hrl-transfer", *AGENTS["hrl-transfer"], "--seed", "6"]
+    assert main([*argv, "--out", str(tmp_path / "full")]) == 0
+    real = HRLAgent.learn
+    calls = {"n": 0}
+
+    def learn(self, *a, **kw):
+        real(self, *a, **kw)
+        calls["n"] += 1
+        if calls["n"] == 1:  # pretraining done
+            os.kill(os.getpid(), signal.SIGTERM)
+
+    monkeypatch.setattr(HRLAgent, "learn", learn)
+    capsys.readouterr()
+    assert main([*argv, "--out", str(tmp_path / "cut")]) == 143
+    assert capsys.readouterr().err.strip().splitlines()[-1] == "madrep: stopped at step 100 of 450; continue with --resume"
+    ck = RunDir(tmp_path / "cut").load_checkpoint()
+    assert (ck["phase"], ck["step"], ck["began"]) == (1, 0, False)
+    monkeypatch.undo()
+    assert main([*argv, "--out", str(tmp_path / "cut"), "--resume"]) == 0
+    _same_agent_run(tmp_path / "full", tmp_path / "cut")
+
+
+def test_snapshot_round_trip_keeps_shared_objects_views_layouts_and_generators(tmp_path):
+    """madrep.agents.snapshot through torch.save / torch.load(weights_only=True): the graph comes back whole."""
+    import collections
+
+    from madrep.agents import snapshot
+
+    net = torch.nn.Linear(3, 2)
+    opt = torch.optim.Adam(net.parameters(), lr=0.1)
+    net(torch.ones(1, 3)).sum().backward()
+    opt.step()
+    flat = np.arange(10.0)
+    rng = np.random.default_rng(7)
+    rng.random(3)
+    fn = lambda x: x  # noqa: E731  (live: taken from the freshly built counterpart)
+    obj = {"net": net, "opt": opt, "flat": flat, "w": flat[2:8].reshape(2, 3), "rng": rng, "rng_again": rng, "zero_d": np.array(5),
+           "fortran": np.asfortranarray(np.arange(6.0).reshape(2, 3)), (1, "a"): b"\x00k", "od": collections.OrderedDict(x=np.float32(1.5)),
+           "dd": collections.defaultdict(list, {3: [1]}), "fn": fn, "set": {1, 2}}
+    torch.save(snapshot.pack(obj), tmp_path / "s.pt")
+    back = snapshot.unpack(torch.load(tmp_path / "s.pt", weights_only=True), {"fn": fn})
+    assert back["rng"] is back["rng_again"] and back["rng"].random() == rng.random()
+    back["w"][0, 0] = -1.0  # still a view of its flat owner
+    assert back["flat"][2] == -1.0 and flat[2] == 2.0
+    assert back["zero_d"].shape == () and back["fortran"].flags.f_contiguous and back["fortran"].tolist() == obj["fortran"].tolist()
+    assert back[(1, "a")] == b"\x00k" and back["od"]["x"].dtype == np.float32 and back["dd"][9] == [] and back["set"] == {1, 2}
+    assert back["fn"] is fn
+    p = list(back["net"].parameters())
+    assert all(q is r for q, r in zip(p, back["opt"].param_groups[0]["params"]))  # the optimiser steps the network's own tensors
+    assert torch.equal(back["opt"].state[p[0]]["exp_avg"], opt.state[net.weight]["exp_avg"])
+    for o, n in ((opt, net), (back["opt"], back["net"])):  # one more identical step of both
+        o.zero_grad()
+        n(torch.ones(1, 3)).sum().backward()
+        o.step()
+    assert torch.equal(back["net"].weight, net.weight) and torch.equal(back["net"].bias, net.bias)

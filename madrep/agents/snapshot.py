@@ -39,10 +39,15 @@ def _is_live(obj: Any) -> bool:
 
 
 def _array(a: np.ndarray) -> dict[str, Any]:
-    a = np.ascontiguousarray(a)
+    """An array's raw bytes, its trailing zero bytes left out (the unfilled end of a replay memory)."""
+    fortran = a.flags.f_contiguous and not a.flags.c_contiguous  # kept in its own layout (BLAS paths follow it)
+    a = a.T if fortran else a if a.flags.c_contiguous else a.copy(order="C")  # (np.ascontiguousarray makes a 0-d array 1-d)
     if a.dtype.hasobject:
         raise TypeError("object arrays cannot be checkpointed")
-    return {"dtype": a.dtype.str, "shape": list(a.shape), "data": torch.from_numpy(a.reshape(-1).view(np.uint8).copy())}
+    flat = a.reshape(-1).view(np.uint8)
+    nonzero = flat[::-1] != 0
+    end = len(flat) - int(np.argmax(nonzero)) if nonzero.any() else 0
+    return {"dtype": a.dtype.str, "shape": list(a.shape), "fortran": fortran, "nbytes": len(flat), "data": torch.from_numpy(flat[:end].copy())}
 
 
 def _owner(a: np.ndarray) -> np.ndarray | None:
@@ -53,7 +58,11 @@ def _owner(a: np.ndarray) -> np.ndarray | None:
 
 
 def _from_array(node: dict[str, Any]) -> np.ndarray:
-    return node["data"].numpy().view(np.dtype(node["dtype"])).reshape(node["shape"]).copy()
+    flat = np.zeros(int(node["nbytes"]), dtype=np.uint8)
+    data = node["data"].numpy()
+    flat[: len(data)] = data
+    out = flat.view(np.dtype(node["dtype"])).reshape(tuple(node["shape"]))
+    return out.T if node.get("fortran") else out
 
 
 class _Packer:
