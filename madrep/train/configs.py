@@ -119,7 +119,7 @@ class EmbeddingConfig:
                                   "mse to metrics.csv during training. Default: none.", cli=False)
     eval_env_kwargs: dict | None = option(None, "Keyword arguments of --eval-env.", cli=False)
     eval_every: int = option(250, "Steps between metric rows in metrics.csv.", minimum=1)
-    checkpoint_every: int = option(1000, "Steps between resumable checkpoints.", minimum=1)
+    checkpoint_every: float = checkpoint_option()
     seed: int = seed_option("Seed of initialisation and pair sampling; same seed, same weights.")
     threads: int = threads_option()
     device: str = device_option()
