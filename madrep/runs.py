@@ -241,13 +241,14 @@ class RunDir:
             raise RunDirError(f"{run.path}: no such run directory")
         if not (run.path / CONFIG).exists():
             raise RunDirError(f"{run.path}: not a madrep run directory (no {CONFIG})")
-        cfg = run.read_config()
-        if kind is not None and cfg.get("kind") != kind:
-            raise RunDirError(f"{run.path / CONFIG}: kind is '{cfg.get('kind')}', expected a '{kind}' run")
+        seen = _read_json(run.path / CONFIG).get("kind")  # before the schema: an unfinished run may lack final fields
+        if kind is not None and seen != kind:
+            raise RunDirError(f"{run.path / CONFIG}: kind is '{seen}', expected a '{kind}' run")
         if finished and not (run.path / SUMMARY).exists():
-            command = f"madrep train-{cfg['kind']}" if isinstance(cfg.get("kind"), str) else "its training command"
+            command = f"madrep train-{seen}" if isinstance(seen, str) else "its training command"
             raise RunDirError(f"{run.path}: unfinished run (it did not finish: no {SUMMARY}, the process writing it was stopped or "
                               f"killed); continue it with `{command} ... --out {run.path} --resume`, or replace it with `--overwrite`")
+        run.read_config()  # the schema of its kind (one line naming the field)
         return run
 
     def read_config(self) -> dict[str, Any]:
