@@ -26,7 +26,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from madrep.atomic import atomic_path, exclusive, write_json
+from madrep.atomic import atomic_path, clean_dir, exclusive, write_json
 from madrep.data.writers import SUFFIX_FORMATS
 from madrep.errors import BadInput, RunDirError
 from madrep.provenance import command_line, package_versions, seed_everything, set_threads  # noqa: F401 (madrep.runs API)
@@ -132,6 +132,8 @@ class RunDir:
             "dataset": dataset_record(dataset) if dataset is not None else None,
             **(dict(extra) if extra else {}),
         }
+        if run.path.is_dir():
+            clean_dir(run.path)  # temporaries of a writer killed before it wrote anything (setup) do not make a run
         if run.path.exists() and any(run.path.iterdir()):
             old = _read_json(run.path / CONFIG) if (run.path / CONFIG).exists() else None  # compared, not used: no schema
             if resume:

@@ -53,3 +53,13 @@ def test_a_run_named_like_a_dataset_file_is_refused(tmp_path, name):
     with pytest.raises(RunDirError, match="a run directory is a folder; this name ends like a dataset file"):
         RunDir.create(tmp_path / name, kind="test", config={}, seed=0)
     assert list(tmp_path.iterdir()) == []  # nothing made, no lock left behind
+
+
+def test_a_run_killed_before_it_wrote_anything_is_no_obstacle(tmp_path):
+    """A process killed during its setup leaves only a temporary of its config.json: the next run there (with or
+    without --overwrite) removes it instead of refusing a directory that "is not a madrep run"."""
+    dead = tmp_path / "run"
+    dead.mkdir()
+    (dead / ".config.json.tmp-999999999-x1.json").write_text("")  # no process has this pid
+    run = RunDir.create(dead, kind="test", config={"lr": 1e-3}, dataset=_dataset(), seed=0)
+    assert sorted(p.name for p in run.path.iterdir()) == ["config.json"]
