@@ -77,6 +77,7 @@ nav:
       - results/index.md
       - Embeddings: results/embeddings.md
       - Continuous states: results/continuous.md
+      - Views of a state: results/views.md
       - OGBench: results/ogbench.md
       - Goal reaching: results/goal-reaching.md
       - Partitions and bottlenecks: results/partitions.md

@@ -1,13 +1,13 @@
 #!/usr/bin/env bash
 # Make the saved reports behind the docs' results pages (docs/results/reports/), then regenerate the pages.
 # Usage: bash benchmarks/results.sh [WORK_DIR] [GROUP ...]
-# groups: embeddings continuous goal partitions ogbench hrl ch7 invariant (default: all, in that order)
+# groups: embeddings continuous views goal partitions ogbench hrl ch7 invariant (default: all, in that order)
 # Runs go to WORK_DIR (default runs/results); each group copies its --report JSON into docs/results/reports/GROUP/
 # and `python scripts/results_pages.py` turns them into docs/results/*.md. Every command is seeded (seed 0).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 W=${1:-runs/results}; shift || true
-GROUPS_=${*:-embeddings continuous goal partitions ogbench hrl ch7 invariant}
+GROUPS_=${*:-embeddings continuous views goal partitions ogbench hrl ch7 invariant}
 M=${MADREP:-madrep}
 R=docs/results/reports
 P=docs/results/plots  # the pages show these PNGs
@@ -26,6 +26,10 @@ for g in $GROUPS_; do
     $M collect --env madrep/ContinuousOneWayMaze-v0 --policy random --episodes 1000 --max-steps 100 --format hdf5 --out "$W/oneway.hdf5" --overwrite $q
     $M train-embedding "$W/oneway.hdf5" --out "$W/oneway-emb" --overwrite $q
     $M eval mad "$W/oneway-emb" --env madrep/ContinuousOneWayMaze-v0 --dataset "$W/oneway.hdf5" --reference graph --report "$R/continuous/oneway.json" ;;
+  views)  # the same point-maze trajectories through views that are not the state (madrep.envs.views)
+    for maze in medium large; do
+      python benchmarks/bench_views.py --maze $maze --views xy,lift-29,lift-64,distract-6,pixels-64 --work "$W/views" --reports "$R/views"
+    done ;;
   goal)  # thesis Fig. 8.3, the 40x40 multi-goal GridWorld: Plan-Dist against GCSL and GCSL-TVP
     $M collect --env madrep/GridWorld40-v0 --policy random --episodes 100 --format hdf5 --out "$W/grid40.hdf5" --overwrite $q
     $M train-embedding "$W/grid40.hdf5" --out "$W/grid40-emb" --overwrite $q

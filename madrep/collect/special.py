@@ -40,6 +40,11 @@ def collect_special(env_id: str, policy: str, episodes: int, out: Any, *, seed: 
     else:
         maze = kw.get("maze_map") or kw.get("maze") or env_id
         ds = collect_point_maze(maze, policy, episodes, steps, seed=seed, noise=float(kw.get("noise", 0.5)), n_envs=n_envs)
+        if kw.get("view", "xy") != "xy":  # the same trajectories (same seed), observed through the view
+            from madrep.envs.pointmaze import cell_maze
+            from madrep.envs.views import view_dataset
+
+            ds = view_dataset(ds, kw["view"], cell_maze(maze), seed=seed)
     seconds = time.perf_counter() - t0
     meta = {k: v for k, v in ds.metadata.items() if k != "policy"}
     meta.update({"seed": seed, "episodes": episodes, "max_steps": steps, "collect_seconds": round(seconds, 3)})

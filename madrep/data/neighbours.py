@@ -4,9 +4,14 @@ Where no observation repeats, the dataset's own transition graph is a set of dis
 trajectories never meet. This module links them:
 
 1. **Nodes.** Observations are scaled by the per-coordinate one-step displacement (one unit = one
-   typical action) and binned into voxels of ``voxel`` units (a fraction of a step): observations of
-   one voxel are one node. This also bounds the graph: its size is the covered volume, not the
-   number of transitions (the voxel grows when there are more than ``max_nodes`` nodes).
+   typical action; :class:`Coords`) and, in at most ``VOXEL_MAX_DIM`` coordinates, binned into voxels
+   of ``voxel`` units (a fraction of a step): observations of one voxel are one node. This also bounds
+   the graph: its size is the covered volume, not the number of transitions (the voxel grows when
+   there are more than ``max_nodes`` nodes). In more coordinates (views of a state: a smooth lift,
+   distractors, pixels; issue 27) a voxel grid fragments the low-dimensional set the data lie on, so
+   the nodes are ``max_nodes`` **landmarks** instead: observations drawn uniformly, each observation
+   joining its nearest landmark (a k-d tree; observations of more than ``PROJECT_ABOVE`` coordinates,
+   such as frames, are first projected on their top principal components).
 2. **Trajectory edges** u -> v for every observed step s_j -> s_{j+1} that changes node.
 3. **Stitching edges** u' -> v for every trajectory edge u -> v and every node u' whose centre is
    within ``stitch`` x |c_v - c_u| of c_u: an observation near s_j reaches s_j's successor in about
@@ -31,16 +36,166 @@ from scipy.sparse import coo_matrix, csr_matrix
 from scipy.sparse.csgraph import shortest_path
 
 from madrep.data.dataset import Dataset
-from madrep.data.samplers import GraphPairSampler
+from madrep.data.samplers import GraphPairSampler, transition_scale
 
 
 def step_scale(dataset: Dataset) -> np.ndarray:
-    """Per-coordinate RMS displacement of one transition (coordinates that never move: 1)."""
-    o = dataset.observations.reshape(len(dataset.observations), -1)
-    so = dataset.step_obs_index()
-    delta = o[so + 1].astype(np.float64) - o[so].astype(np.float64)
-    s = np.sqrt(np.mean(delta**2, axis=0)) if len(so) else np.ones(o.shape[1])
+    """Per-coordinate RMS displacement of one transition (``transition_scale``; coordinates that never move: 1)."""
+    s = transition_scale(dataset)
     return np.where(s > 1e-12, s, 1.0)
+
+
+VOXEL_MAX_DIM = 8  # voxel nodes up to this many coordinates, landmarks above
+PROJECT_ABOVE = 64  # observations of more coordinates are projected on their top principal components
+PROJECT_DIM = 128  # (pixels-32 walks in PointMaze_Medium, reference Pearson: 0.45 with 32 components, 0.92 with 128)
+
+
+def principal_axes(x: np.ndarray, k: int, seed: int = 0, power: int = 2) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(mean (D,), axes (D, k), standard deviations (k,)) of the top ``k`` principal components of the rows of ``x``.
+
+    A randomised SVD (Halko et al. 2011: a Gaussian sketch of k + 16 columns, ``power`` power iterations)
+    when k is well below the matrix's sides, so that a sample of frames (4000 x 12288) takes about a
+    second rather than a full SVD's minute; exact otherwise.
+    """
+    x = np.asarray(x, np.float64)
+    mean = x.mean(0)
+    c = x - mean
+    k = min(k, *c.shape)
+    if k + 16 < min(c.shape) // 2:
+        q = c @ np.random.default_rng(seed).normal(size=(c.shape[1], k + 16))
+        for _ in range(power):
+            q, _ = np.linalg.qr(q)
+            q, _ = np.linalg.qr(c @ (c.T @ q))
+        q, _ = np.linalg.qr(q)
+        _, sv, vt = np.linalg.svd(q.T @ c, full_matrices=False)
+    else:
+        _, sv, vt = np.linalg.svd(c, full_matrices=False)
+    return mean, np.ascontiguousarray(vt[:k].T), sv[:k] / np.sqrt(max(len(x) - 1, 1))
+
+
+PERSISTENCE_MIN = 0.5  # coordinates whose lag-1 autocorrelation is lower are exogenous noise (no weight)
+
+
+class Coords:
+    """The coordinates a stitching graph is built in (what "near" means), computed in chunks so that a
+    dataset of frames is never held as floats:
+
+    - **Exogenous noise gets no weight.** A coordinate whose lag-1 autocorrelation
+      rho = 1 - E[(x_{t+1} - x_t)^2] / (2 Var x) is below ``PERSISTENCE_MIN`` does not persist from one
+      step to the next (i.i.d. distractors: rho = 0; positions and smooth views of them: rho > 0.99), so
+      no action can move it and it must not change the distance (issue 27). Ignored when it would leave
+      no coordinate.
+    - **Step units.** In at most ``VOXEL_MAX_DIM`` coordinates each is divided by its own one-step RMS
+      displacement (:func:`step_scale`). In more (a smooth lift of the state, mixtures) one isotropic
+      unit, the RMS step over the kept coordinates: per-coordinate units distort a rotated view
+      (reference Pearson / ratio CV on a 29-D lift of PointMaze_Medium: 0.9951 / 0.080 isotropic,
+      0.9932 / 0.094 per coordinate).
+    - **Frames.** Above ``PROJECT_ABOVE`` coordinates the (step-unit) observations are projected on the
+      top ``PROJECT_DIM`` principal components of a sample of ``sample`` of them.
+    """
+
+    def __init__(self, dataset: Dataset, seed: int = 0, sample: int = 2000) -> None:
+        obs = dataset.observations
+        dim = int(np.prod(obs.shape[1:]))
+        self.proj: np.ndarray | None = None
+        self.mean: np.ndarray | None = None
+        so = dataset.step_obs_index()
+        self.dropped = 0
+        if len(so) == 0:
+            self.weight = np.ones(dim)
+            return
+        rng = np.random.default_rng([seed, 0xC0])
+        # every step for vectors (the units of step_scale exactly), a sample of ``sample`` for frames
+        pick = so if dim <= PROJECT_ABOVE or len(so) <= sample else so[np.sort(rng.choice(len(so), sample, replace=False))]
+        a = obs[pick].reshape(len(pick), -1).astype(np.float64)
+        delta = obs[pick + 1].reshape(len(pick), -1).astype(np.float64) - a
+        step2 = np.mean(delta**2, axis=0)
+        var = np.var(a, axis=0)
+        rho = np.where(var > 1e-24, 1.0 - step2 / (2.0 * np.maximum(var, 1e-24)), 1.0)
+        keep = rho >= PERSISTENCE_MIN
+        if not keep.any():
+            keep[:] = True
+        self.dropped = int((~keep).sum())
+        if dim <= VOXEL_MAX_DIM:
+            unit = np.sqrt(step2)
+            unit = np.where(unit > 1e-12, unit, 1.0)
+        else:
+            unit = np.full(dim, max(float(np.sqrt(step2[keep].mean())), 1e-12))
+        self.weight = np.where(keep, 1.0 / unit, 0.0)
+        if dim > PROJECT_ABOVE:
+            mean, axes, _ = principal_axes(a * self.weight, PROJECT_DIM)
+            self.proj = (axes * self.weight[:, None]).astype(np.float32)  # (dim, k), the weights folded in
+            self.mean = (mean @ axes).astype(np.float32)
+
+    @property
+    def scale(self) -> np.ndarray:
+        """Per-coordinate unit (inf: no weight)."""
+        return np.where(self.weight > 0, 1.0 / np.where(self.weight > 0, self.weight, 1.0), np.inf)
+
+    def __call__(self, obs: np.ndarray, chunk: int = 8192) -> np.ndarray:
+        """(N, k) float64 graph coordinates of observations (N, *obs_shape)."""
+        obs = np.asarray(obs)
+        flat = obs.reshape(len(obs), -1)
+        if self.proj is None:
+            return flat.astype(np.float64) * self.weight
+        out = np.empty((len(flat), self.proj.shape[1]), np.float64)
+        for lo in range(0, len(flat), chunk):
+            out[lo : lo + chunk] = flat[lo : lo + chunk].astype(np.float32) @ self.proj - self.mean
+        return out
+
+    @classmethod
+    def fixed(cls, scale: np.ndarray) -> "Coords":
+        """Coordinates divided by a given per-coordinate ``scale``."""
+        c = cls.__new__(cls)
+        c.weight, c.proj, c.mean, c.dropped = 1.0 / np.asarray(scale, np.float64), None, None, 0
+        return c
+
+
+KDTREE_MAX_DIM = 16  # k-d trees up to this many coordinates; exact search by matrix products above
+
+
+def knn(data: np.ndarray, queries: np.ndarray, k: int, chunk_bytes: int = 64 << 20) -> tuple[np.ndarray, np.ndarray]:
+    """(distances, indices) (Q, k) of the ``k`` nearest rows of ``data`` to each query, nearest first.
+
+    A k-d tree in at most ``KDTREE_MAX_DIM`` coordinates; above, where a tree visits nearly every point,
+    exact search by matrix products, |q - d|^2 = |q|^2 - 2 q.d + |d|^2, over chunks of queries (BLAS:
+    200k queries against 4000 landmarks in 128 coordinates in seconds)."""
+    data, queries = np.asarray(data, np.float64), np.asarray(queries, np.float64)
+    k = min(k, len(data))
+    if data.shape[1] <= KDTREE_MAX_DIM:
+        from scipy.spatial import cKDTree
+
+        d, i = cKDTree(data).query(queries, k=k)
+        return d.reshape(len(queries), k), i.reshape(len(queries), k).astype(np.int64)
+    d32, n2 = data.astype(np.float32), np.einsum("ij,ij->i", data, data).astype(np.float32)
+    step = max(1, chunk_bytes // (4 * len(data)))
+    out_d, out_i = np.empty((len(queries), k)), np.empty((len(queries), k), np.int64)
+    for lo in range(0, len(queries), step):
+        q = queries[lo : lo + step].astype(np.float32)
+        d2 = n2[None, :] - 2.0 * (q @ d32.T) + np.einsum("ij,ij->i", q, q)[:, None]
+        if k == 1:
+            part = np.argmin(d2, axis=1)[:, None]
+        else:
+            part = np.argpartition(d2, k - 1, axis=1)[:, :k] if k < len(data) else np.tile(np.arange(len(data)), (len(q), 1))
+        dk = np.take_along_axis(d2, part, 1)
+        order = np.argsort(dk, axis=1)
+        out_i[lo : lo + step] = np.take_along_axis(part, order, 1)
+        out_d[lo : lo + step] = np.sqrt(np.maximum(np.take_along_axis(dk, order, 1), 0.0))
+    return out_d, out_i
+
+
+def landmark_nodes(x: np.ndarray, n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Node id of every (scaled) observation: its nearest of ``n`` observations drawn uniformly (the landmarks);
+    returns (node_of_obs, node centres = mean of each node's observations). Landmarks no observation joins
+    (duplicates) are dropped."""
+    marks = x[np.sort(rng.choice(len(x), min(n, len(x)), replace=False))]
+    near = knn(marks, x, 1)[1][:, 0]
+    _, node = np.unique(near, return_inverse=True)
+    node = node.ravel().astype(np.int64)
+    v = int(node.max()) + 1
+    counts = np.bincount(node, minlength=v).astype(np.float64)
+    centres = np.stack([np.bincount(node, weights=x[:, c], minlength=v) for c in range(x.shape[1])], 1) / counts[:, None]
+    return node, centres
 
 
 def voxel_nodes(x: np.ndarray, voxel: float) -> tuple[np.ndarray, np.ndarray]:
@@ -62,12 +217,10 @@ def stitched_edges(src: np.ndarray, dst: np.ndarray, centres: np.ndarray, stitch
     Candidates u' are the ``neighbours`` nearest node centres of u (a k-d tree), so the edge count is
     at most (neighbours + 1) x the trajectory edges. Returns the new (src, dst), self-loops dropped.
     """
-    from scipy.spatial import cKDTree
-
     if stitch <= 0 or len(src) == 0:
         return src[:0], dst[:0]
     k = min(neighbours + 1, len(centres))
-    nd, nb = cKDTree(centres).query(centres, k=k)
+    nd, nb = knn(centres, centres, k)
     nd, nb = nd.reshape(len(centres), k)[:, 1:], nb.reshape(len(centres), k)[:, 1:]
     length = np.linalg.norm(centres[dst] - centres[src], axis=1)
     out_s, out_d = [], []
@@ -103,6 +256,7 @@ class StitchGraph:
     info: dict
     core: np.ndarray | None = None  # (V,) bool: nodes of the largest strongly connected component
     unweighted: bool = True  # unit edge costs (hops) or move lengths
+    coords: "Coords | None" = None  # observations -> graph coordinates (None: divide by ``scale``)
 
     @property
     def n_nodes(self) -> int:
@@ -112,11 +266,10 @@ class StitchGraph:
         """Node nearest to each observation (scaled units) among the largest strongly connected
         component's nodes when it holds most observations (fringe nodes, e.g. visited once along a
         wall, have no way in or out), else among all nodes."""
-        from scipy.spatial import cKDTree
-
-        x = np.asarray(obs, np.float64).reshape(len(obs), -1) / self.scale
+        obs = np.asarray(obs)
+        x = self.coords(obs) if self.coords is not None else obs.reshape(len(obs), -1).astype(np.float64) / self.scale
         pool = np.arange(self.n_nodes) if self.core is None else np.nonzero(self.core)[0]
-        return pool[cKDTree(self.centres[pool]).query(x, k=1)[1]].astype(np.int64)
+        return pool[knn(self.centres[pool], x, 1)[1][:, 0]].astype(np.int64)
 
     def distances_between(self, src_obs: np.ndarray, dst_obs: np.ndarray) -> np.ndarray:
         """Graph distance matrix D[a, b] from the node of src_obs[a] to that of dst_obs[b] (BFS from the
@@ -142,21 +295,30 @@ class StitchGraph:
 
 def stitch_graph(dataset: Dataset, rng: np.random.Generator, *, voxel: float = 2.0, stitch: float = 0.5, neighbours: int = 16,
                  max_nodes: int = 4000, max_entries: int = 1 << 24, scale: np.ndarray | None = None,
-                 cost: str = "length") -> StitchGraph:
+                 cost: str = "length", nodes: str = "auto", coords: Coords | None = None) -> StitchGraph:
     """Build the directed stitching graph of ``dataset`` (module docstring) and BFS from/to sampled sources.
 
     ``voxel`` and ``stitch`` are in units of one step (per-coordinate RMS displacement); the voxel
-    is multiplied by 1.25 until there are at most ``max_nodes`` nodes. K = max_entries // (2 V)
-    source nodes are drawn uniformly (without replacement) with ``rng``.
+    is multiplied by 1.25 until there are at most ``max_nodes`` nodes. Above ``VOXEL_MAX_DIM``
+    coordinates (or with ``nodes="landmarks"``) the nodes are ``max_nodes`` landmarks instead
+    (module docstring). K = max_entries // (2 V) source nodes are drawn uniformly (without
+    replacement) with ``rng``.
     """
-    x = dataset.observations.reshape(len(dataset.observations), -1).astype(np.float64)
-    scale = step_scale(dataset) if scale is None else np.asarray(scale, np.float64)
-    x = x / scale
-    while True:
-        node, centres = voxel_nodes(x, voxel)
-        if len(centres) <= max_nodes:
-            break
-        voxel *= 1.25
+    if coords is None:
+        coords = Coords(dataset) if scale is None else Coords.fixed(scale)
+    x = coords(dataset.observations)
+    scale = coords.scale
+    if nodes == "auto":
+        nodes = "voxel" if x.shape[1] <= VOXEL_MAX_DIM else "landmarks"
+    if nodes == "landmarks":
+        node, centres = landmark_nodes(x, max_nodes, rng)
+        voxel = float("nan")
+    else:
+        while True:
+            node, centres = voxel_nodes(x, voxel)
+            if len(centres) <= max_nodes:
+                break
+            voxel *= 1.25
     v = len(centres)
     so = dataset.step_obs_index()
     s, d = node[so], node[so + 1]
@@ -189,13 +351,14 @@ def stitch_graph(dataset: Dataset, rng: np.random.Generator, *, voxel: float = 2
     n_scc, label = connected_components(adj, directed=True, connection="strong")
     core = label == np.argmax(np.bincount(label, weights=counts))
     finite = np.isfinite(dist_from)
-    info = {"core_fraction_obs": float(counts[core].sum() / counts.sum()), "n_nodes": v, "voxel": float(voxel), "stitch": float(stitch), "n_trajectory_edges": int(len(s)),
+    info = {"core_fraction_obs": float(counts[core].sum() / counts.sum()), "n_nodes": v, "nodes": nodes, "coords": int(x.shape[1]), "noise_coordinates": coords.dropped,
+            "voxel": float(voxel) if nodes == "voxel" else None, "stitch": float(stitch), "n_trajectory_edges": int(len(s)),
             "n_edges": int(adj.nnz), "n_sources": int(k), "reachable_fraction": float(finite.mean()),
             "max_distance": float(dist_from[finite].max()) if finite.any() else 0.0}
     return StitchGraph(node_of_obs=node, centres=centres, scale=scale, voxel=float(voxel), adjacency=adj, sources=sources,
                        dist_from=dist_from, dist_to=dist_to, members=members, member_start=member_start, info=info,
                        core=core if info["core_fraction_obs"] >= 0.5 else None,
-                       unweighted=cost != "length")
+                       unweighted=cost != "length", coords=coords)
 
 
 class StitchPairSampler:
@@ -238,7 +401,7 @@ class StitchPairSampler:
         return np.where(fwd, u, o), np.where(fwd, o, u), t.astype(np.float64)
 
 
-def drift_fraction(dataset: Dataset, neighbours: int = 8, n: int = 20000, seed: int = 0) -> float:
+def drift_fraction(dataset: Dataset, neighbours: int = 8, n: int = 20000, seed: int = 0, coords: Coords | None = None) -> float:
     """How much of the one-step move the observation alone predicts: R^2 of Delta s against the mean
     Delta s of the ``neighbours`` nearest observations (scaled by the step), on ``n`` sampled steps.
 
@@ -248,15 +411,15 @@ def drift_fraction(dataset: Dataset, neighbours: int = 8, n: int = 20000, seed: 
     random starts) a stitch of a fraction of a move teleports further than one action can go;
     point mazes (velocity hidden) measure 0.07-0.50, the continuous one-way world about 0.
     """
-    from scipy.spatial import cKDTree
-
-    x = dataset.observations.reshape(len(dataset.observations), -1).astype(np.float64) / step_scale(dataset)
+    x = (coords or Coords(dataset, seed=seed))(dataset.observations)
     so = dataset.step_obs_index()
     if len(so) < neighbours + 2:
         return 0.0
     dx, xs = x[so + 1] - x[so], x[so]
+    if x.shape[1] > KDTREE_MAX_DIM:  # exact search by matrix products: fewer queries
+        n = min(n, 2000)
     q = np.random.default_rng(seed).choice(len(so), min(n, len(so)), replace=False)
-    _, nb = cKDTree(xs).query(xs[q], k=neighbours + 1)
+    _, nb = knn(xs, xs[q], neighbours + 1)
     res = dx[q] - dx[nb[:, 1:]].mean(1)
     tot = ((dx[q] - dx[q].mean(0)) ** 2).sum()
     return float(1.0 - (res**2).sum() / tot) if tot > 0 else 0.0

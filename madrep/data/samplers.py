@@ -128,12 +128,19 @@ class TransitionSampler:
         return i, i + 1, self.terminated[t]
 
 
-def transition_scale(dataset: Dataset) -> np.ndarray:
-    """Per-coordinate RMS displacement of one transition (the input-space size of one action)."""
+def transition_scale(dataset: Dataset, chunk_bytes: int = 256 << 20) -> np.ndarray:
+    """Per-coordinate RMS displacement of one transition (the input-space size of one action), summed in chunks of
+    ``chunk_bytes`` of float64 (a stack of frames is never converted whole)."""
     o = dataset.observations.reshape(len(dataset.observations), -1)
     so = dataset.step_obs_index()
-    delta = o[so + 1].astype(np.float64) - o[so].astype(np.float64)
-    return np.sqrt(np.mean(delta**2, axis=0)) if len(so) else np.ones(o.shape[1])
+    if not len(so):
+        return np.ones(o.shape[1])
+    step = max(1, chunk_bytes // (16 * max(o.shape[1], 1)))
+    total = np.zeros(o.shape[1])
+    for lo in range(0, len(so), step):
+        idx = so[lo : lo + step]
+        total += np.sum((o[idx + 1].astype(np.float64) - o[idx].astype(np.float64)) ** 2, axis=0)
+    return np.sqrt(total / len(so))
 
 
 def observation_ids(observations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -189,9 +196,9 @@ def aggregate_observations(
     from scipy.spatial import cKDTree
     from scipy.sparse.csgraph import connected_components
 
-    x = dataset.observations.reshape(len(dataset.observations), -1).astype(np.float64)
-    if x.shape[1] > max_dim or len(x) < 4:
+    if int(np.prod(dataset.obs_shape)) > max_dim or len(dataset.observations) < 4:
         return None
+    x = dataset.observations.reshape(len(dataset.observations), -1).astype(np.float64)
     x = x / np.where(scale > 1e-12, scale, 1.0)
     k = min(neighbours, len(x) - 1)
     dist, nbr = cKDTree(x).query(x, k=k + 1)

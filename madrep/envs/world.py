@@ -49,6 +49,11 @@ class World:
         return self.kind in CONTINUOUS_KINDS
 
     @property
+    def view(self) -> str:
+        """How a point maze is observed (``--env-kwargs '{"view": "lift-29"}'``; ``madrep.envs.views``): ``xy`` by default."""
+        return str(self.kwargs.get("view", "xy"))
+
+    @property
     def has_tasks(self) -> bool:
         """Whether goal episodes run the env's evaluation tasks (OGBench point mazes) rather than its own goals."""
         return self.ogbench is not None
@@ -56,12 +61,18 @@ class World:
     def truth(self) -> Any:
         """The ground truth: a StateGraph / CellMaze (``observations``, ``distances``, ``mad``) or a MountainCarTruth."""
         kw = self.kwargs
-        if self.kind == "ogbench":
-            return ogbench_cell_maze(self.ogbench[0])
-        if self.kind == "maze":
-            from .pointmaze import cell_maze
+        if self.kind in ("ogbench", "maze"):
+            if self.kind == "ogbench":
+                maze = ogbench_cell_maze(self.ogbench[0])
+            else:
+                from .pointmaze import cell_maze
 
-            return cell_maze(kw.get("maze_map") or kw.get("maze") or self.env_id, scale=float(kw.get("maze_size_scaling", 1.0)))
+                maze = cell_maze(kw.get("maze_map") or kw.get("maze") or self.env_id, scale=float(kw.get("maze_size_scaling", 1.0)))
+            if self.view == "xy":
+                return maze
+            from .views import ViewedTruth, maze_view
+
+            return ViewedTruth(maze, maze_view(self.view, maze))
         if self.kind == "mountaincar":
             return mountaincar_truth(kw)
         if self.kind == "continuous":

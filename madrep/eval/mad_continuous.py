@@ -99,8 +99,10 @@ def evaluate_continuous(emb: Any, world: World, config: Any = None, *, dataset: 
 
         scale = step_scale(dataset)
     else:
-        scale = np.ones(src.shape[-1])
-    eu = np.linalg.norm((src[:, None] - dst[None]) / scale, axis=-1)
+        scale = np.ones(int(np.prod(src.shape[1:])))
+    from scipy.spatial.distance import cdist
+
+    eu = cdist(src.reshape(len(src), -1) / scale, dst.reshape(len(dst), -1) / scale)  # frames too: no (S, S, *obs) array
     out.update({f"euclidean_{k}": v for k, v in mad_metrics(eu, true).items() if k in ("pearson", "spearman", "ratio_cv")})
     if reference == "graph":
         g = stitch_reference(dataset, emb.config, seed)

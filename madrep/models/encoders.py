@@ -88,6 +88,26 @@ def mlp(n_in: int, widths: Sequence[int], n_out: int, act: type[nn.Module] = nn.
     return nn.Sequential(*mods)
 
 
+class ProjectionFeatures(nn.Module):
+    """x -> ((x * scale - mean) @ axes) / std: a fixed projection of frames (or any wide input) on their top
+    principal components (computed from a sample of the training data; buffers, saved with the weights).
+
+    The features of frames no gradient reaches: the trainer computes them once for the dataset when the table
+    is small (``madrep.train.mad_embedding``), so an MLP on them trains at the speed of a vector observation.
+    """
+
+    def __init__(self, mean: torch.Tensor, axes: torch.Tensor, std: torch.Tensor, scale: float = 1.0) -> None:
+        super().__init__()
+        self.scale = float(scale)
+        self.register_buffer("mean", mean.float().clone())
+        self.register_buffer("axes", axes.float().clone())
+        self.register_buffer("std", std.float().clamp_min(1e-6).clone())
+        self.out_dim = int(axes.shape[1])
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return ((x.flatten(1).float() * self.scale - self.mean) @ self.axes) / self.std
+
+
 class MLPEncoder(nn.Module):
     """phi(x) = MLP(InputFeatures(x)) for flat vector observations."""
 

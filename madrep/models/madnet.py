@@ -11,7 +11,7 @@ from typing import Any
 import torch
 from torch import nn
 
-from .encoders import CNNEncoder, InputFeatures, MLPEncoder, hidden_widths
+from .encoders import CNNEncoder, InputFeatures, MLPEncoder, ProjectionFeatures, hidden_widths
 from .heads import make_head
 
 
@@ -37,17 +37,25 @@ def build_mad_net(arch: dict[str, Any], stats: dict[str, torch.Tensor] | None = 
     """Build a MADNet from ``arch`` (obs_shape, encoder, dim, hidden, bins, head, live, scale;
     ``hidden`` read by :func:`madrep.models.encoders.hidden_widths`, the CNN's fully-connected width its last).
 
-    ``stats`` (low, high, mean, std of the training observations) initialise the input
-    standardisation; without them placeholders are used that ``load_state_dict`` overwrites.
+    ``stats`` (low, high, mean, std of the training observations; for ``encoder: pca`` the mean, principal
+    axes and their standard deviations) initialise the input standardisation; without them placeholders
+    are used that ``load_state_dict`` overwrites.
     """
     obs_shape = tuple(arch["obs_shape"])
     dim = int(arch["dim"])
+    n_in = 1
+    for k in obs_shape:
+        n_in *= int(k)
     if arch["encoder"] == "cnn":
         enc: nn.Module = CNNEncoder(obs_shape, dim=dim, hidden=hidden_widths(arch)[-1], scale=float(arch.get("scale", 1 / 255)))
+    elif arch["encoder"] == "pca":  # fixed principal components of the frames, then the MLP
+        k = int(arch["pca_dim"])
+        if stats is None or "axes" not in stats:
+            stats = {"mean": torch.zeros(n_in), "axes": torch.zeros(n_in, k), "std": torch.ones(k)}
+        proj = ProjectionFeatures(stats["mean"], stats["axes"], stats["std"], scale=float(arch.get("scale", 1.0)))
+        enc = MLPEncoder(proj, dim=dim, hidden=hidden_widths(arch))
     else:
-        n = 1
-        for k in obs_shape:
-            n *= int(k)
+        n = n_in
         if stats is None:
             live = torch.tensor(arch["live"], dtype=torch.bool)
             stats = {"low": torch.zeros(n), "high": live.float(), "mean": torch.zeros(n), "std": torch.ones(n)}

@@ -50,7 +50,7 @@ class EmbeddingConfig:
 
     objective: str = option("auto", "auto: 'graph' when observations repeat (or noisy ones form separable groups) and cover "
                             "enough of the (state, action) pairs (EmbeddingConfig.graph_min_coverage), else 'td-regression' with raw inputs. "
-                            "On continuous states that a stitching graph links (<= 8 coordinates), 'stitch'; on the full state of smooth dynamics "
+                            "On continuous states that a stitching graph links (any number of coordinates, or frames), 'stitch'; on the full state of smooth dynamics "
                             "with discrete actions (<= 3 coordinates, e.g. MountainCar), 'min-time'. "
                             "graph: regression to shortest paths over the dataset's observed transitions; stitch: the same "
                             "over a directed graph that links trajectories of continuous states; min-time: the same over searches of a step model "
@@ -68,6 +68,11 @@ class EmbeddingConfig:
                               "objective's own, 2 for graph, 1 otherwise); iqe / iqe-mono heads: their components (auto: dim / 16).",
                               words={"auto": 0}, minimum=1)
     head_alpha: float = option(0.75, "maxmean / Wide Norm / iqe / iqe-mono heads: alpha of the max-mean reduction.", minimum=0.0)
+    encoder: str = option("auto", "phi's input layers: mlp (vectors) | pca (frames or wide inputs: fixed top principal "
+                          "components of a sample of the observations, then the MLP; its input table is computed once, so it "
+                          "trains at the speed of a vector) | cnn (frames, the three-layer CNN) | auto: pca for frames, else mlp.",
+                          choices=("auto", "mlp", "pca", "cnn"))
+    pca_dim: int = option(128, "pca encoder: principal components kept.", minimum=1)
     hidden: tuple[int, ...] = option((128, 128), "Widths of the MLP's hidden layers, comma-separated (images: the CNN's "
                                      "fully-connected width is the last).", old_depth="--layers", minimum=1)
     bins: int = option(-1, "Radial-basis input bins per coordinate (auto: 32 for <= 4-D observations, 8 up to 16-D, none "
@@ -95,8 +100,10 @@ class EmbeddingConfig:
     stitch_radius: float = option(0.5, "stitch: an observation within this fraction of a move's length of its start also reaches its end.", minimum=0.0)
     stitch_cost: str = option("length", "stitch: edge cost, length (the move's length in steps) or hops (1 per edge).", choices=("length", "hops"))
     stitch_local: float = option(0.5, "stitch: fraction of pairs taken along the source observation's own trajectory.", minimum=0.0)
+    stitch_nodes: str = option("auto", "stitch: graph nodes, voxel (a grid in step units) | landmarks (observations drawn "
+                               "uniformly, each observation joining its nearest) | auto: voxel up to 8 coordinates, landmarks above "
+                               "(views of a state, frames).", choices=("auto", "voxel", "landmarks"))
     stitch_max_nodes: int = option(4000, "stitch: most graph nodes: the voxel grows by 1.25x until there are no more (measured: 4000 beats 8000 and 400k on random-action point-maze data, ties on navigate data).", minimum=1)
-    stitch_max_dim: int = option(8, "auto: stitch only for observations of at most this many coordinates.", minimum=1, cli=False)
     stitch_min_steps: int = option(5000, "auto: stitch only on datasets of at least this many transitions (FetchReachXYZ, 100 random episodes = 4508 steps: td-regression 0.977 vs stitch 0.684 against the gripper distance).", minimum=0, cli=False)
     stitch_max_drift: float = option(0.7, "auto: stitch only when the observation predicts less than this fraction of the one-step move (R^2; MountainCar 0.84-0.95, point mazes <= 0.5).", minimum=0.0, cli=False)
     stitch_min_core: float = option(0.5, "auto: stitch only when the graph's largest strongly connected component holds this fraction of the observations.", minimum=0.0, cli=False)

@@ -32,11 +32,12 @@ KIND = "embedding"
 FEATURE_TABLE_BYTES = 256 << 20  # the MLP's input features of every observation are kept up to this size
 
 
-def observation_stats(obs: np.ndarray, chunk: int = 1 << 20) -> dict[str, np.ndarray]:
+def observation_stats(obs: np.ndarray, chunk_bytes: int = 256 << 20) -> dict[str, np.ndarray]:
     """Per-coordinate low, high, mean, std of the (flattened) observations, in float64, read in
-    chunks (a memory-mapped dataset is never copied whole)."""
+    chunks of ``chunk_bytes`` (a memory-mapped dataset or a stack of frames is never copied whole)."""
     flat = obs.reshape(len(obs), -1)
     n, d = flat.shape
+    chunk = max(1, chunk_bytes // (8 * max(d, 1)))
     lo, hi = np.full(d, np.inf), np.full(d, -np.inf)
     s1, s2 = np.zeros(d), np.zeros(d)
     for k in range(0, n, chunk):
@@ -49,26 +50,48 @@ def observation_stats(obs: np.ndarray, chunk: int = 1 << 20) -> dict[str, np.nda
     return {"low": lo, "high": hi, "mean": mean, "std": np.sqrt(s2 / max(n, 1))}
 
 
+def resolve_encoder(config: EmbeddingConfig, dataset: Dataset) -> str:
+    """``--encoder``: ``auto`` is ``pca`` for frames (measured on PointMaze views: docs/results/views.md), else ``mlp``."""
+    image = len(dataset.obs_shape) == 3
+    if config.encoder == "cnn" and not image:
+        raise BadInput(f"--encoder cnn: needs frames (H, W, C), the observations have shape {tuple(dataset.obs_shape)}")
+    return config.encoder if config.encoder != "auto" else ("pca" if image else "mlp")
+
+
+def frame_components(dataset: Dataset, k: int, seed: int, sample: int = 2000) -> dict[str, np.ndarray]:
+    """The ``pca`` encoder's fixed projection: mean, top ``k`` principal axes and their standard deviations of
+    ``sample`` observations drawn uniformly (pixels scaled to [0, 1])."""
+    from madrep.data.neighbours import principal_axes
+
+    obs = dataset.observations
+    pick = np.sort(np.random.default_rng([seed, 0xFA]).choice(len(obs), min(sample, len(obs)), replace=False))
+    x = obs[pick].reshape(len(pick), -1).astype(np.float64) * (1.0 / 255.0 if obs.dtype == np.uint8 else 1.0)
+    mean, axes, std = principal_axes(x, k)
+    return {"mean": mean, "axes": axes, "std": std}
+
+
 def architecture(config: EmbeddingConfig, dataset: Dataset, objective: str, forced: dict[str, Any], by_auto: bool,
                  stats: dict[str, np.ndarray], facts: DataFacts) -> dict[str, Any]:
     """The network's rebuildable description (config.json ``arch``)."""
     cls = OBJECTIVES[objective]
     obs_shape = list(dataset.obs_shape)
     image = len(obs_shape) == 3
+    encoder = resolve_encoder(config, dataset)
     head = forced.get("head") or config.head or cls.head_for(config, facts)
     n = int(np.prod(obs_shape))
     bins = config.bins if config.bins >= 0 else (cls.auto_bins if by_auto and cls.auto_bins is not None else default_bins(n))
     return {
         "obs_shape": obs_shape,
         "obs_dtype": str(dataset.observations.dtype),
-        "encoder": "cnn" if image else "mlp",
+        "encoder": encoder,
+        **({"pca_dim": int(stats["axes"].shape[1])} if encoder == "pca" else {}),
         "dim": config.dim,
         "hidden": list(config.hidden),
-        "bins": 0 if image else bins,
+        "bins": 0 if image or encoder == "pca" else bins,
         "head": head,
         "head_groups": config.head_groups or cls.default_head_groups,
         "head_alpha": config.head_alpha,
-        "live": [] if image else [bool(x) for x in (stats["high"] - stats["low"] > 1e-6)],
+        "live": [bool(x) for x in (stats["high"] - stats["low"] > 1e-6)] if encoder == "mlp" else [],
         "scale": 1.0 / 255.0 if dataset.observations.dtype == np.uint8 else 1.0,
     }
 
@@ -147,7 +170,7 @@ def train_embedding(
     run = distributed.open_run(
         dist, out, kind=KIND, config=asdict(config), dataset=dataset, seed=config.seed, resume=resume, overwrite=overwrite,
         extra={"objective_resolved": plan.objective, **plan.facts.record(), "arch": plan.arch,
-               "input_stats": {k: v.tolist() for k, v in plan.stats.items()}, "device": describe(device),
+               "input_stats": {k: v.tolist() for k, v in plan.stats.items() if k != "axes" and np.size(v) <= 4096}, "device": describe(device),
                "global_batch": config.batch * dist.world_size},
     )
     net, model = _build_model(plan, dataset, device)
@@ -203,7 +226,11 @@ def _prepare_data(config: EmbeddingConfig, dataset: Dataset) -> _Plan:
     facts = DataFacts(dataset, config.graph_min_repeat)
     by_auto = name is None
     objective = resolve_auto(config, facts) if by_auto else name
-    stats = observation_stats(dataset.observations)
+    encoder = resolve_encoder(config, dataset)
+    # per-coordinate statistics feed the MLP's input standardisation only (a pass over every frame otherwise)
+    stats = observation_stats(dataset.observations) if encoder == "mlp" else {}
+    if encoder == "pca":
+        stats = frame_components(dataset, config.pca_dim, config.seed)
     return _Plan(objective, facts, stats, architecture(config, dataset, objective, forced, by_auto, stats, facts))
 
 
@@ -225,13 +252,13 @@ def _build_model(plan: _Plan, dataset: Dataset, device: torch.device) -> tuple[M
     """The MADNet of ``plan.arch`` and the :class:`PairModel` the objective calls: the MLP's input features of
     every observation are computed once when they fit ``FEATURE_TABLE_BYTES``, else per gathered batch."""
     net = build_mad_net(plan.arch, {k: torch.as_tensor(v, dtype=torch.float32) for k, v in plan.stats.items()}).to(device)
-    if plan.arch["encoder"] != "mlp":
+    if plan.arch["encoder"] == "cnn":
         return net, PairModel(net, dataset.observations, net.encoder, None, device)
     flat = lambda x: net.encoder.features(x.reshape(len(x), -1).float())  # noqa: E731
     obs = dataset.observations
     if len(obs) * net.encoder.features.out_dim * 4 <= FEATURE_TABLE_BYTES:  # fixed features: once for the dataset
         with torch.no_grad():
-            chunk = 1 << 18
+            chunk = max(1, min(1 << 18, (64 << 20) // max(int(np.prod(obs.shape[1:])) * 4, 1)))  # frames: 64 MB of floats at a time
             table = torch.cat([flat(as_tensor(obs[k : k + chunk], device)) for k in range(0, len(obs), chunk)])
         return net, PairModel(net, table, net.encoder.net, None, device)
     return net, PairModel(net, obs, net.encoder.net, flat, device)  # features of the gathered rows only (memory: the batch)

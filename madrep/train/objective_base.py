@@ -12,7 +12,7 @@ import numpy as np
 import torch
 
 from madrep.data.dataset import Dataset
-from madrep.data.neighbours import drift_fraction
+from madrep.data.neighbours import Coords, drift_fraction
 from madrep.data.samplers import action_coverage, aggregate_observations, repeat_ratio, transition_scale
 from madrep.device import as_tensor
 
@@ -74,9 +74,14 @@ class DataFacts:
         return None if self.repeats else aggregate_observations(self.dataset, transition_scale(self.dataset))
 
     @cached_property
+    def coords(self) -> Coords:
+        """The coordinates stitching graphs are built in (``madrep.data.neighbours.Coords``)."""
+        return Coords(self.dataset)
+
+    @cached_property
     def drift(self) -> float:
         """How much of the one-step move the observation predicts (``drift_fraction``)."""
-        return drift_fraction(self.dataset)
+        return drift_fraction(self.dataset, coords=self.coords)
 
     @cached_property
     def coverage(self) -> float | None:

@@ -81,11 +81,14 @@ def resolve_auto(config: "EmbeddingConfig", facts: DataFacts) -> str:
                    smooth dynamics; MountainCar 0.84-0.95): a step model learned from the data and
                    searched (Pearson on the Table 8.1 DDQN dataset 0.80 against 0.72 for
                    td-regression, against the forward-search truth);
-    stitch         continuous states (nothing repeats, no credible grouping) of at most
-                   ``stitch_max_dim`` coordinates whose stitching graph links the trajectories: its
+    stitch         continuous states (nothing repeats, no credible grouping), any number of
+                   coordinates or frames, whose stitching graph links the trajectories: its
                    largest strongly connected component holds at least ``stitch_min_core`` of the
-                   observations (point mazes 0.97-0.99, continuous OneWayMaze 1.0; see
-                   docs/results/continuous.md for the measurements), and the observation predicts less than
+                   observations (point mazes 0.97-0.99, continuous OneWayMaze 1.0, and the same
+                   mazes through 29-D / 64-D lifts and 6 distractors, where the graph is built on
+                   landmarks in isotropic step units and ignores coordinates that do not persist;
+                   ``madrep.data.neighbours.Coords``; docs/results/continuous.md and
+                   docs/results/views.md for the measurements), and the observation predicts less than
                    ``stitch_max_drift`` of the one-step move (``drift_fraction``: point mazes
                    0.07-0.50; MountainCar 0.84-0.95, where a stitch teleports: Pearson 0.54 on the
                    DDQN dataset), and the data hold at
@@ -100,7 +103,7 @@ def resolve_auto(config: "EmbeddingConfig", facts: DataFacts) -> str:
         if facts.dataset.discrete_actions and facts.dataset.actions.ndim == 1 and facts.dataset.observations[0].size <= config.min_time_max_dim \
                 and facts.drift >= config.stitch_max_drift:
             return "min-time"
-        if facts.dataset.observations[0].size <= config.stitch_max_dim and facts.dataset.n_steps >= config.stitch_min_steps \
+        if facts.dataset.n_steps >= config.stitch_min_steps \
                 and facts.drift < config.stitch_max_drift \
                 and stitch_facts(facts, config).info["core_fraction_obs"] >= config.stitch_min_core:
             return "stitch"

@@ -32,7 +32,8 @@ def stitch_facts(facts: DataFacts, config: "EmbeddingConfig"):
     if "stitch_graph" not in facts.__dict__:
         facts.__dict__["stitch_graph"] = stitch_graph(
             facts.dataset, np.random.default_rng([config.seed, 0x57]), voxel=config.stitch_voxel, stitch=config.stitch_radius,
-            cost=config.stitch_cost, max_nodes=config.stitch_max_nodes, max_entries=config.graph_max_entries)
+            cost=config.stitch_cost, max_nodes=config.stitch_max_nodes, max_entries=config.graph_max_entries, coords=facts.coords,
+            nodes=config.stitch_nodes)
     return facts.__dict__["stitch_graph"]
 
 

@@ -1,0 +1,63 @@
+"""FetchReach's full 10-D state (gymnasium-robotics, ``madrep/FetchReachGoal-v0``): learned MAD against the gripper distance.
+
+FetchReach has no cell truth. Its gripper moves at a bounded speed in 3-D, so the minimum number of
+actions between two states grows with the distance between their gripper positions (the first three
+of the ten coordinates); the learned distance is scored against it on random pairs of dataset
+observations (Pearson, Spearman). Random-action episodes, ``--objective auto``::
+
+    python benchmarks/bench_fetchreach.py --episodes 100 300 --work runs/fetchreach --report fetchreach.json
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--episodes", type=int, nargs="+", default=[100, 300])
+    ap.add_argument("--work", default="runs/fetchreach")
+    ap.add_argument("--pairs", type=int, default=20000)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--report", default=None)
+    a = ap.parse_args()
+    from scipy.stats import pearsonr, spearmanr
+
+    from madrep.data.readers import load_dataset
+    from madrep.load import load_embedding
+
+    work = Path(a.work)
+    work.mkdir(parents=True, exist_ok=True)
+    out = {}
+    for n in a.episodes:
+        data, run = work / f"fetchreach-{n}.hdf5", work / f"fetchreach-{n}-emb"
+        madrep = [sys.executable, "-m", "madrep"]
+        if not data.exists():
+            subprocess.run([*madrep, "collect", "--env", "madrep/FetchReachGoal-v0", "--policy", "random", "--episodes", str(n),
+                            "--seed", str(a.seed), "--format", "hdf5", "--out", str(data), "--quiet"], check=True)
+        t0 = time.perf_counter()
+        subprocess.run([*madrep, "train-embedding", str(data), "--out", str(run), "--overwrite", "--seed", str(a.seed), "--quiet"],
+                       check=True, stdout=subprocess.DEVNULL)
+        wall = time.perf_counter() - t0
+        ds, emb = load_dataset(data), load_embedding(run)
+        rng = np.random.default_rng(a.seed)
+        i, j = rng.integers(len(ds.observations), size=(2, a.pairs))
+        pred = emb.distance(ds.observations[i], ds.observations[j])
+        grip = np.linalg.norm(ds.observations[i, :3] - ds.observations[j, :3], axis=1)
+        row = {"episodes": n, "transitions": int(ds.n_steps), "objective": emb.config.get("objective_resolved"),
+               "pearson": float(pearsonr(pred, grip)[0]), "spearman": float(spearmanr(pred, grip)[0]), "train_wall_s": round(wall, 1)}
+        out[str(n)] = row
+        print(f"FetchReach 10-D, {n} episodes ({row['transitions']} steps): {row['objective']}, pearson {row['pearson']:.4f} "
+              f"spearman {row['spearman']:.4f}, train {wall:.0f} s", flush=True)
+    if a.report:
+        Path(a.report).write_text(json.dumps(out, indent=1) + "\n")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,79 @@
+"""The same point-maze trajectories seen through views (madrep.envs.views): learned MAD per view, wall time, peak RSS.
+
+For each view: ``madrep collect`` (same seed, so the same trajectories as the (x, y) view), ``madrep
+train-embedding`` with every default (``--objective auto``), ``madrep eval mad`` at the view of every
+free-cell centre. Each command runs in its own process; its wall time and peak resident memory
+(``wait4``) go into the report beside the metrics, one JSON per view::
+
+    python benchmarks/bench_views.py --maze medium --views xy,lift-29,lift-64,distract-6,pixels-64 \\
+        --work runs/views --reports docs/results/reports/views
+    python benchmarks/bench_views.py --maze medium --views lift-29 --episodes 5000 --tag 1m   # 1M transitions
+
+Prints one line per view: objective, Pearson / ratio CV, train wall seconds and peak RSS.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ENVS = {"medium": "PointMaze_Medium-v3", "large": "PointMaze_Large-v3", "umaze": "PointMaze_UMaze-v3"}
+
+
+def run(argv: list[str]) -> tuple[float, float]:
+    """Run ``madrep ARGV`` in a child process: (wall seconds, peak RSS in MB); raise on failure."""
+    t0 = time.perf_counter()
+    p = subprocess.Popen([sys.executable, "-m", "madrep", *argv], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    _, status, usage = os.wait4(p.pid, 0)
+    wall = time.perf_counter() - t0
+    err = p.stderr.read().decode() if p.stderr else ""
+    if os.waitstatus_to_exitcode(status) != 0:
+        raise SystemExit(f"madrep {' '.join(argv)} failed:\n{err}")
+    return wall, usage.ru_maxrss / 1024.0
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--maze", default="medium", choices=sorted(ENVS))
+    ap.add_argument("--views", default="xy,lift-29,lift-64,distract-6", help="comma-separated view names")
+    ap.add_argument("--episodes", type=int, default=1000, help="navigate episodes of 200 steps")
+    ap.add_argument("--work", default="runs/views", help="datasets and run directories")
+    ap.add_argument("--reports", default=None, help="write REPORTS/MAZE-VIEW[-TAG].json")
+    ap.add_argument("--tag", default="", help="suffix of the file names (e.g. 1m)")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--train-args", default="", help="extra train-embedding options, e.g. '--steps 6000'")
+    a = ap.parse_args()
+    env = ENVS[a.maze]
+    work = Path(a.work)
+    work.mkdir(parents=True, exist_ok=True)
+    for view in a.views.split(","):
+        name = f"{a.maze}-{view}" + (f"-{a.tag}" if a.tag else "")
+        data, out, report = work / f"{name}.hdf5", work / f"{name}-emb", work / f"{name}.json"
+        kwargs = json.dumps({"view": view})
+        if not data.exists():
+            run(["collect", "--env", env, "--policy", "navigate", "--episodes", str(a.episodes), "--max-steps", "200",
+                 "--seed", str(a.seed), "--env-kwargs", kwargs, "--format", "hdf5", "--out", str(data), "--quiet"])
+        wall, rss = run(["train-embedding", str(data), "--out", str(out), "--overwrite", "--seed", str(a.seed), "--quiet",
+                         *a.train_args.split()])
+        run(["eval", "mad", str(out), "--env", env, "--env-kwargs", kwargs, "--report", str(report)])
+        metrics = json.loads(report.read_text())
+        summary = json.loads((out / "summary.json").read_text())
+        metrics.update({"view": view, "maze": a.maze, "transitions": a.episodes * 200, "train_wall_s": round(wall, 1),
+                        "train_peak_rss_mb": round(rss, 0), "train_time_s": round(float(summary["train_time_s"]), 1),
+                        "setup_s": round(float(summary["setup_s"]), 1), "steps": int(summary["steps"]),
+                        "graph": summary.get("stitch_graph")})
+        for k in ("run_dir", "holdout"):
+            metrics.pop(k, None)
+        if a.reports:
+            Path(a.reports).mkdir(parents=True, exist_ok=True)
+            (Path(a.reports) / f"{name}.json").write_text(json.dumps(metrics, indent=1) + "\n")
+        print(f"{name:28s} {metrics['objective']:14s} pearson {metrics['pearson']:.4f} ratio_cv {metrics['ratio_cv']:.4f} "
+              f"train {wall:6.1f} s (setup {metrics['setup_s']:.1f} s) peak RSS {rss:6.0f} MB", flush=True)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,133 @@
+"""Views of a point maze (madrep.envs.views): the observation is not the state, the truth is the maze's."""
+import json
+
+import numpy as np
+import pytest
+
+from madrep.data.neighbours import Coords, step_scale, stitch_graph
+from madrep.envs.pointmaze import cell_maze
+from madrep.envs.views import ViewedTruth, maze_view, parse_view, view_dataset
+from madrep.envs.world import resolve_world
+from madrep.errors import BadInput
+
+
+@pytest.fixture(scope="module")
+def medium():
+    return cell_maze("medium")
+
+
+def test_view_names_shapes_and_errors(medium):
+    assert parse_view("lift-29") == ("lift", 29) and parse_view("xy") == ("xy", 2)
+    for name, shape, dtype in (("lift-29", (29,), np.float32), ("distract-6", (8,), np.float32), ("pixels-16", (16, 16, 3), np.uint8)):
+        v = maze_view(name, medium)
+        o = v(medium.observations)
+        assert o.shape == (medium.n_states, *shape) and o.dtype == dtype == v.dtype and v.obs_shape == shape
+    for bad in ("lift", "lift-2", "pixel-64", "xyz"):
+        with pytest.raises(BadInput, match="view"):
+            parse_view(bad)
+
+
+def test_lift_is_smooth_injective_and_no_coordinate_is_a_position(medium):
+    v = maze_view("lift-29", medium)
+    p = np.random.default_rng(0).uniform(-3.5, 3.5, size=(3000, 2))
+    o = v(p)
+    np.testing.assert_array_equal(o, maze_view("lift-29", medium)(p))  # fixed: the same map everywhere
+    step = np.random.default_rng(1).normal(0, 0.01, size=p.shape)
+    stretch = np.linalg.norm(v(p + step) - o, axis=1) / np.linalg.norm(step, axis=1)
+    assert 1.0 < np.percentile(stretch, 1) and np.percentile(stretch, 99) < 4 * np.percentile(stretch, 1)  # smooth, never flat
+    far = np.linalg.norm(p[:, None] - p[None, :300], axis=-1) > 0.1
+    assert np.linalg.norm(o[:, None] - o[None, :300], axis=-1)[far].min() > 0.05  # distinct positions stay distinct
+    corr = np.corrcoef(np.concatenate([o, p], 1).T)[:29, 29:]
+    assert np.abs(corr).max() < 0.95
+
+
+def test_pixels_show_sub_pixel_moves_and_the_walls(medium):
+    v = maze_view("pixels-32", medium)
+    c = medium.observations[0].astype(np.float64)
+    a, b = v(np.stack([c, c + [0.05, 0.0]]))
+    assert 0 < np.abs(a.astype(int) - b.astype(int)).sum()  # a twentieth of a cell changes the frame
+    wall_px = v.background(32)[0, 0]  # the top-left corner of every maze map is a wall
+    np.testing.assert_array_equal(wall_px, [46, 52, 80])
+    red = (a[..., 0] > 150) & (a[..., 1] < 120)
+    assert 2 <= red.sum() <= 30  # the ball: a disc of radius 0.3 cells (4 px per cell)
+
+
+def test_truth_through_a_view_is_the_mazes(medium):
+    w = resolve_world("PointMaze_Medium-v3", {"view": "lift-29"})
+    t = w.truth()
+    assert isinstance(t, ViewedTruth) and t.observations.shape == (medium.n_states, 29)
+    np.testing.assert_array_equal(t.distances, medium.distances)
+    assert resolve_world("PointMaze_Medium-v3").truth().observations.shape == (medium.n_states, 2)
+    with pytest.raises(BadInput, match="--at centres"):
+        t.mad(t.observations[:2], t.observations[:2])
+
+
+def _walks(maze, n=60, t=150, seed=0, speed=0.15):
+    """Random walks of a point in the maze: steps of ``speed`` cells in a direction kept for a while
+    (changed with probability 0.1 per step), moves into walls refused: a Dataset of (x, y)."""
+    from madrep.collect.results import fixed_length_dataset
+
+    rng = np.random.default_rng(seed)
+    obs = np.zeros((n, t + 1, 2), np.float32)
+    pos = maze.centre(maze.cells[rng.integers(maze.n_states, size=n)])
+    angle = rng.uniform(0, 2 * np.pi, size=n)
+    for k in range(t + 1):
+        obs[:, k] = pos
+        angle = np.where(rng.random(n) < 0.1, rng.uniform(0, 2 * np.pi, size=n), angle)
+        nxt = pos + speed * np.stack([np.cos(angle), np.sin(angle)], 1)
+        ok = maze.cell_of(nxt) >= 0
+        pos = np.where(ok[:, None], nxt, pos)
+        angle = np.where(ok, angle, rng.uniform(0, 2 * np.pi, size=n))
+    return fixed_length_dataset(obs, np.zeros((n, t, 2), np.float32), {"policy": "walks"})
+
+
+def test_exogenous_noise_coordinates_get_no_weight_and_lifts_one_unit(medium):
+    ds = _walks(medium)
+    xy = Coords(ds)
+    np.testing.assert_array_equal(xy.weight, 1.0 / step_scale(ds))  # (x, y): the per-coordinate step units, as before
+    noisy = Coords(view_dataset(ds, "distract-6", medium))
+    assert noisy.dropped == 6 and (noisy.weight[2:] == 0).all()
+    np.testing.assert_allclose(noisy.weight[:2], xy.weight)
+    lift = Coords(view_dataset(ds, "lift-29", medium))
+    assert lift.dropped == 0 and np.ptp(lift.weight) == 0  # one isotropic unit above 8 coordinates
+
+
+def test_stitching_graph_through_views_matches_the_xy_graph(medium):
+    from madrep.metrics import mad_metrics
+
+    ds = _walks(medium)
+    out = {}
+    for name in ("xy", "lift-29", "distract-6", "pixels-24"):
+        v = view_dataset(ds, name, medium)
+        g = stitch_graph(v, np.random.default_rng(0), max_nodes=600, max_entries=1 << 18)
+        t = ViewedTruth(medium, maze_view(name, medium))
+        out[name] = mad_metrics(g.distances_between(t.observations, t.observations), t.distances)["pearson"]
+        assert g.info["nodes"] == ("voxel" if name in ("xy", "distract-6") else "landmarks")
+    assert out["xy"] > 0.92, out
+    for name in ("lift-29", "distract-6", "pixels-24"):
+        assert out[name] > out["xy"] - 0.03, out
+
+
+def _learned(run, truth):
+    from madrep.load import load_embedding
+    from madrep.metrics import mad_metrics
+
+    emb = load_embedding(run.path)
+    return emb, mad_metrics(emb.pairwise(truth.observations), truth.distances)
+
+
+@pytest.mark.parametrize("name", ["lift-29", "pixels-16"])
+def test_auto_learns_through_a_view_and_answers_unseen_observations(tmp_path, medium, name):
+    """auto picks stitch above 8 coordinates and on frames (landmark nodes); frames get the pca encoder, whose
+    projection is saved with the weights (not in config.json); scored at views of cell centres never seen."""
+    from madrep.train import EmbeddingConfig, train_embedding
+
+    ds = view_dataset(_walks(medium, n=80), name, medium)
+    run = train_embedding(ds, tmp_path / name, EmbeddingConfig(steps=500, eval_every=500), progress=False)
+    config = json.loads((run.path / "config.json").read_text())
+    assert config["objective_resolved"] == "stitch"
+    assert config["arch"]["encoder"] == ("pca" if name.startswith("pixels") else "mlp")
+    assert (run.path / "config.json").stat().st_size < 200_000
+    emb, m = _learned(run, ViewedTruth(medium, maze_view(name, medium)))
+    assert m["pearson"] > 0.9, m
+    assert np.isfinite(emb.distance(ds.observations[:5], ds.observations[5:10])).all()
