@@ -131,3 +131,20 @@ def test_auto_learns_through_a_view_and_answers_unseen_observations(tmp_path, me
     emb, m = _learned(run, ViewedTruth(medium, maze_view(name, medium)))
     assert m["pearson"] > 0.9, m
     assert np.isfinite(emb.distance(ds.observations[:5], ds.observations[5:10])).all()
+
+
+def test_frame_ids_are_exact_without_sorting_the_frames(monkeypatch):
+    """Repeats of wide rows (frames) are found by hashing; a hash collision falls back to exact byte ids."""
+    import madrep.data.samplers as S
+
+    rng = np.random.default_rng(0)
+    frames = rng.integers(0, 3, size=(3000, 8, 8, 3)).astype(np.uint8)
+    frames[100:200] = frames[0]
+    frames[300] = frames[7]
+    ids, first = S.observation_ids(frames)
+    assert len(first) == 3000 - 100 - 1 and (ids[100:200] == ids[0]).all() and ids[300] == ids[7]
+    np.testing.assert_array_equal(frames[first[ids]], frames)  # every frame is its node's first frame
+    calls = []
+    monkeypatch.setattr(S, "_byte_ids", lambda flat: calls.append(1) or ("exact", None))
+    monkeypatch.setattr(np.random, "default_rng", lambda *a, **k: type("R", (), {"integers": lambda self, *a, **k: np.zeros(192, np.uint64)})())
+    assert S.observation_ids(frames) == ("exact", None) and calls == [1]  # every hash equal: collisions, exact path

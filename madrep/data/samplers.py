@@ -146,7 +146,8 @@ def transition_scale(dataset: Dataset, chunk_bytes: int = 256 << 20) -> np.ndarr
 def observation_ids(observations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Hash observations by exact bytes: (node id of every observation, first index of every node).
 
-    Nodes are numbered in the byte-wise (memcmp) order of their observations. Rows of at most 8
+    Nodes are numbered in the byte-wise (memcmp) order of their observations (rows wider than 64 bytes,
+    frames: in the order of their 64-bit hashes, :func:`_hashed_ids`). Rows of at most 8
     bytes (two float32 coordinates) are compared as big-endian uint64 keys, which sort the same
     way, and numbered by one sort of the keys (``np.unique`` with ``return_inverse``), the first index
     of each node by ``np.minimum.at``. 1M rows of 2 float32 with ~2 % repeats (best of 3): 0.11 s,
@@ -165,7 +166,30 @@ def observation_ids(observations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         first = np.full(len(keys), len(rows), np.int64)
         np.minimum.at(first, inverse, np.arange(len(rows), dtype=np.int64))
         return inverse, first
+    if width > 64:  # frames: hash the rows, then check every row against its group's first row
+        return _hashed_ids(flat)
     return _byte_ids(flat)
+
+
+def _hashed_ids(flat: np.ndarray, chunk_bytes: int = 64 << 20) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`observation_ids` of wide rows (frames) without sorting the rows themselves: a 64-bit hash of each
+    row (a random odd multiplier per byte, summed modulo 2^64, in chunks), ``np.unique`` of the hashes, then
+    every row compared with the first row of its hash group; any collision falls back to :func:`_byte_ids`,
+    so the ids are exact. Memory: the chunk, not a sorted copy of every frame."""
+    b = flat.view(np.uint8).reshape(len(flat), -1)
+    mult = np.random.default_rng(0x1D5).integers(1, 2**63, size=b.shape[1], dtype=np.uint64) | np.uint64(1)
+    step = max(1, chunk_bytes // (8 * b.shape[1]))
+    h = np.empty(len(b), np.uint64)
+    with np.errstate(over="ignore"):
+        for lo in range(0, len(b), step):
+            h[lo : lo + step] = (b[lo : lo + step].astype(np.uint64) * mult).sum(1, dtype=np.uint64)
+    _, first, inverse = np.unique(h, return_index=True, return_inverse=True)
+    inverse = inverse.astype(np.int64).reshape(-1)
+    rows = max(1, chunk_bytes // max(b.shape[1], 1))
+    for lo in range(0, len(b), rows):
+        if not np.array_equal(b[lo : lo + rows], b[first[inverse[lo : lo + rows]]]):
+            return _byte_ids(flat)
+    return inverse, first.astype(np.int64)
 
 
 def _byte_ids(flat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
