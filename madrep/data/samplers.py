@@ -128,18 +128,26 @@ class TransitionSampler:
         return i, i + 1, self.terminated[t]
 
 
-def transition_scale(dataset: Dataset) -> np.ndarray:
-    """Per-coordinate RMS displacement of one transition (the input-space size of one action)."""
+def transition_scale(dataset: Dataset, chunk_bytes: int = 256 << 20) -> np.ndarray:
+    """Per-coordinate RMS displacement of one transition (the input-space size of one action), summed in chunks of
+    ``chunk_bytes`` of float64 (a stack of frames is never converted whole)."""
     o = dataset.observations.reshape(len(dataset.observations), -1)
     so = dataset.step_obs_index()
-    delta = o[so + 1].astype(np.float64) - o[so].astype(np.float64)
-    return np.sqrt(np.mean(delta**2, axis=0)) if len(so) else np.ones(o.shape[1])
+    if not len(so):
+        return np.ones(o.shape[1])
+    step = max(1, chunk_bytes // (16 * max(o.shape[1], 1)))
+    total = np.zeros(o.shape[1])
+    for lo in range(0, len(so), step):
+        idx = so[lo : lo + step]
+        total += np.sum((o[idx + 1].astype(np.float64) - o[idx].astype(np.float64)) ** 2, axis=0)
+    return np.sqrt(total / len(so))
 
 
 def observation_ids(observations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Hash observations by exact bytes: (node id of every observation, first index of every node).
 
-    Nodes are numbered in the byte-wise (memcmp) order of their observations. Rows of at most 8
+    Nodes are numbered in the byte-wise (memcmp) order of their observations (rows wider than 64 bytes,
+    frames: in the order of their 64-bit hashes, :func:`_hashed_ids`). Rows of at most 8
     bytes (two float32 coordinates) are compared as big-endian uint64 keys, which sort the same
     way, and numbered by one sort of the keys (``np.unique`` with ``return_inverse``), the first index
     of each node by ``np.minimum.at``. 1M rows of 2 float32 with ~2 % repeats (best of 3): 0.11 s,
@@ -158,7 +166,30 @@ def observation_ids(observations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         first = np.full(len(keys), len(rows), np.int64)
         np.minimum.at(first, inverse, np.arange(len(rows), dtype=np.int64))
         return inverse, first
+    if width > 64:  # frames: hash the rows, then check every row against its group's first row
+        return _hashed_ids(flat)
     return _byte_ids(flat)
+
+
+def _hashed_ids(flat: np.ndarray, chunk_bytes: int = 64 << 20) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`observation_ids` of wide rows (frames) without sorting the rows themselves: a 64-bit hash of each
+    row (a random odd multiplier per byte, summed modulo 2^64, in chunks), ``np.unique`` of the hashes, then
+    every row compared with the first row of its hash group; any collision falls back to :func:`_byte_ids`,
+    so the ids are exact. Memory: the chunk, not a sorted copy of every frame."""
+    b = flat.view(np.uint8).reshape(len(flat), -1)
+    mult = np.random.default_rng(0x1D5).integers(1, 2**63, size=b.shape[1], dtype=np.uint64) | np.uint64(1)
+    step = max(1, chunk_bytes // (8 * b.shape[1]))
+    h = np.empty(len(b), np.uint64)
+    with np.errstate(over="ignore"):
+        for lo in range(0, len(b), step):
+            h[lo : lo + step] = (b[lo : lo + step].astype(np.uint64) * mult).sum(1, dtype=np.uint64)
+    _, first, inverse = np.unique(h, return_index=True, return_inverse=True)
+    inverse = inverse.astype(np.int64).reshape(-1)
+    rows = max(1, chunk_bytes // max(b.shape[1], 1))
+    for lo in range(0, len(b), rows):
+        if not np.array_equal(b[lo : lo + rows], b[first[inverse[lo : lo + rows]]]):
+            return _byte_ids(flat)
+    return inverse, first.astype(np.int64)
 
 
 def _byte_ids(flat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -189,9 +220,9 @@ def aggregate_observations(
     from scipy.spatial import cKDTree
     from scipy.sparse.csgraph import connected_components
 
-    x = dataset.observations.reshape(len(dataset.observations), -1).astype(np.float64)
-    if x.shape[1] > max_dim or len(x) < 4:
+    if int(np.prod(dataset.obs_shape)) > max_dim or len(dataset.observations) < 4:
         return None
+    x = dataset.observations.reshape(len(dataset.observations), -1).astype(np.float64)
     x = x / np.where(scale > 1e-12, scale, 1.0)
     k = min(neighbours, len(x) - 1)
     dist, nbr = cKDTree(x).query(x, k=k + 1)
