@@ -78,7 +78,8 @@ class RunConfig(Schema):
 class EmbeddingArch(Schema):
     obs_shape: Shape
     obs_dtype: Optional[str] = None
-    encoder: Literal["mlp", "cnn"]
+    encoder: Literal["mlp", "pca", "cnn"]
+    pca_dim: Optional[Width] = None
     dim: Width
     hidden: Hidden
     layers: Optional[Annotated[int, Field(ge=1, le=64)]] = None

@@ -4,7 +4,8 @@ import json
 import numpy as np
 import pytest
 
-from madrep.data.neighbours import Coords, step_scale, stitch_graph
+from madrep.data.coords import Coords
+from madrep.data.neighbours import step_scale, stitch_graph
 from madrep.envs.pointmaze import cell_maze
 from madrep.envs.views import ViewedTruth, maze_view, parse_view, view_dataset
 from madrep.envs.world import resolve_world

@@ -61,7 +61,7 @@ def resolve_encoder(config: EmbeddingConfig, dataset: Dataset) -> str:
 def frame_components(dataset: Dataset, k: int, seed: int, sample: int = 2000) -> dict[str, np.ndarray]:
     """The ``pca`` encoder's fixed projection: mean, top ``k`` principal axes and their standard deviations of
     ``sample`` observations drawn uniformly (pixels scaled to [0, 1])."""
-    from madrep.data.neighbours import principal_axes
+    from madrep.data.coords import principal_axes
 
     obs = dataset.observations
     pick = np.sort(np.random.default_rng([seed, 0xFA]).choice(len(obs), min(sample, len(obs)), replace=False))

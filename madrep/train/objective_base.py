@@ -12,7 +12,8 @@ import numpy as np
 import torch
 
 from madrep.data.dataset import Dataset
-from madrep.data.neighbours import Coords, drift_fraction
+from madrep.data.coords import Coords
+from madrep.data.neighbours import drift_fraction
 from madrep.data.samplers import action_coverage, aggregate_observations, repeat_ratio, transition_scale
 from madrep.device import as_tensor
 
