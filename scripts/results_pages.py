@@ -9,7 +9,7 @@ whose figures are placeholders into the saved reports under ``docs/results/repor
 
 A placeholder is ``REPORT:KEY.PATH`` with an optional ``| FORMAT`` (a Python format spec, or ``int``,
 ``pct`` for a percentage); the default prints floats with 3 decimals, a list as its items joined by
-commas (``None`` as –) and the rest as they are. A list
+commas (``None`` and NaN as –) and the rest as they are. A list
 index is a number in the path (``per_seed.0``); a last part ``(a,b,c)`` shows several keys of one object
 as ``a / b / c`` (``{{ embeddings/grid.json:NineRooms0.default.(pearson,spearman,ratio_cv) }}``). ``docs/results/src/NAME.md`` becomes
 ``docs/results/NAME.md``; ``docs/results/src/headline.md`` replaces the block between
@@ -63,8 +63,9 @@ def lookup(report: Any, path: str) -> Any:
 
 
 def format_value(value: Any, spec: str | None) -> str:
-    """A report value as the page shows it (see the module docstring); None (a figure a run did not reach) is –."""
-    if value is None:
+    """A report value as the page shows it (see the module docstring); None (a figure a run did not reach) and NaN (a
+    correlation of a constant, e.g. the Euclidean distance between frames whose balls do not overlap) are –."""
+    if value is None or (isinstance(value, float) and value != value):
         return "–"
     if spec == "int":
         return str(int(round(value)))
