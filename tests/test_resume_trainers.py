@@ -182,10 +182,10 @@ def test_point_maze_navigate_stopped_in_process_resumes_to_the_same_dataset(tmp_
     from madrep.stopping import Stopped
 
     pytest.importorskip("gymnasium_robotics")
-    cfg = CollectConfig(policy="navigate", episodes=12, max_steps=100, n_envs=4, checkpoint_every=0.0)
+    cfg = CollectConfig(policy="navigate", episodes=40, max_steps=100, n_envs=4, checkpoint_every=0.0)  # 10 batches: a stop lands
     ref = collect("PointMaze_UMaze-v3", tmp_path / "ref.hdf5", cfg, progress=False)
     marker = tmp_path / ".cut.hdf5.partial" / "checkpoint.pt"
-    delay = np.random.default_rng(5).uniform(0.0, 0.1)
+    delay = np.random.default_rng(5).uniform(0.0, 0.05)
 
     def signal_after_first_checkpoint() -> None:
         while not marker.exists():
@@ -201,7 +201,7 @@ def test_point_maze_navigate_stopped_in_process_resumes_to_the_same_dataset(tmp_
         threading.Thread(target=signal_after_first_checkpoint, daemon=True).start()
         with pytest.raises(Stopped) as e:
             collect("PointMaze_UMaze-v3", cut, replace(cfg, checkpoint_every=0.05), progress=False)
-        assert e.value.what == "episode" and e.value.step % 4 == 0 and 0 < e.value.step < 12  # a batch boundary
+        assert e.value.what == "episode" and e.value.step % 4 == 0 and 0 < e.value.step < 40  # a batch boundary
         assert not cut.exists()
         res = collect("PointMaze_UMaze-v3", cut, cfg, progress=False, resume=True)
     finally:

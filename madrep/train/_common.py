@@ -39,6 +39,16 @@ def check_loss(loss: torch.Tensor, step: int) -> None:
         raise BadInput(f"training diverged: loss is {loss.item()} at step {step} (try a smaller --lr)")
 
 
+def gradient_step(opt: torch.optim.Optimizer, loss: torch.Tensor, step: int, bar: Any = None) -> None:
+    """One update of a trainer: refuse a diverged loss (:func:`check_loss`), then zero, backward, step (and the bar)."""
+    check_loss(loss, step)
+    opt.zero_grad(set_to_none=True)
+    loss.backward()
+    opt.step()
+    if bar is not None:
+        bar.update(1)
+
+
 def cpu_state(state: Any) -> Any:
     """A (nested) state dict with every tensor on the CPU (checkpoints load on any device)."""
     if torch.is_tensor(state):
@@ -168,4 +178,4 @@ class TrainLoop:
                 raise Stopped(step, self.total, self.stop.signum or signal.SIGTERM)
 
 
-__all__ = ["TrainLoop", "Stopped", "check_loss", "cpu_state", "load_part", "part_state"]
+__all__ = ["TrainLoop", "Stopped", "check_loss", "cpu_state", "gradient_step", "load_part", "part_state"]

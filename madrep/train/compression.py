@@ -29,7 +29,7 @@ from madrep.models.encoders import default_bins
 from madrep.runs import CHECKPOINT, WEIGHTS, RunDir, seed_everything, set_threads
 from madrep.tables import format_table
 
-from ._common import TrainLoop, check_loss
+from ._common import TrainLoop, gradient_step
 from .configs import CompressionConfig
 
 KIND = "compression"
@@ -159,11 +159,7 @@ def _train_one(cfg: CompressionConfig, net: torch.nn.Module, opt: torch.optim.Op
         idx = first[torch.as_tensor(rng.integers(len(first), size=m))]
         logits = net(torch.cat([obs[idx], obs[idx + 1]]).to(device))
         loss, terms = compression_loss(logits[:m], logits[m:], cfg.w_h, cfg.w_d)
-        check_loss(loss, step)
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        opt.step()
-        bar.update(1)
+        gradient_step(opt, loss, step, bar)
         if step % cfg.log_every == 0 or step == cfg.steps:
             terms_f = {k: float(v) for k, v in terms.items()}
             run.log_metrics({"restart": restart, "step": step, **terms_f})

@@ -27,7 +27,7 @@ from madrep.runs import CHECKPOINT, RunDir, check_obs_shape, seed_everything, se
 from madrep.tables import format_table
 
 from . import distributed
-from ._common import TrainLoop, check_loss
+from ._common import TrainLoop, gradient_step
 from .configs import DynamicsConfig
 
 KIND = "dynamics"
@@ -121,11 +121,7 @@ def train_dynamics(dataset: Dataset, out: str | os.PathLike, config: DynamicsCon
             o = obs_idx[i]
             with autocast(device, cfg.amp):
                 loss = transition_loss(ddp(Z[o], A[i]).float(), Z[o + 1])
-            check_loss(loss, step)
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            opt.step()
-            bar.update(1)
+            gradient_step(opt, loss, step, bar)
             if step % cfg.log_every == 0 or step == cfg.steps:
                 model.eval()
                 val = multistep_errors(model, embedding, Z, A, dataset, hold_steps, (1,))

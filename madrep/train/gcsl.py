@@ -22,7 +22,7 @@ from madrep.models.policy import GCSLPolicy, gcsl_loss
 from madrep.runs import CHECKPOINT, RunDir, seed_everything, set_threads
 
 from . import distributed
-from ._common import TrainLoop, check_loss
+from ._common import TrainLoop, gradient_step
 from .configs import GCSLConfig
 
 KIND = "gcsl"
@@ -114,11 +114,7 @@ def train_gcsl(dataset: Dataset, out: str | os.PathLike, config: GCSLConfig | No
     with loop:
         for step in loop.steps(start + 1, cfg.steps, lambda: parts):
             loss, _ = batch_loss(sampler.sample(cfg.batch_size), ddp)
-            check_loss(loss, step)
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            opt.step()
-            bar.update(1)
+            gradient_step(opt, loss, step, bar)
             if step % cfg.log_every == 0 or step == cfg.steps:
                 run.log_metrics({"step": step, "loss": loss.item(), **validate()})
                 bar.set_postfix(loss=f"{loss.item():.4g}")
