@@ -149,3 +149,36 @@ def test_frame_ids_are_exact_without_sorting_the_frames(monkeypatch):
     monkeypatch.setattr(S, "_byte_ids", lambda flat: calls.append(1) or ("exact", None))
     monkeypatch.setattr(np.random, "default_rng", lambda *a, **k: type("R", (), {"integers": lambda self, *a, **k: np.zeros(192, np.uint64)})())
     assert S.observation_ids(frames) == ("exact", None) and calls == [1]  # every hash equal: collisions, exact path
+
+
+def test_bad_frames_and_mismatched_views_get_one_line(tmp_path, medium, capsys):
+    """A frames dataset cut short, --encoder cnn on vectors and an embedding scored through another view: one
+    line on stderr and exit 2 each, nothing written."""
+    import h5py
+
+    from madrep.cli import main
+    from madrep.data import write_dataset
+
+    ds = view_dataset(_walks(medium, n=6, t=20), "pixels-16", medium)
+    good, bad = tmp_path / "px.hdf5", tmp_path / "cut.hdf5"
+    write_dataset(ds, good, format="hdf5", env_id="PointMaze_Medium-v3", env_kwargs={"view": "pixels-16"})
+    write_dataset(ds, bad, format="hdf5", env_id="PointMaze_Medium-v3", env_kwargs={"view": "pixels-16"})
+    with h5py.File(bad, "a") as f:
+        frames = f["observations"][:50]
+        del f["observations"]
+        f["observations"] = frames
+    vec = tmp_path / "lift.hdf5"
+    write_dataset(view_dataset(_walks(medium, n=6, t=20), "lift-29", medium), vec, format="hdf5", env_id="PointMaze_Medium-v3",
+                  env_kwargs={"view": "lift-29"})
+    assert main(["train-embedding", str(good), "--steps", "5", "--out", str(tmp_path / "emb"), "-q"]) == 0
+    capsys.readouterr()
+    cases = [
+        (["train-embedding", str(bad), "--steps", "5", "--out", str(tmp_path / "x1"), "-q"], "observations: 50 rows"),
+        (["train-embedding", str(vec), "--encoder", "cnn", "--steps", "5", "--out", str(tmp_path / "x2"), "-q"], "--encoder cnn"),
+        (["eval", "mad", str(tmp_path / "emb"), "--env", "PointMaze_Medium-v3", "--env-kwargs", '{"view": "lift-29"}'], "shape"),
+    ]
+    for argv, words in cases:
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith("madrep: error:") and words in err[0], err
+    assert not (tmp_path / "x1").exists() and not (tmp_path / "x2").exists()
