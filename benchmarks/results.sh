@@ -29,7 +29,14 @@ for g in $GROUPS_; do
   views)  # the same point-maze trajectories through views that are not the state (madrep.envs.views)
     for maze in medium large; do
       python benchmarks/bench_views.py --maze $maze --views xy,lift-29,lift-64,distract-6,pixels-64 --work "$W/views" --reports "$R/views"
-    done ;;
+    done
+    python benchmarks/bench_views.py --maze medium --views lift-29 --episodes 5000 --tag 1m --work "$W/views" --reports "$R/views"
+    K='{"view": "lift-29"}'
+    $M train-embedding "$W/views/medium-lift-29.hdf5" --objective td-regression --out "$W/views/medium-lift-29-td-emb" --overwrite $q
+    $M eval mad "$W/views/medium-lift-29-td-emb" --env PointMaze_Medium-v3 --env-kwargs "$K" --report "$R/views/medium-lift-29-td-regression.json"
+    $M train-embedding "$W/views/medium-lift-29.hdf5" --objective stitch --stitch-nodes voxel --out "$W/views/medium-lift-29-voxel-emb" --overwrite $q
+    $M eval mad "$W/views/medium-lift-29-voxel-emb" --env PointMaze_Medium-v3 --env-kwargs "$K" --report "$R/views/medium-lift-29-voxel.json"
+    python benchmarks/bench_fetchreach.py --episodes 100 300 --work "$W/fetchreach" --report "$R/views/fetchreach.json" ;;
   goal)  # thesis Fig. 8.3, the 40x40 multi-goal GridWorld: Plan-Dist against GCSL and GCSL-TVP
     $M collect --env madrep/GridWorld40-v0 --policy random --episodes 100 --format hdf5 --out "$W/grid40.hdf5" --overwrite $q
     $M train-embedding "$W/grid40.hdf5" --out "$W/grid40-emb" --overwrite $q
