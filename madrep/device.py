@@ -9,6 +9,7 @@ from __future__ import annotations
 import contextlib
 import re
 import warnings
+from typing import Any
 
 import numpy as np
 import torch
@@ -75,6 +76,17 @@ def as_tensor(a: np.ndarray | torch.Tensor, device: torch.device, dtype: torch.d
 def state_dict_cpu(module: torch.nn.Module) -> dict[str, torch.Tensor]:
     """The module's state as CPU tensors (weights saved device-free)."""
     return {k: v.detach().cpu() for k, v in module.state_dict().items()}
+
+
+def cpu_state(state: Any) -> Any:
+    """A (nested) state dict with every tensor on the CPU (checkpoints load on any device)."""
+    if torch.is_tensor(state):
+        return state.detach().cpu()
+    if isinstance(state, dict):
+        return {k: cpu_state(v) for k, v in state.items()}
+    if isinstance(state, (list, tuple)):
+        return type(state)(cpu_state(v) for v in state)
+    return state
 
 
 def describe(device: torch.device) -> str:

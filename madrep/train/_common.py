@@ -27,6 +27,7 @@ from typing import Any, Callable, Iterator, Mapping
 import numpy as np
 import torch
 
+from madrep.device import cpu_state
 from madrep.errors import BadInput, RunDirError
 from madrep.stopping import GracefulStop, Stopped
 
@@ -47,17 +48,6 @@ def gradient_step(opt: torch.optim.Optimizer, loss: torch.Tensor, step: int, bar
     opt.step()
     if bar is not None:
         bar.update(1)
-
-
-def cpu_state(state: Any) -> Any:
-    """A (nested) state dict with every tensor on the CPU (checkpoints load on any device)."""
-    if torch.is_tensor(state):
-        return state.detach().cpu()
-    if isinstance(state, dict):
-        return {k: cpu_state(v) for k, v in state.items()}
-    if isinstance(state, (list, tuple)):
-        return type(state)(cpu_state(v) for v in state)
-    return state
 
 
 def part_state(part: Any) -> Any:

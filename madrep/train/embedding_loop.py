@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from madrep.device import autocast, describe, state_dict_cpu
+from madrep.device import autocast, cpu_state, describe, state_dict_cpu
 from madrep.errors import BadInput, RunDirError
 from madrep.stopping import GracefulStop, Stopped
 
@@ -70,12 +70,12 @@ class EmbeddingLoop:
 
     def save_checkpoint(self, step: int) -> None:
         """Gather every rank's streams and write the checkpoint of ``step`` (rank 0 writes)."""
-        ranks = self.dist.gather({"objective": _cpu(self.objective.state_dict()), "rng": json.dumps(self.rng.bit_generator.state),
+        ranks = self.dist.gather({"objective": cpu_state(self.objective.state_dict()), "rng": json.dumps(self.rng.bit_generator.state),
                                   "torch_rng": torch.get_rng_state(), "loss_sum": float(self.loss_sum), "loss_n": self.loss_n})
         if ranks is None:
             return
         self.run.save_checkpoint({
-            "net": state_dict_cpu(self.net), "opt": _cpu(self.opt.state_dict()), "sched": self.sched.state_dict(), **ranks[0],
+            "net": state_dict_cpu(self.net), "opt": cpu_state(self.opt.state_dict()), "sched": self.sched.state_dict(), **ranks[0],
             "ranks": ranks[1:], "world_size": self.dist.world_size,
             "step": step, "elapsed": self.elapsed + (time.perf_counter() - self.t0) - self.eval_time,
         })
@@ -205,17 +205,6 @@ class Step(torch.nn.Module):
         with autocast(self.device, self.amp):
             loss, logged = self.objective.loss(self.model, self.objective.config.batch, step)
         return loss.float(), logged
-
-
-def _cpu(state: Any) -> Any:
-    """A (nested) state dict with every tensor on the CPU (checkpoints load on any device)."""
-    if torch.is_tensor(state):
-        return state.detach().cpu()
-    if isinstance(state, dict):
-        return {k: _cpu(v) for k, v in state.items()}
-    if isinstance(state, (list, tuple)):
-        return type(state)(_cpu(v) for v in state)
-    return state
 
 
 def _rank_state(ck: dict[str, Any], rank: int) -> dict[str, Any] | None:
