@@ -1,13 +1,13 @@
 #!/usr/bin/env bash
 # Make the saved reports behind the docs' results pages (docs/results/reports/), then regenerate the pages.
 # Usage: bash benchmarks/results.sh [WORK_DIR] [GROUP ...]
-# groups: embeddings continuous views goal partitions ogbench hrl ch7 invariant (default: all, in that order)
+# groups: embeddings continuous views goal partitions ogbench hrl ch7 invariant budgets (default: all, in that order)
 # Runs go to WORK_DIR (default runs/results); each group copies its --report JSON into docs/results/reports/GROUP/
 # and `python scripts/results_pages.py` turns them into docs/results/*.md. Every command is seeded (seed 0).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 W=${1:-runs/results}; shift || true
-GROUPS_=${*:-embeddings continuous views goal partitions ogbench hrl ch7 invariant}
+GROUPS_=${*:-embeddings continuous views goal partitions ogbench hrl ch7 invariant budgets}
 M=${MADREP:-madrep}
 R=docs/results/reports
 P=docs/results/plots  # the pages show these PNGs
@@ -118,13 +118,18 @@ for g in $GROUPS_; do
     done
     $M eval agents "$W"/kd-hrl-? "$W"/kd-ddqn-? --report "$R/hrl/keydoor.json" --plots "$P/hrl-keydoor"
     $M eval agents "$W"/kd-thesis-hrl-? "$W"/kd-thesis-ddqn-? --report "$R/hrl/keydoor-thesis.json" --plots "$P/hrl-keydoor-thesis" ;;
-  ch7)  # thesis Fig. 7.4: Skill-SMDP (online MAD centroids, Alg. 7.1) against flat Q-learning on EmptyGridWorld, 5 seeds
+  ch7)  # thesis Figs 7.4, 7.5: Skill-SMDP (online MAD centroids, Alg. 7.1) against flat Q-learning, 5 seeds
     for s in 0 1 2 3 4; do
       $M train-agent --agent skill-smdp --env EmptyGridWorld-v0 --steps 80000 --refine farthest --option-updates 100 --seed $s \
         --out "$W/empty-skill-$s" --overwrite $q >/dev/null
       $M train-agent --agent q --env EmptyGridWorld-v0 --steps 80000 --seed $s --out "$W/empty-flat-$s" --overwrite $q >/dev/null
     done
-    $M eval agents "$W"/empty-skill-? "$W"/empty-flat-? --report "$R/ch7/empty.json" --plots "$P/ch7-empty" ;;
+    $M eval agents "$W"/empty-skill-? "$W"/empty-flat-? --report "$R/ch7/empty.json" --plots "$P/ch7-empty"
+    for s in 0 1 2 3 4; do  # Fig. 7.5: the same on KeyDoorGridWorld
+      $M train-agent --agent skill-smdp --env KeyDoorGridWorld-v0 --steps 30000 --seed $s --out "$W/kdgw-skill-$s" --overwrite $q >/dev/null
+      $M train-agent --agent q --env KeyDoorGridWorld-v0 --steps 30000 --seed $s --out "$W/kdgw-flat-$s" --overwrite $q >/dev/null
+    done
+    $M eval agents "$W"/kdgw-skill-? "$W"/kdgw-flat-? --report "$R/ch7/keydoor-grid.json" --plots "$P/ch7-keydoor-grid" ;;
   invariant)  # thesis Fig. 5.3: InvariantHRL against SIL and SIL-EXP on KeyDoorTreasure1 with sparse rewards, 5 seeds
     for s in 0 1 2 3 4; do
       for a in invariant-hrl sil sil-exp; do
@@ -137,7 +142,21 @@ for g in $GROUPS_; do
     $M eval agents "$W"/kdt1-sparse-invariant-hrl-? "$W"/kdt1-sparse-sil-? "$W"/kdt1-sparse-sil-exp-? --window 20 \
       --report "$R/invariant/kdt1-sparse.json" --plots "$P/invariant-kdt1-sparse"
     $M eval agents "$W"/kdt1-sparse-thesis-invariant-hrl-? --window 20 --report "$R/invariant/kdt1-sparse-thesis.json" ;;
-  *) echo "unknown group $g (groups: embeddings continuous goal partitions ogbench hrl ch7 invariant)" >&2; exit 2 ;;
+  budgets)  # the thesis' own budgets where madrep's defaults run less: Fig. 6.5 at 10^5 env steps with the thesis' settings,
+    # and the thesis' ch. 8 objective at its 10^5 gradient steps on CorridorMaze, where it scores lowest at 3000
+    if [ ! -f "$W/comp-keydoor0/summary.json" ]; then
+      $M collect --env madrep/KeyDoor0-v0 --policy random --episodes 1000 --format hdf5 --out "$W/keydoor0.hdf5" --overwrite $q
+      $M train-compression "$W/keydoor0.hdf5" --regions 2 --w-h 0.2 --out "$W/comp-keydoor0" --overwrite $q
+    fi
+    for s in 0 1 2 3 4; do
+      $M train-agent --agent hrl --preset thesis --env KeyDoor-v0 --partition "$W/comp-keydoor0" --steps 100000 --seed $s \
+        --out "$W/kd100k-thesis-hrl-$s" --overwrite $q >/dev/null
+      $M train-agent --agent ddqn-per --preset thesis --env KeyDoor-v0 --steps 100000 --seed $s --out "$W/kd100k-thesis-ddqn-$s" --overwrite $q >/dev/null
+    done
+    $M eval agents "$W"/kd100k-thesis-hrl-? "$W"/kd100k-thesis-ddqn-? --report "$R/budgets/keydoor-100k-thesis.json" --plots "$P/budgets-keydoor"
+    python benchmarks/embedding_table.py --worlds CorridorMaze-v0 --columns td-regression --steps 100000 \
+      --report "$R/budgets/grid-100k.json" ;;
+  *) echo "unknown group $g (groups: embeddings continuous views goal partitions ogbench hrl ch7 invariant budgets)" >&2; exit 2 ;;
   esac
 done
 python scripts/results_pages.py --work-dir "$W"   # paths under WORK_DIR in the reports, then the pages

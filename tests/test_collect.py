@@ -132,7 +132,7 @@ def test_sigint_to_cli_leaves_no_dataset_only_its_checkpoint(tmp_path):
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     proc = subprocess.Popen(
         [sys.executable, "-m", "madrep", "collect", "--env", "CartPole-v1", "--policy", "ddqn", "--episodes", "100000",
-         "--out", str(out), "--seed", "0", "--learning-starts", "50", "--batch-size", "16", "--hidden", "16", "--checkpoint-every", "0.2"],
+         "--out", str(out), "--seed", "0", "--learning-starts", "50", "--batch-size", "16", "--hidden", "16,", "--checkpoint-every", "0.2"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),  # background shells ignore SIGINT
     )

@@ -63,7 +63,7 @@ def test_box_actions_learn(tmp_path, loss):
 
 def test_cli_train_and_eval(runs, tmp_path, capsys):
     out = tmp_path / "tvp"
-    rc = main(["train-gcsl", str(runs["data.hdf5"]), "--out", str(out), "--tvp", "--steps", "20", "--hidden", "32", "-q"])
+    rc = main(["train-gcsl", str(runs["data.hdf5"]), "--out", str(out), "--tvp", "--steps", "20", "--hidden", "32,", "-q"])
     assert rc == 0 and "GCSL-TVP" in capsys.readouterr().out
     cfg = json.loads((out / "config.json").read_text())
     assert cfg["tvp"] and cfg["config"]["horizon"] == 24

@@ -215,3 +215,44 @@ def test_auto_waypoints_follow_the_embedding_runs_dataset(tmp_path):
     kept = resolve_auto(PlanDistConfig(waypoints=0, n_sequences=64), run(1_000_000))
     assert (kept.waypoints, kept.n_sequences) == (0, 64)
     assert resolve_auto(PlanDistConfig(waypoints=300), run(10)).n_sequences == 256
+
+
+def test_dynamics_in_observation_space_plans_and_tree_equals_unroll(runs, tmp_path):
+    """--space observation: rho maps s -> s' and the planner embeds every predicted observation."""
+    from madrep.data import load_dataset
+    from madrep.load import load_dynamics
+    from madrep.train.dynamics import DynamicsConfig, train_dynamics
+
+    ds = load_dataset(runs["data.hdf5"])
+    run = train_dynamics(ds, tmp_path / "dyn-obs", DynamicsConfig(embedding=str(runs["emb"]), space="observation", hidden=(64, 64),
+                                                                  steps=400, batch_size=256, lr=3e-3, log_every=400, seed=0), progress=False)
+    summary = json.loads((run.path / "summary.json").read_text())
+    assert summary["space"] == "observation" and summary["latent_dim"] == 2
+    assert summary["val_mse_1"] < 0.2 * summary["val_copy_mse_1"]  # grid moves are learnt in (x, y) units
+    assert load_dynamics(run.path).space == "observation" and load_dynamics(runs["dyn"]).space == "latent"
+    planner = load_planner(runs["emb"], run.path, PlanDistConfig(n_sequences=300, horizon=5))
+    obs = np.array([[1, 1], [5, 3], [7, 7]], np.float32)
+    goal = np.array([[7, 7], [2, 7], [1, 1]], np.float32)
+    x, zg = torch.as_tensor(obs), planner.embedding.embed_t(goal)
+    idx = torch.randint(4, (3 * 300, 5), generator=torch.Generator().manual_seed(0))
+    assert torch.allclose(planner.tree_scores(x, zg, idx), planner.reference_scores(x, zg, idx), rtol=1e-4, atol=1e-3)
+    plan = goal_metrics(run_goal_episodes(small_grid, planner.act, 24, seed=100))
+    rand = goal_metrics(run_goal_episodes(small_grid, random_actor(0), 24, seed=100))
+    assert plan["success_rate"] >= 0.9 and plan["success_rate"] >= rand["success_rate"] + 0.4, (plan, rand)
+
+
+def test_space_auto_is_observation_for_min_time_only_and_frames_are_refused():
+    from types import SimpleNamespace
+
+    from madrep.errors import BadInput
+    from madrep.train.dynamics import resolve_space
+
+    vec = SimpleNamespace(obs_shape=(2,), observations=np.zeros((3, 2), np.float32), source="d.hdf5")
+    frames = SimpleNamespace(obs_shape=(8, 8, 3), observations=np.zeros((3, 8, 8, 3), np.uint8), source="f.hdf5")
+    emb = {o: SimpleNamespace(config={"objective_resolved": o}) for o in ("min-time", "stitch", "thesis-ch8")}
+    assert resolve_space("auto", emb["min-time"], vec) == "observation"
+    assert resolve_space("auto", emb["stitch"], vec) == resolve_space("auto", emb["thesis-ch8"], vec) == "latent"
+    assert resolve_space("latent", emb["min-time"], vec) == "latent"
+    assert resolve_space("auto", emb["stitch"], frames) == "latent"
+    with pytest.raises(BadInput, match="f.hdf5: --space observation needs vector observations"):
+        resolve_space("observation", emb["stitch"], frames)

@@ -137,9 +137,9 @@ def test_resume_of_a_finished_run_or_a_changed_option_is_one_line(world, tmp_pat
 
 COLLECTORS = {
     "ddqn": ["collect", "--env", "CartPole-v1", "--policy", "ddqn", "--episodes", "12", "--seed", "1", "--learning-starts", "50",
-             "--batch-size", "16", "--hidden", "16"],
+             "--batch-size", "16", "--hidden", "16,"],
     "ddpg": ["collect", "--env", "Pendulum-v1", "--policy", "ddpg", "--episodes", "10", "--max-steps", "25", "--seed", "0", "--learning-starts", "50",
-             "--batch-size", "16", "--hidden", "16"],
+             "--batch-size", "16", "--hidden", "16,"],
     "ogbench": ["collect", "--env", "pointmaze-medium-navigate-v0", "--policy", "ogbench", "--episodes", "500", "--max-steps", "120"],
 }
 

@@ -53,7 +53,7 @@ def test_device_cpu_on_every_trainer_and_evaluator(tmp_path, data, goal, capsys)
     _ok(["train-embedding", d, "--out", emb, "--steps", "20", "--dim", "8", "--hidden", "16,16", "-q", *cpu], capsys)
     _ok(["train-dynamics", str(goal["data.hdf5"]), "--embedding", str(goal["emb"]), "--out", str(tmp_path / "dyn"),
          "--steps", "10", "--hidden", "16,16", "-q", *cpu], capsys)
-    _ok(["train-gcsl", d, "--out", str(tmp_path / "gcsl"), "--steps", "10", "--hidden", "16", "-q", *cpu], capsys)
+    _ok(["train-gcsl", d, "--out", str(tmp_path / "gcsl"), "--steps", "10", "--hidden", "16,", "-q", *cpu], capsys)
     _ok(["train-compression", d, "--regions", "2", "--out", comp, "--steps", "10", "--restarts", "1", "-q", *cpu], capsys)
     for run in ("emb", "dyn", "gcsl", "comp"):
         cfg = json.loads((tmp_path / run / "config.json").read_text())

@@ -292,7 +292,7 @@ def test_each_frame_encoder_trains_every_image_command_and_eval_mad_runs(tmp_pat
     assert -1.0 <= m["pearson"] <= 1.0 and m["ratio_cv"] > 0
     assert main(["train-dynamics", str(pixels_file), "--embedding", str(emb), "--steps", "3", "--batch-size", "16",
                  "--out", str(tmp_path / "dyn"), "-q"]) == 0
-    assert main(["train-gcsl", str(pixels_file), "--encoder", encoder, *aug, "--steps", "3", "--batch-size", "16", "--hidden", "16",
+    assert main(["train-gcsl", str(pixels_file), "--encoder", encoder, *aug, "--steps", "3", "--batch-size", "16", "--hidden", "16,",
                  "--holdout", "0", "--out", str(tmp_path / "gcsl"), "-q"]) == 0
     gcsl = load_gcsl(tmp_path / "gcsl")
     frames = np.asarray(json.loads((emb / "config.json").read_text())["arch"]["obs_shape"])

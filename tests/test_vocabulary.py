@@ -51,7 +51,7 @@ def _call(args, capsys):
     (["--input-bins", "0"], ["--input-bins", "none"], "--input-bins 0 is deprecated, use --input-bins none"),
     (["--layers", "3"], ["--hidden", "8,8,8"], "--layers 3 is deprecated, use --hidden 8,8,8"),
     (["--hidden", "16", "--layers", "3"], ["--hidden", "16,16,16"], "--hidden 16 --layers 3 is deprecated, use --hidden 16,16,16"),
-    (["--hidden", "16"], ["--hidden", "16,16"], "--hidden 16 is deprecated, use --hidden 16,16"),
+    (["--hidden", "16"], ["--hidden", "16,16"], "--hidden 16 is deprecated, use --hidden 16,16 (one layer: --hidden 16,)"),
     (["--no-prioritized"], ["--no-per"], "--prioritized is deprecated, use --per"),
 ])
 def test_deprecated_spelling_acts_as_the_new_one_and_warns_once(old, new, warning, capsys):

@@ -142,21 +142,25 @@ def _word_type(f: dataclasses.Field, tp: Any, flag: str) -> tuple[Any, Callable[
     return (Optional[str] if typing.get_origin(tp) else str), parse
 
 
-def _widths_with_depth(text: str, depth: Optional[int], default: str, flag: str, old_depth: str) -> str:
+BARE_WIDTH_DEPTH = 2  # a bare ``--hidden W`` is W,W in every command (each --hidden default has two layers)
+
+
+def _widths_with_depth(text: Optional[str], depth: Optional[int], default: Optional[str], flag: str,
+                       old_depth: Optional[str]) -> Optional[str]:
     """``--hidden W [--layers N]`` (one width, repeated): the deprecated form of ``--hidden W,W,...``.
-    One bare width means the old default depth (``--hidden 256`` = ``256,256`` for a two-layer default);
-    a one-layer network is ``--hidden 256,``."""
-    if depth is None and ("," in str(text) or text == default):
+    One bare width means two layers in every command (``--hidden 256`` = ``256,256``, with a
+    deprecation line); a one-layer network is ``--hidden 256,``."""
+    if text is None or (depth is None and ("," in str(text) or text == default)):
         return text
     widths = [w.strip() for w in str(text).split(",") if w.strip()]
     if len(set(widths)) != 1:
         raise BadInput(f"{old_depth}: repeats one width; give each layer's width with {flag} alone, e.g. {flag} {text}")
-    n = len(default.split(",")) if depth is None else depth
+    n = BARE_WIDTH_DEPTH if depth is None else depth
     if n < 1:
         raise BadInput(f"{old_depth}: must be at least 1, got {n}")
     new = ",".join(widths[:1] * n)
     old = (f"{flag} {text} " if text != default or depth is None else "") + (f"{old_depth} {depth}" if depth is not None else "")
-    warn_deprecated(old.strip(), f"{flag} {new}")
+    warn_deprecated(old.strip(), f"{flag} {new}" + (f" (one layer: {flag} {widths[0]},)" if depth is None else ""))
     return new
 
 
@@ -171,7 +175,8 @@ def config_options(cls: type, *, skip: tuple[str, ...] = (), defaults: dict[str,
 
     A field's ``old`` spellings (``madrep.config.option``) become hidden options that warn once and
     act as the new flag; its ``words`` (``auto``, ``none``) are accepted and shown as the default;
-    its ``old_depth`` flag (``--layers``) repeats one width of a comma-separated widths field.
+    its ``old_depth`` flag (``--layers``) repeats one width of a comma-separated widths field, and a bare
+    ``--hidden W`` means ``W,W`` in every command (:func:`_widths_with_depth`).
     """
     hints = typing.get_type_hints(cls)
     fields = [f for f in dataclasses.fields(cls) if f.metadata.get("cli", True) and f.name not in skip]
@@ -198,6 +203,8 @@ def config_options(cls: type, *, skip: tuple[str, ...] = (), defaults: dict[str,
         if f.metadata.get("old"):
             olds[f.name] = (f.metadata["old"], main_flag)
             extra += _alias_params(f.name, f.metadata["old"], t)
+        if main_flag == "--hidden" and not f.metadata.get("old_depth"):  # one meaning of a bare width everywhere
+            depths[f.name] = (None, None if default is None else str(default), main_flag)
         if f.metadata.get("old_depth"):
             depths[f.name] = (f.metadata["old_depth"], str(default), main_flag)
             extra.append(inspect.Parameter(f"{f.name}__depth", inspect.Parameter.KEYWORD_ONLY, annotation=Optional[int],
@@ -212,7 +219,8 @@ def config_options(cls: type, *, skip: tuple[str, ...] = (), defaults: dict[str,
         def command(**kwargs: Any) -> Any:
             spelled = {name: _take_aliases(kwargs, name, old, new, warn=name not in worded) for name, (old, new) in olds.items()}
             for name, (old_depth, default, flag) in depths.items():
-                kwargs[name] = _widths_with_depth(kwargs[name], kwargs.pop(f"{name}__depth"), default, flag, old_depth)
+                depth = kwargs.pop(f"{name}__depth") if old_depth else None
+                kwargs[name] = _widths_with_depth(kwargs[name], depth, default, flag, old_depth)
             values = {k: converters[k](kwargs.pop(k), spelled.get(k)) if k in worded else converters[k](kwargs.pop(k))
                       for k in list(kwargs) if k in names}
             return _invoke(fn, **kwargs, **{param: cls(**values)})

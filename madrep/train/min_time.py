@@ -119,9 +119,9 @@ class MinTime(Objective):
     L = E_(k,j)[(d(s_k, s_j) - t_kj)^2 / t_kj^p] (+ max(0, d_far - d)^2 / d_far where no path),
     t_kj = least steps from source observation s_k until the model's search enters the box of
     half-width ``min_time_box`` steps around s_j, p = ``min_time_power`` (0.5). Head: max-mean (the
-    dynamics are one-way). ``--head iqe --dim 256 --hidden 256`` fits these targets better (MountainCar
+    dynamics are one-way). ``--head iqe --dim 256 --hidden 256,256`` fits these targets better (MountainCar
     DDQN data 0.948 vs 0.883 over 400 x 400 observations) and plans better (Plan-Dist 20 / 20 vs
-    19 / 20) but about 7x slower; ``--head iqe-mono --dim 256 --hidden 256 --min-time-spread 0.5`` fits
+    19 / 20) but about 7x slower; ``--head iqe-mono --dim 256 --hidden 256,256 --min-time-spread 0.5`` fits
     them better still, and with ``--steps 4500`` clear 0.95 on both MountainCar datasets (DDQN 0.960 / 0.960,
     random starts 0.954 / 0.952, with ``distance_cap``; ``docs/results/continuous.md``).
     """
