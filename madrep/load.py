@@ -148,10 +148,7 @@ def load_embedding(run_dir: str | os.PathLike, device: str | torch.device = "cpu
 # --------------------------------------------------------------------------- dynamics
 @dataclass
 class Dynamics:
-    """A loaded transition model rho_zeta, its action space and the embedding it was trained on.
-
-    ``space`` is where it predicts: ``latent`` (phi(s), a -> phi(s'), the thesis' eq. 8.7) or
-    ``observation`` (s, a -> s'; a planner embeds what it predicts)."""
+    """A loaded latent transition model rho_zeta, its action space and the embedding it was trained on."""
 
     path: Path
     model: Any  # madrep.models.dynamics.TransitionModel
@@ -165,10 +162,6 @@ class Dynamics:
         if self.embedding.get("weights_sha256") != embedding.weights_sha256:
             raise RunDirError(f"{self.path / 'config.json'}: dynamics was trained on embedding {self.embedding.get('path')}"
                               f" (weights sha256 differs from {embedding.path})")
-
-    @property
-    def space(self) -> str:
-        return str(self.config.get("space", "latent"))  # runs before --space predicted in latent space
 
     @torch.no_grad()
     def predict(self, z: torch.Tensor, a: torch.Tensor) -> torch.Tensor:

@@ -11,7 +11,7 @@ more than this version reads. Types are strict (``"5"`` is no integer, ``true`` 
 from __future__ import annotations
 
 import json
-from typing import Annotated, Any, Literal, Optional, Type
+from typing import Annotated, Any, Optional, Type
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
@@ -106,8 +106,7 @@ class DynamicsArch(Schema):
 
 class DynamicsRunConfig(RunConfig):
     action_spec: ActionSpecRecord
-    latent_dim: Width  # the size of the states rho maps: the embedding's dim, or the observation's (space observation)
-    space: Literal["latent", "observation"] = "latent"  # runs written before --space predicted in latent space
+    latent_dim: Width
     obs_shape: Shape = []
     arch: DynamicsArch
     embedding: EmbeddingRef

@@ -2,8 +2,7 @@
 
 At every step N action sequences of length H are sampled, all N rollouts are unrolled at once in
 latent space with rho_zeta from z_0 = phi(s), scored by -sum_t d(z_t, z_goal), and the first action of
-the best is applied. A dynamics run fitted in observation space (``train-dynamics --space
-observation``) unrolls s_t instead and scores d(phi(s_t), z_goal). Box actions are discretised into K bins per dimension (``search="bins"``), or
+the best is applied. Box actions are discretised into K bins per dimension (``search="bins"``), or
 searched in the continuous box by random shooting or the cross-entropy method (``shooting``, ``cem``).
 """
 from __future__ import annotations
@@ -67,19 +66,11 @@ class PlanDist:
         self.action_feats = self.dynamics.model.encode_action(a)  # (M, action_dim), encoded once
         self.step = FusedActionStep(self.dynamics.model, self.action_feats)
         self.gen = torch.Generator().manual_seed(int(self.seed))
-        self._scratch = Scratch(self.device)  # the states of every tree node
-        self.in_observations = self.dynamics.space == "observation"
-
-    def latent(self, x: torch.Tensor) -> torch.Tensor:
-        """z of the dynamics' states x (..., D): x itself in latent space, phi(x) in observation space."""
-        if not self.in_observations:
-            return x
-        return self.embedding.embed_t(x.reshape(-1, x.shape[-1])).reshape(*x.shape[:-1], self.embedding.dim)
+        self._scratch = Scratch(self.device)  # the latents of every tree node
 
     @torch.no_grad()
     def plan(self, z: torch.Tensor, z_goal: torch.Tensor) -> np.ndarray:
-        """First action of the best of N sampled sequences, for each of B states: z (B, D) in the dynamics'
-        space (latents, or observations), z_goal (B, dim) latent."""
+        """First action of the best of N sampled sequences, for each of B states: z, z_goal (B, D)."""
         if self.continuous:
             return self.plan_continuous(z, z_goal)
         B = len(z)
@@ -129,7 +120,7 @@ class PlanDist:
             # one child per node (as deep in the tree) means parent[t] is the previous depth, in order
             prev = nodes[offsets[t]:offsets[t + 1]] if counts[t + 1] == counts[t] else nodes.index_select(0, parent[t])
             self.step(prev, act[t], out=nodes[offsets[t + 1]:offsets[t + 2]])
-        d = torch.cat([self.embedding.distance_t(self.latent(nodes[a:a + 1024]), z_goal if goal_of is None else z_goal.index_select(0, goal_of[a:a + 1024]))
+        d = torch.cat([self.embedding.distance_t(nodes[a:a + 1024], z_goal if goal_of is None else z_goal.index_select(0, goal_of[a:a + 1024]))
                        for a in range(0, offsets[-1], 1024)])  # in chunks: megabyte temporaries cost page faults
         scores = -d[node_of].sum(1)
         out = torch.empty(n, device=dev)
@@ -143,10 +134,10 @@ class PlanDist:
         feats = self.dynamics.model.encode_action(a.to(z.device).reshape(B * N, H, d))
         zt = z.repeat_interleave(N, dim=0)
         zg = z_goal.repeat_interleave(N, dim=0)
-        total = self.embedding.distance_t(self.latent(zt), zg)
+        total = self.embedding.distance_t(zt, zg)
         for t in range(H):
             zt = self.dynamics.model.step_features(zt, feats[:, t])
-            total = total + self.embedding.distance_t(self.latent(zt), zg)
+            total = total + self.embedding.distance_t(zt, zg)
         return -total.reshape(B, N).cpu()
 
     @torch.no_grad()
@@ -178,14 +169,12 @@ class PlanDist:
         """The same scores by unrolling every sequence separately (Algorithm 8.1 as written)."""
         N = len(idx) // len(z)
         zs = unroll(self.dynamics.model, z.repeat_interleave(N, dim=0), self.action_feats[idx])
-        return plan_scores(self.embedding, self.latent(zs), z_goal.repeat_interleave(N, dim=0))
+        return plan_scores(self.embedding, zs, z_goal.repeat_interleave(N, dim=0))
 
     def act(self, obs: np.ndarray, goal: np.ndarray, remaining: np.ndarray | None = None) -> np.ndarray:
         z, z_goal = self.embedding.embed_t(obs), self.embedding.embed_t(goal)
         if self.waypoints is not None:
             z_goal = self.waypoints.subgoals(z, z_goal)
-        if self.in_observations:
-            z = torch.as_tensor(np.asarray(obs, np.float32).reshape(len(obs), -1)).to(self.device)
         return self.plan(z, z_goal)
 
 

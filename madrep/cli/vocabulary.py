@@ -21,7 +21,6 @@ VOCABULARY: tuple[tuple[str, str, str], ...] = (
     ("its keyword arguments", "--eval-env-kwargs", "a JSON object of keyword arguments for --eval-env"),
     ("embedding run", "--embedding", "a train-embedding run directory"),
     ("dynamics run", "--dynamics", "a train-dynamics run directory"),
-    ("dynamics space", "--space", "where the transition model predicts: latent | observation | auto"),
     ("GCSL run", "--gcsl", "a train-gcsl run directory"),
     ("GCSL-TVP run", "--gcsl-tvp", "a train-gcsl --tvp run directory"),
     ("shaping report", "--shaping", "the JSON of `eval shaping --report`"),

@@ -169,17 +169,10 @@ class DynamicsConfig:
 
         L(B) = 1/|B| sum_{(s,a,s') in B} ||rho_zeta(phi_theta(s), a) - phi_theta(s')||^2        (eq. 8.7)
 
-    With ``space="observation"`` the same loss is taken on the observations themselves,
-    ||rho_zeta(s, a) - s'||^2, and the planner embeds every predicted observation.
-
     AdamW, batch 512, lr 5e-4, 10k steps as in the thesis (§8.2.3).
     """
 
     embedding: str = option("", "MAD embedding run directory (train-embedding); phi stays frozen.", flag="--embedding")
-    space: str = option("auto", "Where rho predicts: latent (phi(s), a -> phi(s'), eq. 8.7), observation (s, a -> s', "
-                        "then phi) or auto: observation for a min-time embedding (its observation is the state of smooth "
-                        "dynamics, and its distance is too steep for a latent model to follow), latent otherwise.",
-                        choices=("auto", "latent", "observation"))
     hidden: tuple[int, ...] = option((64, 64), "Widths of the residual MLP's hidden layers, comma-separated (64,64: Plan-Dist 1.8x "
                                      "faster than 128,128, same success on GridWorld40).", old_depth="--layers", minimum=1)
     activation: str = option("relu", "Hidden activation, relu or silu (relu: 4x cheaper per planning step on CPU).", choices=_activations)

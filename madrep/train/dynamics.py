@@ -5,11 +5,6 @@ dataset is embedded once, then ρ_ζ is fitted on (φ(s_t), a_t, φ(s_{t+1})) of
 (eq. 8.7). Held-out episodes give the one- and multi-step prediction errors of ``summary.json``.
 The run records the embedding run's path and weights sha256, so a planner can refuse a dynamics run
 that was trained on another embedding.
-
-``--space observation`` fits ρ_ζ(s, a) ≈ s' on the observations instead, and the planner embeds each
-predicted observation. ``auto`` takes it for a ``min-time`` embedding: that objective is chosen where
-the observation is the full state of smooth dynamics (MountainCar), and its minimum-time distance
-jumps across the states where one more swing is needed, a surface a latent model follows badly.
 """
 from __future__ import annotations
 
@@ -38,40 +33,16 @@ from .configs import DynamicsConfig
 KIND = "dynamics"
 
 
-SPACES = ("latent", "observation")
-
-
-def resolve_space(space: str, embedding: Embedding, dataset: Dataset) -> str:
-    """Where ρ_ζ predicts (``--space``): ``auto`` is ``observation`` for a ``min-time`` embedding, else ``latent``."""
-    if space == "auto":
-        space = "observation" if embedding.config.get("objective_resolved") == "min-time" else "latent"
-    if space not in SPACES:
-        raise BadInput(f"--space: expected auto | {' | '.join(SPACES)}, got {space!r}")
-    if space == "observation" and (len(dataset.obs_shape) != 1 or dataset.observations.dtype == np.uint8):
-        raise BadInput(f"{dataset.source or 'dataset'}: --space observation needs vector observations, these are "
-                       f"{dataset.observations.dtype} of shape {tuple(dataset.obs_shape)} (use --space latent)")
-    return space
-
-
-def states(embedding: Embedding, observations: np.ndarray, space: str) -> torch.Tensor:
-    """The states ρ_ζ maps, one row per observation: φ(s) (latent) or s itself as float32 (observation)."""
-    if space == "latent":
-        return embedding.embed_t(observations)
-    return torch.as_tensor(np.asarray(observations, np.float32)).to(embedding.device)
-
-
 # ---------------------------------------------------------------------------- errors
 @torch.no_grad()
 def multistep_errors(model: TransitionModel, embedding: Embedding, Z: torch.Tensor, A: torch.Tensor, dataset: Dataset,
-                     steps: np.ndarray, horizons: tuple[int, ...], space: str = "latent") -> dict[str, float]:
-    """k-step prediction errors along held-out trajectories, for every k in ``horizons``.
+                     steps: np.ndarray, horizons: tuple[int, ...]) -> dict[str, float]:
+    """k-step latent prediction errors along held-out trajectories, for every k in ``horizons``.
 
     From every step s_t with t + k <= T_e, unroll ρ_ζ with the recorded actions a_t..a_{t+k−1} and
-    compare with the state of s_{t+k} (φ(s_{t+k}), or s_{t+k} in observation space): ``mse_k``
-    (squared L2, the units of eq. 8.7), ``dist_k`` (the head's d between the two, embedded first in
-    observation space; in estimated actions) and ``copy_mse_k`` (error of predicting no change, for scale).
+    compare with φ(s_{t+k}): ``mse_k`` (squared L2, the units of eq. 8.7), ``dist_k`` (the head's
+    d(ẑ, z), in estimated actions) and ``copy_mse_k`` (error of predicting no change, for scale).
     """
-    latent = (lambda x: x) if space == "latent" else embedding.embed_t
     out: dict[str, float] = {}
     if len(steps) == 0:
         return out
@@ -91,7 +62,7 @@ def multistep_errors(model: TransitionModel, embedding: Embedding, Z: torch.Tens
             z = model(z, A[s_i + j])
         target = Z[o_i + k]
         out[f"mse_{k}"] = float((z - target).square().sum(-1).mean())
-        out[f"dist_{k}"] = float(embedding.distance_t(latent(z), latent(target)).mean())
+        out[f"dist_{k}"] = float(embedding.distance_t(z, target).mean())
         out[f"copy_mse_{k}"] = float((Z[o_i] - target).square().sum(-1).mean())
     return out
 
@@ -117,8 +88,7 @@ def train_dynamics(dataset: Dataset, out: str | os.PathLike, config: DynamicsCon
     spec = action_spec(dataset)
     rng = seed_everything(cfg.seed)
     check_obs_shape(dataset.obs_shape, embedding.obs_shape, dataset.source or "dataset", f"embedding {cfg.embedding}")
-    space = resolve_space(cfg.space, embedding, dataset)
-    Z = states(embedding, dataset.observations, space)  # (N + E, D) latents (phi is frozen) or observations, on the device
+    Z = embedding.embed_t(dataset.observations)  # (N + E, D) latents, on the device: phi is frozen
     A = torch.as_tensor(action_array(dataset)).to(device)
     train_eps, hold_eps = split_episodes(dataset.n_episodes, cfg.holdout, rng)
     train_steps, hold_steps = episode_steps(dataset, train_eps), episode_steps(dataset, hold_eps)
@@ -131,7 +101,7 @@ def train_dynamics(dataset: Dataset, out: str | os.PathLike, config: DynamicsCon
     ).to(device)
     run = distributed.open_run(dist, out, kind=KIND, config=asdict(cfg), dataset=dataset, seed=cfg.seed,
                                resume=resume, overwrite=overwrite, extra={"embedding": embedding.identity, "action_spec": spec.to_dict(),
-                                                           "space": space, "latent_dim": int(Z.shape[1]), "obs_shape": list(dataset.obs_shape),
+                                                           "latent_dim": int(Z.shape[1]), "obs_shape": list(dataset.obs_shape),
                                                            "arch": {"hidden": list(cfg.hidden),
                                                                     "activation": cfg.activation},
                                                            "device": describe(device), "global_batch": cfg.batch_size * dist.world_size})
@@ -154,14 +124,13 @@ def train_dynamics(dataset: Dataset, out: str | os.PathLike, config: DynamicsCon
             gradient_step(opt, loss, step, bar)
             if step % cfg.log_every == 0 or step == cfg.steps:
                 model.eval()
-                val = multistep_errors(model, embedding, Z, A, dataset, hold_steps, (1,), space)
+                val = multistep_errors(model, embedding, Z, A, dataset, hold_steps, (1,))
                 model.train()
                 run.log_metrics({"step": step, "loss": loss.item(), "val_mse_1": val.get("mse_1", float("nan"))})
                 bar.set_postfix(loss=f"{loss.item():.4g}")
     bar.close()
     model.eval()
-    errors = multistep_errors(model, embedding, Z, A, dataset, hold_steps if len(hold_steps) else train_steps,
-                              tuple(cfg.eval_horizons), space)
+    errors = multistep_errors(model, embedding, Z, A, dataset, hold_steps if len(hold_steps) else train_steps, tuple(cfg.eval_horizons))
     sha = run.save_weights(state_dict_cpu(model))
     summary = {
         "world_size": dist.world_size, "device": describe(device),
@@ -171,7 +140,6 @@ def train_dynamics(dataset: Dataset, out: str | os.PathLike, config: DynamicsCon
         "n_heldout_transitions": int(len(hold_steps)),
         "heldout_is_train": bool(len(hold_steps) == 0),
         "latent_dim": int(Z.shape[1]),
-        "space": space,
     }
     run.write_summary(summary, weights={"model.safetensors": sha})
     if dist.is_main:
@@ -186,4 +154,4 @@ def format_dynamics_summary(summary: dict[str, Any]) -> str:
     rows = [(k, summary[f"val_mse_{k}"], summary[f"val_copy_mse_{k}"], summary[f"val_dist_{k}"]) for k in horizons]
     table = format_table(rows, ("k", "mse", "copy_mse", "dist"), align="rrrr", rule=False)
     where = "train transitions (no held-out episodes)" if summary.get("heldout_is_train") else f"{summary['n_heldout_transitions']} held-out transitions"
-    return f"{summary.get('space', 'latent')} prediction error on {where} (train loss {summary['train_loss']:.4g}):\n" + table
+    return f"latent prediction error on {where} (train loss {summary['train_loss']:.4g}):\n" + table
