@@ -83,8 +83,9 @@ nav:
       - OGBench: results/ogbench.md
       - Goal reaching: results/goal-reaching.md
       - Partitions and bottlenecks: results/partitions.md
-      - HRL (ch. 6): results/hrl.md
+      - HRL (ch. 6, 7): results/hrl.md
       - InvariantHRL (ch. 5): results/invariant-hrl.md
+      - Thesis budgets: results/budgets.md
       - Departures from the thesis: results/departures.md
   - Reference:
       - CLI: reference/cli.md

@@ -71,14 +71,23 @@ for g in $GROUPS_; do
     $M eval gcsl "$d-lift-29-gcsl" --env pointmaze-medium-navigate-v0 --env-kwargs "$K" --report "$R/views/ogb-medium-lift-29-gcsl.json"
     $M train-gcsl "$d-lift-29.hdf5" --embedding "$d-lift-29-emb" --out "$d-lift-29-gcsl-mad" --overwrite $q
     $M eval gcsl "$d-lift-29-gcsl-mad" --env pointmaze-medium-navigate-v0 --env-kwargs "$K" --report "$R/views/ogb-medium-lift-29-gcsl-mad.json" ;;
-  goal)  # thesis Fig. 8.3, the 40x40 multi-goal GridWorld: Plan-Dist against GCSL and GCSL-TVP
+  goal)  # thesis Fig. 8.3, the 40x40 multi-goal GridWorld: Plan-Dist against GCSL and GCSL-TVP; MountainCar's two objectives
     $M collect --env madrep/GridWorld40-v0 --policy random --episodes 100 --format hdf5 --out "$W/grid40.hdf5" --overwrite $q
     $M train-embedding "$W/grid40.hdf5" --out "$W/grid40-emb" --overwrite $q
     $M train-dynamics "$W/grid40.hdf5" --embedding "$W/grid40-emb" --out "$W/grid40-dyn" --overwrite $q
     $M train-gcsl "$W/grid40.hdf5" --out "$W/grid40-gcsl" --overwrite $q
     $M train-gcsl "$W/grid40.hdf5" --tvp --out "$W/grid40-gcsl-tvp" --overwrite $q
     $M eval compare --env madrep/GridWorld40-v0 --dataset "$W/grid40.hdf5" --embedding "$W/grid40-emb" --dynamics "$W/grid40-dyn" \
-      --gcsl "$W/grid40-gcsl" --gcsl-tvp "$W/grid40-gcsl-tvp" --episodes 100 --report "$R/goal/grid40.json" ;;
+      --gcsl "$W/grid40-gcsl" --gcsl-tvp "$W/grid40-gcsl-tvp" --episodes 100 --report "$R/goal/grid40.json"
+    # MountainCar (thesis Table 8.1's DDQN data): auto's min-time embedding against the thesis' ch. 8 objective
+    $M collect --env MountainCar-v0 --policy ddqn --episodes 100 --warmup-episodes 300 --seed 0 --format hdf5 --out "$W/mc.hdf5" --overwrite $q
+    for o in auto thesis-ch8; do
+      t=$([ $o = auto ] && echo "" || echo "-$o")
+      $M train-embedding "$W/mc.hdf5" --objective $o --out "$W/mc-emb$t" --overwrite $q
+      $M train-dynamics "$W/mc.hdf5" --embedding "$W/mc-emb$t" --out "$W/mc-dyn$t" --overwrite $q
+      $M eval plan-dist --embedding "$W/mc-emb$t" --dynamics "$W/mc-dyn$t" --env MountainCar-v0 --episodes 20 --report "$R/goal/mountaincar$t-plan-dist.json"
+      $M eval mad "$W/mc-emb$t" --env MountainCar-v0 --dataset "$W/mc.hdf5" --report "$R/goal/mountaincar$t-mad.json"
+    done ;;
   partitions)  # thesis Figs 6.1, 6.2 (compression functions), 7.1 and 7.2 (MAD centroids, bottlenecks)
     $M collect --env madrep/NineRooms0-v0 --policy random --episodes 1000 --format hdf5 --out "$W/nine.hdf5" --overwrite $q
     $M train-compression "$W/nine.hdf5" --regions 9 --out "$W/comp-nine" --overwrite $q

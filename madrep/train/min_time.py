@@ -13,7 +13,7 @@ targets into them. Both are distilled into the embedding with the graph loss. Th
 steps from an observation) and not those nearer a terminal observation than any other, so it stays
 in the region the model was fitted on. A search that dies at once (2-8 % of the MountainCar sources:
 the model steps out of those cells, next to a terminal state or the left wall) would teach "no path" from
-a state that has one; such rows are dropped. Measurements: ``docs/results/continuous.md``.
+a state that has one; such rows are dropped. Measurements: ``docs/results/goal-reaching.md``.
 """
 from __future__ import annotations
 
@@ -120,10 +120,9 @@ class MinTime(Objective):
     t_kj = least steps from source observation s_k until the model's search enters the box of
     half-width ``min_time_box`` steps around s_j, p = ``min_time_power`` (0.5). Head: max-mean (the
     dynamics are one-way). ``--head iqe --dim 256 --hidden 256,256`` fits these targets better (MountainCar
-    DDQN data 0.948 vs 0.883 over 400 x 400 observations) and plans better (Plan-Dist 20 / 20 vs
-    19 / 20) but about 7x slower; ``--head iqe-mono --dim 256 --hidden 256,256 --min-time-spread 0.5`` fits
+    DDQN data 0.948 vs 0.883 over 400 x 400 observations) but about 7x slower; ``--head iqe-mono --dim 256 --hidden 256,256 --min-time-spread 0.5`` fits
     them better still, and with ``--steps 4500`` clear 0.95 on both MountainCar datasets (DDQN 0.960 / 0.960,
-    random starts 0.954 / 0.952, with ``distance_cap``; ``docs/results/continuous.md``).
+    random starts 0.954 / 0.952, with ``distance_cap``); the default head on the DDQN data and its planning: ``docs/results/goal-reaching.md``.
     """
 
     name = "min-time"
