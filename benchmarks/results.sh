@@ -1,13 +1,13 @@
 #!/usr/bin/env bash
 # Make the saved reports behind the docs' results pages (docs/results/reports/), then regenerate the pages.
 # Usage: bash benchmarks/results.sh [WORK_DIR] [GROUP ...]
-# groups: embeddings continuous views goal partitions ogbench hrl ch7 invariant budgets (default: all, in that order)
+# groups: embeddings continuous views goal partitions ogbench ogbench-more hrl ch7 invariant budgets (default: all, in that order)
 # Runs go to WORK_DIR (default runs/results); each group copies its --report JSON into docs/results/reports/GROUP/
 # and `python scripts/results_pages.py` turns them into docs/results/*.md. Every command is seeded (seed 0).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 W=${1:-runs/results}; shift || true
-GROUPS_=${*:-embeddings continuous views goal partitions ogbench hrl ch7 invariant budgets}
+GROUPS_=${*:-embeddings continuous views goal partitions ogbench ogbench-more hrl ch7 invariant budgets}
 M=${MADREP:-madrep}
 R=docs/results/reports
 P=docs/results/plots  # the pages show these PNGs
@@ -115,6 +115,14 @@ for g in $GROUPS_; do
       $M eval plan-dist --embedding "$W/ogb-$maze-emb" --dynamics "$W/ogb-$maze-dyn" --env $id --waypoints none \
         --n-sequences 256 --report "$R/ogbench/pointmaze-$maze-navigate-plan-dist-no-waypoints.json"  # the departure's effect
     done ;;
+  ogbench-more)  # the giant maze's navigate data and every maze's stitch data, every default
+    for id in pointmaze-giant-navigate-v0 pointmaze-{medium,large,giant}-stitch-v0; do
+      n=${id#pointmaze-}; n=${n%-v0}
+      $M collect --env $id --policy ogbench --out "$W/pm-$n.hdf5" --overwrite $q
+      $M train-embedding "$W/pm-$n.hdf5" --out "$W/ogb-$n-emb" --overwrite $q
+      $M train-dynamics "$W/pm-$n.hdf5" --embedding "$W/ogb-$n-emb" --out "$W/ogb-$n-dyn" --overwrite $q
+      $M eval plan-dist --embedding "$W/ogb-$n-emb" --dynamics "$W/ogb-$n-dyn" --env $id --report "$R/ogbench/pointmaze-$n-plan-dist.json"
+    done ;;
   hrl)  # thesis Fig. 6.5: HRL (a learned compression function's regions) against DDQN-PER on KeyDoor, 5 seeds
     $M collect --env madrep/KeyDoor0-v0 --policy random --episodes 1000 --format hdf5 --out "$W/keydoor0.hdf5" --overwrite $q
     $M train-compression "$W/keydoor0.hdf5" --regions 2 --w-h 0.2 --out "$W/comp-keydoor0" --overwrite $q
@@ -165,7 +173,7 @@ for g in $GROUPS_; do
     $M eval agents "$W"/kd100k-thesis-hrl-? "$W"/kd100k-thesis-ddqn-? --report "$R/budgets/keydoor-100k-thesis.json" --plots "$P/budgets-keydoor"
     python benchmarks/embedding_table.py --worlds CorridorMaze-v0 --columns td-regression --steps 100000 \
       --report "$R/budgets/grid-100k.json" ;;
-  *) echo "unknown group $g (groups: embeddings continuous views goal partitions ogbench hrl ch7 invariant budgets)" >&2; exit 2 ;;
+  *) echo "unknown group $g (groups: embeddings continuous views goal partitions ogbench ogbench-more hrl ch7 invariant budgets)" >&2; exit 2 ;;
   esac
 done
 python scripts/results_pages.py --work-dir "$W"   # paths under WORK_DIR in the reports, then the pages

@@ -78,7 +78,7 @@ def _coerce(key: str, value: Any, default: Any) -> Any:
     """``value`` as the type of the config field's ``default``; BadInput naming ``key`` otherwise."""
     try:
         if isinstance(default, tuple):
-            out = tuple(int(v) for v in (value.split(",") if isinstance(value, str) else value))
+            out = tuple(int(v) for v in ([v for v in value.split(",") if v.strip()] if isinstance(value, str) else value))
             if not out or min(out) < 1:
                 raise ValueError
             return out
