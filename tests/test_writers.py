@@ -142,6 +142,8 @@ BAD_OPTIONS = [
     (["train-gcsl", "{src}", "--out", "{out}", "--horizon", "0"], "--horizon"),
     (["train-gcsl", "{src}", "--out", "{out}", "--hidden", "0"], "--hidden"),
     (["train-gcsl", "{src}", "--out", "{out}", "--hidden", "a,b"], "comma-separated"),
+    (["train-embedding", "{src}", "--out", "{out}", "--hidden", "0"], "--hidden"),
+    (["train-agent", "--agent", "ddqn-per", "--env", "KeyDoor-v0", "--steps", "10", "--out", "{out}", "--hidden", "0"], "--hidden"),
     (["train-compression", "{src}", "--regions", "2", "--out", "{out}", "--w-h", "nan"], "--w-h"),
     (["train-compression", "{src}", "--regions", "2", "--out", "{out}", "--w-d", "nan"], "--w-d"),
     (["train-compression", "{src}", "--regions", "2", "--out", "{out}", "--lr", "1e6", "--steps", "50", "--restarts", "1", "-q"], "diverged"),

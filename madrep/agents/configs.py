@@ -94,7 +94,8 @@ class AgentConfig:
     eps_min: float = agent_option(0.01, "Smallest epsilon of the tabular agents and the workers.", agents=(*TABULAR, *DDQN), minimum=0.0)
     # workers / DDQN-PER (Table 6.1)
     hidden: tuple[int, ...] = agent_option((64, 64), "MLP hidden layers of the workers, DDQN-PER, the skill-smdp options and the SIL "
-                                           "networks for vector observations (images: Table 6.1's CNN).", agents=AGENTS[1:])
+                                           "networks for vector observations (images: Table 6.1's CNN).", agents=AGENTS[1:],
+                                           minimum=1)
     lr: float = agent_option(1e-3, "Adam learning rate of the workers / DDQN-PER / the skill-smdp option network.", agents=(*DDQN, "skill-smdp"),
                              minimum=1e-12)
     gamma: float = agent_option(0.95, "Discount of the workers / DDQN-PER / SIL networks (Table 6.1).", agents=AGENTS[1:], minimum=0.0, below=1.0)

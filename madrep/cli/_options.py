@@ -153,6 +153,8 @@ def _widths_with_depth(text: Optional[str], depth: Optional[int], default: Optio
     if text is None or (depth is None and ("," in str(text) or text == default)):
         return text
     widths = [w.strip() for w in str(text).split(",") if w.strip()]
+    if not all(w.isdigit() and int(w) >= 1 for w in widths):
+        return text  # a bad width: the field's own check gives the one error line, no deprecation line first
     if len(set(widths)) != 1:
         raise BadInput(f"{old_depth}: repeats one width; give each layer's width with {flag} alone, e.g. {flag} {text}")
     n = BARE_WIDTH_DEPTH if depth is None else depth
