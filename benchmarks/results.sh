@@ -14,6 +14,17 @@ P=docs/results/plots  # the pages show these PNGs
 mkdir -p "$W"
 q=--quiet
 
+keydoor_partition() {  # the compression function the KeyDoor agents use (Fig. 6.5): 1000 random walks in KeyDoor0, two regions
+  $M collect --env madrep/KeyDoor0-v0 --policy random --episodes 1000 --format hdf5 --out "$W/keydoor0.hdf5" --overwrite $q
+  $M train-compression "$W/keydoor0.hdf5" --regions 2 --w-h 0.2 --out "$W/comp-keydoor0" --overwrite $q
+}
+
+ogbench_models() {  # ID DATA RUNS: OGBench's dataset of ID as pm-DATA.hdf5, then ogb-RUNS-emb and ogb-RUNS-dyn, every default
+  $M collect --env $1 --policy ogbench --out "$W/pm-$2.hdf5" --overwrite $q
+  $M train-embedding "$W/pm-$2.hdf5" --out "$W/ogb-$3-emb" --overwrite $q
+  $M train-dynamics "$W/pm-$2.hdf5" --embedding "$W/ogb-$3-emb" --out "$W/ogb-$3-dyn" --overwrite $q
+}
+
 for g in $GROUPS_; do
   mkdir -p "$R/$g"
   case $g in
@@ -92,8 +103,7 @@ for g in $GROUPS_; do
     $M collect --env madrep/NineRooms0-v0 --policy random --episodes 1000 --format hdf5 --out "$W/nine.hdf5" --overwrite $q
     $M train-compression "$W/nine.hdf5" --regions 9 --out "$W/comp-nine" --overwrite $q
     $M eval partition "$W/comp-nine" --env madrep/NineRooms0-v0 --report "$R/partitions/compression-nine.json" --plots "$P/compression-nine"
-    $M collect --env madrep/KeyDoor0-v0 --policy random --episodes 1000 --format hdf5 --out "$W/keydoor0.hdf5" --overwrite $q
-    $M train-compression "$W/keydoor0.hdf5" --regions 2 --w-h 0.2 --out "$W/comp-keydoor0" --overwrite $q
+    keydoor_partition
     $M eval partition "$W/comp-keydoor0" --env madrep/KeyDoor0-v0 --report "$R/partitions/compression-keydoor0.json"
     $M collect --env madrep/FourRooms-v0 --env-kwargs '{"goal": null, "random_start": true}' --policy random --episodes 500 \
       --format hdf5 --out "$W/four.hdf5" --overwrite $q
@@ -105,9 +115,7 @@ for g in $GROUPS_; do
   ogbench)  # OGBench pointmaze-{medium,large}-navigate: regenerated data, learned MAD, Plan-Dist with the learned latent dynamics
     for maze in medium large; do
       id=pointmaze-$maze-navigate-v0
-      $M collect --env $id --policy ogbench --out "$W/pm-$maze-navigate.hdf5" --overwrite $q
-      $M train-embedding "$W/pm-$maze-navigate.hdf5" --out "$W/ogb-$maze-emb" --overwrite $q
-      $M train-dynamics "$W/pm-$maze-navigate.hdf5" --embedding "$W/ogb-$maze-emb" --out "$W/ogb-$maze-dyn" --overwrite $q
+      ogbench_models $id $maze-navigate $maze
       [ $maze = medium ] && $M eval mad "$W/ogb-$maze-emb" --env $id --dataset "$W/pm-$maze-navigate.hdf5" --reference graph \
         --report "$R/ogbench/pointmaze-$maze-navigate-mad.json"
       $M eval plan-dist --embedding "$W/ogb-$maze-emb" --dynamics "$W/ogb-$maze-dyn" --env $id \
@@ -118,14 +126,11 @@ for g in $GROUPS_; do
   ogbench-more)  # the giant maze's navigate data and every maze's stitch data, every default
     for id in pointmaze-giant-navigate-v0 pointmaze-{medium,large,giant}-stitch-v0; do
       n=${id#pointmaze-}; n=${n%-v0}
-      $M collect --env $id --policy ogbench --out "$W/pm-$n.hdf5" --overwrite $q
-      $M train-embedding "$W/pm-$n.hdf5" --out "$W/ogb-$n-emb" --overwrite $q
-      $M train-dynamics "$W/pm-$n.hdf5" --embedding "$W/ogb-$n-emb" --out "$W/ogb-$n-dyn" --overwrite $q
+      ogbench_models $id $n $n
       $M eval plan-dist --embedding "$W/ogb-$n-emb" --dynamics "$W/ogb-$n-dyn" --env $id --report "$R/ogbench/pointmaze-$n-plan-dist.json"
     done ;;
   hrl)  # thesis Fig. 6.5: HRL (a learned compression function's regions) against DDQN-PER on KeyDoor, 5 seeds
-    $M collect --env madrep/KeyDoor0-v0 --policy random --episodes 1000 --format hdf5 --out "$W/keydoor0.hdf5" --overwrite $q
-    $M train-compression "$W/keydoor0.hdf5" --regions 2 --w-h 0.2 --out "$W/comp-keydoor0" --overwrite $q
+    keydoor_partition
     for s in 0 1 2 3 4; do  # madrep's defaults, then the thesis' settings (--preset thesis: Tables 6.1, 6.2)
       $M train-agent --agent hrl --env KeyDoor-v0 --partition "$W/comp-keydoor0" --steps 6000 --seed $s --out "$W/kd-hrl-$s" --overwrite $q >/dev/null
       $M train-agent --agent ddqn-per --env KeyDoor-v0 --steps 6000 --seed $s --out "$W/kd-ddqn-$s" --overwrite $q >/dev/null
@@ -161,10 +166,7 @@ for g in $GROUPS_; do
     $M eval agents "$W"/kdt1-sparse-thesis-invariant-hrl-? --window 20 --report "$R/invariant/kdt1-sparse-thesis.json" ;;
   budgets)  # the thesis' own budgets where madrep's defaults run less: Fig. 6.5 at 10^5 env steps with the thesis' settings,
     # and the thesis' ch. 8 objective at its 10^5 gradient steps on CorridorMaze, where it scores lowest at 3000
-    if [ ! -f "$W/comp-keydoor0/summary.json" ]; then
-      $M collect --env madrep/KeyDoor0-v0 --policy random --episodes 1000 --format hdf5 --out "$W/keydoor0.hdf5" --overwrite $q
-      $M train-compression "$W/keydoor0.hdf5" --regions 2 --w-h 0.2 --out "$W/comp-keydoor0" --overwrite $q
-    fi
+    [ -f "$W/comp-keydoor0/summary.json" ] || keydoor_partition
     for s in 0 1 2 3 4; do
       $M train-agent --agent hrl --preset thesis --env KeyDoor-v0 --partition "$W/comp-keydoor0" --steps 100000 --seed $s \
         --out "$W/kd100k-thesis-hrl-$s" --overwrite $q >/dev/null

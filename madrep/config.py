@@ -87,7 +87,10 @@ def amp_option() -> Any:
     return option(False, AMP_HELP)
 
 
-def as_widths(value: Any, depth: int = 2) -> tuple[int, ...]:
+BARE_WIDTH_DEPTH = 2  # one bare width (``hidden=128``, ``--hidden 128``) is that width repeated this often, everywhere
+
+
+def as_widths(value: Any, depth: int = BARE_WIDTH_DEPTH) -> tuple[int, ...]:
     """A ``hidden`` field's value as its tuple of widths. One int is the older form, one width repeated
     ``depth`` times (``hidden=128`` = ``(128, 128)``): accepted with a DeprecationWarning."""
     if isinstance(value, int) and not isinstance(value, bool):

@@ -11,7 +11,7 @@ from typing import Annotated, Any, Callable, Optional
 
 import typer
 
-from madrep.config import DEVICE_HELP, field_default, field_help, word_of
+from madrep.config import BARE_WIDTH_DEPTH, DEVICE_HELP, field_default, field_help, word_of
 from madrep.errors import BadInput
 
 
@@ -140,9 +140,6 @@ def _word_type(f: dataclasses.Field, tp: Any, flag: str) -> tuple[Any, Callable[
         return value
 
     return (Optional[str] if typing.get_origin(tp) else str), parse
-
-
-BARE_WIDTH_DEPTH = 2  # a bare ``--hidden W`` is W,W in every command (each --hidden default has two layers)
 
 
 def _widths_with_depth(text: Optional[str], depth: Optional[int], default: Optional[str], flag: str,

@@ -98,7 +98,7 @@ class View:
             g = rng if rng is not None else self._rng()
             h = float(np.mean(self.hi - self.lo)) / 2.0
             return np.concatenate([xy, g.normal(0.0, h, size=(len(xy), n))], 1).astype(np.float32)
-        return np.concatenate([self._render(xy[lo : lo + chunk], n) for lo in range(0, len(xy), chunk)] or
+        return np.concatenate([self._render(xy[lo : lo + chunk]) for lo in range(0, len(xy), chunk)] or
                               [np.zeros((0, n, n, 3), np.uint8)])
 
     def background(self, n: int) -> np.ndarray:
@@ -114,14 +114,17 @@ class View:
         return np.where(wall[..., None], WALL, FLOOR).astype(np.float32)
 
     @functools.cached_property
-    def _frame_background(self) -> np.ndarray:
-        """:meth:`background` at the view's own size, made once per view (a goal env renders one frame per step)."""
-        return self.background(self.size)
+    def _frame_background(self) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`background` at the view's own size, as floats and as the uint8 frame, made once per view (a
+        goal env renders one frame per step)."""
+        bg = self.background(self.size)
+        return bg, np.clip(np.rint(bg), 0, 255).astype(np.uint8)
 
-    def _render(self, xy: np.ndarray, n: int) -> np.ndarray:
-        """Frames of positions ``xy``: the background with the ball blended in a small patch around each ball
-        (the rest of the frame is a copy of the background)."""
-        bg = self._frame_background
+    def _render(self, xy: np.ndarray) -> np.ndarray:
+        """Frames of positions ``xy`` at the view's size: the background with the ball blended in a small patch
+        around each ball (the rest of the frame is a copy of the background)."""
+        n = self.size
+        bg, bg8 = self._frame_background
         pix = (self.hi - self.lo) / n  # world units per pixel (x, y)
         c = (xy[:, 0] - self.lo[0]) / pix[0] - 0.5  # ball centre in pixel coordinates (column, row)
         r = (self.hi[1] - xy[:, 1]) / pix[1] - 0.5
@@ -138,7 +141,7 @@ class View:
         dr = (rows[:, :, None] - r[:, None, None]) / rad_r
         alpha = np.clip((1.0 - np.sqrt(dc**2 + dr**2)) * min(rad_c, rad_r) + 0.5, 0.0, 1.0)[..., None]  # one pixel of soft edge
         patch = bg[rows[:, :, None], cols[:, None, :]] * (1.0 - alpha) + BALL * alpha
-        out = np.broadcast_to(np.clip(np.rint(bg), 0, 255).astype(np.uint8), (len(xy), n, n, 3)).copy()
+        out = np.broadcast_to(bg8, (len(xy), n, n, 3)).copy()
         out[np.arange(len(xy))[:, None, None], rows[:, :, None], cols[:, None, :]] = np.clip(np.rint(patch), 0, 255).astype(np.uint8)
         return out
 

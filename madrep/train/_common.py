@@ -169,14 +169,14 @@ class TrainLoop:
                 raise Stopped(step, self.total, self.stop.signum or signal.SIGTERM)
 
 
-__all__ = ["TrainLoop", "Stopped", "check_loss", "cpu_state", "gradient_step", "load_part", "part_state"]
+__all__ = ["TrainLoop", "Stopped", "check_loss", "cpu_state", "gradient_step", "load_part", "part_state", "resolve_encoder"]
 
 
-def resolve_encoder(choice: str, obs_shape: tuple[int, ...], command: str, source: str = "dataset") -> str:
+def resolve_encoder(choice: str, augment: str, obs_shape: tuple[int, ...], command: str, source: str = "dataset") -> str:
     """``--encoder`` of ``command`` (a key of :data:`madrep.train.configs.FRAMES_AUTO`) on observations of
     ``obs_shape``: ``auto`` is the command's network for frames (rank-3 observations), else ``mlp``; a frame network
-    on vectors, or on frames smaller than it takes, is refused (BadInput). The one place every trainer's encoder is
-    chosen."""
+    on vectors, or on frames smaller than it takes, is refused (BadInput), and so is ``--augment shift`` (it moves
+    frames) with any other encoder. The one place every trainer's encoder is chosen."""
     from .configs import FRAMES_AUTO
 
     image = len(obs_shape) == 3
@@ -188,10 +188,6 @@ def resolve_encoder(choice: str, obs_shape: tuple[int, ...], command: str, sourc
         if min(h, w) < FRAME_ENCODERS[name].min_side:
             side = FRAME_ENCODERS[name].min_side
             raise BadInput(f"{source}: --encoder {name}: needs frames of at least {side} x {side} pixels, the frames are {h} x {w}")
+    if augment != "none" and name not in FRAME_ENCODERS:
+        raise BadInput(f"{source}: --augment {augment}: needs a frame encoder ({', '.join(FRAME_ENCODERS)}), not --encoder {name}")
     return name
-
-
-def check_augment(augment: str, encoder: str, source: str = "dataset") -> None:
-    """``--augment shift`` moves frames: only a frame network takes it (BadInput otherwise)."""
-    if augment != "none" and encoder not in FRAME_ENCODERS:
-        raise BadInput(f"{source}: --augment {augment}: needs a frame encoder ({', '.join(FRAME_ENCODERS)}), not --encoder {encoder}")

@@ -29,7 +29,7 @@ from madrep.models.encoders import FRAME_ENCODERS, default_bins
 from madrep.runs import CHECKPOINT, WEIGHTS, RunDir, seed_everything, set_threads
 from madrep.tables import format_table
 
-from ._common import TrainLoop, check_augment, gradient_step, resolve_encoder
+from ._common import TrainLoop, gradient_step, resolve_encoder
 from .configs import CompressionConfig
 
 KIND = "compression"
@@ -60,8 +60,7 @@ def check_dataset(dataset: Dataset) -> None:
 
 def _arch(cfg: CompressionConfig, dataset: Dataset) -> dict[str, Any]:
     shape = list(dataset.obs_shape)
-    encoder = resolve_encoder(cfg.encoder, tuple(shape), "compression", dataset.source or "dataset")
-    check_augment(cfg.augment, encoder, dataset.source or "dataset")
+    encoder = resolve_encoder(cfg.encoder, cfg.augment, tuple(shape), "compression", dataset.source or "dataset")
     n = int(np.prod(shape))
     bins = cfg.bins if cfg.bins >= 0 else default_bins(n)
     return {"obs_shape": shape, "encoder": encoder, "n_regions": cfg.n_regions, "hidden": list(cfg.hidden), "bins": bins, "batchnorm": cfg.batchnorm,

@@ -25,7 +25,7 @@ from madrep.models.policy import FRAME_FEATURES, GCSLPolicy, gcsl_loss, policy_e
 from madrep.runs import CHECKPOINT, RunDir, check_obs_shape, seed_everything, set_threads
 
 from . import distributed
-from ._common import TrainLoop, check_augment, gradient_step, resolve_encoder
+from ._common import TrainLoop, gradient_step, resolve_encoder
 from .mad_embedding import observation_stats
 from .configs import GCSLConfig
 
@@ -91,8 +91,7 @@ def train_gcsl(dataset: Dataset, out: str | os.PathLike, config: GCSLConfig | No
     train_steps, hold_steps = episode_steps(dataset, train_eps), episode_steps(dataset, hold_eps)
     obs = dataset.observations.reshape(len(dataset.observations), -1)  # numpy (maybe memory-mapped): batches are gathered from it
     A = action_array(dataset)
-    encoder = resolve_encoder(cfg.encoder, dataset.obs_shape, "gcsl", dataset.source or "dataset")
-    check_augment(cfg.augment, encoder, dataset.source or "dataset")
+    encoder = resolve_encoder(cfg.encoder, cfg.augment, dataset.obs_shape, "gcsl", dataset.source or "dataset")
     arch = {"hidden": list(cfg.hidden), "obs_dim": int(obs.shape[1]), "horizon": horizon, "encoder": encoder}
     if encoder in FRAME_ENCODERS:
         arch.update(obs_shape=list(dataset.obs_shape), augment=cfg.augment, obs_dim=FRAME_FEATURES)

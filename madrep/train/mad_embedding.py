@@ -25,7 +25,7 @@ from madrep.models.encoders import FRAME_ENCODERS
 from madrep.runs import RunDir, check_obs_shape, seed_everything, set_threads
 
 from . import distributed
-from ._common import check_augment, resolve_encoder
+from ._common import resolve_encoder
 from .embedding_loop import EmbeddingLoop, Step
 from .objectives import OBJECTIVES, DataFacts, PairModel, canonical, resolve_auto
 from .configs import EmbeddingConfig
@@ -56,9 +56,7 @@ def observation_stats(obs: np.ndarray, chunk_bytes: int = 256 << 20, rows: np.nd
 def embedding_encoder(config: EmbeddingConfig, dataset: Dataset) -> str:
     """``--encoder`` (:func:`madrep.train._common.resolve_encoder`): ``auto`` is ``pca`` for frames (measured on
     PointMaze views: docs/results/views.md), else ``mlp``; ``--augment`` checked against it."""
-    encoder = resolve_encoder(config.encoder, dataset.obs_shape, "embedding", dataset.source or "dataset")
-    check_augment(config.augment, encoder, dataset.source or "dataset")
-    return encoder
+    return resolve_encoder(config.encoder, config.augment, dataset.obs_shape, "embedding", dataset.source or "dataset")
 
 
 def frame_components(dataset: Dataset, k: int, seed: int, sample: int = 2000) -> dict[str, np.ndarray]:
