@@ -56,22 +56,17 @@ for g in $GROUPS_; do
     $M train-embedding "$W/views/medium-lift-29.hdf5" --objective stitch --stitch-nodes voxel --out "$W/views/medium-lift-29-voxel-emb" --overwrite $q
     $M eval mad "$W/views/medium-lift-29-voxel-emb" --env PointMaze_Medium-v3 --env-kwargs "$K" --report "$R/views/medium-lift-29-voxel.json"
     python benchmarks/bench_fetchreach.py --episodes 100 300 --work "$W/fetchreach" --report "$R/views/fetchreach.json"
-    # Plan-Dist through views on OGBench's pointmaze-medium-navigate: its 1000 x 1000 data seen through lift-29,
-    # 200 x 1000 of it through pixels-64 (2.4 GB of uint8 frames), the latent dynamics learned in the embedding's space
-    for vp in lift-29:1000 pixels-64:200; do
-      v=${vp%%:*}; K="{\"view\": \"$v\"}"; d="$W/views/ogb-medium-$v"
-      $M collect --env pointmaze-medium-navigate-v0 --policy ogbench --episodes ${vp##*:} --env-kwargs "$K" --out "$d.hdf5" --overwrite $q
+    # Plan-Dist through views on OGBench's pointmaze-medium-navigate: its 1000 x 1000 data seen through lift-29 and
+    # through pixels-64 (12 GB of uint8 frames), the latent dynamics learned in the embedding's space
+    for v in lift-29 pixels-64; do
+      K="{\"view\": \"$v\"}"; d="$W/views/ogb-medium-$v"
+      $M collect --env pointmaze-medium-navigate-v0 --policy ogbench --env-kwargs "$K" --out "$d.hdf5" --overwrite $q
       $M train-embedding "$d.hdf5" --out "$d-emb" --overwrite $q
       $M eval mad "$d-emb" --env pointmaze-medium-navigate-v0 --env-kwargs "$K" --report "$R/views/ogb-medium-$v-mad.json"
       $M train-dynamics "$d.hdf5" --embedding "$d-emb" --out "$d-dyn" --overwrite $q
       $M eval plan-dist --embedding "$d-emb" --dynamics "$d-dyn" --env pointmaze-medium-navigate-v0 --env-kwargs "$K" \
         --report "$R/views/ogb-medium-$v-plan-dist.json"
     done
-    d="$W/views/ogb-medium-xy-200"  # the control: (x, y) of the 200 episodes the frames use
-    $M collect --env pointmaze-medium-navigate-v0 --policy ogbench --episodes 200 --out "$d.hdf5" --overwrite $q
-    $M train-embedding "$d.hdf5" --out "$d-emb" --overwrite $q
-    $M train-dynamics "$d.hdf5" --embedding "$d-emb" --out "$d-dyn" --overwrite $q
-    $M eval plan-dist --embedding "$d-emb" --dynamics "$d-dyn" --env pointmaze-medium-navigate-v0 --report "$R/views/ogb-medium-xy-200-plan-dist.json"
     # GCSL on the same data: plain (x, y) and 29-D, and 29-D weighted by the MAD advantages of its embedding
     d="$W/views/ogb-medium"
     $M collect --env pointmaze-medium-navigate-v0 --policy ogbench --out "$d-xy.hdf5" --overwrite $q

@@ -25,6 +25,7 @@ from madrep.device import as_tensor, resolve_device
 from madrep.errors import BadInput, RunDirError
 from madrep.runs import RunDir
 
+BULK_ROWS = 1024  # embed_t: frames of a pca encoder from this many at once are projected by ProjectionFeatures.table
 
 def _as_input(a: np.ndarray | torch.Tensor, device: torch.device | None = None) -> torch.Tensor:
     """Observations as the encoders take them, on ``device``: uint8 stays (images), everything else float32.
@@ -86,7 +87,14 @@ class Embedding:
     # torch face
     @torch.no_grad()
     def embed_t(self, obs: np.ndarray | torch.Tensor, chunk: int = 16384) -> torch.Tensor:
-        """phi(obs) of a batch (N, *obs_shape) as a float32 tensor (N, dim), in chunks."""
+        """phi(obs) of a batch (N, *obs_shape) as a float32 tensor (N, dim), in chunks. The principal components of
+        many frames (``encoder: pca``) come from :meth:`ProjectionFeatures.table` (sparse differences between frames)."""
+        from madrep.models.encoders import ProjectionFeatures
+
+        features = getattr(self.net.encoder, "features", None)
+        if isinstance(features, ProjectionFeatures) and not torch.is_tensor(obs) and len(obs) >= BULK_ROWS:
+            out = [self.net.encoder.net(features.table(obs[i : i + chunk]).to(self.device)) for i in range(0, len(obs), chunk)]
+            return torch.cat(out).float()
         out = [self.net.embed(_as_input(obs[i : i + chunk], self.device)) for i in range(0, len(obs), chunk)]
         return torch.cat(out).float() if out else torch.zeros(0, self.dim, device=self.device)
 

@@ -132,6 +132,44 @@ def test_auto_learns_through_a_view_and_answers_unseen_observations(tmp_path, me
     emb, m = _learned(run, ViewedTruth(medium, maze_view(name, medium)))
     assert m["pearson"] > 0.9, m
     assert np.isfinite(emb.distance(ds.observations[:5], ds.observations[5:10])).all()
+    if name.startswith("pixels"):  # many frames at once: the bulk projection, equal to the network's forward()
+        import torch
+
+        bulk = emb.embed_t(ds.observations[:2000])
+        with torch.no_grad():
+            one = torch.cat([emb.net.embed(torch.as_tensor(ds.observations[k : k + 100])) for k in range(0, 2000, 100)])
+        assert len(ds.observations) >= 2000 and torch.allclose(bulk, one, atol=1e-4)
+
+
+def test_frames_are_projected_through_sparse_differences_as_the_dense_product(medium, monkeypatch):
+    """project_rows: frames of one background go sparse (x_0 @ M + (x - x_0) @ M) and equal the dense product; busy
+    frames, a single frame and floats take the dense product; the pca encoder's bulk table and embed_t agree with
+    its forward()."""
+    import scipy.sparse
+    import torch
+
+    from madrep.data.coords import project_rows
+    from madrep.models.encoders import ProjectionFeatures
+
+    rng = np.random.default_rng(0)
+    frames = maze_view("pixels-24", medium)(rng.uniform(medium.observations.min(0), medium.observations.max(0), (300, 2)))
+    mat = rng.normal(size=(24 * 24 * 3, 5)).astype(np.float32)
+    dense = frames.reshape(300, -1).astype(np.float64) @ mat
+    calls, real_csr = [], scipy.sparse.csr_matrix
+    monkeypatch.setattr(scipy.sparse, "csr_matrix", lambda *a, **k: calls.append(1) or real_csr(*a, **k))
+    out = project_rows(frames, mat, chunk_bytes=4 * 24 * 24 * 3 * 64)  # chunks of 64 frames: 5 chunks
+    assert len(calls) == 5 and out.dtype == np.float32
+    np.testing.assert_allclose(out, dense, rtol=1e-5, atol=1e-3)
+    noise = rng.integers(0, 256, (50, 24 * 24 * 3), dtype=np.uint8)  # every pixel differs: dense
+    calls.clear()
+    np.testing.assert_allclose(project_rows(noise, mat), noise.astype(np.float64) @ mat, rtol=1e-5, atol=1e-2)
+    np.testing.assert_allclose(project_rows(frames[:1], mat), dense[:1], rtol=1e-5, atol=1e-3)
+    np.testing.assert_allclose(project_rows(frames.astype(np.float32) / 255, mat), dense / 255, rtol=1e-4, atol=1e-4)
+    assert calls == []
+    axes = torch.as_tensor(rng.normal(size=(24 * 24 * 3, 5)), dtype=torch.float32)
+    f = ProjectionFeatures(torch.rand(24 * 24 * 3), axes, torch.rand(5) + 0.5, scale=1 / 255)
+    want = f(torch.as_tensor(frames)).numpy()
+    np.testing.assert_allclose(f.table(frames).numpy(), want, rtol=1e-4, atol=1e-4)
 
 
 def test_frame_ids_are_exact_without_sorting_the_frames(monkeypatch):
@@ -210,6 +248,32 @@ def test_ogbench_collection_through_a_view_is_the_same_trajectories(tmp_path):
     assert lift.observations.shape == (xy.n_steps + xy.n_episodes, 29) and lift.metadata["env_kwargs"] == {"view": "lift-29"}
     np.testing.assert_array_equal(lift.observations, maze_view("lift-29", ogbench_cell_maze("medium"))(xy.observations))
     np.testing.assert_array_equal(lift.actions, xy.actions)
+
+
+def test_large_frames_are_rendered_into_a_scratch_file_and_written_in_slices(tmp_path, monkeypatch):
+    """Frames from ``SCRATCH_MIN_BYTES`` up are rendered into a memory-mapped file beside the destination and
+    copied into the dataset in slices of ``WRITE_CHUNK_BYTES``: the same bytes as in memory, the file gone after."""
+    pytest.importorskip("ogbench")
+    import madrep.data.flat as flat
+    import madrep.data.writers as writers
+    from madrep.collect.ogbench import collect_ogbench_dataset
+    from madrep.data import load_dataset
+    from madrep.envs.ogbench_maze import ogbench_cell_maze
+
+    kw = dict(seed=3, format="hdf5", max_steps=30, overwrite=False, n_envs=4, view="pixels-16")
+    small = collect_ogbench_dataset("pointmaze-medium-navigate-v0", 4, tmp_path / "a" / "m.hdf5", **kw)
+    made = []
+    real = writers.np.memmap
+    monkeypatch.setattr(writers, "SCRATCH_MIN_BYTES", 1)
+    monkeypatch.setattr(flat, "WRITE_CHUNK_BYTES", 16 * 16 * 3 * 7)  # 7 frames per slice
+    monkeypatch.setattr(writers.np, "memmap", lambda *a, **k: made.append(a[0]) or real(*a, **k))
+    big = collect_ogbench_dataset("pointmaze-medium-navigate-v0", 4, tmp_path / "b" / "m.hdf5", **kw)
+    assert len(made) == 1 and made[0].startswith(str(tmp_path / "b" / ".m.hdf5.")) and not any((tmp_path / "b").glob(".m.hdf5.*"))
+    a, b = load_dataset(small.path), load_dataset(big.path)
+    assert b.observations.shape == (124, 16, 16, 3) and big.summary["fingerprint"] == small.summary["fingerprint"]
+    np.testing.assert_array_equal(b.observations, a.observations)
+    xy = load_dataset(collect_ogbench_dataset("pointmaze-medium-navigate-v0", 4, tmp_path / "xy.hdf5", **{**kw, "view": "xy"}).path)
+    np.testing.assert_array_equal(b.observations, maze_view("pixels-16", ogbench_cell_maze("medium"))(xy.observations))
 
 
 def test_goal_episodes_through_a_view_see_frames_and_record_positions():

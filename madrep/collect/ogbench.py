@@ -185,7 +185,7 @@ def collect_ogbench_dataset(env_id: str, episodes: int | None, out: Any, *, seed
     from pathlib import Path
 
     from madrep.data import write_dataset
-    from madrep.data.writers import check_replace
+    from madrep.data.writers import check_replace, scratch_arrays
 
     from madrep.envs.views import apply_view, parse_view
 
@@ -195,17 +195,18 @@ def collect_ogbench_dataset(env_id: str, episodes: int | None, out: Any, *, seed
     check_replace(dest, overwrite)
     record = {"env_id": env_id, "policy": "ogbench", "episodes": episodes, "max_steps": max_steps, "seed": seed, "noise": noise,
               "n_envs": max(n_envs, 100), "format": format, "view": view}
-    with pt.claimed(dest, record, resume=resume, overwrite=overwrite) as partial:
+    with pt.claimed(dest, record, resume=resume, overwrite=overwrite) as partial, scratch_arrays(dest) as alloc:
         t0 = time.perf_counter()
         ds = collect_ogbench(env_id, episodes, max_steps, seed=seed, noise=noise, n_envs=max(n_envs, 100), partial=partial,
                              checkpoint_every=checkpoint_every)
-        ds = apply_view(ds, view, ogbench_cell_maze(maze), seed=seed)
+        ds = apply_view(ds, view, ogbench_cell_maze(maze), seed=seed, alloc=alloc)
         seconds = time.perf_counter() - t0
         meta = {k: v for k, v in ds.metadata.items() if k != "policy"}
         meta.update({"episodes": int(ds.n_episodes), "max_steps": int(ds.n_steps // ds.n_episodes), "collect_seconds": round(seconds, 3),
                      "ogbench_env": f"pointmaze-{maze}-v0", "ogbench_procedure": "data_gen_scripts/generate_locomaze.py (point actor)"})
         path = write_dataset(ds, out, format=format, env_id=env_id, env_kwargs={} if view == "xy" else {"view": view}, policy="ogbench", metadata=meta, overwrite=overwrite)
+        fingerprint = ds.fingerprint()
     summary = {"path": str(path), "env_id": env_id, "policy": "ogbench", "episodes": int(ds.n_episodes), "steps": int(ds.n_steps),
                "mean_return": 0.0, "max_return": 0.0, "min_return": 0.0, "seconds": seconds, "env_steps": int(ds.n_steps),
-               "steps_per_s": ds.n_steps / max(seconds, 1e-9), "fingerprint": ds.fingerprint()}
+               "steps_per_s": ds.n_steps / max(seconds, 1e-9), "fingerprint": fingerprint}
     return CollectResult(path=Path(path), summary=summary)

@@ -15,6 +15,7 @@ from madrep.collect.partial import claimed
 from madrep.collect.pointmaze import collect_point_maze
 from madrep.collect.results import CollectResult, destination
 from madrep.data import write_dataset
+from madrep.data.writers import scratch_arrays
 from madrep.errors import BadInput
 
 
@@ -42,7 +43,8 @@ def collect_special(env_id: str, policy: str, episodes: int, out: Any, *, seed: 
         raise BadInput(f"--policy random-start: only for MountainCar-v0, not {env_id!r}")
     record = {"env_id": env_id, "env_kwargs": kw, "policy": policy, "episodes": episodes, "max_steps": steps, "seed": seed,
               "n_envs": n_envs, "format": format}
-    with contextlib.nullcontext(None) if policy == "random-start" else claimed(dest, record, resume=resume, overwrite=overwrite) as partial:
+    with (contextlib.nullcontext(None) if policy == "random-start" else claimed(dest, record, resume=resume, overwrite=overwrite)) as partial, \
+            scratch_arrays(dest) as alloc:
         if policy == "random-start":
             ds = mountaincar_random_starts(episodes, steps, seed=seed)
         else:
@@ -53,14 +55,14 @@ def collect_special(env_id: str, policy: str, episodes: int, out: Any, *, seed: 
                 from madrep.envs.pointmaze import cell_maze
                 from madrep.envs.views import apply_view
 
-                ds = apply_view(ds, kw["view"], cell_maze(maze), seed=seed)
+                ds = apply_view(ds, kw["view"], cell_maze(maze), seed=seed, alloc=alloc)
         seconds = time.perf_counter() - t0
         meta = {k: v for k, v in ds.metadata.items() if k != "policy"}
         meta.update({"seed": seed, "episodes": episodes, "max_steps": steps, "collect_seconds": round(seconds, 3)})
         path = write_dataset(ds, out, format=format, env_id=env_id, env_kwargs=kw, policy=policy, metadata=meta, overwrite=overwrite)
-    returns = ds.episode_returns()
+        returns, fingerprint = ds.episode_returns(), ds.fingerprint()
     summary = {"path": str(path), "env_id": env_id, "policy": policy, "episodes": int(ds.n_episodes), "steps": int(ds.n_steps),
                "mean_return": float(returns.mean()), "max_return": float(returns.max()), "min_return": float(returns.min()),
                "seconds": seconds, "env_steps": int(ds.n_steps), "steps_per_s": ds.n_steps / max(seconds, 1e-9),
-               "fingerprint": ds.fingerprint()}
+               "fingerprint": fingerprint}
     return CollectResult(path=Path(path), summary=summary)

@@ -35,6 +35,68 @@ def principal_axes(x: np.ndarray, k: int, seed: int = 0, power: int = 2) -> tupl
     return mean, np.ascontiguousarray(vt[:k].T), sv[:k] / np.sqrt(max(len(x) - 1, 1))
 
 
+COVER_FRACTION = 0.25  # covering_axes adds this many of the worst-represented observations per uniform one
+
+
+def covering_axes(obs: np.ndarray, pick: np.ndarray, k: int, weight: np.ndarray | float = 1.0,
+                  seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`principal_axes` of the rows ``obs[pick] * weight``, refitted once with as many again of the
+    observations of ``obs`` that the first fit represents worst (the largest residual |y - mean|^2 - |(y - mean) A|^2).
+
+    A uniform sample of frames misses the states the data visit rarely; in a projection fitted without them those
+    frames all look like the mean frame, so far-apart states become neighbours (measured: OGBench
+    pointmaze-medium-navigate, 10^6 frames of pixels-64, 2000 uniform frames: the stitching graph's reference
+    Pearson 0.58, a node holding positions 16 units apart). One pass over ``obs`` in chunks (:func:`project_rows`)."""
+    flat = obs.reshape(len(obs), -1)
+    w = np.broadcast_to(np.asarray(weight, np.float64), (flat.shape[1],))
+    rows = lambda idx: flat[np.sort(idx)].astype(np.float64) * w  # noqa: E731
+    mean, axes, std = principal_axes(rows(pick), k, seed)
+    if len(pick) >= len(flat):
+        return mean, axes, std
+    wa = (axes * w[:, None]).astype(np.float32)
+    m32, shift = mean.astype(np.float32), (mean @ axes).astype(np.float32)
+    step = max(1, (32 << 20) // (4 * flat.shape[1]))
+    resid = np.empty(len(flat), np.float32)
+    for lo in range(0, len(flat), step):
+        a = np.asarray(flat[lo : lo + step])
+        y = a.astype(np.float32) * w.astype(np.float32) - m32
+        resid[lo : lo + len(a)] = np.einsum("ij,ij->i", y, y) - np.square(project_rows(a, wa) - shift).sum(1)
+    extra = max(1, int(COVER_FRACTION * len(pick)))
+    worst = np.argpartition(resid, len(resid) - extra)[len(resid) - extra :]
+    return principal_axes(rows(np.union1d(pick, worst)), k, seed)
+
+
+SPARSE_MAX_DENSITY = 0.1  # project_rows: a chunk of frames differing from its first in at most this share goes sparse
+
+
+def project_rows(x: np.ndarray, mat: np.ndarray, chunk_bytes: int = 32 << 20) -> np.ndarray:
+    """x @ mat as float32 (N, k) for rows x (N, ...) flattened to mat's D coordinates, ``chunk_bytes`` of floats at a time.
+
+    Frames (uint8) of a small object on a fixed background differ from each other in a few pixels, so each chunk is
+    projected as x_0 @ mat + (x - x_0) @ mat with the difference from its first row taken as a sparse matrix when at
+    most ``SPARSE_MAX_DENSITY`` of it is nonzero (the PointMaze views: 1.2 %, seven times faster than the dense
+    product); otherwise, and for other dtypes, the dense product. Equal to it up to float rounding."""
+    from scipy.sparse import csr_matrix
+
+    flat = x.reshape(len(x), -1)
+    mat = np.asarray(mat, np.float32)
+    out = np.empty((len(flat), mat.shape[1]), np.float32)
+    rows = max(1, chunk_bytes // (4 * max(flat.shape[1], 1)))
+    for lo in range(0, len(flat), rows):
+        a = np.asarray(flat[lo : lo + rows])
+        if a.dtype == np.uint8 and len(a) > 1:
+            idx = np.flatnonzero(a != a[0])
+            if len(idx) <= SPARSE_MAX_DENSITY * a.size:
+                r, c = np.divmod(idx, a.shape[1])
+                v = a.reshape(-1)[idx].astype(np.float32) - a[0, c]
+                indptr = np.zeros(len(a) + 1, np.int64)
+                np.cumsum(np.bincount(r, minlength=len(a)), out=indptr[1:])
+                out[lo : lo + len(a)] = csr_matrix((v, c, indptr), shape=a.shape) @ mat + a[0].astype(np.float32) @ mat
+                continue
+        out[lo : lo + len(a)] = a.astype(np.float32) @ mat
+    return out
+
+
 PERSISTENCE_MIN = 0.5  # coordinates whose lag-1 autocorrelation is lower are exogenous noise (no weight)
 
 
@@ -53,7 +115,8 @@ class Coords:
       (reference Pearson / ratio CV on a 29-D lift of PointMaze_Medium: 0.9951 / 0.080 isotropic,
       0.9932 / 0.094 per coordinate).
     - **Frames.** Above ``PROJECT_ABOVE`` coordinates the (step-unit) observations are projected on the
-      top ``PROJECT_DIM`` principal components of a sample of ``sample`` of them.
+      top ``PROJECT_DIM`` principal components of a sample of ``sample`` of them, refitted with the ``sample``
+      the first fit represents worst (:func:`covering_axes`).
     """
 
     def __init__(self, dataset: Dataset, seed: int = 0, sample: int = 2000) -> None:
@@ -85,7 +148,7 @@ class Coords:
             unit = np.full(dim, max(float(np.sqrt(step2[keep].mean())), 1e-12))
         self.weight = np.where(keep, 1.0 / unit, 0.0)
         if dim > PROJECT_ABOVE:
-            mean, axes, _ = principal_axes(a * self.weight, PROJECT_DIM)
+            mean, axes, _ = covering_axes(obs, pick, PROJECT_DIM, self.weight)
             self.proj = (axes * self.weight[:, None]).astype(np.float32)  # (dim, k), the weights folded in
             self.mean = (mean @ axes).astype(np.float32)
 
@@ -94,16 +157,21 @@ class Coords:
         """Per-coordinate unit (inf: no weight)."""
         return np.where(self.weight > 0, 1.0 / np.where(self.weight > 0, self.weight, 1.0), np.inf)
 
-    def __call__(self, obs: np.ndarray, chunk: int = 8192) -> np.ndarray:
-        """(N, k) float64 graph coordinates of observations (N, *obs_shape)."""
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        """(N, k) float64 graph coordinates of observations (N, *obs_shape) (frames: :func:`project_rows`)."""
         obs = np.asarray(obs)
         flat = obs.reshape(len(obs), -1)
         if self.proj is None:
             return flat.astype(np.float64) * self.weight
-        out = np.empty((len(flat), self.proj.shape[1]), np.float64)
-        for lo in range(0, len(flat), chunk):
-            out[lo : lo + chunk] = flat[lo : lo + chunk].astype(np.float32) @ self.proj - self.mean
-        return out
+        return project_rows(flat, self.proj).astype(np.float64) - self.mean
+
+    def of(self, dataset: Dataset) -> np.ndarray:
+        """The coordinates of every observation of ``dataset``, computed once per dataset (the drift test and the
+        stitching graph both read them: one pass over a million frames, not two)."""
+        memo = getattr(self, "_memo", None)
+        if memo is None or memo[0] is not dataset.observations:
+            memo = self._memo = (dataset.observations, self(dataset.observations))
+        return memo[1]
 
     @classmethod
     def fixed(cls, scale: np.ndarray) -> "Coords":

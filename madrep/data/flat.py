@@ -23,6 +23,7 @@ FLAT_FIELDS = ("observations", "actions", "rewards", "terminations", "truncation
 EXTRAS_GROUP = "extras"  # the group of per-observation extra arrays
 FLAT_LAYOUT = "flat-v1"  # the madrep_layout attribute of a flat-layout HDF5 file
 MMAP_MIN_BYTES = 512 << 20  # mmap=None memory-maps flat files whose arrays total at least this
+WRITE_CHUNK_BYTES = 256 << 20  # arrays are written in slices of at most this (a memory-mapped source stays on disk)
 
 
 def want_mmap(mmap: bool | None, nbytes: int) -> bool:
@@ -76,9 +77,22 @@ def _read(d: Any, path: Path, use_map: bool) -> np.ndarray:
 def write_flat(f: Any, ds: Any) -> None:
     """The six arrays of ``ds`` and its extras into the open h5py file ``f`` (contiguous, uncompressed: memory-mappable)."""
     for k in FLAT_FIELDS:
-        f.create_dataset(k, data=np.ascontiguousarray(getattr(ds, k)))
+        _write_array(f, k, getattr(ds, k))
     extras = getattr(ds, "extras", None) or {}
     if extras:
         group = f.create_group(EXTRAS_GROUP)
         for k in sorted(extras):
-            group.create_dataset(k, data=np.ascontiguousarray(extras[k]))
+            _write_array(group, k, extras[k])
+
+
+def _write_array(group: Any, name: str, arr: Any) -> None:
+    """One contiguous dataset, written in slices of at most ``WRITE_CHUNK_BYTES`` (a 12 GB ``np.memmap`` of frames
+    is copied through a bounded buffer, never read whole)."""
+    arr = np.asarray(arr)
+    if arr.nbytes <= WRITE_CHUNK_BYTES or arr.ndim == 0:
+        group.create_dataset(name, data=np.ascontiguousarray(arr))
+        return
+    d = group.create_dataset(name, shape=arr.shape, dtype=arr.dtype)
+    rows = max(1, WRITE_CHUNK_BYTES // max(arr[0].nbytes, 1))
+    for a in range(0, len(arr), rows):
+        d[a : a + rows] = np.ascontiguousarray(arr[a : a + rows])

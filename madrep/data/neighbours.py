@@ -180,7 +180,7 @@ def stitch_graph(dataset: Dataset, rng: np.random.Generator, *, voxel: float = 2
     """
     if coords is None:
         coords = Coords(dataset) if scale is None else Coords.fixed(scale)
-    x = coords(dataset.observations)
+    x = coords.of(dataset)
     scale = coords.scale
     if nodes == "auto":
         nodes = "voxel" if x.shape[1] <= VOXEL_MAX_DIM else "landmarks"
@@ -295,7 +295,7 @@ def drift_fraction(dataset: Dataset, neighbours: int = 8, n: int = 20000, seed: 
     random starts) a stitch of a fraction of a move teleports further than one action can go;
     point mazes (velocity hidden) measure 0.07-0.50, the continuous one-way world about 0.
     """
-    x = (coords or Coords(dataset, seed=seed))(dataset.observations)
+    x = (coords or Coords(dataset, seed=seed)).of(dataset)
     so = dataset.step_obs_index()
     if len(so) < neighbours + 2:
         return 0.0

@@ -82,8 +82,11 @@ class View:
         """p mapped to [-1, 1]^2 over the maze."""
         return 2.0 * (np.asarray(xy, np.float64)[..., :2] - self.lo) / (self.hi - self.lo) - 1.0
 
-    def __call__(self, xy: np.ndarray, rng: np.random.Generator | None = None, chunk: int = 2048) -> np.ndarray:
-        """The observations of positions ``xy`` (N, 2); ``rng`` draws the distractors (default: the view's own)."""
+    def __call__(self, xy: np.ndarray, rng: np.random.Generator | None = None, chunk: int = 2048,
+                 out: np.ndarray | None = None) -> np.ndarray:
+        """The observations of positions ``xy`` (N, 2); ``rng`` draws the distractors (default: the view's own).
+        Frames are rendered ``chunk`` at a time into ``out`` when given (an (N, n, n, 3) uint8 array, e.g. a
+        ``np.memmap``: a million frames never sit in memory)."""
         xy = np.asarray(xy, np.float64).reshape(-1, 2)
         kind, n = parse_view(self.name)
         if kind == "xy":
@@ -98,8 +101,11 @@ class View:
             g = rng if rng is not None else self._rng()
             h = float(np.mean(self.hi - self.lo)) / 2.0
             return np.concatenate([xy, g.normal(0.0, h, size=(len(xy), n))], 1).astype(np.float32)
-        return np.concatenate([self._render(xy[lo : lo + chunk]) for lo in range(0, len(xy), chunk)] or
-                              [np.zeros((0, n, n, 3), np.uint8)])
+        if out is None:
+            out = np.empty((len(xy), n, n, 3), np.uint8)
+        for lo in range(0, len(xy), chunk):
+            out[lo : lo + chunk] = self._render(xy[lo : lo + chunk])
+        return out
 
     def background(self, n: int) -> np.ndarray:
         """(n, n, 3) float image of walls and floor (pixel centres sampled in the maze's cells)."""
@@ -181,16 +187,18 @@ class ViewedTruth:
         return self.maze.mad(src, dst)
 
 
-def view_dataset(dataset: Any, name: str, maze: Any, seed: int = 0) -> Any:
+def view_dataset(dataset: Any, name: str, maze: Any, seed: int = 0, alloc: Any = None) -> Any:
     """The same trajectories seen through view ``name``: observations view(x, y) (first two coordinates of the
-    dataset's observations), everything else unchanged; metadata records the view."""
+    dataset's observations), everything else unchanged; metadata records the view. ``alloc(shape, dtype)``
+    makes the frames' array (``madrep.data.writers.scratch_arrays``: memory-mapped when large)."""
     from dataclasses import replace
 
     obs = np.asarray(dataset.observations)
     if obs.ndim != 2 or obs.shape[1] < 2:
         raise BadInput(f"{dataset.source or 'dataset'}: a view needs (x, y) observations, got shape {obs.shape[1:]}")
     v = maze_view(name, maze)
-    out = v(obs[:, :2], np.random.default_rng([seed, 0xD15]))
+    frames = alloc((len(obs), *v.obs_shape), v.dtype) if alloc is not None and v.kind == "pixels" else None
+    out = v(obs[:, :2], np.random.default_rng([seed, 0xD15]), out=frames)
     meta = {**dataset.metadata, "view": name, "view_seed": int(seed)}
     return replace(dataset, observations=out, metadata=meta)
 
@@ -237,6 +245,6 @@ def viewed(env: Any, name: str, maze: Any) -> Any:
     return env if parse_view(name)[0] == "xy" else ViewedGoalEnv(env, maze_view(name, maze))
 
 
-def apply_view(dataset: Any, name: str, maze: Any, seed: int = 0) -> Any:
+def apply_view(dataset: Any, name: str, maze: Any, seed: int = 0, alloc: Any = None) -> Any:
     """:func:`view_dataset` unless the view is ``xy`` (the dataset as collected)."""
-    return dataset if parse_view(name)[0] == "xy" else view_dataset(dataset, name, maze, seed=seed)
+    return dataset if parse_view(name)[0] == "xy" else view_dataset(dataset, name, maze, seed=seed, alloc=alloc)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from typing import Any, Sequence
 
+import numpy as np
 import torch
 from torch import nn
 
@@ -107,6 +108,14 @@ class ProjectionFeatures(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return ((x.flatten(1).float() * self.scale - self.mean) @ self.axes) / self.std
+
+    def table(self, x: np.ndarray) -> torch.Tensor:
+        """forward() of a whole array of observations (a dataset's frames, memory-mapped or not) on the CPU, by
+        :func:`madrep.data.coords.project_rows` (sparse differences between frames of a fixed background)."""
+        from madrep.data.coords import project_rows
+
+        axes, mean, std = self.axes.cpu(), self.mean.cpu(), self.std.cpu()
+        return torch.from_numpy(project_rows(x, (axes * self.scale / std).numpy()) - ((mean @ axes) / std).numpy())
 
 
 class MLPEncoder(nn.Module):

@@ -96,7 +96,7 @@ class EmbeddingConfig:
                           "trains at the speed of a vector) | " + FRAME_HELP + " | auto: pca for frames, else mlp.",
                           choices=lambda: ("auto", "mlp", "pca", *_frame_encoders()))
     augment: str = option("none", AUGMENT_HELP, choices=lambda: _augments())
-    pca_dim: int = option(128, "pca encoder: principal components kept.", minimum=1)
+    pca_dim: int = option(64, "pca encoder: principal components kept.", minimum=1)
     hidden: tuple[int, ...] = option((128, 128), "Widths of the MLP's hidden layers, comma-separated (images: the CNN's "
                                      "fully-connected width is the last).", old_depth="--layers", minimum=1)
     bins: int = option(-1, "Radial-basis input bins per coordinate (auto: 32 for <= 4-D observations, 8 up to 16-D, none "

@@ -21,7 +21,7 @@ from madrep.data.samplers import check_pairs
 from madrep.device import as_tensor, check_amp, describe, resolve_device
 from madrep.errors import BadInput
 from madrep.models import MADNet, build_mad_net, default_bins
-from madrep.models.encoders import FRAME_ENCODERS
+from madrep.models.encoders import FRAME_ENCODERS, ProjectionFeatures
 from madrep.runs import RunDir, check_obs_shape, seed_everything, set_threads
 
 from . import distributed
@@ -31,7 +31,7 @@ from .objectives import OBJECTIVES, DataFacts, PairModel, canonical, resolve_aut
 from .configs import EmbeddingConfig
 
 KIND = "embedding"
-FEATURE_TABLE_BYTES = 256 << 20  # the MLP's input features of every observation are kept up to this size
+FEATURE_TABLE_BYTES = 1 << 30  # the MLP's input features of every observation are kept up to this size (10⁶ frames x 128 components: 512 MB)
 
 
 def observation_stats(obs: np.ndarray, chunk_bytes: int = 256 << 20, rows: np.ndarray | None = None) -> dict[str, np.ndarray]:
@@ -60,15 +60,20 @@ def embedding_encoder(config: EmbeddingConfig, dataset: Dataset) -> str:
 
 
 def frame_components(dataset: Dataset, k: int, seed: int, sample: int = 2000) -> dict[str, np.ndarray]:
-    """The ``pca`` encoder's fixed projection: mean, top ``k`` principal axes and their standard deviations of
-    ``sample`` observations drawn uniformly (pixels scaled to [0, 1])."""
-    from madrep.data.coords import principal_axes
+    """The ``pca`` encoder's fixed projection: mean and top ``k`` principal axes of ``sample`` observations drawn
+    uniformly and as many that fit represents worst (pixels scaled to [0, 1]; :func:`madrep.data.coords.covering_axes`:
+    rare states stay visible), and one common scale for every component, the RMS of their standard deviations.
+
+    The components keep their relative sizes (no whitening): the MLP then reads mostly the broad ones, and the fine
+    ones, which vary fastest with the state, do not dominate its input. Measured through pixels-64 on 200 episodes of
+    OGBench's pointmaze-medium-navigate (docs/results/views.md): the same learned MAD, Plan-Dist 0.63 whitened, 0.71
+    with one scale, 0.77 with one scale and 64 components."""
+    from madrep.data.coords import covering_axes
 
     obs = dataset.observations
     pick = np.sort(np.random.default_rng([seed, 0xFA]).choice(len(obs), min(sample, len(obs)), replace=False))
-    x = obs[pick].reshape(len(pick), -1).astype(np.float64) * (1.0 / 255.0 if obs.dtype == np.uint8 else 1.0)
-    mean, axes, std = principal_axes(x, k)
-    return {"mean": mean, "axes": axes, "std": std}
+    mean, axes, std = covering_axes(obs, pick, k, 1.0 / 255.0 if obs.dtype == np.uint8 else 1.0)
+    return {"mean": mean, "axes": axes, "std": np.full_like(std, float(np.sqrt(np.mean(np.square(std)))))}
 
 
 def architecture(config: EmbeddingConfig, dataset: Dataset, objective: str, forced: dict[str, Any], by_auto: bool,
@@ -260,8 +265,11 @@ def _build_model(plan: _Plan, dataset: Dataset, device: torch.device) -> tuple[M
     obs = dataset.observations
     if len(obs) * net.encoder.features.out_dim * 4 <= FEATURE_TABLE_BYTES:  # fixed features: once for the dataset
         with torch.no_grad():
-            chunk = max(1, min(1 << 18, (64 << 20) // max(int(np.prod(obs.shape[1:])) * 4, 1)))  # frames: 64 MB of floats at a time
-            table = torch.cat([flat(as_tensor(obs[k : k + chunk], device)) for k in range(0, len(obs), chunk)])
+            if isinstance(net.encoder.features, ProjectionFeatures) and not torch.is_tensor(obs):  # frames: sparse differences
+                table = net.encoder.features.table(obs).to(device)
+            else:
+                chunk = max(1, min(1 << 18, (64 << 20) // max(int(np.prod(obs.shape[1:])) * 4, 1)))  # 64 MB of floats at a time
+                table = torch.cat([flat(as_tensor(obs[k : k + chunk], device)) for k in range(0, len(obs), chunk)])
         return net, PairModel(net, table, net.encoder.net, None, device)
     return net, PairModel(net, obs, net.encoder.net, flat, device)  # features of the gathered rows only (memory: the batch)
 
