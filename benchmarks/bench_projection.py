@@ -1,7 +1,7 @@
 """Projecting frames on principal components: the dense product against madrep's sparse differences.
 
 Every pass of the ``pca`` encoder and of the stitching graph over a dataset of frames multiplies each frame by a
-(D, k) matrix (D = 64 x 64 x 3, k = 128). ``madrep.data.coords.project_rows`` takes each chunk as x_0 @ M + (x - x_0) @ M,
+(D, k) matrix (D = 64 x 64 x 3, k = 128). ``madrep.projection.project_rows`` takes each chunk as x_0 @ M + (x - x_0) @ M,
 the difference from the chunk's first frame sparse where frames share a background. This times both on the frames
 of one ``navigate`` collection seen through ``pixels-N`` (one thread) and prints microseconds per frame::
 
@@ -30,7 +30,7 @@ def main() -> None:
 
     torch.set_num_threads(1)
     from madrep.collect.pointmaze import collect_point_maze
-    from madrep.data.coords import project_rows
+    from madrep.projection import project_rows
     from madrep.envs.pointmaze import cell_maze
     from madrep.envs.views import apply_view
 

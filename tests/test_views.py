@@ -148,7 +148,7 @@ def test_frames_are_projected_through_sparse_differences_as_the_dense_product(me
     import scipy.sparse
     import torch
 
-    from madrep.data.coords import project_rows
+    from madrep.projection import project_rows
     from madrep.models.encoders import ProjectionFeatures
 
     rng = np.random.default_rng(0)
@@ -255,7 +255,7 @@ def test_large_frames_are_rendered_into_a_scratch_file_and_written_in_slices(tmp
     copied into the dataset in slices of ``WRITE_CHUNK_BYTES``: the same bytes as in memory, the file gone after."""
     pytest.importorskip("ogbench")
     import madrep.data.flat as flat
-    import madrep.data.writers as writers
+    import madrep.data.scratch as scratch
     from madrep.collect.ogbench import collect_ogbench_dataset
     from madrep.data import load_dataset
     from madrep.envs.ogbench_maze import ogbench_cell_maze
@@ -263,10 +263,10 @@ def test_large_frames_are_rendered_into_a_scratch_file_and_written_in_slices(tmp
     kw = dict(seed=3, format="hdf5", max_steps=30, overwrite=False, n_envs=4, view="pixels-16")
     small = collect_ogbench_dataset("pointmaze-medium-navigate-v0", 4, tmp_path / "a" / "m.hdf5", **kw)
     made = []
-    real = writers.np.memmap
-    monkeypatch.setattr(writers, "SCRATCH_MIN_BYTES", 1)
+    real = scratch.np.memmap
+    monkeypatch.setattr(scratch, "SCRATCH_MIN_BYTES", 1)
     monkeypatch.setattr(flat, "WRITE_CHUNK_BYTES", 16 * 16 * 3 * 7)  # 7 frames per slice
-    monkeypatch.setattr(writers.np, "memmap", lambda *a, **k: made.append(a[0]) or real(*a, **k))
+    monkeypatch.setattr(scratch.np, "memmap", lambda *a, **k: made.append(a[0]) or real(*a, **k))
     big = collect_ogbench_dataset("pointmaze-medium-navigate-v0", 4, tmp_path / "b" / "m.hdf5", **kw)
     assert len(made) == 1 and made[0].startswith(str(tmp_path / "b" / ".m.hdf5.")) and not any((tmp_path / "b").glob(".m.hdf5.*"))
     a, b = load_dataset(small.path), load_dataset(big.path)

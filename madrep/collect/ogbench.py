@@ -185,7 +185,8 @@ def collect_ogbench_dataset(env_id: str, episodes: int | None, out: Any, *, seed
     from pathlib import Path
 
     from madrep.data import write_dataset
-    from madrep.data.writers import check_replace, scratch_arrays
+    from madrep.data.scratch import scratch_arrays
+    from madrep.data.writers import check_replace
 
     from madrep.envs.views import apply_view, parse_view
 

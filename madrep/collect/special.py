@@ -15,7 +15,7 @@ from madrep.collect.partial import claimed
 from madrep.collect.pointmaze import collect_point_maze
 from madrep.collect.results import CollectResult, destination
 from madrep.data import write_dataset
-from madrep.data.writers import scratch_arrays
+from madrep.data.scratch import scratch_arrays
 from madrep.errors import BadInput
 
 

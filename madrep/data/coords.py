@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from madrep.data.dataset import Dataset
+from madrep.projection import project_rows
 
 VOXEL_MAX_DIM = 8  # voxel nodes up to this many coordinates, landmarks above
 PROJECT_ABOVE = 64  # observations of more coordinates are projected on their top principal components
@@ -64,37 +65,6 @@ def covering_axes(obs: np.ndarray, pick: np.ndarray, k: int, weight: np.ndarray 
     extra = max(1, int(COVER_FRACTION * len(pick)))
     worst = np.argpartition(resid, len(resid) - extra)[len(resid) - extra :]
     return principal_axes(rows(np.union1d(pick, worst)), k, seed)
-
-
-SPARSE_MAX_DENSITY = 0.1  # project_rows: a chunk of frames differing from its first in at most this share goes sparse
-
-
-def project_rows(x: np.ndarray, mat: np.ndarray, chunk_bytes: int = 32 << 20) -> np.ndarray:
-    """x @ mat as float32 (N, k) for rows x (N, ...) flattened to mat's D coordinates, ``chunk_bytes`` of floats at a time.
-
-    Frames (uint8) of a small object on a fixed background differ from each other in a few pixels, so each chunk is
-    projected as x_0 @ mat + (x - x_0) @ mat with the difference from its first row taken as a sparse matrix when at
-    most ``SPARSE_MAX_DENSITY`` of it is nonzero (the PointMaze views: 1.2 %, seven times faster than the dense
-    product); otherwise, and for other dtypes, the dense product. Equal to it up to float rounding."""
-    from scipy.sparse import csr_matrix
-
-    flat = x.reshape(len(x), -1)
-    mat = np.asarray(mat, np.float32)
-    out = np.empty((len(flat), mat.shape[1]), np.float32)
-    rows = max(1, chunk_bytes // (4 * max(flat.shape[1], 1)))
-    for lo in range(0, len(flat), rows):
-        a = np.asarray(flat[lo : lo + rows])
-        if a.dtype == np.uint8 and len(a) > 1:
-            idx = np.flatnonzero(a != a[0])
-            if len(idx) <= SPARSE_MAX_DENSITY * a.size:
-                r, c = np.divmod(idx, a.shape[1])
-                v = a.reshape(-1)[idx].astype(np.float32) - a[0, c]
-                indptr = np.zeros(len(a) + 1, np.int64)
-                np.cumsum(np.bincount(r, minlength=len(a)), out=indptr[1:])
-                out[lo : lo + len(a)] = csr_matrix((v, c, indptr), shape=a.shape) @ mat + a[0].astype(np.float32) @ mat
-                continue
-        out[lo : lo + len(a)] = a.astype(np.float32) @ mat
-    return out
 
 
 PERSISTENCE_MIN = 0.5  # coordinates whose lag-1 autocorrelation is lower are exogenous noise (no weight)

@@ -190,7 +190,7 @@ class ViewedTruth:
 def view_dataset(dataset: Any, name: str, maze: Any, seed: int = 0, alloc: Any = None) -> Any:
     """The same trajectories seen through view ``name``: observations view(x, y) (first two coordinates of the
     dataset's observations), everything else unchanged; metadata records the view. ``alloc(shape, dtype)``
-    makes the frames' array (``madrep.data.writers.scratch_arrays``: memory-mapped when large)."""
+    makes the frames' array (``madrep.data.scratch.scratch_arrays``: memory-mapped when large)."""
     from dataclasses import replace
 
     obs = np.asarray(dataset.observations)

@@ -111,8 +111,8 @@ class ProjectionFeatures(nn.Module):
 
     def table(self, x: np.ndarray) -> torch.Tensor:
         """forward() of a whole array of observations (a dataset's frames, memory-mapped or not) on the CPU, by
-        :func:`madrep.data.coords.project_rows` (sparse differences between frames of a fixed background)."""
-        from madrep.data.coords import project_rows
+        :func:`madrep.projection.project_rows` (sparse differences between frames of a fixed background)."""
+        from madrep.projection import project_rows
 
         axes, mean, std = self.axes.cpu(), self.mean.cpu(), self.std.cpu()
         return torch.from_numpy(project_rows(x, (axes * self.scale / std).numpy()) - ((mean @ axes) / std).numpy())
