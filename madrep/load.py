@@ -27,6 +27,7 @@ from madrep.runs import RunDir
 
 BULK_ROWS = 1024  # embed_t: frames of a pca encoder from this many at once are projected by ProjectionFeatures.table
 
+
 def _as_input(a: np.ndarray | torch.Tensor, device: torch.device | None = None) -> torch.Tensor:
     """Observations as the encoders take them, on ``device``: uint8 stays (images), everything else float32.
 

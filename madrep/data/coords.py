@@ -41,8 +41,8 @@ COVER_FRACTION = 0.25  # covering_axes adds this many of the worst-represented o
 
 def covering_axes(obs: np.ndarray, pick: np.ndarray, k: int, weight: np.ndarray | float = 1.0,
                   seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`principal_axes` of the rows ``obs[pick] * weight``, refitted once with as many again of the
-    observations of ``obs`` that the first fit represents worst (the largest residual |y - mean|^2 - |(y - mean) A|^2).
+    """:func:`principal_axes` of the rows ``obs[pick] * weight``, refitted once with ``COVER_FRACTION`` x len(pick) more:
+    the observations of ``obs`` that the first fit represents worst (the largest residual |y - mean|^2 - |(y - mean) A|^2).
 
     A uniform sample of frames misses the states the data visit rarely; in a projection fitted without them those
     frames all look like the mean frame, so far-apart states become neighbours (measured: OGBench
@@ -85,8 +85,8 @@ class Coords:
       (reference Pearson / ratio CV on a 29-D lift of PointMaze_Medium: 0.9951 / 0.080 isotropic,
       0.9932 / 0.094 per coordinate).
     - **Frames.** Above ``PROJECT_ABOVE`` coordinates the (step-unit) observations are projected on the
-      top ``PROJECT_DIM`` principal components of a sample of ``sample`` of them, refitted with the ``sample``
-      the first fit represents worst (:func:`covering_axes`).
+      top ``PROJECT_DIM`` principal components of a sample of ``sample`` of them, refitted with the quarter as
+      many that the first fit represents worst (:func:`covering_axes`).
     """
 
     def __init__(self, dataset: Dataset, seed: int = 0, sample: int = 2000) -> None:
@@ -142,6 +142,10 @@ class Coords:
         if memo is None or memo[0] is not dataset.observations:
             memo = self._memo = (dataset.observations, self(dataset.observations))
         return memo[1]
+
+    def forget(self) -> None:
+        """Drop what :meth:`of` keeps (a million frames' coordinates: 1 GB) once its last reader is done."""
+        self._memo = None
 
     @classmethod
     def fixed(cls, scale: np.ndarray) -> "Coords":
