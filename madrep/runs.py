@@ -143,6 +143,8 @@ class RunDir:
                     a, b = _jsonable(old.get(key)), _jsonable(record.get(key))
                     if key == "config" and isinstance(a, dict) and isinstance(b, dict):  # resumable on any device / world size
                         a, b = ({k: v for k, v in _widths(c).items() if k not in RESUME_FREE} for c in (a, b))
+                    if key == "dataset" and isinstance(a, dict) and isinstance(b, dict):  # the same data by another path
+                        a, b = ({k: v for k, v in c.items() if k != "source"} for c in (a, b))
                     if a != b:
                         raise RunDirError(f"{run.path / CONFIG}: cannot resume, '{key}' differs from this command's")
                 run._resumed = True
@@ -336,10 +338,13 @@ def check_obs_shape(got: Any, expected: Any, source: str, consumer: str) -> None
 
 
 def dataset_record(dataset: Any) -> dict[str, Any]:
-    """What a run records about its dataset: fingerprint, source and shapes."""
+    """What a run records about its dataset: fingerprint, source and shapes. A source that is a file is
+    recorded by its absolute path, so that a later command run from another folder finds it
+    (``eval plan-dist --waypoints auto`` reloads the embedding's dataset)."""
+    source = str(getattr(dataset, "source", "") or "")
     return {
         "fingerprint": dataset.fingerprint(),
-        "source": str(getattr(dataset, "source", "") or ""),
+        "source": os.path.abspath(source) if source and os.path.exists(source) else source,
         "n_episodes": int(dataset.n_episodes),
         "n_steps": int(dataset.n_steps),
         "obs_shape": list(dataset.obs_shape),

@@ -42,6 +42,25 @@ def test_round_trip_resume_and_refusals(tmp_path):
         run.load_into(torch.nn.Linear(3, 2))
 
 
+def test_a_dataset_file_is_recorded_by_its_absolute_path_and_resumes_by_another(tmp_path, monkeypatch):
+    """A dataset named relatively is recorded absolutely (later commands run elsewhere find it); resuming with the
+    same data named by another path is accepted, other data are not."""
+    from madrep.data import load_dataset, write_dataset
+
+    (tmp_path / "a").mkdir()
+    write_dataset(_dataset(), tmp_path / "a" / "d.hdf5", format="hdf5")
+    monkeypatch.chdir(tmp_path / "a")
+    RunDir.create(tmp_path / "run", kind="test", config={"lr": 1e-3}, dataset=load_dataset("d.hdf5"), seed=0)
+    recorded = RunDir.open(tmp_path / "run", "test", finished=False).read_config()["dataset"]["source"]
+    assert recorded == str(tmp_path / "a" / "d.hdf5")
+    monkeypatch.chdir(tmp_path)
+    run = RunDir.create(tmp_path / "run", kind="test", config={"lr": 1e-3}, dataset=load_dataset("a/d.hdf5"), seed=0, resume=True)
+    assert run._resumed
+    other = grid_random_walks(GridWorld(GridSpec(layout=("#####", "#...#", "#####"), max_steps=10)), 6, seed=1)
+    with pytest.raises(RunDirError, match="'dataset' differs"):
+        RunDir.create(tmp_path / "run", kind="test", config={"lr": 1e-3}, dataset=other, seed=0, resume=True)
+
+
 def test_unfinished_run_is_refused(tmp_path):
     RunDir.create(tmp_path / "run", kind="test", config={}, seed=0)
     with pytest.raises(RunDirError, match="did not finish"):
