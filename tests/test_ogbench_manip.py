@@ -217,3 +217,14 @@ def test_bad_task_and_another_env_get_one_line(runs, capsys):
     assert f"made on {ENV}, not on --env puzzle-3x3-play-v0" in err
     err = _one_line(capsys, ["eval", "mad", runs["emb"], "--env", ENV])
     assert "no ground-truth MAD" in err
+
+
+def test_the_pool_of_task_envs_follows_the_memory_available():
+    """50 envs in lockstep where they fit in half the available memory, fewer where not, never fewer than 1;
+    the wanted number where a figure is unknown."""
+    from madrep.eval.ogbench_tasks import pool_size
+
+    assert pool_size(50, 40.0, 20000.0) == 50  # point-maze envs: tens of MB each
+    assert pool_size(50, 370.0, 20000.0) == 28  # manipulation envs on a 24 GB machine: 1 + 10000 // 370
+    assert pool_size(50, 370.0, 100.0) == 1
+    assert pool_size(20, None, 100.0) == 20 and pool_size(20, 370.0, None) == 20 and pool_size(20, -5.0, 100.0) == 20

@@ -5,8 +5,9 @@ with ``options={'task_id': k}`` (the task's start, its goal observation in ``inf
 ends on ``info['success']`` (OGBench's success rule) or at the env's time limit, and the score is the
 success of the last step, its rate per task and the mean over the tasks; 50 episodes per task by default
 (the number of OGBench's reference runs, ``--eval_episodes=50``). Episode i of every task is reset with
-seed ``seed + i``. The envs (``min(episodes, 50)`` in lockstep) are made once, the first and its replicas
-(:meth:`madrep.envs.ogbench_goal.OGBenchTaskEnv.replica`), and serve every task (the task is a reset option).
+seed ``seed + i``. The envs (``min(episodes, 50)`` in lockstep, fewer where memory is short: :func:`pool_size`)
+are made once, the first and its replicas (:meth:`madrep.envs.ogbench_goal.OGBenchTaskEnv.replica`), and serve
+every task (the task is a reset option).
 """
 from __future__ import annotations
 
@@ -21,6 +22,28 @@ from madrep.errors import BadInput
 from madrep.eval.rollouts import episode_count, goal_metrics, per_episode, run_goal_episodes, save_episodes
 
 PARALLEL = 50  # envs in lockstep (the actor sees batches of up to this many)
+POOL_MEMORY = 0.5  # the pool of envs takes at most this fraction of the memory available when it is made
+
+
+def _meminfo_mb(key: str, path: str = "/proc/meminfo") -> float | None:
+    """A field of /proc/meminfo (or /proc/self/status) in MB; None where there is none (not Linux)."""
+    try:
+        with open(path) as f:
+            for line in f:
+                if line.startswith(key + ":"):
+                    return int(line.split()[1]) / 1024.0
+    except OSError:
+        return None
+    return None
+
+
+def pool_size(want: int, per_env_mb: float | None, available_mb: float | None) -> int:
+    """Envs to run in lockstep: ``want``, or fewer so that the pool fits ``POOL_MEMORY`` of the available memory
+    (a manipulation env with its renderer takes about 370 MB after its first reset: 50 of them, 18 GB, do not fit in
+    24 GB beside a model); at least 1, and ``want`` where either figure is unknown."""
+    if not per_env_mb or per_env_mb <= 0 or available_mb is None:
+        return max(1, want)
+    return int(max(1, min(want, 1 + POOL_MEMORY * available_mb // per_env_mb)))
 
 
 def evaluate_tasks(act: Any, world: World, run_dir: str | os.PathLike, obs_shape: tuple[int, ...], action_spec: Any, config: Any, *,
@@ -46,9 +69,17 @@ def evaluate_tasks(act: Any, world: World, run_dir: str | os.PathLike, obs_shape
     except BaseException:
         probe.close()
         raise
-    pool = [probe] + [probe.replica() for _ in range(min(n, PARALLEL) - 1)]
+    pool = [probe]
     rows, every = [], []
     try:
+        want = min(n, PARALLEL)
+        if want > 1:  # the first replica, reset, measures what one env costs
+            before = _meminfo_mb("VmRSS", "/proc/self/status")
+            pool.append(probe.replica())
+            pool[-1].reset(seed=config.seed, options={"task_id": tasks[0]})
+            after = _meminfo_mb("VmRSS", "/proc/self/status")
+            per_env = None if before is None or after is None else after - before
+            pool += [probe.replica() for _ in range(pool_size(want, per_env, _meminfo_mb("MemAvailable")) - 2)]
         for t in tasks:
             eps = run_goal_episodes(None, act, n, config.seed, pool=pool, options={"task_id": t}, progress=progress,
                                     desc=f"{method} task{t}")
