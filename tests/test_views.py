@@ -367,3 +367,49 @@ def test_each_frame_encoder_trains_every_image_command_and_eval_mad_runs(tmp_pat
     comp = load_compression(tmp_path / "comp")
     assert comp.arch["encoder"] == encoder and set(comp.region(obs).tolist()) <= {0, 1, 2}
     capsys.readouterr()
+
+
+def test_local_units_by_hand():
+    """Each node's fast step (99th percentile of its steps' lengths, nodes of >= 20 steps), averaged over its nearest
+    nodes, relative to the median node; a node of too few steps takes its neighbours' unit, or 1 alone."""
+    from madrep.data.neighbours import local_units
+
+    lengths = np.r_[np.arange(1, 21), 2 * np.arange(1, 21), np.full(5, 100)].astype(np.float64)
+    node = np.r_[np.zeros(20), np.ones(20), np.full(5, 2)].astype(np.int64)
+    centres = np.array([[0.0], [1.0], [3.0]])
+    # fast steps: index floor(0.99 * 19) = 18 of the sorted lengths: 19 and 38; node 2 has 5 steps, too few
+    np.testing.assert_allclose(local_units(lengths, node, centres, 0), [19 / 28.5, 38 / 28.5, 1.0])
+    # with the nearest other node: node 0 and 1 average (19 + 38) / 2 = 28.5, node 2 takes node 1's 38
+    np.testing.assert_allclose(local_units(lengths, node, centres, 1), [1.0, 1.0, 38 / 28.5])
+
+
+def test_local_units_undo_a_views_stretch():
+    """Walks at one speed in an open room seen through a conformal map whose stretch grows 3.5x across it: with one unit
+    the stretched side looks far (Pearson 0.89 against the room's distances); local units recover it."""
+    from madrep.collect.results import fixed_length_dataset
+    from madrep.metrics import mad_metrics
+
+    rng = np.random.default_rng(0)
+    n, t = 100, 200
+    obs, pos, angle = np.zeros((n, t + 1, 2)), rng.uniform(0, 10, (n, 2)), rng.uniform(0, 2 * np.pi, n)
+    for k in range(t + 1):
+        obs[:, k] = pos
+        angle = np.where(rng.random(n) < 0.1, rng.uniform(0, 2 * np.pi, n), angle)
+        nxt = pos + 0.1 * np.stack([np.cos(angle), np.sin(angle)], 1)
+        ok = ((nxt >= 0) & (nxt <= 10)).all(1)
+        pos, angle = np.where(ok[:, None], nxt, pos), np.where(ok, angle, rng.uniform(0, 2 * np.pi, n))
+
+    def view(p):  # exp(z / 8): an isotropic stretch exp(x / 8) / 8
+        z = np.exp((p[..., 0] + 1j * p[..., 1]) / 8)
+        return np.stack([z.real, z.imag], -1).astype(np.float32)
+
+    ds = fixed_length_dataset(view(obs), np.zeros((n, t, 2), np.float32), {"policy": "walks"})
+    q = np.stack(np.meshgrid(np.arange(0.5, 10), np.arange(0.5, 10)), -1).reshape(-1, 2)
+    truth = np.linalg.norm(q[:, None] - q[None], axis=-1)
+    got = {}
+    for units in (0, 32):
+        g = stitch_graph(ds, np.random.default_rng(0), nodes="landmarks", max_nodes=600, max_entries=1 << 18, unit_neighbours=units)
+        got[units] = mad_metrics(g.distances_between(view(q), view(q)), truth)
+        assert g.info["unit_neighbours"] == units
+    assert got[0]["pearson"] < 0.92 and got[0]["ratio_cv"] > 0.2, got
+    assert got[32]["pearson"] > 0.985 and got[32]["ratio_cv"] < 0.12, got

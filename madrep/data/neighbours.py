@@ -28,7 +28,8 @@ trajectories never meet. This module links them:
 Edge costs are 1 (``cost="hops"``) or the move's length divided by the 90th percentile of the
 observed one-step move lengths (``cost="length"``: a geodesic through the data in units of a fast
 step, so that a path along a trajectory rarely costs more than its number of steps, the upper bound
-d_MAD <= d_TD). Shortest paths are BFS (unit costs) or Dijkstra from K sampled source nodes,
+d_MAD <= d_TD). Between landmarks (a view of the state) that unit is local (:func:`local_units`): a
+smooth view stretches some regions more than others, and a fast step there is longer. Shortest paths are BFS (unit costs) or Dijkstra from K sampled source nodes,
 forwards (d(source -> v)) and backwards on the reversed graph (d(v -> source)), with K x V <= ``max_entries`` so memory stays
 O(transitions + max_entries).
 """
@@ -64,6 +65,36 @@ def landmark_nodes(x: np.ndarray, n: int, rng: np.random.Generator) -> tuple[np.
     counts = np.bincount(node, minlength=v).astype(np.float64)
     centres = np.stack([np.bincount(node, weights=x[:, c], minlength=v) for c in range(x.shape[1])], 1) / counts[:, None]
     return node, centres
+
+
+LOCAL_UNIT_PERCENTILE = 99  # a node's fast step: this percentile of the lengths of the steps that start in it
+LOCAL_UNIT_MIN_STEPS = 20  # nodes with fewer steps take their neighbours' unit
+
+
+def local_units(lengths: np.ndarray, start_node: np.ndarray, centres: np.ndarray, neighbours: int) -> np.ndarray:
+    """(V,) unit of length at every node, relative to the median node: the fast step (``LOCAL_UNIT_PERCENTILE`` of the
+    lengths of the steps starting in a node with at least ``LOCAL_UNIT_MIN_STEPS``) averaged over the node's
+    ``neighbours`` nearest nodes and itself.
+
+    A smooth view of the state (a lift to 29 coordinates) stretches one region more than another, so one
+    global unit makes the stretched regions look far. The average over many nodes follows the view's stretch,
+    which varies slowly, more than the actor's speed near walls and corners, which does not. Measured on the
+    stitching graph's own reference at cell centres (Pearson / ratio CV, 200k navigate steps): PointMaze_Large
+    29-D lift 0.9947 / 0.082 with one unit, 0.9975 / 0.062 with 256 neighbours; PointMaze_Medium 0.9955 / 0.078
+    and 0.9950 / 0.082 (docs/results/views.md).
+    """
+    v = len(centres)
+    order = np.lexsort((lengths, start_node))
+    count = np.bincount(start_node, minlength=v)
+    start = np.concatenate([[0], np.cumsum(count)])[:-1]
+    at = np.minimum(start + np.floor(LOCAL_UNIT_PERCENTILE / 100 * np.maximum(count - 1, 0)).astype(np.int64), len(order) - 1)
+    fast = np.where(count >= LOCAL_UNIT_MIN_STEPS, lengths[order][at], np.nan)
+    _, near = knn(centres, centres, min(neighbours + 1, v))
+    pooled = fast[near]
+    seen = np.isfinite(pooled)
+    unit = np.where(seen.any(1), np.where(seen, pooled, 0.0).sum(1) / np.maximum(seen.sum(1), 1), np.nan)
+    mid = np.nanmedian(unit) if np.isfinite(unit).any() else 1.0
+    return np.where(np.isfinite(unit), unit / mid, 1.0)
 
 
 def voxel_nodes(x: np.ndarray, voxel: float, side: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -169,14 +200,16 @@ class StitchGraph:
 
 def stitch_graph(dataset: Dataset, rng: np.random.Generator, *, voxel: float = 2.0, stitch: float = 0.5, neighbours: int = 16,
                  max_nodes: int = 4000, max_entries: int = 1 << 24, scale: np.ndarray | None = None,
-                 cost: str = "length", nodes: str = "auto", coords: Coords | None = None, barriers: bool = True) -> StitchGraph:
+                 cost: str = "length", nodes: str = "auto", coords: Coords | None = None, barriers: bool = True,
+                 unit_neighbours: int = 256) -> StitchGraph:
     """Build the directed stitching graph of ``dataset`` (module docstring) and BFS from/to sampled sources.
 
     ``voxel`` and ``stitch`` are in units of one step (per-coordinate RMS displacement); the voxel
     is multiplied by 1.25 until there are at most ``max_nodes`` nodes. Above ``VOXEL_MAX_DIM``
     coordinates (or with ``nodes="landmarks"``) the nodes are ``max_nodes`` landmarks instead
-    (module docstring). K = max_entries // (2 V) source nodes are drawn uniformly (without
-    replacement) with ``rng``.
+    (module docstring), and an edge's length is measured in the local unit of the nodes it joins
+    (:func:`local_units` over ``unit_neighbours`` nodes; 0: one global unit). K = max_entries // (2 V)
+    source nodes are drawn uniformly (without replacement) with ``rng``.
     """
     if coords is None:
         coords = Coords(dataset) if scale is None else Coords.fixed(scale)
@@ -214,8 +247,12 @@ def stitch_graph(dataset: Dataset, rng: np.random.Generator, *, voxel: float = 2
     key = np.unique(np.concatenate([s, ss]) * v + np.concatenate([d, sd]))
     all_s, all_d = key // v, key % v
     if cost == "length":  # edge cost = length of the move, in units of a fast observed step (a geodesic through the data)
-        fast = float(np.percentile(np.linalg.norm(x[so + 1] - x[so], axis=1), 90)) if len(so) else 1.0
+        step = np.linalg.norm(x[so + 1] - x[so], axis=1)
+        fast = float(np.percentile(step, 90)) if len(so) else 1.0
         w = np.maximum(np.linalg.norm(centres[all_d] - centres[all_s], axis=1), 1e-3) / max(fast, 1e-9)
+        if nodes == "landmarks" and unit_neighbours > 0 and len(so):
+            unit = local_units(step, node[so], centres, unit_neighbours)
+            w = w / (0.5 * (unit[all_s] + unit[all_d]))
     else:
         w = np.ones(len(all_s))
     adj = coo_matrix((w, (all_s, all_d)), shape=(v, v)).tocsr()
@@ -236,7 +273,7 @@ def stitch_graph(dataset: Dataset, rng: np.random.Generator, *, voxel: float = 2
     core = label == np.argmax(np.bincount(label, weights=counts))
     finite = np.isfinite(dist_from)
     info = {"core_fraction_obs": float(counts[core].sum() / counts.sum()), "n_nodes": v, "nodes": nodes, "coords": int(x.shape[1]), "noise_coordinates": coords.dropped,
-            "voxel": float(voxel) if nodes == "voxel" else None, "stitch": float(stitch), "n_trajectory_edges": int(len(s)),
+            "voxel": float(voxel) if nodes == "voxel" else None, "stitch": float(stitch), "unit_neighbours": int(unit_neighbours) if nodes == "landmarks" and cost == "length" else 0, "n_trajectory_edges": int(len(s)),
             "n_edges": int(adj.nnz), "barrier_sides": int(0 if node_side is None else len(np.unique(node_side))), "n_sources": int(k), "reachable_fraction": float(finite.mean()),
             "max_distance": float(dist_from[finite].max()) if finite.any() else 0.0}
     return StitchGraph(node_of_obs=node, centres=centres, scale=scale, voxel=float(voxel), adjacency=adj, sources=sources,
