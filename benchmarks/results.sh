@@ -55,6 +55,13 @@ for g in $GROUPS_; do
     $M eval mad "$W/views/medium-lift-29-td-emb" --env PointMaze_Medium-v3 --env-kwargs "$K" --report "$R/views/medium-lift-29-td-regression.json"
     $M train-embedding "$W/views/medium-lift-29.hdf5" --objective stitch --stitch-nodes voxel --out "$W/views/medium-lift-29-voxel-emb" --overwrite $q
     $M eval mad "$W/views/medium-lift-29-voxel-emb" --env PointMaze_Medium-v3 --env-kwargs "$K" --report "$R/views/medium-lift-29-voxel.json"
+    for maze in medium large; do  # landmarks in one unit of length against local units (the default)
+      E=PointMaze_Medium-v3; [ $maze = large ] && E=PointMaze_Large-v3
+      $M train-embedding "$W/views/$maze-lift-29.hdf5" --stitch-unit-neighbours 0 --out "$W/views/$maze-lift-29-one-unit-emb" --overwrite $q
+      $M eval mad "$W/views/$maze-lift-29-one-unit-emb" --env $E --env-kwargs "$K" --report "$R/views/$maze-lift-29-one-unit.json"
+    done
+    python benchmarks/bench_graph_units.py --work "$W/views" --report "$R/views/graph-units.json" \
+      --views large-lift-29,large-lift-64,large-pixels-64,medium-lift-29,medium-lift-64,medium-pixels-64
     python benchmarks/bench_fetchreach.py --episodes 100 300 --work "$W/fetchreach" --report "$R/views/fetchreach.json"
     # Plan-Dist through views on OGBench's pointmaze-medium-navigate: its 1000 x 1000 data seen through lift-29 and
     # through pixels-64 (12 GB of uint8 frames), the latent dynamics learned in the embedding's space

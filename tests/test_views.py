@@ -371,21 +371,22 @@ def test_each_frame_encoder_trains_every_image_command_and_eval_mad_runs(tmp_pat
 
 def test_local_units_by_hand():
     """Each node's fast step (99th percentile of its steps' lengths, nodes of >= 20 steps), averaged over its nearest
-    nodes, relative to the median node; a node of too few steps takes its neighbours' unit, or 1 alone."""
+    nodes, relative to the median node, square-rooted; a node of too few steps takes its neighbours' unit, or 1 alone."""
     from madrep.data.neighbours import local_units
 
     lengths = np.r_[np.arange(1, 21), 2 * np.arange(1, 21), np.full(5, 100)].astype(np.float64)
     node = np.r_[np.zeros(20), np.ones(20), np.full(5, 2)].astype(np.int64)
     centres = np.array([[0.0], [1.0], [3.0]])
     # fast steps: index floor(0.99 * 19) = 18 of the sorted lengths: 19 and 38; node 2 has 5 steps, too few
-    np.testing.assert_allclose(local_units(lengths, node, centres, 0), [19 / 28.5, 38 / 28.5, 1.0])
+    np.testing.assert_allclose(local_units(lengths, node, centres, 0), np.sqrt([19 / 28.5, 38 / 28.5, 1.0]))
     # with the nearest other node: node 0 and 1 average (19 + 38) / 2 = 28.5, node 2 takes node 1's 38
-    np.testing.assert_allclose(local_units(lengths, node, centres, 1), [1.0, 1.0, 38 / 28.5])
+    np.testing.assert_allclose(local_units(lengths, node, centres, 1), np.sqrt([1.0, 1.0, 38 / 28.5]))
 
 
 def test_local_units_undo_a_views_stretch():
     """Walks at one speed in an open room seen through a conformal map whose stretch grows 3.5x across it: with one unit
-    the stretched side looks far (Pearson 0.89 against the room's distances); local units recover it."""
+    the stretched side looks far (Pearson 0.89 against the room's distances); the square root of the local unit undoes
+    half of the stretch's log (0.97), the full unit all of it (0.99: one speed, nothing to confuse with the stretch)."""
     from madrep.collect.results import fixed_length_dataset
     from madrep.metrics import mad_metrics
 
@@ -412,4 +413,4 @@ def test_local_units_undo_a_views_stretch():
         got[units] = mad_metrics(g.distances_between(view(q), view(q)), truth)
         assert g.info["unit_neighbours"] == units
     assert got[0]["pearson"] < 0.92 and got[0]["ratio_cv"] > 0.2, got
-    assert got[32]["pearson"] > 0.985 and got[32]["ratio_cv"] < 0.12, got
+    assert got[32]["pearson"] > 0.955 and got[32]["ratio_cv"] < 0.65 * got[0]["ratio_cv"], got

@@ -69,19 +69,22 @@ def landmark_nodes(x: np.ndarray, n: int, rng: np.random.Generator) -> tuple[np.
 
 LOCAL_UNIT_PERCENTILE = 99  # a node's fast step: this percentile of the lengths of the steps that start in it
 LOCAL_UNIT_MIN_STEPS = 20  # nodes with fewer steps take their neighbours' unit
+LOCAL_UNIT_POWER = 0.5  # the unit is (local fast step / the median node's) ** this: half of the local step's variation
 
 
 def local_units(lengths: np.ndarray, start_node: np.ndarray, centres: np.ndarray, neighbours: int) -> np.ndarray:
     """(V,) unit of length at every node, relative to the median node: the fast step (``LOCAL_UNIT_PERCENTILE`` of the
     lengths of the steps starting in a node with at least ``LOCAL_UNIT_MIN_STEPS``) averaged over the node's
-    ``neighbours`` nearest nodes and itself.
+    ``neighbours`` nearest nodes and itself, to the power ``LOCAL_UNIT_POWER``.
 
-    A smooth view of the state (a lift to 29 coordinates) stretches one region more than another, so one
-    global unit makes the stretched regions look far. The average over many nodes follows the view's stretch,
-    which varies slowly, more than the actor's speed near walls and corners, which does not. Measured on the
-    stitching graph's own reference at cell centres (Pearson / ratio CV, 200k navigate steps): PointMaze_Large
-    29-D lift 0.9947 / 0.082 with one unit, 0.9975 / 0.062 with 256 neighbours; PointMaze_Medium 0.9955 / 0.078
-    and 0.9950 / 0.082 (docs/results/views.md).
+    A smooth view of the state (a lift to 29 coordinates, frames through their principal components)
+    stretches one region more than another, so one global unit makes the stretched regions look far.
+    But a fast step is the view's stretch times the actor's speed, and the data cannot tell them apart;
+    the average over many nodes follows the stretch, which varies slowly, and the power keeps half of
+    the variation, so that where the actor is what varies (slower near walls) the unit errs by half.
+    The stitching graph's own reference at cell centres, ratio CV with one unit / the full local unit /
+    its square root (200k navigate steps): PointMaze_Large 29-D lift 0.082 / 0.062 / 0.070, frames
+    0.069 / 0.046 / 0.050; PointMaze_Medium 29-D lift 0.078 / 0.082 / 0.079, frames 0.073 / 0.103 / 0.080.
     """
     v = len(centres)
     order = np.lexsort((lengths, start_node))
@@ -94,7 +97,7 @@ def local_units(lengths: np.ndarray, start_node: np.ndarray, centres: np.ndarray
     seen = np.isfinite(pooled)
     unit = np.where(seen.any(1), np.where(seen, pooled, 0.0).sum(1) / np.maximum(seen.sum(1), 1), np.nan)
     mid = np.nanmedian(unit) if np.isfinite(unit).any() else 1.0
-    return np.where(np.isfinite(unit), unit / mid, 1.0)
+    return np.where(np.isfinite(unit), unit / mid, 1.0) ** LOCAL_UNIT_POWER
 
 
 def voxel_nodes(x: np.ndarray, voxel: float, side: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:

@@ -127,9 +127,9 @@ class EmbeddingConfig:
     stitch_nodes: str = option("auto", "stitch: graph nodes, voxel (a grid in step units) | landmarks (observations drawn "
                                "uniformly, each observation joining its nearest) | auto: voxel up to 8 coordinates, landmarks above "
                                "(views of a state, frames).", choices=("auto", "voxel", "landmarks"))
-    stitch_unit_neighbours: int = option(256, "stitch, landmark nodes: an edge's length is measured in the fast step of the "
-                                         "nodes near it, averaged over this many nearest nodes (a view stretches some regions more "
-                                         "than others; 0: one unit for the whole graph).", minimum=0)
+    stitch_unit_neighbours: int = option(256, "stitch, landmark nodes: an edge's length is measured in a local unit, the square "
+                                         "root of the fast step near it relative to the median, averaged over this many nearest nodes "
+                                         "(a view stretches some regions more than others; 0: one unit for the whole graph).", minimum=0)
     stitch_max_nodes: int = option(4000, "stitch: most graph nodes: the voxel grows by 1.25x until there are no more (measured: 4000 beats 8000 and 400k on random-action point-maze data, ties on navigate data).", minimum=1)
     stitch_min_steps: int = option(5000, "auto: stitch only on datasets of at least this many transitions (FetchReachXYZ, 100 random episodes = 4508 steps: td-regression 0.977 vs stitch 0.684 against the gripper distance).", minimum=0, cli=False)
     stitch_max_drift: float = option(0.7, "auto: stitch only when the observation predicts less than this fraction of the one-step move (R^2; MountainCar 0.84-0.95, point mazes <= 0.5).", minimum=0.0, cli=False)

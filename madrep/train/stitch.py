@@ -56,7 +56,7 @@ class Stitch(Objective):
     one step (split by the side of every thin one-way barrier that refused moves certify,
     ``madrep.data.refusals``), trajectory edges s_j -> s_{j+1} and stitching edges s_i -> s_{j+1} for s_i near s_j
     (within ``stitch_radius`` x the move's length, so edges stay directed), each costing its move
-    length in steps. Pairs (``StitchPairSampler``) have one end in a source node (BFS from and to
+    length in steps (between landmarks in a local unit, ``madrep.data.neighbours.local_units``). Pairs (``StitchPairSampler``) have one end in a source node (BFS from and to
     sampled sources) and the other half of the time on that observation's own trajectory, Delta
     log-uniform steps away (short pairs as often as long). Targets are divided by the largest /
     100 while training and the encoder's last layer multiplied back at the end, so distances come
