@@ -29,8 +29,8 @@ Edge costs are 1 (``cost="hops"``) or the move's length divided by the 90th perc
 observed one-step move lengths (``cost="length"``: a geodesic through the data in units of a fast
 step, so that a path along a trajectory rarely costs more than its number of steps, the upper bound
 d_MAD <= d_TD). Between landmarks (a view of the state) that unit is local (:func:`local_units`): a
-smooth view stretches some regions more than others, and a fast step there is longer. Shortest paths are BFS (unit costs) or Dijkstra from K sampled source nodes,
-forwards (d(source -> v)) and backwards on the reversed graph (d(v -> source)), with K x V <= ``max_entries`` so memory stays
+smooth view stretches some regions more than others, and a fast step there is longer. Shortest
+paths are BFS (unit costs) or Dijkstra from K sampled source nodes, forwards (d(source -> v)) and backwards on the reversed graph (d(v -> source)), with K x V <= ``max_entries`` so memory stays
 O(transitions + max_entries).
 """
 from __future__ import annotations

@@ -39,8 +39,8 @@ def _meminfo_mb(key: str, path: str = "/proc/meminfo") -> float | None:
 
 def pool_size(want: int, per_env_mb: float | None, available_mb: float | None) -> int:
     """Envs to run in lockstep: ``want``, or fewer so that the pool fits ``POOL_MEMORY`` of the available memory
-    (a manipulation env with its renderer takes about 370 MB after its first reset: 50 of them, 18 GB, do not fit in
-    24 GB beside a model); at least 1, and ``want`` where either figure is unknown."""
+    (a manipulation env takes about 370 MB after its first reset, measured on cube-single: 50 of them, 18 GB, do not
+    fit in 24 GB beside a model); at least 1, and ``want`` where either figure is unknown."""
     if not per_env_mb or per_env_mb <= 0 or available_mb is None:
         return max(1, want)
     return int(max(1, min(want, 1 + POOL_MEMORY * available_mb // per_env_mb)))
