@@ -17,19 +17,21 @@ from __future__ import annotations
 import argparse
 import inspect
 import json
+import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
+from bench_views import ENVS  # the maze names bench_views.py collects
 from madrep.atomic import write_report
 from madrep.data import load_dataset
 import madrep.data.neighbours as neighbours
 from madrep.data.neighbours import stitch_graph
 from madrep.envs.world import resolve_world
+from madrep.errors import BadInput
 from madrep.metrics import mad_metrics
 
-ENVS = {"medium": "PointMaze_Medium-v3", "large": "PointMaze_Large-v3", "umaze": "PointMaze_UMaze-v3"}
 LOCAL = inspect.signature(stitch_graph).parameters["unit_neighbours"].default
 
 
@@ -42,7 +44,9 @@ def main() -> None:
     a = ap.parse_args()
     out = json.loads(Path(a.report).read_text()) if Path(a.report).exists() else {}
     for name in a.views.split(","):
-        maze, view = name.split("-", 1)
+        maze, _, view = name.partition("-")
+        if maze not in ENVS or not view:
+            raise BadInput(f"--views: {name!r} is not MAZE-VIEW with MAZE one of {', '.join(ENVS)}")
         ds = load_dataset(Path(a.work) / f"{name}.hdf5")
         truth = resolve_world(ENVS[maze], {} if view == "xy" else {"view": view}).truth()
         row = {"env_id": ENVS[maze], "view": view, "transitions": int(ds.n_steps), "local_neighbours": LOCAL}
@@ -61,4 +65,8 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        main()
+    except BadInput as e:  # a missing or mis-shaped dataset, an unknown view: one line, exit 2
+        print(f"bench_graph_units: {e}", file=sys.stderr)
+        sys.exit(2)

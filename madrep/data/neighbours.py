@@ -249,12 +249,13 @@ def stitch_graph(dataset: Dataset, rng: np.random.Generator, *, voxel: float = 2
     ss, sd = stitched_edges(s, d, centres, stitch, neighbours, side=node_side)
     key = np.unique(np.concatenate([s, ss]) * v + np.concatenate([d, sd]))
     all_s, all_d = key // v, key % v
+    local = int(unit_neighbours) if nodes == "landmarks" and cost == "length" and len(so) else 0  # nodes a local unit averages over
     if cost == "length":  # edge cost = length of the move, in units of a fast observed step (a geodesic through the data)
         step = np.linalg.norm(x[so + 1] - x[so], axis=1)
         fast = float(np.percentile(step, 90)) if len(so) else 1.0
         w = np.maximum(np.linalg.norm(centres[all_d] - centres[all_s], axis=1), 1e-3) / max(fast, 1e-9)
-        if nodes == "landmarks" and unit_neighbours > 0 and len(so):
-            unit = local_units(step, node[so], centres, unit_neighbours)
+        if local > 0:
+            unit = local_units(step, node[so], centres, local)
             w = w / (0.5 * (unit[all_s] + unit[all_d]))
     else:
         w = np.ones(len(all_s))
@@ -276,7 +277,7 @@ def stitch_graph(dataset: Dataset, rng: np.random.Generator, *, voxel: float = 2
     core = label == np.argmax(np.bincount(label, weights=counts))
     finite = np.isfinite(dist_from)
     info = {"core_fraction_obs": float(counts[core].sum() / counts.sum()), "n_nodes": v, "nodes": nodes, "coords": int(x.shape[1]), "noise_coordinates": coords.dropped,
-            "voxel": float(voxel) if nodes == "voxel" else None, "stitch": float(stitch), "unit_neighbours": int(unit_neighbours) if nodes == "landmarks" and cost == "length" else 0, "n_trajectory_edges": int(len(s)),
+            "voxel": float(voxel) if nodes == "voxel" else None, "stitch": float(stitch), "unit_neighbours": local, "n_trajectory_edges": int(len(s)),
             "n_edges": int(adj.nnz), "barrier_sides": int(0 if node_side is None else len(np.unique(node_side))), "n_sources": int(k), "reachable_fraction": float(finite.mean()),
             "max_distance": float(dist_from[finite].max()) if finite.any() else 0.0}
     return StitchGraph(node_of_obs=node, centres=centres, scale=scale, voxel=float(voxel), adjacency=adj, sources=sources,

@@ -31,7 +31,7 @@ from .objectives import OBJECTIVES, DataFacts, PairModel, canonical, resolve_aut
 from .configs import EmbeddingConfig
 
 KIND = "embedding"
-FEATURE_TABLE_BYTES = 1 << 30  # the MLP's input features of every observation are kept up to this size (10⁶ frames x 128 components: 512 MB)
+FEATURE_TABLE_BYTES = 1 << 30  # the MLP's input features of every observation are kept up to this size (10⁶ frames x 64 components, the pca default: 256 MB)
 
 
 def observation_stats(obs: np.ndarray, chunk_bytes: int = 256 << 20, rows: np.ndarray | None = None) -> dict[str, np.ndarray]:
@@ -61,7 +61,7 @@ def embedding_encoder(config: EmbeddingConfig, dataset: Dataset) -> str:
 
 def frame_components(dataset: Dataset, k: int, seed: int, sample: int = 2000) -> dict[str, np.ndarray]:
     """The ``pca`` encoder's fixed projection: mean and top ``k`` principal axes of ``sample`` observations drawn
-    uniformly and as many that fit represents worst (pixels scaled to [0, 1]; :func:`madrep.data.coords.covering_axes`:
+    uniformly and a quarter as many that fit represents worst (pixels scaled to [0, 1]; :func:`madrep.data.coords.covering_axes`:
     rare states stay visible), and one common scale for every component, the RMS of their standard deviations.
 
     The components keep their relative sizes (no whitening): the MLP then reads mostly the broad ones, and the fine
