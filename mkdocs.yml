@@ -81,6 +81,7 @@ nav:
       - Continuous states: results/continuous.md
       - Views of a state: results/views.md
       - OGBench: results/ogbench.md
+      - OGBench manipulation: results/manipulation.md
       - Goal reaching: results/goal-reaching.md
       - Partitions and bottlenecks: results/partitions.md
       - HRL (ch. 6, 7): results/hrl.md

@@ -1,13 +1,13 @@
 #!/usr/bin/env bash
 # Make the saved reports behind the docs' results pages (docs/results/reports/), then regenerate the pages.
 # Usage: bash benchmarks/results.sh [WORK_DIR] [GROUP ...]
-# groups: embeddings continuous views goal partitions ogbench ogbench-more hrl ch7 invariant budgets (default: all, in that order)
+# groups: embeddings continuous views goal partitions ogbench ogbench-more manipulation hrl ch7 invariant budgets (default: all, in that order)
 # Runs go to WORK_DIR (default runs/results); each group copies its --report JSON into docs/results/reports/GROUP/
 # and `python scripts/results_pages.py` turns them into docs/results/*.md. Every command is seeded (seed 0).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 W=${1:-runs/results}; shift || true
-GROUPS_=${*:-embeddings continuous views goal partitions ogbench ogbench-more hrl ch7 invariant budgets}
+GROUPS_=${*:-embeddings continuous views goal partitions ogbench ogbench-more manipulation hrl ch7 invariant budgets}
 M=${MADREP:-madrep}
 R=docs/results/reports
 P=docs/results/plots  # the pages show these PNGs
@@ -131,6 +131,17 @@ for g in $GROUPS_; do
       ogbench_models $id $n $n
       $M eval plan-dist --embedding "$W/ogb-$n-emb" --dynamics "$W/ogb-$n-dyn" --env $id --report "$R/ogbench/pointmaze-$n-plan-dist.json"
     done ;;
+  manipulation)  # OGBench cube-single-play from a tenth of its data (100 episodes): Plan-Dist and GCSL from the learned MAD
+    id=cube-single-play-v0; D="$W/cube-single-play-100.hdf5"
+    $M collect --env $id --policy ogbench --episodes 100 --out "$D" --overwrite $q
+    $M train-embedding "$D" --out "$W/cube-emb" --overwrite $q
+    $M train-dynamics "$D" --embedding "$W/cube-emb" --out "$W/cube-dyn" --overwrite $q
+    $M eval plan-dist --embedding "$W/cube-emb" --dynamics "$W/cube-dyn" --env $id --report "$R/manipulation/cube-single-play-plan-dist.json" $q
+    $M train-gcsl "$D" --embedding "$W/cube-emb" --out "$W/cube-gcsl-mad" --overwrite $q
+    $M eval gcsl "$W/cube-gcsl-mad" --env $id --report "$R/manipulation/cube-single-play-gcsl-mad.json" $q
+    $M train-gcsl "$D" --horizon 25 --out "$W/cube-gcsl-h25" --overwrite $q
+    $M eval gcsl "$W/cube-gcsl-h25" --env $id --report "$R/manipulation/cube-single-play-gcsl-h25.json" $q
+    python benchmarks/distance_along.py "$W/cube-emb" "$D" --swap 19:28 --report "$R/manipulation/cube-single-play-distance-along.json" ;;
   hrl)  # thesis Fig. 6.5: HRL (a learned compression function's regions) against DDQN-PER on KeyDoor, 5 seeds
     keydoor_partition
     for s in 0 1 2 3 4; do  # madrep's defaults, then the thesis' settings (--preset thesis: Tables 6.1, 6.2)
@@ -177,7 +188,7 @@ for g in $GROUPS_; do
     $M eval agents "$W"/kd100k-thesis-hrl-? "$W"/kd100k-thesis-ddqn-? --report "$R/budgets/keydoor-100k-thesis.json" --plots "$P/budgets-keydoor"
     python benchmarks/embedding_table.py --worlds CorridorMaze-v0 --columns td-regression --steps 100000 \
       --report "$R/budgets/grid-100k.json" ;;
-  *) echo "unknown group $g (groups: embeddings continuous views goal partitions ogbench ogbench-more hrl ch7 invariant budgets)" >&2; exit 2 ;;
+  *) echo "unknown group $g (groups: embeddings continuous views goal partitions ogbench ogbench-more manipulation hrl ch7 invariant budgets)" >&2; exit 2 ;;
   esac
 done
 python scripts/results_pages.py --work-dir "$W"   # paths under WORK_DIR in the reports, then the pages
