@@ -139,6 +139,15 @@ for g in $GROUPS_; do
     $M eval plan-dist --embedding "$W/cube-emb" --dynamics "$W/cube-dyn" --env $id --report "$R/manipulation/cube-single-play-plan-dist.json" $q
     $M train-gcsl "$D" --embedding "$W/cube-emb" --out "$W/cube-gcsl-mad" --overwrite $q
     $M eval gcsl "$W/cube-gcsl-mad" --env $id --report "$R/manipulation/cube-single-play-gcsl-mad.json" $q
+    $M train-embedding "$D" --objective td-regression --out "$W/cube-emb-td" --overwrite $q
+    $M train-gcsl "$D" --embedding "$W/cube-emb-td" --out "$W/cube-gcsl-mad-td" --overwrite $q
+    $M eval gcsl "$W/cube-gcsl-mad-td" --env $id --report "$R/manipulation/cube-single-play-gcsl-mad-td.json" $q
+    python benchmarks/distance_along.py "$W/cube-emb-td" "$D" --swap 19:28 --report "$R/manipulation/cube-single-play-td-distance-along.json"
+    $M train-gcsl "$D" --embedding "$W/cube-emb-td" --seed 1 --out "$W/cube-gcsl-mad-td-s1" --overwrite $q  # a second seed: the policy's
+    $M eval gcsl "$W/cube-gcsl-mad-td-s1" --env $id --report "$R/manipulation/cube-single-play-gcsl-mad-td-policy-seed1.json" $q
+    $M train-embedding "$D" --objective td-regression --seed 1 --out "$W/cube-emb-td-s1" --overwrite $q  # and both
+    $M train-gcsl "$D" --embedding "$W/cube-emb-td-s1" --seed 1 --out "$W/cube-gcsl-mad-td-all-s1" --overwrite $q
+    $M eval gcsl "$W/cube-gcsl-mad-td-all-s1" --env $id --report "$R/manipulation/cube-single-play-gcsl-mad-td-seed1.json" $q
     $M train-gcsl "$D" --horizon 25 --out "$W/cube-gcsl-h25" --overwrite $q
     $M eval gcsl "$W/cube-gcsl-h25" --env $id --report "$R/manipulation/cube-single-play-gcsl-h25.json" $q
     python benchmarks/distance_along.py "$W/cube-emb" "$D" --swap 19:28 --report "$R/manipulation/cube-single-play-distance-along.json" ;;
