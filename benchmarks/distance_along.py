@@ -23,12 +23,17 @@ import numpy as np
 def along(run: str, dataset: str, n: int = 4000, max_k: int = 400, swap: tuple[int, int] | None = None, seed: int = 0) -> dict:
     import torch
 
-    from madrep.data.readers import load_dataset
+    from madrep.data import load_dataset
+    from madrep.data.samplers import check_pairs
+    from madrep.errors import BadInput
     from madrep.load import load_embedding
 
     torch.set_num_threads(1)
     emb, ds = load_embedding(run), load_dataset(dataset)
+    check_pairs(ds)
     obs = np.asarray(ds.observations).reshape(len(ds.observations), -1)
+    if swap is not None and not 0 <= swap[0] < swap[1] <= obs.shape[1]:
+        raise BadInput(f"--swap {swap[0]}:{swap[1]}: need 0 <= a < b <= {obs.shape[1]}, the coordinates of {dataset}")
     off = np.asarray(ds.obs_offsets)
     rng = np.random.default_rng(seed)
     ep = rng.integers(len(off) - 1, size=n)
@@ -67,17 +72,21 @@ def main() -> int:
     p.add_argument("--max-k", type=int, default=400)
     p.add_argument("--report", default="")
     a = p.parse_args()
-    swap = None
-    if a.swap:
-        try:
-            lo, hi = (int(v) for v in a.swap.split(":"))
-        except ValueError:
-            print(f"--swap {a.swap!r}: expected a:b, two integers", file=sys.stderr)
-            return 2
-        swap = (lo, hi)
+    from madrep.atomic import check_report_path, write_report
     from madrep.errors import BadInput
 
     try:
+        swap = None
+        if a.swap:
+            try:
+                lo, hi = (int(v) for v in a.swap.split(":"))
+            except ValueError:
+                raise BadInput(f"--swap {a.swap!r}: expected a:b, two integers") from None
+            swap = (lo, hi)
+        if a.pairs < 1 or a.max_k < 2:
+            raise BadInput(f"--pairs {a.pairs} --max-k {a.max_k}: need at least 1 pair and --max-k >= 2")
+        if a.report:
+            check_report_path(a.report)
         out = along(a.run, a.dataset, a.pairs, a.max_k, swap)
     except (BadInput, OSError) as e:
         print(f"error: {e}", file=sys.stderr)
@@ -86,8 +95,6 @@ def main() -> int:
     if swap:
         print(f"coordinates {swap[0]}:{swap[1]} of another state: mean d {out['swap_mean']:.1f}; two random states: {out['random_pair_mean']:.1f}")
     if a.report:
-        from madrep.atomic import write_report
-
         write_report(a.report, out)
     return 0
 

@@ -1,13 +1,18 @@
 #!/usr/bin/env bash
 # Make the saved reports behind the docs' results pages (docs/results/reports/), then regenerate the pages.
 # Usage: bash benchmarks/results.sh [WORK_DIR] [GROUP ...]
-# groups: embeddings continuous views goal partitions ogbench ogbench-more manipulation hrl ch7 invariant budgets (default: all, in that order)
+# groups: those of ALL below (default: all, in that order)
 # Runs go to WORK_DIR (default runs/results); each group copies its --report JSON into docs/results/reports/GROUP/
 # and `python scripts/results_pages.py` turns them into docs/results/*.md. Every command is seeded (seed 0).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 W=${1:-runs/results}; shift || true
-GROUPS_=${*:-embeddings continuous views goal partitions ogbench ogbench-more manipulation hrl ch7 invariant budgets}
+ALL="embeddings continuous views goal partitions ogbench ogbench-more manipulation hrl ch7 invariant budgets"
+GROUPS_=${*:-$ALL}
+for g in $GROUPS_; do  # every group named is known before any runs (and before WORK_DIR or a reports folder is made)
+  case " $ALL " in *" $g "*) ;; *) echo "unknown group $g (groups: $ALL)" >&2; exit 2 ;; esac
+done
+
 M=${MADREP:-madrep}
 R=docs/results/reports
 P=docs/results/plots  # the pages show these PNGs
@@ -17,6 +22,12 @@ q=--quiet
 keydoor_partition() {  # the compression function the KeyDoor agents use (Fig. 6.5): 1000 random walks in KeyDoor0, two regions
   $M collect --env madrep/KeyDoor0-v0 --policy random --episodes 1000 --format hdf5 --out "$W/keydoor0.hdf5" --overwrite $q
   $M train-compression "$W/keydoor0.hdf5" --regions 2 --w-h 0.2 --out "$W/comp-keydoor0" --overwrite $q
+}
+
+cube_gcsl() {  # NAME REPORT [train-gcsl options]: a GCSL policy on the cube-single data "$D" and its 5 tasks x 50 episodes
+  local name=$1 report=$2; shift 2
+  $M train-gcsl "$D" "$@" --out "$W/cube-gcsl-$name" --overwrite $q
+  $M eval gcsl "$W/cube-gcsl-$name" --env cube-single-play-v0 --report "$R/manipulation/cube-single-play-$report.json" $q
 }
 
 ogbench_models() {  # ID DATA RUNS: OGBench's dataset of ID as pm-DATA.hdf5, then ogb-RUNS-emb and ogb-RUNS-dyn, every default
@@ -137,19 +148,14 @@ for g in $GROUPS_; do
     $M train-embedding "$D" --out "$W/cube-emb" --overwrite $q
     $M train-dynamics "$D" --embedding "$W/cube-emb" --out "$W/cube-dyn" --overwrite $q
     $M eval plan-dist --embedding "$W/cube-emb" --dynamics "$W/cube-dyn" --env $id --report "$R/manipulation/cube-single-play-plan-dist.json" $q
-    $M train-gcsl "$D" --embedding "$W/cube-emb" --out "$W/cube-gcsl-mad" --overwrite $q
-    $M eval gcsl "$W/cube-gcsl-mad" --env $id --report "$R/manipulation/cube-single-play-gcsl-mad.json" $q
+    cube_gcsl mad gcsl-mad --embedding "$W/cube-emb"
     $M train-embedding "$D" --objective td-regression --out "$W/cube-emb-td" --overwrite $q
-    $M train-gcsl "$D" --embedding "$W/cube-emb-td" --out "$W/cube-gcsl-mad-td" --overwrite $q
-    $M eval gcsl "$W/cube-gcsl-mad-td" --env $id --report "$R/manipulation/cube-single-play-gcsl-mad-td.json" $q
+    cube_gcsl mad-td gcsl-mad-td --embedding "$W/cube-emb-td"
     python benchmarks/distance_along.py "$W/cube-emb-td" "$D" --swap 19:28 --report "$R/manipulation/cube-single-play-td-distance-along.json"
-    $M train-gcsl "$D" --embedding "$W/cube-emb-td" --seed 1 --out "$W/cube-gcsl-mad-td-s1" --overwrite $q  # a second seed: the policy's
-    $M eval gcsl "$W/cube-gcsl-mad-td-s1" --env $id --report "$R/manipulation/cube-single-play-gcsl-mad-td-policy-seed1.json" $q
+    cube_gcsl mad-td-s1 gcsl-mad-td-policy-seed1 --embedding "$W/cube-emb-td" --seed 1  # a second seed: the policy's
     $M train-embedding "$D" --objective td-regression --seed 1 --out "$W/cube-emb-td-s1" --overwrite $q  # and both
-    $M train-gcsl "$D" --embedding "$W/cube-emb-td-s1" --seed 1 --out "$W/cube-gcsl-mad-td-all-s1" --overwrite $q
-    $M eval gcsl "$W/cube-gcsl-mad-td-all-s1" --env $id --report "$R/manipulation/cube-single-play-gcsl-mad-td-seed1.json" $q
-    $M train-gcsl "$D" --horizon 25 --out "$W/cube-gcsl-h25" --overwrite $q
-    $M eval gcsl "$W/cube-gcsl-h25" --env $id --report "$R/manipulation/cube-single-play-gcsl-h25.json" $q
+    cube_gcsl mad-td-all-s1 gcsl-mad-td-seed1 --embedding "$W/cube-emb-td-s1" --seed 1
+    cube_gcsl h25 gcsl-h25 --horizon 25
     python benchmarks/distance_along.py "$W/cube-emb" "$D" --swap 19:28 --report "$R/manipulation/cube-single-play-distance-along.json" ;;
   hrl)  # thesis Fig. 6.5: HRL (a learned compression function's regions) against DDQN-PER on KeyDoor, 5 seeds
     keydoor_partition
@@ -197,7 +203,6 @@ for g in $GROUPS_; do
     $M eval agents "$W"/kd100k-thesis-hrl-? "$W"/kd100k-thesis-ddqn-? --report "$R/budgets/keydoor-100k-thesis.json" --plots "$P/budgets-keydoor"
     python benchmarks/embedding_table.py --worlds CorridorMaze-v0 --columns td-regression --steps 100000 \
       --report "$R/budgets/grid-100k.json" ;;
-  *) echo "unknown group $g (groups: embeddings continuous views goal partitions ogbench ogbench-more manipulation hrl ch7 invariant budgets)" >&2; exit 2 ;;
   esac
 done
 python scripts/results_pages.py --work-dir "$W"   # paths under WORK_DIR in the reports, then the pages
