@@ -91,6 +91,20 @@ def test_ogbench_pointmaze_notebook(tmp_path, monkeypatch):
     assert re.search(r"^trajectories 2\s+reached \d", out, re.M)
 
 
+def test_manipulation_notebook(tmp_path, monkeypatch):
+    pytest.importorskip("ogbench")
+    out = _execute("manipulation", tmp_path, monkeypatch)
+    assert out.startswith("quick {'episodes': 2,")
+    assert "$ madrep collect --env cube-single-play-v0 --policy ogbench --episodes 2 --max-steps 200 --seed 0" in out
+    success = re.findall(rf"^GCSL (task1|mean)\s+success {NUM}", out, re.M)
+    assert [s[0] for s in success] == ["task1", "mean"] and all(0.0 <= float(s[1]) <= 1.0 for s in success)
+    # the executed episode: 200 steps unless reached, a frame every 10th step and the first and last
+    ((ok, steps, frames),) = re.findall(r"^episode task1\s+success (\d)\s+steps (\d+)\s+frames (\d+)", out, re.M)
+    assert (int(steps) < 200) == (ok == "1") and int(frames) == 1 + -(-int(steps) // 10)
+    ((start, end, low),) = re.findall(rf"^distance task1\s+start {NUM}\s+end {NUM}\s+min {NUM}", out, re.M)
+    assert 0.0 < float(low) <= min(float(start), float(end))
+
+
 def test_hrl_notebook(tmp_path, monkeypatch):
     out = _execute("hrl", tmp_path, monkeypatch)
     assert out.startswith("quick {'seeds': 1,")
@@ -105,7 +119,7 @@ def test_hrl_notebook(tmp_path, monkeypatch):
     assert [(a, k, n, b) for a, k, n, _, b in mz] == [("invariant-hrl-co", "0", "1", "300"), ("invariant-hrl", "0", "1", "300")]
 
 
-@pytest.mark.parametrize("name", ["goal_reaching", "mad_embeddings", "partitions", "ogbench_pointmaze", "hrl"])
+@pytest.mark.parametrize("name", ["goal_reaching", "mad_embeddings", "partitions", "ogbench_pointmaze", "manipulation", "hrl"])
 def test_notebook_run_folder_default_ignores_the_working_directory(name, tmp_path, monkeypatch):
     """Without MADREP_RUNS, runs go to <repo root>/runs/notebooks/<notebook>/<mode>, from any working directory."""
     monkeypatch.delenv("MADREP_RUNS", raising=False)
