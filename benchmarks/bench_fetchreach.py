@@ -5,7 +5,7 @@ actions between two states grows with the distance between their gripper positio
 of the ten coordinates); the learned distance is scored against it on random pairs of dataset
 observations (Pearson, Spearman). Random-action episodes, ``--objective auto``::
 
-    python benchmarks/bench_fetchreach.py --episodes 100 300 --work runs/fetchreach --report fetchreach.json
+    python benchmarks/bench_fetchreach.py --episodes 100 300 1000 --work runs/fetchreach --report fetchreach.json
 """
 from __future__ import annotations
 
@@ -21,7 +21,7 @@ import numpy as np
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--episodes", type=int, nargs="+", default=[100, 300])
+    ap.add_argument("--episodes", type=int, nargs="+", default=[100, 300, 1000])
     ap.add_argument("--work", default="runs/fetchreach")
     ap.add_argument("--pairs", type=int, default=20000)
     ap.add_argument("--seed", type=int, default=0)

@@ -73,7 +73,7 @@ for g in $GROUPS_; do
     done
     python benchmarks/bench_graph_units.py --work "$W/views" --report "$R/views/graph-units.json" \
       --views large-lift-29,large-lift-64,large-pixels-64,medium-lift-29,medium-lift-64,medium-pixels-64
-    python benchmarks/bench_fetchreach.py --episodes 100 300 --work "$W/fetchreach" --report "$R/views/fetchreach.json"
+    python benchmarks/bench_fetchreach.py --episodes 100 300 1000 --work "$W/fetchreach" --report "$R/views/fetchreach.json"
     # Plan-Dist through views on OGBench's pointmaze-medium-navigate: its 1000 x 1000 data seen through lift-29 and
     # through pixels-64 (12 GB of uint8 frames), the latent dynamics learned in the embedding's space
     for v in lift-29 pixels-64; do
