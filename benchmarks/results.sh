@@ -24,10 +24,10 @@ keydoor_partition() {  # the compression function the KeyDoor agents use (Fig. 6
   $M train-compression "$W/keydoor0.hdf5" --regions 2 --w-h 0.2 --out "$W/comp-keydoor0" --overwrite $q
 }
 
-cube_gcsl() {  # NAME REPORT [train-gcsl options]: a GCSL policy on the cube-single data "$D" and its 5 tasks x 50 episodes
+cube_gcsl() {  # NAME REPORT [train-gcsl options]: a GCSL policy on the cube-single data "$D" of "$id" and its 5 tasks x 50 episodes
   local name=$1 report=$2; shift 2
   $M train-gcsl "$D" "$@" --out "$W/cube-gcsl-$name" --overwrite $q
-  $M eval gcsl "$W/cube-gcsl-$name" --env cube-single-play-v0 --report "$R/manipulation/cube-single-play-$report.json" $q
+  $M eval gcsl "$W/cube-gcsl-$name" --env $id --report "$R/manipulation/${id%-v0}-$report.json" $q
 }
 
 ogbench_models() {  # ID DATA RUNS: OGBench's dataset of ID as pm-DATA.hdf5, then ogb-RUNS-emb and ogb-RUNS-dyn, every default
@@ -156,7 +156,12 @@ for g in $GROUPS_; do
     $M train-embedding "$D" --objective td-regression --seed 1 --out "$W/cube-emb-td-s1" --overwrite $q  # and both
     cube_gcsl mad-td-all-s1 gcsl-mad-td-seed1 --embedding "$W/cube-emb-td-s1" --seed 1
     cube_gcsl h25 gcsl-h25 --horizon 25
-    python benchmarks/distance_along.py "$W/cube-emb" "$D" --swap 19:28 --report "$R/manipulation/cube-single-play-distance-along.json" ;;
+    python benchmarks/distance_along.py "$W/cube-emb" "$D" --swap 19:28 --report "$R/manipulation/cube-single-play-distance-along.json"
+    id=cube-single-noisy-v0; D="$W/cube-single-noisy-100.hdf5"  # the noisy oracle's data, the same agent
+    $M collect --env $id --policy ogbench --episodes 100 --out "$D" --overwrite $q
+    $M train-embedding "$D" --objective td-regression --out "$W/cube-noisy-emb-td" --overwrite $q
+    cube_gcsl noisy-mad-td gcsl-mad-td --embedding "$W/cube-noisy-emb-td"
+    python benchmarks/bench_agent_step.py --report "$R/manipulation/agent-step.json" ;;  # what the published agents cost here
   hrl)  # thesis Fig. 6.5: HRL (a learned compression function's regions) against DDQN-PER on KeyDoor, 5 seeds
     keydoor_partition
     for s in 0 1 2 3 4; do  # madrep's defaults, then the thesis' settings (--preset thesis: Tables 6.1, 6.2)
