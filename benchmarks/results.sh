@@ -71,6 +71,10 @@ for g in $GROUPS_; do
       $M train-embedding "$W/views/$maze-lift-29.hdf5" --stitch-unit-neighbours 0 --out "$W/views/$maze-lift-29-one-unit-emb" --overwrite $q
       $M eval mad "$W/views/$maze-lift-29-one-unit-emb" --env $E --env-kwargs "$K" --report "$R/views/$maze-lift-29-one-unit.json"
     done
+    for maze in medium large; do  # landmark edges measured in the fast step along their own direction
+      python benchmarks/bench_views.py --maze $maze --views lift-29,lift-64,pixels-64 --tag directional --train-args=--stitch-directional \
+        --work "$W/views" --reports "$R/views"
+    done
     python benchmarks/bench_graph_units.py --work "$W/views" --report "$R/views/graph-units.json" \
       --views large-lift-29,large-lift-64,large-pixels-64,medium-lift-29,medium-lift-64,medium-pixels-64
     python benchmarks/bench_fetchreach.py --episodes 100 300 1000 --work "$W/fetchreach" --report "$R/views/fetchreach.json"

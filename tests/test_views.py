@@ -383,15 +383,9 @@ def test_local_units_by_hand():
     np.testing.assert_allclose(local_units(lengths, node, centres, 1), np.sqrt([1.0, 1.0, 38 / 28.5]))
 
 
-def test_local_units_undo_a_views_stretch():
-    """Walks at one speed in an open room seen through a conformal map whose stretch grows 3.5x across it: with one unit
-    the stretched side looks far (Pearson 0.89 against the room's distances); the square root of the local unit undoes
-    half of the stretch's log (0.97), the full unit all of it (0.99: one speed, nothing to confuse with the stretch)."""
-    from madrep.collect.results import fixed_length_dataset
-    from madrep.metrics import mad_metrics
-
+def _room_walks(n: int = 100, t: int = 200) -> np.ndarray:
+    """(n, t + 1, 2) positions of n walks at one speed (0.1) in an open 10 x 10 room, turning at random, seed 0."""
     rng = np.random.default_rng(0)
-    n, t = 100, 200
     obs, pos, angle = np.zeros((n, t + 1, 2)), rng.uniform(0, 10, (n, 2)), rng.uniform(0, 2 * np.pi, n)
     for k in range(t + 1):
         obs[:, k] = pos
@@ -399,6 +393,18 @@ def test_local_units_undo_a_views_stretch():
         nxt = pos + 0.1 * np.stack([np.cos(angle), np.sin(angle)], 1)
         ok = ((nxt >= 0) & (nxt <= 10)).all(1)
         pos, angle = np.where(ok[:, None], nxt, pos), np.where(ok, angle, rng.uniform(0, 2 * np.pi, n))
+    return obs
+
+
+def test_local_units_undo_a_views_stretch():
+    """Walks at one speed in an open room seen through a conformal map whose stretch grows 3.5x across it: with one unit
+    the stretched side looks far (Pearson 0.89 against the room's distances); the square root of the local unit undoes
+    half of the stretch's log (0.97), the full unit all of it (0.99: one speed, nothing to confuse with the stretch)."""
+    from madrep.collect.results import fixed_length_dataset
+    from madrep.metrics import mad_metrics
+
+    obs = _room_walks()
+    n, t = obs.shape[0], obs.shape[1] - 1
 
     def view(p):  # exp(z / 8): an isotropic stretch exp(x / 8) / 8
         z = np.exp((p[..., 0] + 1j * p[..., 1]) / 8)
@@ -414,3 +420,47 @@ def test_local_units_undo_a_views_stretch():
         assert g.info["unit_neighbours"] == units
     assert got[0]["pearson"] < 0.92 and got[0]["ratio_cv"] > 0.2, got
     assert got[32]["pearson"] > 0.955 and got[32]["ratio_cv"] < 0.65 * got[0]["ratio_cv"], got
+
+
+def test_directional_lengths_by_hand():
+    """An edge's length in the fast step along it: the 99th percentile (floor index) of |step . u| over the steps near
+    its source whose direction is within |cos| > 0.8 of it (at least 10 of them), NaN where fewer point its way."""
+    from madrep.data.neighbours import directional_lengths
+
+    steps = np.r_[np.c_[np.arange(1, 13), np.zeros(12)], np.c_[np.zeros(12), np.full(12, 100.0)]]  # 12 along x, 12 along y
+    x = np.zeros((2 * len(steps), 2))
+    x[1::2] = steps                                                  # step i: observation 2i -> 2i + 1, from the origin
+    so, node = np.arange(0, len(x), 2), np.zeros(len(x), np.int64)  # every step starts in node 0
+    centres = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 2.0], [3.0, 3.0]])
+    s, d = np.array([0, 1, 0, 0]), np.array([1, 0, 2, 3])
+    got = directional_lengths(x, so, node, centres, s, d)
+    # x-edges: lengths 1..12, index floor(0.99 * 11) = 10 -> 11 (node 1's own neighbourhood holds node 0's steps too);
+    # the y-edge: 100; the diagonal edge: |cos| = 0.71 for every step, none counts
+    np.testing.assert_allclose(got[:3], [1 / 11, 1 / 11, 2 / 100])
+    assert np.isnan(got[3])
+
+
+def test_directional_lengths_undo_an_anisotropic_view():
+    """The same walks seen through a linear map that stretches one direction 4x (then rotated): one unit per node
+    cannot undo it (Pearson 0.80 against the room's distances, ratio CV 0.33); the fast step along each edge undoes
+    most of it (0.91, 0.21). Not all: the steps within |cos| > 0.8 of an edge include longer ones nearer the stretched
+    direction, whose projections make the edge look shorter."""
+    from madrep.collect.results import fixed_length_dataset
+    from madrep.data.neighbours import stitch_graph
+    from madrep.metrics import mad_metrics
+
+    c, s_ = np.cos(0.5), np.sin(0.5)
+    a = np.array([[c, -s_], [s_, c]]) @ np.diag([4.0, 1.0])
+    view = lambda p: (p @ a.T).astype(np.float32)
+    obs = _room_walks()
+    ds = fixed_length_dataset(view(obs), np.zeros((obs.shape[0], obs.shape[1] - 1, 2), np.float32), {"policy": "walks"})
+    q = np.stack(np.meshgrid(np.arange(0.5, 10), np.arange(0.5, 10)), -1).reshape(-1, 2)
+    truth = np.linalg.norm(q[:, None] - q[None], axis=-1)
+    got = {}
+    for directional in (False, True):
+        g = stitch_graph(ds, np.random.default_rng(0), nodes="landmarks", max_nodes=600, max_entries=1 << 18, unit_neighbours=32,
+                         directional=directional)
+        assert g.info["directional"] == directional
+        got[directional] = mad_metrics(g.distances_between(view(q), view(q)), truth)
+    assert got[False]["pearson"] < 0.85 and got[True]["pearson"] > 0.9, got
+    assert got[True]["ratio_cv"] < 0.7 * got[False]["ratio_cv"], got

@@ -80,6 +80,7 @@ VOCABULARY: tuple[tuple[str, str, str], ...] = (
     ("stitch nodes", "--stitch-max-nodes", "stitch: most graph nodes"),
     ("stitch node kind", "--stitch-nodes", "stitch: voxel | landmarks | auto"),
     ("stitch unit", "--stitch-unit-neighbours", "stitch: nodes a local unit of length averages over"),
+    ("stitch unit along edges", "--stitch-directional", "stitch: landmark edges in the fast step along their own direction"),
     ("min-time box", "--min-time-box", "min-time: half-width of a goal's box"),
     ("min-time sources", "--min-time-sources", "min-time: sources and goals searched"),
     ("min-time spread", "--min-time-spread", "min-time: fraction drawn by farthest-point sampling"),

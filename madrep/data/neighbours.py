@@ -70,6 +70,7 @@ def landmark_nodes(x: np.ndarray, n: int, rng: np.random.Generator) -> tuple[np.
 LOCAL_UNIT_PERCENTILE = 99  # a node's fast step: this percentile of the lengths of the steps that start in it
 LOCAL_UNIT_MIN_STEPS = 20  # nodes with fewer steps take their neighbours' unit
 LOCAL_UNIT_POWER = 0.5  # the unit is (local fast step / the median node's) ** this: half of the local step's variation
+ALONG_COS, ALONG_PERCENTILE, ALONG_MIN_STEPS, ALONG_NEIGHBOURS = 0.8, 99, 10, 64  # directional_lengths' steps along an edge
 
 
 def local_units(lengths: np.ndarray, start_node: np.ndarray, centres: np.ndarray, neighbours: int) -> np.ndarray:
@@ -98,6 +99,41 @@ def local_units(lengths: np.ndarray, start_node: np.ndarray, centres: np.ndarray
     unit = np.where(seen.any(1), np.where(seen, pooled, 0.0).sum(1) / np.maximum(seen.sum(1), 1), np.nan)
     mid = np.nanmedian(unit) if np.isfinite(unit).any() else 1.0
     return np.where(np.isfinite(unit), unit / mid, 1.0) ** LOCAL_UNIT_POWER
+
+
+def directional_lengths(x: np.ndarray, so: np.ndarray, node: np.ndarray, centres: np.ndarray, s: np.ndarray,
+                        d: np.ndarray) -> np.ndarray:
+    """(E,) length of each edge s -> d in fast steps along its own direction; NaN where too few steps point that way.
+
+    The fast step along an edge is the ``ALONG_PERCENTILE`` of |step . u| over the steps whose direction is within
+    |cos| > ``ALONG_COS`` of the edge's u, among the steps that start in the edge's source node and its
+    ``ALONG_NEIGHBOURS`` nearest nodes (at least ``ALONG_MIN_STEPS`` of them). A view can stretch one direction
+    more than another (a lift's Jacobian), which one unit per node cannot undo. Measured on the stitching graph at
+    PointMaze_Large's cell centres, 29-D lift: ratio CV 0.041 against 0.070 with the isotropic local unit.
+    """
+    v = len(centres)
+    step = x[so + 1] - x[so]
+    length = np.linalg.norm(step, axis=1)
+    ok = length > 0
+    unit, length, start = step[ok] / length[ok, None], length[ok], node[so][ok]
+    delta = centres[d] - centres[s]
+    dl = np.maximum(np.linalg.norm(delta, axis=1), 1e-12)
+    du = delta / dl[:, None]
+    by_node, first = np.argsort(start, kind="stable"), np.concatenate([[0], np.cumsum(np.bincount(start, minlength=v))])
+    by_edge, efirst = np.argsort(s, kind="stable"), np.concatenate([[0], np.cumsum(np.bincount(s, minlength=v))])
+    near = knn(centres, centres, min(ALONG_NEIGHBOURS + 1, v))[1]
+    fast = np.full(len(s), np.nan)
+    for n in np.flatnonzero(np.diff(efirst)):  # per source node, one product: its edges against the steps around it
+        es = by_edge[efirst[n] : efirst[n + 1]]
+        idx = np.concatenate([by_node[first[m] : first[m + 1]] for m in near[n]])
+        if not len(idx):
+            continue
+        cos = np.abs(unit[idx] @ du[es].T)
+        count = (cos > ALONG_COS).sum(0)
+        along = np.sort(np.where(cos > ALONG_COS, length[idx, None] * cos, -np.inf), axis=0)  # the qualifying steps last
+        at = len(idx) - count + np.floor(ALONG_PERCENTILE / 100 * np.maximum(count - 1, 0)).astype(np.int64)
+        fast[es] = np.where(count >= ALONG_MIN_STEPS, along[np.minimum(at, len(idx) - 1), np.arange(len(es))], np.nan)
+    return dl / fast
 
 
 def voxel_nodes(x: np.ndarray, voxel: float, side: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -204,14 +240,15 @@ class StitchGraph:
 def stitch_graph(dataset: Dataset, rng: np.random.Generator, *, voxel: float = 2.0, stitch: float = 0.5, neighbours: int = 16,
                  max_nodes: int = 4000, max_entries: int = 1 << 24, scale: np.ndarray | None = None,
                  cost: str = "length", nodes: str = "auto", coords: Coords | None = None, barriers: bool = True,
-                 unit_neighbours: int = 256) -> StitchGraph:
+                 unit_neighbours: int = 256, directional: bool = False) -> StitchGraph:
     """Build the directed stitching graph of ``dataset`` (module docstring) and BFS from/to sampled sources.
 
     ``voxel`` and ``stitch`` are in units of one step (per-coordinate RMS displacement); the voxel
     is multiplied by 1.25 until there are at most ``max_nodes`` nodes. Above ``VOXEL_MAX_DIM``
     coordinates (or with ``nodes="landmarks"``) the nodes are ``max_nodes`` landmarks instead
     (module docstring), and an edge's length is measured in the local unit of the nodes it joins
-    (:func:`local_units` over ``unit_neighbours`` nodes; 0: one global unit). K = max_entries // (2 V)
+    (:func:`local_units` over ``unit_neighbours`` nodes; 0: one global unit), or with ``directional`` in the fast
+    step along the edge (:func:`directional_lengths`). K = max_entries // (2 V)
     source nodes are drawn uniformly (without replacement) with ``rng``.
     """
     if coords is None:
@@ -257,6 +294,10 @@ def stitch_graph(dataset: Dataset, rng: np.random.Generator, *, voxel: float = 2
         if local > 0:
             unit = local_units(step, node[so], centres, local)
             w = w / (0.5 * (unit[all_s] + unit[all_d]))
+        if directional and nodes == "landmarks":  # along each edge's own direction; the isotropic unit where too few steps
+            along = directional_lengths(x, so, node, centres, all_s, all_d)
+            seen = np.isfinite(along)
+            w = np.where(seen, along, w * (np.median(along[seen] / w[seen]) if seen.any() else 1.0))
     else:
         w = np.ones(len(all_s))
     adj = coo_matrix((w, (all_s, all_d)), shape=(v, v)).tocsr()
@@ -277,7 +318,8 @@ def stitch_graph(dataset: Dataset, rng: np.random.Generator, *, voxel: float = 2
     core = label == np.argmax(np.bincount(label, weights=counts))
     finite = np.isfinite(dist_from)
     info = {"core_fraction_obs": float(counts[core].sum() / counts.sum()), "n_nodes": v, "nodes": nodes, "coords": int(x.shape[1]), "noise_coordinates": coords.dropped,
-            "voxel": float(voxel) if nodes == "voxel" else None, "stitch": float(stitch), "unit_neighbours": local, "n_trajectory_edges": int(len(s)),
+            "voxel": float(voxel) if nodes == "voxel" else None, "stitch": float(stitch), "unit_neighbours": local,
+            "directional": bool(directional and nodes == "landmarks" and cost == "length"), "n_trajectory_edges": int(len(s)),
             "n_edges": int(adj.nnz), "barrier_sides": int(0 if node_side is None else len(np.unique(node_side))), "n_sources": int(k), "reachable_fraction": float(finite.mean()),
             "max_distance": float(dist_from[finite].max()) if finite.any() else 0.0}
     return StitchGraph(node_of_obs=node, centres=centres, scale=scale, voxel=float(voxel), adjacency=adj, sources=sources,

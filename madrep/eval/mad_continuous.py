@@ -53,7 +53,8 @@ def stitch_reference(dataset: Any, run_config: dict[str, Any], seed: int) -> Any
     return stitch_graph(dataset, np.random.default_rng(seed), voxel=float(c.get("stitch_voxel", 2.0)),
                         stitch=float(c.get("stitch_radius", 0.5)), cost=str(c.get("stitch_cost", "length")),
                         max_nodes=int(c.get("stitch_max_nodes", 400_000)), max_entries=1 << 20,
-                        unit_neighbours=int(c.get("stitch_unit_neighbours", 0)))  # runs that record none had one unit
+                        unit_neighbours=int(c.get("stitch_unit_neighbours", 0)),  # runs that record none had one unit
+                        directional=bool(c.get("stitch_directional", False)))
 
 
 def _dataset_grid(dataset: Any, n_src: int, n_dst: int, seed: int) -> tuple[np.ndarray, np.ndarray]:

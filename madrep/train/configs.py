@@ -130,6 +130,10 @@ class EmbeddingConfig:
     stitch_unit_neighbours: int = option(256, "stitch, landmark nodes: an edge's length is measured in a local unit, the square "
                                          "root of the fast step near it relative to the median, averaged over this many nearest nodes "
                                          "(a view stretches some regions more than others; 0: one unit for the whole graph).", minimum=0)
+    stitch_directional: bool = option(False, "stitch, landmark nodes: measure each edge in the fast step along its own direction "
+                                      "(the steps near it that point its way) instead of one local unit per node: a view that stretches "
+                                      "one direction more than another (PointMaze_Large's 29-D lift: 0.051 ratio CV against 0.080).",
+                                      flag="--stitch-directional/--no-stitch-directional")
     stitch_max_nodes: int = option(4000, "stitch: most graph nodes: the voxel grows by 1.25x until there are no more (measured: 4000 beats 8000 and 400k on random-action point-maze data, ties on navigate data).", minimum=1)
     stitch_min_steps: int = option(5000, "auto: stitch only on datasets of at least this many transitions (FetchReachXYZ, 100 random episodes = 4508 steps: td-regression 0.977 vs stitch 0.684 against the gripper distance).", minimum=0, cli=False)
     stitch_max_drift: float = option(0.7, "auto: stitch only when the observation predicts less than this fraction of the one-step move (R^2; MountainCar 0.84-0.95, point mazes <= 0.5).", minimum=0.0, cli=False)

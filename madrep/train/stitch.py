@@ -33,7 +33,8 @@ def stitch_facts(facts: DataFacts, config: "EmbeddingConfig"):
         facts.__dict__["stitch_graph"] = stitch_graph(
             facts.dataset, np.random.default_rng([config.seed, 0x57]), voxel=config.stitch_voxel, stitch=config.stitch_radius,
             cost=config.stitch_cost, max_nodes=config.stitch_max_nodes, max_entries=config.graph_max_entries, coords=facts.coords,
-            nodes=config.stitch_nodes, unit_neighbours=config.stitch_unit_neighbours)
+            nodes=config.stitch_nodes, unit_neighbours=config.stitch_unit_neighbours,
+            directional=config.stitch_directional)
         facts.coords.forget()  # the graph was the last reader of every observation's coordinates
     return facts.__dict__["stitch_graph"]
 
