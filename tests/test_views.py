@@ -428,12 +428,9 @@ def test_directional_lengths_by_hand():
     from madrep.data.neighbours import directional_lengths
 
     steps = np.r_[np.c_[np.arange(1, 13), np.zeros(12)], np.c_[np.zeros(12), np.full(12, 100.0)]]  # 12 along x, 12 along y
-    x = np.zeros((2 * len(steps), 2))
-    x[1::2] = steps                                                  # step i: observation 2i -> 2i + 1, from the origin
-    so, node = np.arange(0, len(x), 2), np.zeros(len(x), np.int64)  # every step starts in node 0
     centres = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 2.0], [3.0, 3.0]])
     s, d = np.array([0, 1, 0, 0]), np.array([1, 0, 2, 3])
-    got = directional_lengths(x, so, node, centres, s, d)
+    got = directional_lengths(steps, np.zeros(len(steps), np.int64), centres, s, d)  # every step starts in node 0
     # x-edges: lengths 1..12, index floor(0.99 * 11) = 10 -> 11 (node 1's own neighbourhood holds node 0's steps too);
     # the y-edge: 100; the diagonal edge: |cos| = 0.71 for every step, none counts
     np.testing.assert_allclose(got[:3], [1 / 11, 1 / 11, 2 / 100])

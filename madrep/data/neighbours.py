@@ -101,9 +101,10 @@ def local_units(lengths: np.ndarray, start_node: np.ndarray, centres: np.ndarray
     return np.where(np.isfinite(unit), unit / mid, 1.0) ** LOCAL_UNIT_POWER
 
 
-def directional_lengths(x: np.ndarray, so: np.ndarray, node: np.ndarray, centres: np.ndarray, s: np.ndarray,
+def directional_lengths(moves: np.ndarray, start_node: np.ndarray, centres: np.ndarray, s: np.ndarray,
                         d: np.ndarray) -> np.ndarray:
     """(E,) length of each edge s -> d in fast steps along its own direction; NaN where too few steps point that way.
+    ``moves``: (T, k) displacement of every step, ``start_node``: (T,) the node it starts in.
 
     The fast step along an edge is the ``ALONG_PERCENTILE`` of |step . u| over the steps whose direction is within
     |cos| > ``ALONG_COS`` of the edge's u, among the steps that start in the edge's source node and its
@@ -112,10 +113,9 @@ def directional_lengths(x: np.ndarray, so: np.ndarray, node: np.ndarray, centres
     PointMaze_Large's cell centres, 29-D lift: ratio CV 0.041 against 0.070 with the isotropic local unit.
     """
     v = len(centres)
-    step = x[so + 1] - x[so]
-    length = np.linalg.norm(step, axis=1)
+    length = np.linalg.norm(moves, axis=1)
     ok = length > 0
-    unit, length, start = step[ok] / length[ok, None], length[ok], node[so][ok]
+    unit, length, start = moves[ok] / length[ok, None], length[ok], start_node[ok]
     delta = centres[d] - centres[s]
     dl = np.maximum(np.linalg.norm(delta, axis=1), 1e-12)
     du = delta / dl[:, None]
@@ -287,6 +287,7 @@ def stitch_graph(dataset: Dataset, rng: np.random.Generator, *, voxel: float = 2
     key = np.unique(np.concatenate([s, ss]) * v + np.concatenate([d, sd]))
     all_s, all_d = key // v, key % v
     local = int(unit_neighbours) if nodes == "landmarks" and cost == "length" and len(so) else 0  # nodes a local unit averages over
+    along_edges = bool(directional and nodes == "landmarks" and cost == "length")  # edges in the fast step along them
     if cost == "length":  # edge cost = length of the move, in units of a fast observed step (a geodesic through the data)
         step = np.linalg.norm(x[so + 1] - x[so], axis=1)
         fast = float(np.percentile(step, 90)) if len(so) else 1.0
@@ -294,8 +295,8 @@ def stitch_graph(dataset: Dataset, rng: np.random.Generator, *, voxel: float = 2
         if local > 0:
             unit = local_units(step, node[so], centres, local)
             w = w / (0.5 * (unit[all_s] + unit[all_d]))
-        if directional and nodes == "landmarks":  # along each edge's own direction; the isotropic unit where too few steps
-            along = directional_lengths(x, so, node, centres, all_s, all_d)
+        if along_edges:  # along each edge's own direction; the isotropic unit where too few steps
+            along = directional_lengths(x[so + 1] - x[so], node[so], centres, all_s, all_d)
             seen = np.isfinite(along)
             w = np.where(seen, along, w * (np.median(along[seen] / w[seen]) if seen.any() else 1.0))
     else:
@@ -319,7 +320,7 @@ def stitch_graph(dataset: Dataset, rng: np.random.Generator, *, voxel: float = 2
     finite = np.isfinite(dist_from)
     info = {"core_fraction_obs": float(counts[core].sum() / counts.sum()), "n_nodes": v, "nodes": nodes, "coords": int(x.shape[1]), "noise_coordinates": coords.dropped,
             "voxel": float(voxel) if nodes == "voxel" else None, "stitch": float(stitch), "unit_neighbours": local,
-            "directional": bool(directional and nodes == "landmarks" and cost == "length"), "n_trajectory_edges": int(len(s)),
+            "directional": along_edges, "n_trajectory_edges": int(len(s)),
             "n_edges": int(adj.nnz), "barrier_sides": int(0 if node_side is None else len(np.unique(node_side))), "n_sources": int(k), "reachable_fraction": float(finite.mean()),
             "max_distance": float(dist_from[finite].max()) if finite.any() else 0.0}
     return StitchGraph(node_of_obs=node, centres=centres, scale=scale, voxel=float(voxel), adjacency=adj, sources=sources,
