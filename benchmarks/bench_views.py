@@ -66,19 +66,24 @@ def main() -> None:
     ap.add_argument("--episodes", type=int, default=1000, help="navigate episodes of 200 steps")
     ap.add_argument("--work", default="runs/views", help="datasets and run directories")
     ap.add_argument("--reports", default=None, help="write REPORTS/MAZE-VIEW[-TAG].json")
-    ap.add_argument("--tag", default="", help="suffix of the file names (e.g. 1m)")
+    ap.add_argument("--tag", default="", help="suffix of the run and report names (e.g. 1m); the dataset is named by its "
+                    "maze, view, --episodes and --seed, so tags that change only --train-args share it")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--train-args", default="", help="extra train-embedding options, e.g. '--steps 6000'")
-    ap.add_argument("--clean", action="store_true", help="delete each view's dataset and run directory after its line")
+    ap.add_argument("--clean", action="store_true", help="delete each view's run directory after its line, and its dataset "
+                    "where this run collected it")
     a = ap.parse_args()
     env = ENVS[a.maze]
     work = Path(a.work)
     work.mkdir(parents=True, exist_ok=True)
+    sized = (a.episodes, a.seed) != (ap.get_default("episodes"), ap.get_default("seed"))  # datasets other than the default one
     for view in a.views.split(","):
         name = f"{a.maze}-{view}" + (f"-{a.tag}" if a.tag else "")
-        data, out, report = work / f"{name}.hdf5", work / f"{name}-emb", work / f"{name}.json"
+        data = work / (f"{a.maze}-{view}" + (f"-{a.episodes}ep-seed{a.seed}" if sized else "") + ".hdf5")
+        out, report = work / f"{name}-emb", work / f"{name}.json"
         kwargs = json.dumps({"view": view})
-        if not data.exists():
+        collected = not data.exists()
+        if collected:
             run(["collect", "--env", env, "--policy", "navigate", "--episodes", str(a.episodes), "--max-steps", "200",
                  "--seed", str(a.seed), "--env-kwargs", kwargs, "--format", "hdf5", "--out", str(data), "--quiet"])
         wall, rss, anon, mapped = run(["train-embedding", str(data), "--out", str(out), "--overwrite", "--seed", str(a.seed), "--quiet",
@@ -100,7 +105,8 @@ def main() -> None:
               f"train {wall:6.1f} s (setup {metrics['setup_s']:.1f} s) peak RSS {rss:6.0f} MB (anonymous {anon:.0f}, file-backed "
               f"{mapped:.0f}; data file {data.stat().st_size / 2**20:.0f} MB)", flush=True)
         if a.clean:
-            data.unlink()
+            if collected:
+                data.unlink()
             shutil.rmtree(out, ignore_errors=True)
 
 
