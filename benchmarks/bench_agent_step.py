@@ -10,9 +10,8 @@ cube-single's sizes (28-D states, 5-D actions) and projects 1M and 100k steps::
 from __future__ import annotations
 
 import argparse
-import json
+import sys
 import time
-from pathlib import Path
 
 import torch
 import torch.nn as nn
@@ -53,7 +52,7 @@ def seconds_per_step(obs: int, act: int, batch: int, hidden: tuple[int, ...], st
     return (time.perf_counter() - t) / steps
 
 
-def main() -> None:
+def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--threads", type=int, nargs="+", default=[1, 2], help="torch CPU threads to time (default 1 2)")
     ap.add_argument("--batch", type=int, default=1024, help="batch size (GCIQL's: 1024)")
@@ -62,7 +61,21 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=20, help="timed steps (default 20)")
     ap.add_argument("--report", default=None, help="write the figures to this JSON file")
     a = ap.parse_args()
-    hidden = tuple(int(h) for h in a.hidden.split(","))
+    from madrep.atomic import check_report_path, write_report
+    from madrep.errors import BadInput
+
+    try:
+        try:
+            hidden = tuple(int(h) for h in a.hidden.split(","))
+        except ValueError:
+            raise BadInput(f"--hidden {a.hidden!r}: expected comma-separated layer sizes, e.g. 512,512,512") from None
+        if min(hidden) < 1 or min(a.threads) < 1 or a.batch < 1 or a.obs_dim < 1 or a.steps < 1:
+            raise BadInput("--hidden, --threads, --batch, --obs-dim and --steps must be positive")
+        if a.report:
+            check_report_path(a.report)
+    except BadInput as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
     out = {"batch": a.batch, "hidden": list(hidden), "obs_dim": a.obs_dim}
     for n in a.threads:
         torch.set_num_threads(n)
@@ -70,8 +83,9 @@ def main() -> None:
         out[f"threads_{n}"] = {"ms_per_step": round(dt * 1000, 1), "hours_1m_steps": round(dt * 1e6 / 3600, 1), "hours_100k_steps": round(dt * 1e5 / 3600, 1)}
         print(f"{n} thread(s): {dt * 1000:.0f} ms per step; 1M steps {dt * 1e6 / 3600:.0f} h, 100k steps {dt * 1e5 / 3600:.1f} h", flush=True)
     if a.report:
-        Path(a.report).write_text(json.dumps(out, indent=1) + "\n")
+        write_report(a.report, out)
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -10,7 +10,6 @@ observations (Pearson, Spearman). Random-action episodes, ``--objective auto``::
 from __future__ import annotations
 
 import argparse
-import json
 import subprocess
 import sys
 import time
@@ -28,6 +27,16 @@ def main() -> None:
     ap.add_argument("--report", default=None)
     a = ap.parse_args()
     from scipy.stats import pearsonr, spearmanr
+
+    from madrep.atomic import check_report_path, write_report
+    from madrep.errors import BadInput
+
+    if a.report:
+        try:
+            check_report_path(a.report)  # before minutes of collecting and training
+        except BadInput as e:
+            print(f"error: {e}", file=sys.stderr)
+            sys.exit(2)
 
     from madrep.data.readers import load_dataset
     from madrep.load import load_embedding
@@ -56,7 +65,7 @@ def main() -> None:
         print(f"FetchReach 10-D, {n} episodes ({row['transitions']} steps): {row['objective']}, pearson {row['pearson']:.4f} "
               f"spearman {row['spearman']:.4f}, train {wall:.0f} s", flush=True)
     if a.report:
-        Path(a.report).write_text(json.dumps(out, indent=1) + "\n")
+        write_report(a.report, out)
 
 
 if __name__ == "__main__":
