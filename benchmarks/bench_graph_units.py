@@ -1,11 +1,15 @@
 """The stitching graph's own distances through views: one unit of length for the whole graph against local units.
 
-For each view dataset that ``bench_views.py`` collected (``WORK/MAZE-VIEW.hdf5``), builds the stitching graph
-that ``train-embedding`` would build (``madrep.data.neighbours.stitch_graph``, its defaults and its seed) three
+For each view dataset that ``bench_views.py`` collected (``WORK/MAZE-VIEW.hdf5``; ``ogb-medium-VIEW.hdf5`` for
+OGBench's ``pointmaze-medium-navigate-v0`` as ``results.sh views`` collects it), builds the stitching graph
+that ``train-embedding`` would build (``madrep.data.neighbours.stitch_graph``, its defaults and its seed) four
 times: with ``unit_neighbours=0`` (one unit: the 90th-percentile step of the whole dataset), with the default
-local units (:func:`madrep.data.neighbours.local_units`, square-rooted) and with the full local unit
-(``LOCAL_UNIT_POWER = 1``), and scores its shortest paths at the view of every free-cell centre against cell
-BFS, as ``madrep eval mad --reference graph`` does::
+local units (:func:`madrep.data.neighbours.local_units`, square-rooted), with the full local unit
+(``LOCAL_UNIT_POWER = 1``) and with each edge in the fast step along its own direction (``directional=True``,
+:func:`madrep.data.neighbours.directional_lengths`), and scores its shortest paths at the view of every
+free-cell centre against cell BFS, as ``madrep eval mad --reference graph`` does. The nodes are always
+landmarks, the (x, y) view's too, so that a row of (x, y) shows what the units do where the view stretches
+nothing::
 
     python benchmarks/bench_graph_units.py --work runs/views --views large-lift-29,medium-lift-29 \\
         --report docs/results/reports/views/graph-units.json
@@ -24,6 +28,8 @@ from pathlib import Path
 import numpy as np
 
 from bench_views import ENVS  # the maze names bench_views.py collects
+
+DATASETS = {**ENVS, "ogb-medium": "pointmaze-medium-navigate-v0"}  # name prefix -> environment (results.sh views)
 from madrep.atomic import write_report
 from madrep.data import load_dataset
 import madrep.data.neighbours as neighbours
@@ -38,23 +44,27 @@ LOCAL = inspect.signature(stitch_graph).parameters["unit_neighbours"].default
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--work", required=True, help="folder of MAZE-VIEW.hdf5 datasets (bench_views.py --work)")
-    ap.add_argument("--views", required=True, help="comma-separated MAZE-VIEW names, e.g. large-lift-29")
-    ap.add_argument("--report", required=True, help="JSON report: {MAZE-VIEW: {one_unit: ..., local_units: ..., full_local_units: ...}}")
+    ap.add_argument("--views", required=True, help="comma-separated MAZE-VIEW names, e.g. large-lift-29, ogb-medium-xy")
+    ap.add_argument("--report", required=True, help="JSON report: {MAZE-VIEW: {one_unit: ..., local_units: ..., full_local_units: ..., "
+                    "directional: ...}}")
     ap.add_argument("--seed", type=int, default=0, help="train-embedding's --seed (the graph's landmarks and sources)")
     a = ap.parse_args()
     out = json.loads(Path(a.report).read_text()) if Path(a.report).exists() else {}
     for name in a.views.split(","):
-        maze, _, view = name.partition("-")
-        if maze not in ENVS or not view:
-            raise BadInput(f"--views: {name!r} is not MAZE-VIEW with MAZE one of {', '.join(ENVS)}")
+        maze = next((m for m in sorted(DATASETS, key=len, reverse=True) if name.startswith(m + "-")), None)
+        view = name[len(maze) + 1 :] if maze else ""
+        if not view:
+            raise BadInput(f"--views: {name!r} is not MAZE-VIEW with MAZE one of {', '.join(DATASETS)}")
         ds = load_dataset(Path(a.work) / f"{name}.hdf5")
-        truth = resolve_world(ENVS[maze], {} if view == "xy" else {"view": view}).truth()
-        row = {"env_id": ENVS[maze], "view": view, "transitions": int(ds.n_steps), "local_neighbours": LOCAL}
+        truth = resolve_world(DATASETS[maze], {} if view == "xy" else {"view": view}).truth()
+        row = {"env_id": DATASETS[maze], "view": view, "transitions": int(ds.n_steps), "local_neighbours": LOCAL}
         power = neighbours.LOCAL_UNIT_POWER  # the default, restored after the full unit
-        for key, units, p in (("one_unit", 0, power), ("local_units", LOCAL, power), ("full_local_units", LOCAL, 1.0)):
+        for key, units, p, along in (("one_unit", 0, power, False), ("local_units", LOCAL, power, False),
+                                     ("full_local_units", LOCAL, 1.0, False), ("directional", LOCAL, power, True)):
             t0 = time.perf_counter()
             neighbours.LOCAL_UNIT_POWER = p
-            g = stitch_graph(ds, np.random.default_rng([a.seed, 0x57]), max_entries=1 << 20, unit_neighbours=units)
+            g = stitch_graph(ds, np.random.default_rng([a.seed, 0x57]), max_entries=1 << 20, unit_neighbours=units,
+                             nodes="landmarks", directional=along)
             m = mad_metrics(g.distances_between(truth.observations, truth.observations), truth.distances)
             row[key] = {"pearson": m["pearson"], "ratio_cv": m["ratio_cv"], "nodes": g.info["nodes"], "wall_s": time.perf_counter() - t0}
             print(f"{name:22s} {key:12s} Pearson {m['pearson']:.4f}  ratio CV {m['ratio_cv']:.4f}", flush=True)

@@ -75,8 +75,6 @@ for g in $GROUPS_; do
       python benchmarks/bench_views.py --maze $maze --views lift-29,lift-64,pixels-64 --tag directional --train-args=--stitch-directional \
         --work "$W/views" --reports "$R/views"
     done
-    python benchmarks/bench_graph_units.py --work "$W/views" --report "$R/views/graph-units.json" \
-      --views large-lift-29,large-lift-64,large-pixels-64,medium-lift-29,medium-lift-64,medium-pixels-64
     python benchmarks/bench_fetchreach.py --episodes 100 300 1000 --work "$W/fetchreach" --report "$R/views/fetchreach.json"
     # Plan-Dist through views on OGBench's pointmaze-medium-navigate: its 1000 x 1000 data seen through lift-29 and
     # through pixels-64 (12 GB of uint8 frames), the latent dynamics learned in the embedding's space
@@ -98,7 +96,19 @@ for g in $GROUPS_; do
     $M train-gcsl "$d-lift-29.hdf5" --out "$d-lift-29-gcsl" --overwrite $q
     $M eval gcsl "$d-lift-29-gcsl" --env pointmaze-medium-navigate-v0 --env-kwargs "$K" --report "$R/views/ogb-medium-lift-29-gcsl.json"
     $M train-gcsl "$d-lift-29.hdf5" --embedding "$d-lift-29-emb" --out "$d-lift-29-gcsl-mad" --overwrite $q
-    $M eval gcsl "$d-lift-29-gcsl-mad" --env pointmaze-medium-navigate-v0 --env-kwargs "$K" --report "$R/views/ogb-medium-lift-29-gcsl-mad.json" ;;
+    $M eval gcsl "$d-lift-29-gcsl-mad" --env pointmaze-medium-navigate-v0 --env-kwargs "$K" --report "$R/views/ogb-medium-lift-29-gcsl-mad.json"
+    # the same 29-D data with each landmark edge in the fast step along its own direction (--stitch-directional)
+    $M train-embedding "$d-lift-29.hdf5" --stitch-directional --out "$d-lift-29-dir-emb" --overwrite $q
+    $M eval mad "$d-lift-29-dir-emb" --env pointmaze-medium-navigate-v0 --env-kwargs "$K" --report "$R/views/ogb-medium-lift-29-directional-mad.json"
+    $M train-dynamics "$d-lift-29.hdf5" --embedding "$d-lift-29-dir-emb" --out "$d-lift-29-dir-dyn" --overwrite $q
+    $M eval plan-dist --embedding "$d-lift-29-dir-emb" --dynamics "$d-lift-29-dir-dyn" --env pointmaze-medium-navigate-v0 \
+      --env-kwargs "$K" --report "$R/views/ogb-medium-lift-29-directional-plan-dist.json"
+    $M train-gcsl "$d-lift-29.hdf5" --embedding "$d-lift-29-dir-emb" --out "$d-lift-29-dir-gcsl-mad" --overwrite $q
+    $M eval gcsl "$d-lift-29-dir-gcsl-mad" --env pointmaze-medium-navigate-v0 --env-kwargs "$K" \
+      --report "$R/views/ogb-medium-lift-29-directional-gcsl-mad.json"
+    python benchmarks/bench_graph_units.py --work "$W/views" --report "$R/views/graph-units.json" \
+      --views ogb-medium-xy,ogb-medium-lift-29,large-lift-29,large-lift-64,large-pixels-64,medium-lift-29,medium-lift-64,medium-pixels-64
+    ;;
   goal)  # thesis Fig. 8.3, the 40x40 multi-goal GridWorld: Plan-Dist against GCSL and GCSL-TVP; MountainCar's two objectives
     $M collect --env madrep/GridWorld40-v0 --policy random --episodes 100 --format hdf5 --out "$W/grid40.hdf5" --overwrite $q
     $M train-embedding "$W/grid40.hdf5" --out "$W/grid40-emb" --overwrite $q

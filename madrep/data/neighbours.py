@@ -130,9 +130,13 @@ def directional_lengths(moves: np.ndarray, start_node: np.ndarray, centres: np.n
             continue
         cos = np.abs(unit[idx] @ du[es].T)
         count = (cos > ALONG_COS).sum(0)
-        along = np.sort(np.where(cos > ALONG_COS, length[idx, None] * cos, -np.inf), axis=0)  # the qualifying steps last
-        at = len(idx) - count + np.floor(ALONG_PERCENTILE / 100 * np.maximum(count - 1, 0)).astype(np.int64)
-        fast[es] = np.where(count >= ALONG_MIN_STEPS, along[np.minimum(at, len(idx) - 1), np.arange(len(es))], np.nan)
+        along = np.where(cos > ALONG_COS, length[idx, None] * cos, -np.inf)
+        rank = count - 1 - np.floor(ALONG_PERCENTILE / 100 * np.maximum(count - 1, 0)).astype(np.int64)  # from the top
+        top = int(rank.max()) + 1  # the percentile is near the top: select those rows, sort only them
+        if top < len(idx):
+            along = np.partition(along, len(idx) - top, axis=0)[len(idx) - top :]
+        along = np.sort(along, axis=0)[::-1]
+        fast[es] = np.where(count >= ALONG_MIN_STEPS, along[np.clip(rank, 0, len(along) - 1), np.arange(len(es))], np.nan)
     return dl / fast
 
 

@@ -132,7 +132,8 @@ class EmbeddingConfig:
                                          "(a view stretches some regions more than others; 0: one unit for the whole graph).", minimum=0)
     stitch_directional: bool = option(False, "stitch, landmark nodes: measure each edge in the fast step along its own direction "
                                       "(the steps near it that point its way) instead of one local unit per node: a view that stretches "
-                                      "one direction more than another (PointMaze_Large's 29-D lift: 0.051 ratio CV against 0.080).",
+                                      "one direction more than another (PointMaze_Large's 29-D lift: 0.051 ratio CV against 0.080), but it also "
+                                      "measures an actor that moves faster one way (OGBench's pointmaze navigate data: 0.144 against 0.116).",
                                       flag="--stitch-directional/--no-stitch-directional")
     stitch_max_nodes: int = option(4000, "stitch: most graph nodes: the voxel grows by 1.25x until there are no more (measured: 4000 beats 8000 and 400k on random-action point-maze data, ties on navigate data).", minimum=1)
     stitch_min_steps: int = option(5000, "auto: stitch only on datasets of at least this many transitions (FetchReachXYZ, 100 random episodes = 4508 steps: td-regression 0.977 vs stitch 0.684 against the gripper distance).", minimum=0, cli=False)
