@@ -45,6 +45,7 @@ from madrep.data.coords import KDTREE_MAX_DIM, VOXEL_MAX_DIM, Coords, knn
 from madrep.data.dataset import Dataset
 from madrep.data.refusals import barrier_codes, code_keys
 from madrep.data.samplers import GraphPairSampler, transition_scale
+from madrep import stitch_defaults as sd
 
 
 def step_scale(dataset: Dataset) -> np.ndarray:
@@ -241,10 +242,10 @@ class StitchGraph:
         return out
 
 
-def stitch_graph(dataset: Dataset, rng: np.random.Generator, *, voxel: float = 2.0, stitch: float = 0.5, neighbours: int = 16,
-                 max_nodes: int = 4000, max_entries: int = 1 << 24, scale: np.ndarray | None = None,
-                 cost: str = "length", nodes: str = "auto", coords: Coords | None = None, barriers: bool = True,
-                 unit_neighbours: int = 256, directional: bool = False) -> StitchGraph:
+def stitch_graph(dataset: Dataset, rng: np.random.Generator, *, voxel: float = sd.STITCH_VOXEL, stitch: float = sd.STITCH_RADIUS,
+                 neighbours: int = 16, max_nodes: int = sd.STITCH_MAX_NODES, max_entries: int = sd.GRAPH_MAX_ENTRIES,
+                 scale: np.ndarray | None = None, cost: str = sd.STITCH_COST, nodes: str = sd.STITCH_NODES, coords: Coords | None = None,
+                 barriers: bool = True, unit_neighbours: int = sd.STITCH_UNIT_NEIGHBOURS, directional: bool = sd.STITCH_DIRECTIONAL) -> StitchGraph:
     """Build the directed stitching graph of ``dataset`` (module docstring) and BFS from/to sampled sources.
 
     ``voxel`` and ``stitch`` are in units of one step (per-coordinate RMS displacement); the voxel

@@ -21,6 +21,7 @@ from scipy.sparse.csgraph import shortest_path
 
 from madrep.data.dataset import Dataset
 from madrep.errors import BadInput
+from madrep.stitch_defaults import GRAPH_MAX_ENTRIES
 
 
 def _pair_counts(lengths: np.ndarray) -> np.ndarray:
@@ -302,7 +303,7 @@ def action_coverage(dataset: Dataset, node_of_obs: np.ndarray | None = None) -> 
     return len(np.unique(src * n_actions + actions)) / (len(np.unique(src)) * n_actions)
 
 
-def transition_graph(dataset: Dataset, rng: np.random.Generator, max_entries: int = 1 << 24, node_of_obs: np.ndarray | None = None) -> TransitionGraph:
+def transition_graph(dataset: Dataset, rng: np.random.Generator, max_entries: int = GRAPH_MAX_ENTRIES, node_of_obs: np.ndarray | None = None) -> TransitionGraph:
     """Build the observed transition graph and its shortest paths (at most ``max_entries`` distances).
 
     Nodes are distinct observations (exact bytes) unless ``node_of_obs`` gives another grouping

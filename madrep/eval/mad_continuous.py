@@ -42,6 +42,7 @@ from madrep.envs.truth import MountainCarTruth
 from madrep.envs.world import World
 from madrep.errors import BadInput
 from madrep.eval.mad_config import MadEvalConfig
+from madrep import stitch_defaults as sd
 from madrep.metrics import antisymmetric_pearson, asymmetry, best_symmetric, mad_metrics
 
 
@@ -50,11 +51,11 @@ def stitch_reference(dataset: Any, run_config: dict[str, Any], seed: int) -> Any
     from madrep.data.neighbours import stitch_graph
 
     c = run_config.get("config", run_config)
-    return stitch_graph(dataset, np.random.default_rng(seed), voxel=float(c.get("stitch_voxel", 2.0)),
-                        stitch=float(c.get("stitch_radius", 0.5)), cost=str(c.get("stitch_cost", "length")),
+    return stitch_graph(dataset, np.random.default_rng(seed), voxel=float(c.get("stitch_voxel", sd.STITCH_VOXEL)),
+                        stitch=float(c.get("stitch_radius", sd.STITCH_RADIUS)), cost=str(c.get("stitch_cost", sd.STITCH_COST)),
                         max_nodes=int(c.get("stitch_max_nodes", 400_000)), max_entries=1 << 20,
                         unit_neighbours=int(c.get("stitch_unit_neighbours", 0)),  # runs that record none had one unit
-                        directional=bool(c.get("stitch_directional", False)))
+                        directional=bool(c.get("stitch_directional", False)))  # runs that record none measured none
 
 
 def _dataset_grid(dataset: Any, n_src: int, n_dst: int, seed: int) -> tuple[np.ndarray, np.ndarray]:

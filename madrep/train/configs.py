@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from madrep.config import amp_option, as_widths, check_config, device_option, option, seed_option, threads_option, world_size_option
+from madrep.stitch_defaults import (GRAPH_MAX_ENTRIES, STITCH_COST, STITCH_DIRECTIONAL, STITCH_MAX_NODES, STITCH_NODES,
+                                    STITCH_RADIUS, STITCH_UNIT_NEIGHBOURS, STITCH_VOXEL)
 from madrep.stopping import checkpoint_option
 
 # --encoder: the image networks are madrep.models.encoders.FRAME_ENCODERS (a registry: a new network is one class there);
@@ -114,28 +116,28 @@ class EmbeddingConfig:
     per_beta: float = option(0.4, "td-regression: PER importance-weight exponent.", cli=False)
     graph_min_repeat: float = option(0.5, "auto / graph: fraction of observations that must repeat exactly to be graph nodes.", cli=False)
     graph_min_coverage: float = option(0.9, "auto: below this (state, action) coverage, td-regression with raw inputs.", cli=False)
-    graph_max_entries: int = option(1 << 24, "graph: most shortest-path distances kept (BFS from sampled sources beyond).", cli=False)
+    graph_max_entries: int = option(GRAPH_MAX_ENTRIES, "graph: most shortest-path distances kept (BFS from sampled sources beyond).", cli=False)
     graph_power: float = option(1.0, "graph: loss (d - t)^2 / t^power.", cli=False)
     qrl_eps: float = option(0.05, "qrl: tolerance eps of the one-step constraint.", cli=False)
     qrl_beta: float = option(0.1, "qrl: softplus sharpness beta.", cli=False)
     qrl_lagrange_lr: float = option(1e-2, "qrl: learning rate of the Lagrange multiplier.", cli=False)
     qrl_tie: float = option(0.0, "qrl: std of a local tie perturbation, in per-coordinate steps (0: off; 0.25 measured no gain).", cli=False)
-    stitch_voxel: float = option(2.0, "stitch: voxel size of the graph's nodes, in steps (per-coordinate RMS displacement of one transition).", minimum=0.0)
-    stitch_radius: float = option(0.5, "stitch: an observation within this fraction of a move's length of its start also reaches its end.", minimum=0.0)
-    stitch_cost: str = option("length", "stitch: edge cost, length (the move's length in steps) or hops (1 per edge).", choices=("length", "hops"))
+    stitch_voxel: float = option(STITCH_VOXEL, "stitch: voxel size of the graph's nodes, in steps (per-coordinate RMS displacement of one transition).", minimum=0.0)
+    stitch_radius: float = option(STITCH_RADIUS, "stitch: an observation within this fraction of a move's length of its start also reaches its end.", minimum=0.0)
+    stitch_cost: str = option(STITCH_COST, "stitch: edge cost, length (the move's length in steps) or hops (1 per edge).", choices=("length", "hops"))
     stitch_local: float = option(0.5, "stitch: fraction of pairs taken along the source observation's own trajectory.", minimum=0.0)
-    stitch_nodes: str = option("auto", "stitch: graph nodes, voxel (a grid in step units) | landmarks (observations drawn "
+    stitch_nodes: str = option(STITCH_NODES, "stitch: graph nodes, voxel (a grid in step units) | landmarks (observations drawn "
                                "uniformly, each observation joining its nearest) | auto: voxel up to 8 coordinates, landmarks above "
                                "(views of a state, frames).", choices=("auto", "voxel", "landmarks"))
-    stitch_unit_neighbours: int = option(256, "stitch, landmark nodes: an edge's length is measured in a local unit, the square "
+    stitch_unit_neighbours: int = option(STITCH_UNIT_NEIGHBOURS, "stitch, landmark nodes: an edge's length is measured in a local unit, the square "
                                          "root of the fast step near it relative to the median, averaged over this many nearest nodes "
                                          "(a view stretches some regions more than others; 0: one unit for the whole graph).", minimum=0)
-    stitch_directional: bool = option(False, "stitch, landmark nodes: measure each edge in the fast step along its own direction "
+    stitch_directional: bool = option(STITCH_DIRECTIONAL, "stitch, landmark nodes: measure each edge in the fast step along its own direction "
                                       "(the steps near it that point its way) instead of one local unit per node: a view that stretches "
                                       "one direction more than another (PointMaze_Large's 29-D lift: 0.051 ratio CV against 0.080), but it also "
                                       "measures an actor that moves faster one way (OGBench's pointmaze navigate data: 0.144 against 0.116).",
                                       flag="--stitch-directional/--no-stitch-directional")
-    stitch_max_nodes: int = option(4000, "stitch: most graph nodes: the voxel grows by 1.25x until there are no more (measured: 4000 beats 8000 and 400k on random-action point-maze data, ties on navigate data).", minimum=1)
+    stitch_max_nodes: int = option(STITCH_MAX_NODES, "stitch: most graph nodes: the voxel grows by 1.25x until there are no more (measured: 4000 beats 8000 and 400k on random-action point-maze data, ties on navigate data).", minimum=1)
     stitch_min_steps: int = option(5000, "auto: stitch only on datasets of at least this many transitions (FetchReachXYZ, 100 random episodes = 4508 steps: td-regression 0.977 vs stitch 0.684 against the gripper distance).", minimum=0, cli=False)
     stitch_max_drift: float = option(0.7, "auto: stitch only when the observation predicts less than this fraction of the one-step move (R^2; MountainCar 0.84-0.95, point mazes <= 0.5).", minimum=0.0, cli=False)
     stitch_min_core: float = option(0.5, "auto: stitch only when the graph's largest strongly connected component holds this fraction of the observations.", minimum=0.0, cli=False)
