@@ -51,6 +51,24 @@ def mad_metrics(pred: np.ndarray, true: np.ndarray) -> dict[str, float]:
     }
 
 
+def ratio_cv_parts(pred: np.ndarray, true: np.ndarray) -> dict[str, float]:
+    """The ratio CV of :func:`mad_metrics` split by the true distance (integer truths, such as cell counts).
+
+    ``ratio_cv_trend``: the CV of the mean ratio pred/true at each true distance, taken over the pairs (how far the
+    scale drifts from near pairs to far ones: an offset, or paths that cut corners the truth cannot); and
+    ``ratio_cv_within``: the CV that remains around those means. By the law of total variance
+    trend² + within² = ratio_cv².
+    """
+    pred, true = np.asarray(pred, np.float64).ravel(), np.asarray(true, np.float64).ravel()
+    m = np.isfinite(true) & (true > 0) & np.isfinite(pred)
+    if m.sum() < 2:
+        return {"ratio_cv_trend": float("nan"), "ratio_cv_within": float("nan")}
+    r, t = pred[m] / true[m], np.rint(true[m]).astype(np.int64)
+    r = r / r.mean()
+    means = (np.bincount(t, weights=r) / np.maximum(np.bincount(t), 1))[t]
+    return {"ratio_cv_trend": float(means.std()), "ratio_cv_within": float((r - means).std())}
+
+
 def asymmetry(d: np.ndarray, mask: np.ndarray | None = None) -> float:
     """mean |d(a, b) - d(b, a)| / mean d over ordered pairs (a != b) where ``mask`` holds both ways."""
     d = np.asarray(d, np.float64)

@@ -158,6 +158,9 @@ def test_stitch_on_a_dead_end_point_maze(tmp_path):
     world = resolve_world("x", {"maze": "small-dead-ends"})
     out = evaluate_continuous(madrep.load_embedding(run.path), world, MadEvalConfig(reference="graph"), dataset=ds)
     assert out["reference_pearson"] >= 0.97 and out["euclidean_pearson"] < out["pearson"]
+    # cell centres: the ratio CV split into its drift with the distance and the rest (law of total variance)
+    assert 0 < out["ratio_cv_trend"] < out["ratio_cv"] and 0 < out["ratio_cv_within"] < out["ratio_cv"], out
+    assert out["ratio_cv_trend"] ** 2 + out["ratio_cv_within"] ** 2 == pytest.approx(out["ratio_cv"] ** 2, rel=1e-6)
 
 
 def test_auto_keeps_td_regression_on_wide_continuous_states(tmp_path):

@@ -83,3 +83,19 @@ def test_table_numbers_never_in_exponent_form_when_large():
 
     assert [fmt_value(v) for v in (400000.0, 13398.4, 1234.56, 0.123456, 2.5e-7, -20000.0)] == \
         ["400000", "13398", "1235", "0.1235", "2.5e-07", "-20000"]
+
+
+def test_ratio_cv_parts_by_hand():
+    """Truths 1, 1, 2, 2 with ratios 1.2, 1.0, 0.9, 0.9: mean ratio 1.0; per distance 1.1 and 0.9, so the trend is
+    0.1 and the within part the spread 0.1, 0, 0, 0 around them (std 0.0433); trend² + within² = ratio CV²."""
+    from madrep.metrics import ratio_cv_parts
+
+    true = np.array([1.0, 1.0, 2.0, 2.0, np.inf, 0.0])  # the unreachable pair and the diagonal are left out
+    pred = np.array([1.2, 1.0, 1.8, 1.8, 5.0, 0.0])
+    parts = ratio_cv_parts(pred, true)
+    assert parts["ratio_cv_trend"] == pytest.approx(0.1)
+    assert parts["ratio_cv_within"] == pytest.approx(np.std([0.1, -0.1, 0.0, 0.0]))
+    cv = mad_metrics(pred, true)["ratio_cv"]
+    assert parts["ratio_cv_trend"] ** 2 + parts["ratio_cv_within"] ** 2 == pytest.approx(cv**2)
+    # a distance that is the truth times a constant has neither part
+    assert ratio_cv_parts(3 * true[:4], true[:4]) == pytest.approx({"ratio_cv_trend": 0.0, "ratio_cv_within": 0.0})

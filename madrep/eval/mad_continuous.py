@@ -43,7 +43,7 @@ from madrep.envs.world import World
 from madrep.errors import BadInput
 from madrep.eval.mad_config import MadEvalConfig
 from madrep import stitch_defaults as sd
-from madrep.metrics import antisymmetric_pearson, asymmetry, best_symmetric, mad_metrics
+from madrep.metrics import antisymmetric_pearson, asymmetry, best_symmetric, mad_metrics, ratio_cv_parts
 
 
 def stitch_reference(dataset: Any, run_config: dict[str, Any], seed: int) -> Any:
@@ -102,6 +102,7 @@ def evaluate_continuous(emb: Any, world: World, config: Any = None, *, dataset: 
     square = at == "centres"
     finite = np.isfinite(true)
     if square:
+        out.update(ratio_cv_parts(pred, true))  # cell counts: how much of the ratio CV is a drift with the distance
         out["asymmetry_pred"] = asymmetry(pred, finite)
         out["asymmetry_true"] = asymmetry(true, finite)
         if out["asymmetry_true"] > 0:  # one-way worlds: the one-way part kept, and the best a symmetric distance does
