@@ -28,8 +28,6 @@ from pathlib import Path
 import numpy as np
 
 from bench_views import ENVS  # the maze names bench_views.py collects
-
-DATASETS = {**ENVS, "ogb-medium": "pointmaze-medium-navigate-v0"}  # name prefix -> environment (results.sh views)
 from madrep.atomic import write_report
 from madrep.data import load_dataset
 import madrep.data.neighbours as neighbours
@@ -38,6 +36,7 @@ from madrep.envs.world import resolve_world
 from madrep.errors import BadInput
 from madrep.metrics import mad_metrics
 
+DATASETS = {**ENVS, "ogb-medium": "pointmaze-medium-navigate-v0"}  # name prefix -> environment (results.sh views)
 LOCAL = inspect.signature(stitch_graph).parameters["unit_neighbours"].default
 
 

@@ -45,7 +45,8 @@ from madrep.data.coords import KDTREE_MAX_DIM, VOXEL_MAX_DIM, Coords, knn
 from madrep.data.dataset import Dataset
 from madrep.data.refusals import barrier_codes, code_keys
 from madrep.data.samplers import GraphPairSampler, transition_scale
-from madrep import stitch_defaults as sd
+from madrep.stitch_defaults import (GRAPH_MAX_ENTRIES, STITCH_COST, STITCH_DIRECTIONAL, STITCH_MAX_NODES, STITCH_NODES,
+                                    STITCH_RADIUS, STITCH_UNIT_NEIGHBOURS, STITCH_VOXEL)
 
 
 def step_scale(dataset: Dataset) -> np.ndarray:
@@ -242,10 +243,10 @@ class StitchGraph:
         return out
 
 
-def stitch_graph(dataset: Dataset, rng: np.random.Generator, *, voxel: float = sd.STITCH_VOXEL, stitch: float = sd.STITCH_RADIUS,
-                 neighbours: int = 16, max_nodes: int = sd.STITCH_MAX_NODES, max_entries: int = sd.GRAPH_MAX_ENTRIES,
-                 scale: np.ndarray | None = None, cost: str = sd.STITCH_COST, nodes: str = sd.STITCH_NODES, coords: Coords | None = None,
-                 barriers: bool = True, unit_neighbours: int = sd.STITCH_UNIT_NEIGHBOURS, directional: bool = sd.STITCH_DIRECTIONAL) -> StitchGraph:
+def stitch_graph(dataset: Dataset, rng: np.random.Generator, *, voxel: float = STITCH_VOXEL, stitch: float = STITCH_RADIUS,
+                 neighbours: int = 16, max_nodes: int = STITCH_MAX_NODES, max_entries: int = GRAPH_MAX_ENTRIES,
+                 scale: np.ndarray | None = None, cost: str = STITCH_COST, nodes: str = STITCH_NODES, coords: Coords | None = None,
+                 barriers: bool = True, unit_neighbours: int = STITCH_UNIT_NEIGHBOURS, directional: bool = STITCH_DIRECTIONAL) -> StitchGraph:
     """Build the directed stitching graph of ``dataset`` (module docstring) and BFS from/to sampled sources.
 
     ``voxel`` and ``stitch`` are in units of one step (per-coordinate RMS displacement); the voxel

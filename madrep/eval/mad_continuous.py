@@ -42,7 +42,7 @@ from madrep.envs.truth import MountainCarTruth
 from madrep.envs.world import World
 from madrep.errors import BadInput
 from madrep.eval.mad_config import MadEvalConfig
-from madrep import stitch_defaults as sd
+from madrep.stitch_defaults import STITCH_COST, STITCH_RADIUS, STITCH_VOXEL
 from madrep.metrics import antisymmetric_pearson, asymmetry, best_symmetric, mad_metrics, ratio_cv_parts
 
 
@@ -51,8 +51,8 @@ def stitch_reference(dataset: Any, run_config: dict[str, Any], seed: int) -> Any
     from madrep.data.neighbours import stitch_graph
 
     c = run_config.get("config", run_config)
-    return stitch_graph(dataset, np.random.default_rng(seed), voxel=float(c.get("stitch_voxel", sd.STITCH_VOXEL)),
-                        stitch=float(c.get("stitch_radius", sd.STITCH_RADIUS)), cost=str(c.get("stitch_cost", sd.STITCH_COST)),
+    return stitch_graph(dataset, np.random.default_rng(seed), voxel=float(c.get("stitch_voxel", STITCH_VOXEL)),
+                        stitch=float(c.get("stitch_radius", STITCH_RADIUS)), cost=str(c.get("stitch_cost", STITCH_COST)),
                         max_nodes=int(c.get("stitch_max_nodes", 400_000)), max_entries=1 << 20,
                         unit_neighbours=int(c.get("stitch_unit_neighbours", 0)),  # runs that record none had one unit
                         directional=bool(c.get("stitch_directional", False)))  # runs that record none measured none
