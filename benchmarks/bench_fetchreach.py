@@ -6,6 +6,7 @@ of the ten coordinates); the learned distance is scored against it on random pai
 observations (Pearson, Spearman). Random-action episodes, ``--objective auto``::
 
     python benchmarks/bench_fetchreach.py --episodes 100 300 1000 --work runs/fetchreach --report fetchreach.json
+    python benchmarks/bench_fetchreach.py --episodes 300 --train-args='--steps 6000' --tag steps-6000 --report fetchreach-300-steps-6000.json
 """
 from __future__ import annotations
 
@@ -25,6 +26,8 @@ def main() -> None:
     ap.add_argument("--pairs", type=int, default=20000)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--report", default=None)
+    ap.add_argument("--train-args", default="", help="extra train-embedding options, e.g. '--steps 6000'")
+    ap.add_argument("--tag", default="", help="suffix of the run directories' names (the datasets are shared)")
     a = ap.parse_args()
     from scipy.stats import pearsonr, spearmanr
 
@@ -45,13 +48,14 @@ def main() -> None:
     work.mkdir(parents=True, exist_ok=True)
     out = {}
     for n in a.episodes:
-        data, run = work / f"fetchreach-{n}.hdf5", work / f"fetchreach-{n}-emb"
+        data, run = work / f"fetchreach-{n}.hdf5", work / (f"fetchreach-{n}" + (f"-{a.tag}" if a.tag else "") + "-emb")
         madrep = [sys.executable, "-m", "madrep"]
         if not data.exists():
             subprocess.run([*madrep, "collect", "--env", "madrep/FetchReachGoal-v0", "--policy", "random", "--episodes", str(n),
                             "--seed", str(a.seed), "--format", "hdf5", "--out", str(data), "--quiet"], check=True)
         t0 = time.perf_counter()
-        subprocess.run([*madrep, "train-embedding", str(data), "--out", str(run), "--overwrite", "--seed", str(a.seed), "--quiet"],
+        subprocess.run([*madrep, "train-embedding", str(data), "--out", str(run), "--overwrite", "--seed", str(a.seed), "--quiet",
+                        *a.train_args.split()],
                        check=True, stdout=subprocess.DEVNULL)
         wall = time.perf_counter() - t0
         ds, emb = load_dataset(data), load_embedding(run)
@@ -60,7 +64,8 @@ def main() -> None:
         pred = emb.distance(ds.observations[i], ds.observations[j])
         grip = np.linalg.norm(ds.observations[i, :3] - ds.observations[j, :3], axis=1)
         row = {"episodes": n, "transitions": int(ds.n_steps), "objective": emb.config.get("objective_resolved"),
-               "pearson": float(pearsonr(pred, grip)[0]), "spearman": float(spearmanr(pred, grip)[0]), "train_wall_s": round(wall, 1)}
+               "pearson": float(pearsonr(pred, grip)[0]), "spearman": float(spearmanr(pred, grip)[0]), "train_wall_s": round(wall, 1),
+               "steps": int(emb.config["config"]["steps"]), "train_args": a.train_args}
         out[str(n)] = row
         print(f"FetchReach 10-D, {n} episodes ({row['transitions']} steps): {row['objective']}, pearson {row['pearson']:.4f} "
               f"spearman {row['spearman']:.4f}, train {wall:.0f} s", flush=True)

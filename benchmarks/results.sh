@@ -71,11 +71,29 @@ for g in $GROUPS_; do
       $M train-embedding "$W/views/$maze-lift-29.hdf5" --stitch-unit-neighbours 0 --out "$W/views/$maze-lift-29-one-unit-emb" --overwrite $q
       $M eval mad "$W/views/$maze-lift-29-one-unit-emb" --env $E --env-kwargs "$K" --report "$R/views/$maze-lift-29-one-unit.json"
     done
+    B="$W/views/large-lift-29"  # the budget on landmark nodes: auto's 6000 steps against 3000 over three seeds, other ways to spend it
+    for spec in "steps-3000-seed0|--steps 3000" "steps-3000-seed1|--steps 3000 --seed 1" "steps-3000-seed2|--steps 3000 --seed 2" \
+                "seed1|--seed 1" "seed2|--seed 2" "steps-8000|--steps 8000" "steps-3000-batch-1024|--steps 3000 --batch-size 1024" \
+                "steps-3000-hidden-256|--steps 3000 --hidden 256,256" "steps-3000-bins-8|--steps 3000 --input-bins 8" \
+                "steps-3000-local-75|--steps 3000 --stitch-local 0.75" "local-75|--stitch-local 0.75"; do
+      name=${spec%%|*}
+      # shellcheck disable=SC2086
+      $M train-embedding "$B.hdf5" ${spec#*|} --out "$B-$name-emb" --overwrite $q
+      $M eval mad "$B-$name-emb" --env PointMaze_Large-v3 --env-kwargs "$K" --report "$R/views/large-lift-29-$name.json"
+    done
+    $M eval mad "$B-steps-3000-seed0-emb" --env PointMaze_Large-v3 --env-kwargs "$K" --reference graph --dataset "$B.hdf5" \
+      --report "$R/views/large-lift-29-reference.json"  # the stitching graph's own distances beside the learned ones
+    $M train-embedding "$W/views/medium-lift-29.hdf5" --steps 3000 --out "$W/views/medium-lift-29-steps-3000-emb" --overwrite $q
+    $M eval mad "$W/views/medium-lift-29-steps-3000-emb" --env PointMaze_Medium-v3 --env-kwargs "$K" --report "$R/views/medium-lift-29-steps-3000.json"
+    $M train-embedding "$W/views/medium-lift-29.hdf5" --stitch-local 0.75 --out "$W/views/medium-lift-29-local-75-emb" --overwrite $q
+    $M eval mad "$W/views/medium-lift-29-local-75-emb" --env PointMaze_Medium-v3 --env-kwargs "$K" --report "$R/views/medium-lift-29-local-75.json"
     for maze in medium large; do  # landmark edges measured in the fast step along their own direction
       python benchmarks/bench_views.py --maze $maze --views lift-29,lift-64,pixels-64 --tag directional --train-args=--stitch-directional \
         --work "$W/views" --reports "$R/views"
     done
     python benchmarks/bench_fetchreach.py --episodes 100 300 1000 --work "$W/fetchreach" --report "$R/views/fetchreach.json"
+    python benchmarks/bench_fetchreach.py --episodes 300 --train-args="--steps 6000" --tag steps-6000 --work "$W/fetchreach" \
+      --report "$R/views/fetchreach-300-steps-6000.json"  # the budget of larger landmark data on this small one
     # Plan-Dist through views on OGBench's pointmaze-medium-navigate: its 1000 x 1000 data seen through lift-29 and
     # through pixels-64 (12 GB of uint8 frames), the latent dynamics learned in the embedding's space
     for v in lift-29 pixels-64; do
@@ -159,7 +177,7 @@ for g in $GROUPS_; do
   manipulation)  # OGBench cube-single-play from a tenth of its data (100 episodes): Plan-Dist and GCSL from the learned MAD
     id=cube-single-play-v0; D="$W/cube-single-play-100.hdf5"
     $M collect --env $id --policy ogbench --episodes 100 --out "$D" --overwrite $q
-    $M train-embedding "$D" --out "$W/cube-emb" --overwrite $q
+    $M train-embedding "$D" --steps 3000 --out "$W/cube-emb" --overwrite $q  # the saved rows' budget (auto: 6000 on landmark nodes)
     $M train-dynamics "$D" --embedding "$W/cube-emb" --out "$W/cube-dyn" --overwrite $q
     $M eval plan-dist --embedding "$W/cube-emb" --dynamics "$W/cube-dyn" --env $id --report "$R/manipulation/cube-single-play-plan-dist.json" $q
     cube_gcsl mad gcsl-mad --embedding "$W/cube-emb"

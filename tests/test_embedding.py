@@ -262,7 +262,8 @@ def test_rooms_in_a_one_way_cycle(tmp_path):
 
 
 def test_auto_steps_follow_the_datasets_size():
-    """--steps auto: 3000 gradient steps, 8000 from 500 000 transitions on (OGBench's 1M-step navigate data)."""
+    """--steps auto: 3000 gradient steps, 6000 for stitch on landmark nodes from 100 000 transitions on, 8000 from 500 000
+    transitions on (OGBench's 1M-step navigate data)."""
     from madrep.train import EmbeddingConfig
     from madrep.train.mad_embedding import auto_steps
 
@@ -272,3 +273,5 @@ def test_auto_steps_follow_the_datasets_size():
 
     assert EmbeddingConfig().steps == 0  # the word auto
     assert auto_steps(ds(499_999)) == 3000 and auto_steps(ds(500_000)) == 8000 and auto_steps(ds(30_000)) == 3000
+    assert auto_steps(ds(99_999), landmarks=True) == 3000 and auto_steps(ds(100_000), landmarks=True) == 6000
+    assert auto_steps(ds(500_000), landmarks=True) == 8000

@@ -117,6 +117,22 @@ def _learned(run, truth):
     return emb, mad_metrics(emb.pairwise(truth.observations), truth.distances)
 
 
+def test_auto_steps_double_on_landmark_nodes(tmp_path, medium, monkeypatch):
+    """--steps auto: 3000 on the (x, y) voxel graph, 6000 where the stitching graph's nodes are landmarks and the data
+    hold at least LANDMARK_DATASET transitions (lowered here to this small dataset's size), 3000 on landmarks below it (the
+    run stopped after one step records the resolved count)."""
+    from madrep.train import EmbeddingConfig, train_embedding
+    from madrep.train import mad_embedding
+
+    data = {name: view_dataset(_walks(medium, n=40), name, medium) for name in ("xy", "lift-29")}
+    n = data["xy"].n_steps
+    for threshold, name, steps in ((n, "xy", 3000), (n, "lift-29", 6000), (n + 1, "lift-29", 3000)):
+        monkeypatch.setattr(mad_embedding, "LANDMARK_DATASET", threshold)
+        run = train_embedding(data[name], tmp_path / f"{name}-{threshold}", EmbeddingConfig(), progress=False, stop_at_step=1)
+        config = json.loads((run.path / "config.json").read_text())
+        assert config["objective_resolved"] == "stitch" and config["config"]["steps"] == steps, (name, threshold, config["config"]["steps"])
+
+
 @pytest.mark.parametrize("name", ["lift-29", "pixels-16"])
 def test_auto_learns_through_a_view_and_answers_unseen_observations(tmp_path, medium, name):
     """auto picks stitch above 8 coordinates and on frames (landmark nodes); frames get the pca encoder, whose

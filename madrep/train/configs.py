@@ -104,7 +104,8 @@ class EmbeddingConfig:
     bins: int = option(-1, "Radial-basis input bins per coordinate (auto: 32 for <= 4-D observations, 8 up to 16-D, none "
                        "above, and none when auto picks td-regression; none: raw inputs only).", flag="--input-bins", old=("--bins",),
                        words={"auto": -1, "none": 0}, minimum=1)
-    steps: int = option(0, "Gradient steps (auto: 3000, or 8000 on datasets of at least 500000 transitions, where 3000 "
+    steps: int = option(0, "Gradient steps (auto: 3000; 6000 for stitch on landmark nodes, above 8 coordinates and for "
+                        "frames, whose raw inputs fit slower, from 100000 transitions on; 8000 on datasets of at least 500000 transitions, where 3000 "
                         "left local minima in the learned distance that trap a planner).", words={"auto": 0}, minimum=1)
     batch: int = option(512, "Pairs per gradient step (thesis §8.2.2).", flag="--batch-size", old=("--batch",), minimum=1)
     lr: float = option(0.0, "AdamW learning rate, cosine-decayed to 5 % (auto: the objective's own, 3e-3 for graph / qrl, "

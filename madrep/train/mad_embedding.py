@@ -28,6 +28,7 @@ from . import distributed
 from ._common import resolve_encoder
 from .embedding_loop import EmbeddingLoop, Step
 from .objectives import OBJECTIVES, DataFacts, PairModel, canonical, resolve_auto
+from .stitch import stitch_facts
 from .configs import EmbeddingConfig
 
 KIND = "embedding"
@@ -171,6 +172,7 @@ def train_embedding(
     t_start = time.perf_counter()
     config, dist, device = _start(config or EmbeddingConfig(), dataset)
     plan = _prepare_data(config, dataset)
+    config = replace(config, steps=config.steps or auto_steps(dataset, _landmark_graph(plan, config)))
     evaluator = _evaluator(eval_graph, config, plan.arch, device)
     rng = seed_everything(config.seed)
     objective = OBJECTIVES[plan.objective](config, dataset, rng, plan.facts)
@@ -204,16 +206,29 @@ def _start(config: EmbeddingConfig, dataset: Dataset) -> tuple[EmbeddingConfig, 
     _check_observations(dataset)
     set_threads(config.threads)
     distributed.start(dist, device)
-    return replace(config, world_size=dist.world_size, steps=config.steps or auto_steps(dataset)), dist, device
+    return replace(config, world_size=dist.world_size), dist, device
 
 
-AUTO_STEPS, AUTO_STEPS_LARGE, LARGE_DATASET = 3000, 8000, 500_000
+AUTO_STEPS, AUTO_STEPS_LANDMARKS, AUTO_STEPS_LARGE = 3000, 6000, 8000
+LANDMARK_DATASET, LARGE_DATASET = 100_000, 500_000
 
 
-def auto_steps(dataset: Dataset) -> int:
-    """``--steps auto``: 3000 gradient steps, 8000 on datasets of at least 500 000 transitions (OGBench's 1M-step
-    navigate data: at 3000 steps the learned distance kept shallow local minima that trapped Plan-Dist)."""
-    return AUTO_STEPS_LARGE if dataset.n_steps >= LARGE_DATASET else AUTO_STEPS
+def auto_steps(dataset: Dataset, landmarks: bool = False) -> int:
+    """``--steps auto``: 3000 gradient steps; 6000 from 100 000 transitions on where the stitching graph's nodes are
+    landmarks (above 8 coordinates, and frames), whose raw inputs fit slower than the radial-basis bins of a few
+    coordinates (PointMaze_Large's 29-D lift, 200 000 transitions, seeds 0 / 1 / 2: ratio CV 0.079 / 0.079 / 0.080 at
+    3000, 0.076 / 0.075 / 0.079 at 6000; FetchReach's 10-D state from 300 random episodes, 13 299 transitions, follows
+    its coarser graph's too-long far distances closer with every step: Pearson against the gripper distance 0.956 /
+    0.922 / 0.888 / 0.846 at 1500 / 3000 / 4500 / 6000); 8000 on datasets of at least 500 000 transitions (OGBench's
+    1M-step navigate data: at 3000 steps the learned distance kept shallow local minima that trapped Plan-Dist)."""
+    if dataset.n_steps >= LARGE_DATASET:
+        return AUTO_STEPS_LARGE
+    return AUTO_STEPS_LANDMARKS if landmarks and dataset.n_steps >= LANDMARK_DATASET else AUTO_STEPS
+
+
+def _landmark_graph(plan: "_Plan", config: EmbeddingConfig) -> bool:
+    """Whether the objective is stitch on a graph whose nodes are landmarks (built once: the objective reuses it)."""
+    return plan.objective == "stitch" and stitch_facts(plan.facts, config).info["nodes"] == "landmarks"
 
 
 @dataclass
