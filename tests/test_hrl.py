@@ -78,8 +78,16 @@ def test_option_graph_matches_region_adjacency(four_rooms_runs):
         if exact:
             assert found == _region_adjacency("FourRooms-v0")  # the 8 directed doorways of the four rooms
             assert len(found) == 8
-        else:
-            assert found <= _region_adjacency("FourRooms-v0") and len(found) >= 6 and len(term) == 1
+        else:  # how many doorways beyond its own path the solving run crosses depends on the trajectory, and so on
+            # the CPU's numerics (seed 0: 6 on one machine, 4 on another)
+            assert found <= _region_adjacency("FourRooms-v0") and len(term) == 1
+            reach, frontier = {graph["regions"][0]["id"]}, [graph["regions"][0]["id"]]  # the start room's region comes first
+            while frontier:
+                a = frontier.pop()
+                for b in {b for x, b in graph["edges"] if x == a} - reach:
+                    reach.add(b)
+                    frontier.append(b)
+            assert term <= reach and len(found) >= 4  # a path of doorways both ways from the start room to the goal
 
 
 def test_hrl_solves_four_rooms_where_flat_q_learning_does_not(four_rooms_runs):
