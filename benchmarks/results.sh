@@ -87,6 +87,10 @@ for g in $GROUPS_; do
     $M eval mad "$W/views/medium-lift-29-steps-3000-emb" --env PointMaze_Medium-v3 --env-kwargs "$K" --report "$R/views/medium-lift-29-steps-3000.json"
     $M train-embedding "$W/views/medium-lift-29.hdf5" --stitch-local 0.75 --out "$W/views/medium-lift-29-local-75-emb" --overwrite $q
     $M eval mad "$W/views/medium-lift-29-local-75-emb" --env PointMaze_Medium-v3 --env-kwargs "$K" --report "$R/views/medium-lift-29-local-75.json"
+    for n in 500:n500 1000:n1k 2000:n2k 8000:n8k 16000:n16k; do  # the number of landmarks against the trend and the within part
+      $M train-embedding "$W/views/medium-lift-29.hdf5" --stitch-max-nodes ${n%%:*} --out "$W/views/medium-lift-29-${n#*:}-emb" --overwrite $q
+      $M eval mad "$W/views/medium-lift-29-${n#*:}-emb" --env PointMaze_Medium-v3 --env-kwargs "$K" --report "$R/views/medium-lift-29-${n#*:}.json"
+    done
     for maze in medium large; do  # landmark edges measured in the fast step along their own direction
       python benchmarks/bench_views.py --maze $maze --views lift-29,lift-64,pixels-64 --tag directional --train-args=--stitch-directional \
         --work "$W/views" --reports "$R/views"
