@@ -98,6 +98,12 @@ for g in $GROUPS_; do
     python benchmarks/bench_fetchreach.py --episodes 100 300 1000 --work "$W/fetchreach" --report "$R/views/fetchreach.json"
     python benchmarks/bench_fetchreach.py --episodes 300 --train-args="--steps 6000" --tag steps-6000 --work "$W/fetchreach" \
       --report "$R/views/fetchreach-300-steps-6000.json"  # the budget of larger landmark data on this small one
+    if [ -n "${MAD_PAPER_CODE:-}" ] && [ -n "${TORCHQMET:-}" ]; then  # the MAD paper's own code, given checkouts of it and of torchqmet
+      for maze in medium large; do E=PointMaze_Medium-v3; [ $maze = large ] && E=PointMaze_Large-v3
+        python benchmarks/bench_mad_paper.py --code "$MAD_PAPER_CODE" --torchqmet "$TORCHQMET" --data "$W/views/$maze-lift-29.hdf5" \
+          --env $E --view lift-29 --budget 900 --report "$R/views/mad-paper-$maze-lift-29.json" &
+      done; wait  # side by side, one core each
+    fi
     # Plan-Dist through views on OGBench's pointmaze-medium-navigate: its 1000 x 1000 data seen through lift-29 and
     # through pixels-64 (12 GB of uint8 frames), the latent dynamics learned in the embedding's space
     for v in lift-29 pixels-64; do
