@@ -141,8 +141,11 @@ def test_resume_of_a_finished_agent_run_is_refused(tmp_path, capsys):
 
 
 def test_sigterm_to_a_real_process_then_resume(tmp_path):
-    """The CLI in its own process: SIGTERM a seeded random moment after its first (time-based) checkpoint."""
-    argv = ["train-agent", "--agent", "q", "--env", "NineRooms1-v0", "--steps", "2000", "--seed", "5"]
+    """The CLI in its own process: SIGTERM a seeded random moment after its first (time-based) checkpoint. 30 000 steps
+    keep it training for a second or more after that checkpoint (2000 took 0.13 s on one machine: the signal came
+    after the run had finished)."""
+    steps = 30_000
+    argv = ["train-agent", "--agent", "q", "--env", "NineRooms1-v0", "--steps", str(steps), "--seed", "5"]
     assert main([*argv, "--out", str(tmp_path / "full")]) == 0
     cut = tmp_path / "cut"
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([os.path.dirname(os.path.dirname(os.path.abspath(__file__))), os.environ.get("PYTHONPATH", "")])}
@@ -155,7 +158,7 @@ def test_sigterm_to_a_real_process_then_resume(tmp_path):
     err = proc.communicate(timeout=60)[1]
     assert proc.returncode == 143, err
     m = STOPPED.match(err.strip().splitlines()[-1])
-    assert m and 0 < int(m[1]) < int(m[2]) == 2000, err
+    assert m and 0 < int(m[1]) < int(m[2]) == steps, err
     done = subprocess.run([*cmd, "--resume"], capture_output=True, text=True, env=env, timeout=120)
     assert done.returncode == 0, done.stderr
     _same_agent_run(tmp_path / "full", cut)
