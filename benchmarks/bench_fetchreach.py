@@ -19,6 +19,13 @@ from pathlib import Path
 import numpy as np
 
 
+def madrep(*argv: str, **kwargs) -> None:
+    """Run ``madrep ARGV`` in a child process; where it fails (its own one-line error on stderr), exit with its status."""
+    done = subprocess.run([sys.executable, "-m", "madrep", *argv], **kwargs)
+    if done.returncode != 0:
+        sys.exit(done.returncode)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--episodes", type=int, nargs="+", default=[100, 300, 1000])
@@ -49,14 +56,12 @@ def main() -> None:
     out = {}
     for n in a.episodes:
         data, run = work / f"fetchreach-{n}.hdf5", work / (f"fetchreach-{n}" + (f"-{a.tag}" if a.tag else "") + "-emb")
-        madrep = [sys.executable, "-m", "madrep"]
         if not data.exists():
-            subprocess.run([*madrep, "collect", "--env", "madrep/FetchReachGoal-v0", "--policy", "random", "--episodes", str(n),
-                            "--seed", str(a.seed), "--format", "hdf5", "--out", str(data), "--quiet"], check=True)
+            madrep("collect", "--env", "madrep/FetchReachGoal-v0", "--policy", "random", "--episodes", str(n),
+                   "--seed", str(a.seed), "--format", "hdf5", "--out", str(data), "--quiet")
         t0 = time.perf_counter()
-        subprocess.run([*madrep, "train-embedding", str(data), "--out", str(run), "--overwrite", "--seed", str(a.seed), "--quiet",
-                        *a.train_args.split()],
-                       check=True, stdout=subprocess.DEVNULL)
+        madrep("train-embedding", str(data), "--out", str(run), "--overwrite", "--seed", str(a.seed), "--quiet", *a.train_args.split(),
+               stdout=subprocess.DEVNULL)
         wall = time.perf_counter() - t0
         ds, emb = load_dataset(data), load_embedding(run)
         rng = np.random.default_rng(a.seed)

@@ -34,15 +34,32 @@ def main() -> None:
     a = ap.parse_args()
     import torch
 
-    from madrep.atomic import write_report
+    from madrep.atomic import check_report_path, write_report
     from madrep.data.readers import load_dataset
     from madrep.envs.world import resolve_world
+    from madrep.errors import BadInput
     from madrep.metrics import mad_metrics, ratio_cv_parts
+
+    def fail(message: str) -> None:
+        print(f"error: {message}", file=sys.stderr)
+        sys.exit(2)
 
     for path, inside in ((a.code, "Distances/MadDist.py"), (a.torchqmet, "torchqmet/__init__.py")):
         if not (Path(path) / inside).is_file():
-            print(f"error: {path}: no {inside} (--code: the paper's repository; --torchqmet: torch-quasimetric)", file=sys.stderr)
-            sys.exit(2)
+            fail(f"{path}: no {inside} (--code: the paper's repository; --torchqmet: torch-quasimetric)")
+    try:  # before minutes of training
+        if a.report:
+            check_report_path(a.report)
+        ds = load_dataset(a.data)
+        truth = resolve_world(a.env, {"view": a.view} if a.view else {}).truth()
+    except BadInput as e:
+        fail(str(e))
+    if truth.observations is None:
+        fail(f"--env {a.env}: has no cell centres to score at")
+    width, truth_width = int(np.prod(ds.observations.shape[1:])), int(np.prod(np.shape(truth.observations)[1:]))
+    if width != truth_width:
+        seen = f"seen through --view {a.view}" if a.view else "with no --view"
+        fail(f"--data {a.data}: observations of {width} numbers, but {a.env} {seen} has {truth_width}")
     sys.path[:0] = [a.code, a.torchqmet]
     from Distances.MadDist import MadDist  # the paper's code
 
@@ -53,13 +70,11 @@ def main() -> None:
     src = (Path(a.code) / "Runs" / "configs" / "dist_mad.py").read_text()
     block = re.sub(r'"device":[^\n]*,', '"device": "cpu",', re.search(r"CONFIG = (\{.*?\n\})", src, re.S).group(1))
     config = ast.literal_eval(block)
-    ds = load_dataset(a.data)
     obs = torch.as_tensor(np.asarray(ds.observations, np.float32).reshape(len(ds.observations), -1))
-    mad = MadDist(dict(config, device="cpu", in_d=obs.shape[1], track=False), None)
+    mad = MadDist(dict(config, in_d=obs.shape[1], track=False), None)
     oo = ds.obs_offsets
     for e in range(ds.n_episodes):  # its replay takes a list of {"s", "s_"} steps per trajectory
         mad.add_trajectory([{"s": obs[i], "s_": obs[i + 1]} for i in range(oo[e], oo[e + 1] - 1)])
-    truth = resolve_world(a.env, {"view": a.view} if a.view else {}).truth()
     c = torch.as_tensor(np.asarray(truth.observations, np.float32).reshape(len(truth.observations), -1))
     n, rows, steps, trained = len(c), [], 0, 0.0
     while trained < a.budget:

@@ -30,6 +30,13 @@ cube_gcsl() {  # NAME REPORT [train-gcsl options]: a GCSL policy on the cube-sin
   $M eval gcsl "$W/cube-gcsl-$name" --env $id --report "$R/manipulation/${id%-v0}-$report.json" $q
 }
 
+lift29_run() {  # MAZE NAME [train-embedding options]: MAZE-lift-29-NAME-emb from the views group's 29-D data, scored at the cell centres
+  local maze=$1 name=$2 env=PointMaze_Medium-v3; shift 2
+  [ "$maze" = large ] && env=PointMaze_Large-v3
+  $M train-embedding "$W/views/$maze-lift-29.hdf5" "$@" --out "$W/views/$maze-lift-29-$name-emb" --overwrite $q
+  $M eval mad "$W/views/$maze-lift-29-$name-emb" --env $env --env-kwargs '{"view": "lift-29"}' --report "$R/views/$maze-lift-29-$name.json"
+}
+
 ogbench_models() {  # ID DATA RUNS: OGBench's dataset of ID as pm-DATA.hdf5, then ogb-RUNS-emb and ogb-RUNS-dyn, every default
   $M collect --env $1 --policy ogbench --out "$W/pm-$2.hdf5" --overwrite $q
   $M train-embedding "$W/pm-$2.hdf5" --out "$W/ogb-$3-emb" --overwrite $q
@@ -66,30 +73,18 @@ for g in $GROUPS_; do
     $M eval mad "$W/views/medium-lift-29-td-emb" --env PointMaze_Medium-v3 --env-kwargs "$K" --report "$R/views/medium-lift-29-td-regression.json"
     $M train-embedding "$W/views/medium-lift-29.hdf5" --objective stitch --stitch-nodes voxel --out "$W/views/medium-lift-29-voxel-emb" --overwrite $q
     $M eval mad "$W/views/medium-lift-29-voxel-emb" --env PointMaze_Medium-v3 --env-kwargs "$K" --report "$R/views/medium-lift-29-voxel.json"
-    for maze in medium large; do  # landmarks in one unit of length against local units (the default)
-      E=PointMaze_Medium-v3; [ $maze = large ] && E=PointMaze_Large-v3
-      $M train-embedding "$W/views/$maze-lift-29.hdf5" --stitch-unit-neighbours 0 --out "$W/views/$maze-lift-29-one-unit-emb" --overwrite $q
-      $M eval mad "$W/views/$maze-lift-29-one-unit-emb" --env $E --env-kwargs "$K" --report "$R/views/$maze-lift-29-one-unit.json"
-    done
-    B="$W/views/large-lift-29"  # the budget on landmark nodes: auto's 6000 steps against 3000 over three seeds, other ways to spend it
-    for spec in "steps-3000-seed0|--steps 3000" "steps-3000-seed1|--steps 3000 --seed 1" "steps-3000-seed2|--steps 3000 --seed 2" \
-                "seed1|--seed 1" "seed2|--seed 2" "steps-8000|--steps 8000" "steps-3000-batch-1024|--steps 3000 --batch-size 1024" \
-                "steps-3000-hidden-256|--steps 3000 --hidden 256,256" "steps-3000-bins-8|--steps 3000 --input-bins 8" \
-                "steps-3000-local-75|--steps 3000 --stitch-local 0.75" "local-75|--stitch-local 0.75"; do
-      name=${spec%%|*}
-      # shellcheck disable=SC2086
-      $M train-embedding "$B.hdf5" ${spec#*|} --out "$B-$name-emb" --overwrite $q
-      $M eval mad "$B-$name-emb" --env PointMaze_Large-v3 --env-kwargs "$K" --report "$R/views/large-lift-29-$name.json"
-    done
+    for maze in medium large; do lift29_run $maze one-unit --stitch-unit-neighbours 0; done  # landmarks in one unit, not local ones
+    # the budget on landmark nodes: auto's 6000 steps against 3000 over three seeds, and other ways to spend it
+    for s in 0 1 2; do lift29_run large steps-3000-seed$s --steps 3000 --seed $s; done
+    lift29_run large seed1 --seed 1; lift29_run large seed2 --seed 2; lift29_run large steps-8000 --steps 8000
+    lift29_run large steps-3000-batch-1024 --steps 3000 --batch-size 1024; lift29_run large steps-3000-hidden-256 --steps 3000 --hidden 256,256
+    lift29_run large steps-3000-bins-8 --steps 3000 --input-bins 8; lift29_run large steps-3000-local-75 --steps 3000 --stitch-local 0.75
+    lift29_run large local-75 --stitch-local 0.75; lift29_run medium steps-3000 --steps 3000; lift29_run medium local-75 --stitch-local 0.75
+    B="$W/views/large-lift-29"  # the stitching graph's own distances beside the learned ones
     $M eval mad "$B-steps-3000-seed0-emb" --env PointMaze_Large-v3 --env-kwargs "$K" --reference graph --dataset "$B.hdf5" \
-      --report "$R/views/large-lift-29-reference.json"  # the stitching graph's own distances beside the learned ones
-    $M train-embedding "$W/views/medium-lift-29.hdf5" --steps 3000 --out "$W/views/medium-lift-29-steps-3000-emb" --overwrite $q
-    $M eval mad "$W/views/medium-lift-29-steps-3000-emb" --env PointMaze_Medium-v3 --env-kwargs "$K" --report "$R/views/medium-lift-29-steps-3000.json"
-    $M train-embedding "$W/views/medium-lift-29.hdf5" --stitch-local 0.75 --out "$W/views/medium-lift-29-local-75-emb" --overwrite $q
-    $M eval mad "$W/views/medium-lift-29-local-75-emb" --env PointMaze_Medium-v3 --env-kwargs "$K" --report "$R/views/medium-lift-29-local-75.json"
+      --report "$R/views/large-lift-29-reference.json"
     for n in 500:n500 1000:n1k 2000:n2k 8000:n8k 16000:n16k; do  # the number of landmarks against the trend and the within part
-      $M train-embedding "$W/views/medium-lift-29.hdf5" --stitch-max-nodes ${n%%:*} --out "$W/views/medium-lift-29-${n#*:}-emb" --overwrite $q
-      $M eval mad "$W/views/medium-lift-29-${n#*:}-emb" --env PointMaze_Medium-v3 --env-kwargs "$K" --report "$R/views/medium-lift-29-${n#*:}.json"
+      lift29_run medium "${n#*:}" --stitch-max-nodes "${n%%:*}"
     done
     for maze in medium large; do  # landmark edges measured in the fast step along their own direction
       python benchmarks/bench_views.py --maze $maze --views lift-29,lift-64,pixels-64 --tag directional --train-args=--stitch-directional \
