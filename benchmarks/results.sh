@@ -90,6 +90,12 @@ for g in $GROUPS_; do
       python benchmarks/bench_views.py --maze $maze --views lift-29,lift-64,pixels-64 --tag directional --train-args=--stitch-directional \
         --work "$W/views" --reports "$R/views"
     done
+    for maze in medium large; do  # the same runs against the ball's own geodesic beside cell BFS (eval mad prints both)
+      E=PointMaze_Medium-v3; [ $maze = large ] && E=PointMaze_Large-v3
+      for v in xy lift-29 lift-64 distract-6 pixels-64 lift-29-directional; do
+        $M eval mad "$W/views/$maze-$v-emb" --env $E --env-kwargs "{\"view\": \"${v%-directional}\"}" --report "$R/views/geodesic/$maze-$v.json"
+      done
+    done
     python benchmarks/bench_fetchreach.py --episodes 100 300 1000 --work "$W/fetchreach" --report "$R/views/fetchreach.json"
     python benchmarks/bench_fetchreach.py --episodes 300 --train-args="--steps 6000" --tag steps-6000 --work "$W/fetchreach" \
       --report "$R/views/fetchreach-300-steps-6000.json"  # the budget of larger landmark data on this small one

@@ -12,9 +12,9 @@ import madrep
 from madrep.data import Dataset
 from madrep.data.neighbours import StitchPairSampler, stitch_graph, stitched_edges, voxel_nodes
 from madrep.envs.continuous import ContinuousOneWayMaze
-from madrep.errors import RunDirError
+from madrep.errors import BadInput, RunDirError
 from madrep.envs.mountaincar_truth import forward_min_time, mountaincar_step
-from madrep.envs.pointmaze import U_MAZE, bfs_next_cell, cell_maze
+from madrep.envs.pointmaze import U_MAZE, bfs_next_cell, cell_maze, free_space_geodesic
 from madrep.metrics import asymmetry, mad_metrics
 from madrep.train.mad_embedding import EmbeddingConfig, train_embedding
 
@@ -67,6 +67,25 @@ def test_point_maze_cell_truth_matches_gymnasium_robotics_layout():
     nxt = bfs_next_cell(m)
     a, b = m.cell_of(m.centre(np.array([1, 1]))), m.cell_of(m.centre(np.array([3, 1])))
     assert m.distances[nxt[a, b], b] == 5
+
+
+def test_free_space_geodesic_by_hand():
+    corridor = [[1, 1, 1, 1, 1], [1, 0, 0, 0, 1], [1, 1, 1, 1, 1]]
+    np.testing.assert_allclose(free_space_geodesic(corridor), [[0, 1, 2], [1, 0, 1], [2, 1, 0]], atol=1e-9)  # straight: exact
+    m = cell_maze(U_MAZE)
+    d = free_space_geodesic(U_MAZE)
+    a, b = (int(m.cell_of(m.centre(np.array(rc)))) for rc in ([1, 2], [2, 3]))
+    # (1, 2) -> (2, 3) passes the corner (1.5, 2.5) of wall cell (2, 2) on its straight line: two tangents of
+    # sqrt(0.5 - 0.1^2) = 0.7 to the ball's circle around the corner and an arc of 0.1 (pi - 2 acos(0.1 / sqrt(0.5)))
+    by_hand = 2 * 0.7 + 0.1 * (np.pi - 2 * np.arccos(0.1 / np.sqrt(0.5)))
+    assert d[a, b] == pytest.approx(by_hand, rel=0.015) and m.distances[a, b] == 2
+    assert free_space_geodesic(U_MAZE, radius=0.0)[a, b] == pytest.approx(np.sqrt(2), rel=0.01)  # a point grazes the corner
+    assert (d <= m.distances + 1e-9).all() and np.allclose(d, d.T)  # it never counts more than cell BFS
+    assert m.geodesic() is m.geodesic()  # computed once
+    with pytest.raises(BadInput, match="resolution"):
+        free_space_geodesic(U_MAZE, resolution=4)
+    with pytest.raises(BadInput, match="radius"):
+        free_space_geodesic(U_MAZE, radius=0.6)
 
 
 def test_continuous_one_way_gates_hold():
@@ -161,6 +180,10 @@ def test_stitch_on_a_dead_end_point_maze(tmp_path):
     # cell centres: the ratio CV split into its drift with the distance and the rest (law of total variance)
     assert 0 < out["ratio_cv_trend"] < out["ratio_cv"] and 0 < out["ratio_cv_within"] < out["ratio_cv"], out
     assert out["ratio_cv_trend"] ** 2 + out["ratio_cv_within"] ** 2 == pytest.approx(out["ratio_cv"] ** 2, rel=1e-6)
+    # the ball's geometry beside cell BFS: the geodesic itself, and the learned distance scored against it
+    geo = world.truth().geodesic()
+    assert out["geodesic_ratio_cv"] == pytest.approx(mad_metrics(geo, truth.distances)["ratio_cv"])
+    assert out["vs_geodesic_pearson"] >= 0.95 and 0 < out["vs_geodesic_ratio_cv"] < 0.3, out
 
 
 def test_auto_keeps_td_regression_on_wide_continuous_states(tmp_path):

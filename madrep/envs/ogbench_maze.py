@@ -26,6 +26,7 @@ from .ogbench_goal import OGBenchTaskEnv, check_task
 from .pointmaze import LARGE_MAZE, MEDIUM_MAZE
 
 MAZE_UNIT = 4.0
+BALL = 0.7  # radius of OGBench's point (locomaze/assets/point.xml, pointbody), in world units
 OFFSET = 4.0
 GOAL_TOL = 1.0  # point mazes: success within 1.0 of the goal (OGBench's _goal_tol for 'point')
 EPISODE_STEPS = 1000  # max_episode_steps of every pointmaze-*-v0
@@ -77,7 +78,7 @@ def ogbench_cell_maze(maze: str):
 
     if maze not in MAPS:
         raise BadInput(f"unknown OGBench maze {maze!r}; known: {', '.join(MAPS)}")
-    return cell_maze(MAPS[maze], scale=MAZE_UNIT, frame=FRAME)
+    return cell_maze(MAPS[maze], scale=MAZE_UNIT, frame=FRAME, ball=BALL)
 
 
 def next_cell_table(cm: Any) -> np.ndarray:

@@ -56,6 +56,7 @@ SMALL_DEAD_END_MAZE = [
     "#######",
 ]
 
+BALL_RADIUS = 0.1  # gymnasium-robotics' point: a sphere of radius 0.1 (point.xml, particle_geom), in cells of 1
 MAZES: dict[str, Any] = {"medium": MEDIUM_MAZE, "large": LARGE_MAZE, "umaze": U_MAZE, "dead-ends": DEAD_END_MAZE,
                          "small-dead-ends": SMALL_DEAD_END_MAZE}
 GYMNASIUM_IDS = {"PointMaze_Medium": "medium", "PointMaze_Large": "large", "PointMaze_UMaze": "umaze"}
@@ -104,6 +105,7 @@ class CellMaze:
     # cell (i, j) has its centre at (x0 + j * sx, y0 + i * sy); None: gymnasium-robotics' convention
     # (x0 = s/2 - W s/2, sx = s, y0 = H s/2 - s/2, sy = -s). OGBench: x0 = y0 = -4, sx = sy = 4 (madrep.envs.ogbench_maze)
     frame: tuple[float, float, float, float] | None = None
+    ball: float = BALL_RADIUS  # radius of the moving ball in world units (OGBench's: madrep.envs.ogbench_maze.BALL)
 
     def axes(self) -> tuple[float, float, float, float]:
         """(x0, sx, y0, sy): cell (i, j) has its centre at (x0 + j sx, y0 + i sy)."""
@@ -133,6 +135,13 @@ class CellMaze:
         ok = (0 <= row) & (row < h) & (0 <= col) & (col < w)
         return np.where(ok, self.cell_index[np.where(ok, row * w + col, 0)], -1)
 
+    def geodesic(self) -> np.ndarray:
+        """(S, S) :func:`free_space_geodesic` between the cell centres for this maze's ball (``ball / scale`` cells),
+        in cells; computed once."""
+        if getattr(self, "_geodesic", None) is None:
+            self._geodesic = free_space_geodesic(self, self.ball / self.scale)
+        return self._geodesic
+
     def mad(self, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
         """Cell-level MAD from each src observation to each dst (broadcast); inf where either is in a wall."""
         a, b = self.cell_of(src), self.cell_of(dst)
@@ -140,11 +149,13 @@ class CellMaze:
         return np.where(ok, self.distances[np.maximum(a, 0), np.maximum(b, 0)], np.inf)
 
 
-def cell_maze(maze: Any, scale: float = 1.0, frame: tuple[float, float, float, float] | None = None) -> CellMaze:
+def cell_maze(maze: Any, scale: float = 1.0, frame: tuple[float, float, float, float] | None = None,
+              ball: float = BALL_RADIUS) -> CellMaze:
     """Cell-level ground truth of a point maze: BFS over 4-connected free cells (exact, symmetric).
 
     ``frame`` = (x0, sx, y0, sy) places cell (i, j)'s centre at (x0 + j sx, y0 + i sy); None is
-    gymnasium-robotics' convention with cell size ``scale``."""
+    gymnasium-robotics' convention with cell size ``scale``. ``ball``: the moving ball's radius in world units
+    (for :meth:`CellMaze.geodesic`)."""
     wall = wall_array(as_maze_map(maze))
     h, w = wall.shape
     free = np.argwhere(~wall)
@@ -161,7 +172,7 @@ def cell_maze(maze: Any, scale: float = 1.0, frame: tuple[float, float, float, f
     s, d = np.concatenate(src), np.concatenate(dst)
     adj = csr_matrix((np.ones(len(s)), (s, d)), shape=(len(free), len(free)))
     dist = shortest_path(adj, method="D", directed=True, unweighted=True)
-    out = CellMaze(wall=wall, scale=float(scale), cells=free, observations=np.zeros((len(free), 2), np.float32), distances=dist, cell_index=index, frame=frame)
+    out = CellMaze(wall=wall, scale=float(scale), cells=free, observations=np.zeros((len(free), 2), np.float32), distances=dist, cell_index=index, frame=frame, ball=float(ball))
     out.observations = out.centre(free).astype(np.float32)
     return out
 
@@ -182,3 +193,61 @@ def bfs_next_cell(maze: CellMaze) -> np.ndarray:
     nxt = nbrs[np.arange(n)[:, None], best]
     nxt[np.arange(n), np.arange(n)] = np.arange(n)
     return nxt
+
+
+LATTICE_MOVES = 3  # free_space_geodesic: moves (a, b) with |a|, |b| <= this on the lattice (32 headings, under 1 % long)
+
+
+def free_space_geodesic(maze: Any, radius: float = BALL_RADIUS, resolution: int = 15) -> np.ndarray:
+    """(S, S) length, in cells, of the shortest collision-free path of a ball of ``radius`` cells between every two
+    free-cell centres of ``maze`` (anything :func:`cell_maze` takes; rows ordered like its ``cells``): the MAD of a
+    point that moves at one top speed in every direction, which cuts the corners that cell BFS counts in full
+    (:meth:`CellMaze.geodesic`).
+
+    Shortest paths on a lattice of ``resolution`` points per cell side (odd, so that centres are lattice points)
+    whose points lie at least ``radius`` from every wall cell, joined by straight moves (a, b), |a|, |b| <=
+    ``LATTICE_MOVES``, whose segment stays clear (checked at 7 interior points). Measured against cell BFS at the
+    cell centres (``benchmarks/bench_truth_geometry.py``): ratio CV 0.125 on PointMaze_Medium, 0.104 on
+    PointMaze_Large; 15 and 25 points per cell agree to 0.002.
+    """
+    if resolution < 1 or resolution % 2 == 0:
+        raise BadInput(f"resolution: must be an odd number of lattice points per cell, got {resolution}")
+    if not 0.0 <= radius < 0.5:
+        raise BadInput(f"radius: must be in [0, 0.5) cells, got {radius}")
+    cells = maze if isinstance(maze, CellMaze) else cell_maze(maze)
+    wall, n = cells.wall, int(resolution)
+    h, w = wall.shape
+
+    def clear(r: np.ndarray, c: np.ndarray) -> np.ndarray:  # points (cell units, centres at integers) clear of walls
+        ok = (r >= -0.5) & (r <= h - 0.5) & (c >= -0.5) & (c <= w - 0.5)
+        for dr in (-1, 0, 1):
+            for dc in (-1, 0, 1):
+                ri, ci = np.floor(r + 0.5).astype(np.int64) + dr, np.floor(c + 0.5).astype(np.int64) + dc
+                inside = (ri >= 0) & (ri < h) & (ci >= 0) & (ci < w)
+                blocked = np.where(inside, wall[np.clip(ri, 0, h - 1), np.clip(ci, 0, w - 1)], True)
+                gap = np.hypot(np.maximum(np.abs(r - ri) - 0.5, 0.0), np.maximum(np.abs(c - ci) - 0.5, 0.0))
+                ok &= ~(blocked & (gap <= radius))
+        return ok
+
+    at = lambda k: (k + 0.5) / n - 0.5  # noqa: E731  lattice index -> cell units
+    rows, cols = np.meshgrid(np.arange(h * n), np.arange(w * n), indexing="ij")
+    free = clear(at(rows), at(cols))
+    index = np.full(free.shape, -1, np.int64)
+    index[free] = np.arange(int(free.sum()))
+    pts = np.argwhere(free)
+    src, dst, length = [], [], []
+    span = range(-LATTICE_MOVES, LATTICE_MOVES + 1)
+    for a, b in ((a, b) for a in span for b in span if (a, b) != (0, 0) and np.gcd(abs(a), abs(b)) == 1):
+        r2, c2 = pts[:, 0] + a, pts[:, 1] + b
+        ok = (r2 >= 0) & (r2 < h * n) & (c2 >= 0) & (c2 < w * n)
+        ok[ok] = free[r2[ok], c2[ok]]
+        for t in np.linspace(0.0, 1.0, 9)[1:-1]:
+            ok &= clear(at(pts[:, 0] + t * a), at(pts[:, 1] + t * b))
+        src.append(index[pts[ok, 0], pts[ok, 1]])
+        dst.append(index[r2[ok], c2[ok]])
+        length.append(np.full(int(ok.sum()), np.hypot(a, b) / n))
+    graph = csr_matrix((np.concatenate(length), (np.concatenate(src), np.concatenate(dst))), shape=(len(pts), len(pts)))
+    centre = index[cells.cells[:, 0] * n + n // 2, cells.cells[:, 1] * n + n // 2]
+    if (centre < 0).any():
+        raise BadInput(f"radius: {radius} leaves a free cell's centre inside a wall's margin")
+    return shortest_path(graph, method="D", directed=False, indices=centre)[:, centre]

@@ -180,6 +180,11 @@ class ViewedTruth:
     def n_states(self) -> int:
         return self.maze.n_states
 
+    def geodesic(self) -> np.ndarray:
+        """The maze's free-space geodesic between cell centres (:meth:`madrep.envs.pointmaze.CellMaze.geodesic`): a view
+        changes what is observed, not the ball's geometry."""
+        return self.maze.geodesic()
+
     def mad(self, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
         """Cell MAD between observations, where the view keeps (x, y) in its first two coordinates (xy, distract)."""
         if self.view.kind not in ("xy", "distract"):

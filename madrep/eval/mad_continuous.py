@@ -30,6 +30,12 @@ Rows beside the learned embedding: ``euclidean_*``, the Euclidean distance betwe
 scaled by the dataset's per-coordinate step (the floor: what ignoring walls and dynamics gives),
 and ``reference_*``, the stitching graph's own shortest paths read directly with no network
 (``madrep.data.neighbours.stitch_graph`` on ``--dataset`` with the run's stitch options).
+
+Point mazes at the cell centres also score the ball's own geometry: ``geodesic_*`` is the length of the
+ball's shortest collision-free path (:func:`madrep.envs.pointmaze.free_space_geodesic`, the MAD of a point
+with one top speed in every direction) against cell BFS, and ``vs_geodesic_*`` the learned distance against
+that geodesic instead of cell BFS. Cell BFS counts a corner as two cells where the ball cuts it, so the
+geodesic itself is far from BFS (ratio CV 0.125 on PointMaze_Medium, 0.104 on PointMaze_Large).
 """
 from __future__ import annotations
 
@@ -109,6 +115,11 @@ def evaluate_continuous(emb: Any, world: World, config: Any = None, *, dataset: 
             out["antisymmetric_pearson"] = antisymmetric_pearson(pred, true)
             both = np.where(finite & finite.T, true, np.inf)
             out.update({f"symmetric_{k}": v for k, v in mad_metrics(best_symmetric(both), true).items() if k in ("pearson", "spearman", "ratio_cv")})
+    if square and hasattr(truth, "geodesic"):  # point mazes: the ball's geometry beside cell BFS
+        geo = truth.geodesic()
+        out.update({f"geodesic_{k}": v for k, v in mad_metrics(geo, true).items() if k in ("pearson", "spearman", "ratio_cv")})
+        out.update({f"geodesic_{k}": v for k, v in ratio_cv_parts(geo, true).items()})
+        out.update({f"vs_geodesic_{k}": v for k, v in mad_metrics(pred, geo).items() if k in ("pearson", "spearman", "ratio_cv")})
     if dataset is not None:
         from madrep.data.neighbours import step_scale
 
@@ -132,15 +143,20 @@ def evaluate_continuous(emb: Any, world: World, config: Any = None, *, dataset: 
 
 
 def comparison_header(metrics: dict[str, Any]) -> tuple[str, ...]:
-    """Columns of :func:`comparison_rows`: a best-symmetric column on one-way worlds."""
-    return ("metric", "euclidean", *(("best symmetric",) if "symmetric_pearson" in metrics else ()), "reference", "learned")
+    """Columns of :func:`comparison_rows`: a best-symmetric column on one-way worlds; on point mazes the ball's
+    geodesic, and the learned distance scored against that geodesic instead of cell BFS."""
+    geo = "geodesic_pearson" in metrics
+    return ("metric", "euclidean", *(("best symmetric",) if "symmetric_pearson" in metrics else ()), *(("geodesic",) if geo else ()),
+            "reference", "learned", *(("learned vs geodesic",) if geo else ()))
 
 
 def comparison_rows(metrics: dict[str, Any]) -> list[tuple[str, ...]]:
-    """(metric, euclidean, [best symmetric,] reference, learned) rows for pearson / spearman / ratio CV."""
+    """(metric, euclidean, [best symmetric,] [geodesic,] reference, learned[, learned vs geodesic]) rows for pearson /
+    spearman / ratio CV."""
     def f(k: str) -> str:
         v = metrics.get(k)
         return "-" if v is None else f"{v:.4f}"
-    sym = "symmetric_pearson" in metrics
-    return [(m, f(f"euclidean_{m}"), *((f(f"symmetric_{m}"),) if sym else ()), f(f"reference_{m}"), f(m))
+    sym, geo = "symmetric_pearson" in metrics, "geodesic_pearson" in metrics
+    return [(m, f(f"euclidean_{m}"), *((f(f"symmetric_{m}"),) if sym else ()), *((f(f"geodesic_{m}"),) if geo else ()),
+             f(f"reference_{m}"), f(m), *((f(f"vs_geodesic_{m}"),) if geo else ()))
             for m in ("pearson", "spearman", "ratio_cv")]
