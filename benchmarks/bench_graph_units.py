@@ -7,7 +7,8 @@ times: with ``unit_neighbours=0`` (one unit: the 90th-percentile step of the who
 local units (:func:`madrep.data.neighbours.local_units`, square-rooted), with the full local unit
 (``LOCAL_UNIT_POWER = 1``) and with each edge in the fast step along its own direction (``directional=True``,
 :func:`madrep.data.neighbours.directional_lengths`), and scores its shortest paths at the view of every
-free-cell centre against cell BFS, as ``madrep eval mad --reference graph`` does. The nodes are always
+free-cell centre against cell BFS, as ``madrep eval mad --reference graph`` does, and against the ball's own geodesic
+(``madrep.envs.pointmaze.free_space_geodesic``). The nodes are always
 landmarks, the (x, y) view's too, so that a row of (x, y) shows what the units do where the view stretches
 nothing::
 
@@ -64,9 +65,12 @@ def main() -> None:
             neighbours.LOCAL_UNIT_POWER = p
             g = stitch_graph(ds, np.random.default_rng([a.seed, 0x57]), max_entries=1 << 20, unit_neighbours=units,
                              nodes="landmarks", directional=along)
-            m = mad_metrics(g.distances_between(truth.observations, truth.observations), truth.distances)
-            row[key] = {"pearson": m["pearson"], "ratio_cv": m["ratio_cv"], "nodes": g.info["nodes"], "wall_s": time.perf_counter() - t0}
-            print(f"{name:22s} {key:12s} Pearson {m['pearson']:.4f}  ratio CV {m['ratio_cv']:.4f}", flush=True)
+            d = g.distances_between(truth.observations, truth.observations)
+            m, q = mad_metrics(d, truth.distances), mad_metrics(d, truth.geodesic())  # cell BFS; the ball's own geodesic
+            row[key] = {"pearson": m["pearson"], "ratio_cv": m["ratio_cv"], "vs_geodesic_pearson": q["pearson"],
+                        "vs_geodesic_ratio_cv": q["ratio_cv"], "nodes": g.info["nodes"], "wall_s": time.perf_counter() - t0}
+            print(f"{name:22s} {key:12s} Pearson {m['pearson']:.4f}  ratio CV {m['ratio_cv']:.4f}  against the geodesic "
+                  f"{q['pearson']:.4f} / {q['ratio_cv']:.4f}", flush=True)
         neighbours.LOCAL_UNIT_POWER = power
         row["local_unit_power"] = power
         out[name] = row

@@ -136,7 +136,11 @@ for g in $GROUPS_; do
     $M eval gcsl "$d-lift-29-dir-gcsl-mad" --env pointmaze-medium-navigate-v0 --env-kwargs "$K" \
       --report "$R/views/ogb-medium-lift-29-directional-gcsl-mad.json"
     python benchmarks/bench_graph_units.py --work "$W/views" --report "$R/views/graph-units.json" \
-      --views ogb-medium-xy,ogb-medium-lift-29,large-lift-29,large-lift-64,large-pixels-64,medium-lift-29,medium-lift-64,medium-pixels-64
+      --views large-xy,medium-xy,large-lift-29,large-lift-64,large-pixels-64,medium-lift-29,medium-lift-64,medium-pixels-64,ogb-medium-xy,ogb-medium-lift-29
+    # OGBench's data against the ball's own geodesic beside cell BFS: its (x, y) embedding and the 29-D one above
+    $M train-embedding "$d-xy.hdf5" --out "$d-xy-emb" --overwrite $q
+    $M eval mad "$d-xy-emb" --env pointmaze-medium-navigate-v0 --report "$R/views/geodesic/ogb-medium-xy.json"
+    $M eval mad "$d-lift-29-emb" --env pointmaze-medium-navigate-v0 --env-kwargs "$K" --report "$R/views/geodesic/ogb-medium-lift-29.json"
     ;;
   goal)  # thesis Fig. 8.3, the 40x40 multi-goal GridWorld: Plan-Dist against GCSL and GCSL-TVP; MountainCar's two objectives
     $M collect --env madrep/GridWorld40-v0 --policy random --episodes 100 --format hdf5 --out "$W/grid40.hdf5" --overwrite $q
