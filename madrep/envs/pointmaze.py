@@ -202,7 +202,8 @@ def free_space_geodesic(maze: Any, radius: float = BALL_RADIUS, resolution: int 
     """(S, S) length, in cells, of the shortest collision-free path of a ball of ``radius`` cells between every two
     free-cell centres of ``maze`` (anything :func:`cell_maze` takes; rows ordered like its ``cells``): the MAD of a
     point that moves at one top speed in every direction, which cuts the corners that cell BFS counts in full
-    (:meth:`CellMaze.geodesic`).
+    (:meth:`CellMaze.geodesic`). Gymnasium-robotics' point clips each velocity coordinate on its own, so its top
+    speed along a diagonal is sqrt(2) larger still; this isotropic geodesic is the milder idealisation.
 
     Shortest paths on a lattice of ``resolution`` points per cell side (odd, so that centres are lattice points)
     whose points lie at least ``radius`` from every wall cell, joined by straight moves (a, b), |a|, |b| <=
