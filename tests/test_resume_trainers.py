@@ -140,7 +140,7 @@ COLLECTORS = {
              "--batch-size", "16", "--hidden", "16,"],
     "ddpg": ["collect", "--env", "Pendulum-v1", "--policy", "ddpg", "--episodes", "10", "--max-steps", "25", "--seed", "0", "--learning-starts", "50",
              "--batch-size", "16", "--hidden", "16,"],
-    "ogbench": ["collect", "--env", "pointmaze-medium-navigate-v0", "--policy", "ogbench", "--episodes", "500", "--max-steps", "120"],
+    "ogbench": ["collect", "--env", "pointmaze-medium-navigate-v0", "--policy", "ogbench", "--episodes", "3000", "--max-steps", "120"],  # ~1 s of collecting: the signal lands mid-run
 }
 
 
