@@ -85,8 +85,9 @@ def main() -> None:
         if steps % 1000 == 0 or trained >= a.budget:
             pred = mad.eval_dist(c.repeat_interleave(n, 0), c.repeat(n, 1)).reshape(n, n).cpu().numpy()
             m = {**mad_metrics(pred, truth.distances), **ratio_cv_parts(pred, truth.distances)}
-            if hasattr(truth, "geodesic"):  # point mazes: also against the ball's own geodesic, as eval mad reports
-                m.update({f"vs_geodesic_{k}": v for k, v in mad_metrics(pred, truth.geodesic()).items()})
+            geo = truth.geodesic() if hasattr(truth, "geodesic") else None
+            if geo is not None:  # point mazes: also against the ball's own geodesic, as eval mad reports
+                m.update({f"vs_geodesic_{k}": v for k, v in mad_metrics(pred, geo).items()})
             rows.append({"steps": steps, "train_s": round(trained, 1), **{k: float(m[k]) for k in
                          ("pearson", "spearman", "ratio_cv", "ratio_cv_trend", "ratio_cv_within", "vs_geodesic_pearson",
                           "vs_geodesic_ratio_cv") if k in m}})

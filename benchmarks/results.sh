@@ -30,9 +30,12 @@ cube_gcsl() {  # NAME REPORT [train-gcsl options]: a GCSL policy on the cube-sin
   $M eval gcsl "$W/cube-gcsl-$name" --env $id --report "$R/manipulation/${id%-v0}-$report.json" $q
 }
 
+maze_env() {  # MAZE (medium | large): the gymnasium-robotics id of the views group's maze
+  if [ "$1" = large ]; then echo PointMaze_Large-v3; else echo PointMaze_Medium-v3; fi
+}
+
 lift29_run() {  # MAZE NAME [train-embedding options]: MAZE-lift-29-NAME-emb from the views group's 29-D data, scored at the cell centres
-  local maze=$1 name=$2 env=PointMaze_Medium-v3; shift 2
-  [ "$maze" = large ] && env=PointMaze_Large-v3
+  local maze=$1 name=$2 env; env=$(maze_env "$1"); shift 2
   $M train-embedding "$W/views/$maze-lift-29.hdf5" "$@" --out "$W/views/$maze-lift-29-$name-emb" --overwrite $q
   $M eval mad "$W/views/$maze-lift-29-$name-emb" --env $env --env-kwargs '{"view": "lift-29"}' --report "$R/views/$maze-lift-29-$name.json"
 }
@@ -91,7 +94,7 @@ for g in $GROUPS_; do
         --work "$W/views" --reports "$R/views"
     done
     for maze in medium large; do  # the same runs against the ball's own geodesic beside cell BFS (eval mad prints both)
-      E=PointMaze_Medium-v3; [ $maze = large ] && E=PointMaze_Large-v3
+      E=$(maze_env $maze)
       for v in xy lift-29 lift-64 distract-6 pixels-64 lift-29-directional; do
         $M eval mad "$W/views/$maze-$v-emb" --env $E --env-kwargs "{\"view\": \"${v%-directional}\"}" --report "$R/views/geodesic/$maze-$v.json"
       done
@@ -100,7 +103,7 @@ for g in $GROUPS_; do
     python benchmarks/bench_fetchreach.py --episodes 300 --train-args="--steps 6000" --tag steps-6000 --work "$W/fetchreach" \
       --report "$R/views/fetchreach-300-steps-6000.json"  # the budget of larger landmark data on this small one
     if [ -n "${MAD_PAPER_CODE:-}" ] && [ -n "${TORCHQMET:-}" ]; then  # the MAD paper's own code, given checkouts of it and of torchqmet
-      for maze in medium large; do E=PointMaze_Medium-v3; [ $maze = large ] && E=PointMaze_Large-v3
+      for maze in medium large; do E=$(maze_env $maze)
         python benchmarks/bench_mad_paper.py --code "$MAD_PAPER_CODE" --torchqmet "$TORCHQMET" --data "$W/views/$maze-lift-29.hdf5" \
           --env $E --view lift-29 --budget 900 --report "$R/views/mad-paper-$maze-lift-29.json" &
       done; wait  # side by side, one core each

@@ -82,6 +82,7 @@ def test_free_space_geodesic_by_hand():
     assert free_space_geodesic(U_MAZE, radius=0.0)[a, b] == pytest.approx(np.sqrt(2), rel=0.01)  # a point grazes the corner
     assert (d <= m.distances + 1e-9).all() and np.allclose(d, d.T)  # it never counts more than cell BFS
     assert m.geodesic() is m.geodesic()  # computed once
+    assert cell_maze(U_MAZE, scale=0.15).geodesic() is None  # a ball of 0.1 fills more than half of a cell of 0.15
     from madrep.envs.ogbench_maze import ogbench_cell_maze
 
     ogb = ogbench_cell_maze("medium")  # OGBench's ball: radius 0.7 in cells of 4, a wider margin than gymnasium's 0.1 in 1

@@ -135,9 +135,12 @@ class CellMaze:
         ok = (0 <= row) & (row < h) & (0 <= col) & (col < w)
         return np.where(ok, self.cell_index[np.where(ok, row * w + col, 0)], -1)
 
-    def geodesic(self) -> np.ndarray:
+    def geodesic(self) -> np.ndarray | None:
         """(S, S) :func:`free_space_geodesic` between the cell centres for this maze's ball (``ball / scale`` cells),
-        in cells; computed once."""
+        in cells, computed once; None where the ball is half a cell or wider (``maze_size_scaling`` below 0.2 in
+        gymnasium-robotics' mazes), which leaves it no room to move."""
+        if self.ball / self.scale >= 0.5:
+            return None
         if getattr(self, "_geodesic", None) is None:
             self._geodesic = free_space_geodesic(self, self.ball / self.scale)
         return self._geodesic
@@ -208,8 +211,8 @@ def free_space_geodesic(maze: Any, radius: float = BALL_RADIUS, resolution: int 
     Shortest paths on a lattice of ``resolution`` points per cell side (odd, so that centres are lattice points)
     whose points lie at least ``radius`` from every wall cell, joined by straight moves (a, b), |a|, |b| <=
     ``LATTICE_MOVES``, whose segment stays clear (checked at 7 interior points). Measured against cell BFS at the
-    cell centres (``benchmarks/bench_truth_geometry.py``): ratio CV 0.125 on PointMaze_Medium, 0.104 on
-    PointMaze_Large; 15 and 25 points per cell agree to 0.002.
+    cell centres (``madrep eval mad``'s ``geodesic_*``; the views results page): ratio CV 0.125 on PointMaze_Medium,
+    0.104 on PointMaze_Large; 15 and 25 points per cell agree to 0.002.
     """
     if resolution < 1 or resolution % 2 == 0:
         raise BadInput(f"resolution: must be an odd number of lattice points per cell, got {resolution}")
@@ -221,9 +224,10 @@ def free_space_geodesic(maze: Any, radius: float = BALL_RADIUS, resolution: int 
 
     def clear(r: np.ndarray, c: np.ndarray) -> np.ndarray:  # points (cell units, centres at integers) clear of walls
         ok = (r >= -0.5) & (r <= h - 0.5) & (c >= -0.5) & (c <= w - 0.5)
+        r0, c0 = np.floor(r + 0.5).astype(np.int64), np.floor(c + 0.5).astype(np.int64)  # the cell each point is in
         for dr in (-1, 0, 1):
             for dc in (-1, 0, 1):
-                ri, ci = np.floor(r + 0.5).astype(np.int64) + dr, np.floor(c + 0.5).astype(np.int64) + dc
+                ri, ci = r0 + dr, c0 + dc
                 inside = (ri >= 0) & (ri < h) & (ci >= 0) & (ci < w)
                 blocked = np.where(inside, wall[np.clip(ri, 0, h - 1), np.clip(ci, 0, w - 1)], True)
                 gap = np.hypot(np.maximum(np.abs(r - ri) - 0.5, 0.0), np.maximum(np.abs(c - ci) - 0.5, 0.0))

@@ -180,7 +180,7 @@ class ViewedTruth:
     def n_states(self) -> int:
         return self.maze.n_states
 
-    def geodesic(self) -> np.ndarray:
+    def geodesic(self) -> np.ndarray | None:
         """The maze's free-space geodesic between cell centres (:meth:`madrep.envs.pointmaze.CellMaze.geodesic`): a view
         changes what is observed, not the ball's geometry."""
         return self.maze.geodesic()

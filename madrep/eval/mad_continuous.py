@@ -71,6 +71,11 @@ def _dataset_grid(dataset: Any, n_src: int, n_dst: int, seed: int) -> tuple[np.n
             obs[rng.choice(len(obs), min(n_dst, len(obs)), replace=False)])  # at most every observation
 
 
+def _scores(prefix: str, pred: np.ndarray, true: np.ndarray) -> dict[str, float]:
+    """``PREFIX_pearson``, ``PREFIX_spearman`` and ``PREFIX_ratio_cv`` of ``pred`` against ``true`` (:func:`mad_metrics`)."""
+    return {f"{prefix}_{k}": v for k, v in mad_metrics(pred, true).items() if k in ("pearson", "spearman", "ratio_cv")}
+
+
 def evaluate_continuous(emb: Any, world: World, config: Any = None, *, dataset: Any | None = None) -> dict[str, Any]:
     """Learned / Euclidean / reference metrics of ``emb`` against a continuous world's truth (flat dict).
 
@@ -114,12 +119,12 @@ def evaluate_continuous(emb: Any, world: World, config: Any = None, *, dataset: 
         if out["asymmetry_true"] > 0:  # one-way worlds: the one-way part kept, and the best a symmetric distance does
             out["antisymmetric_pearson"] = antisymmetric_pearson(pred, true)
             both = np.where(finite & finite.T, true, np.inf)
-            out.update({f"symmetric_{k}": v for k, v in mad_metrics(best_symmetric(both), true).items() if k in ("pearson", "spearman", "ratio_cv")})
-    if square and hasattr(truth, "geodesic"):  # point mazes: the ball's geometry beside cell BFS
-        geo = truth.geodesic()
-        out.update({f"geodesic_{k}": v for k, v in mad_metrics(geo, true).items() if k in ("pearson", "spearman", "ratio_cv")})
+            out.update(_scores("symmetric", best_symmetric(both), true))
+    geo = truth.geodesic() if square and hasattr(truth, "geodesic") else None  # point mazes where the ball fits a cell
+    if geo is not None:  # the ball's geometry beside cell BFS
+        out.update(_scores("geodesic", geo, true))
         out.update({f"geodesic_{k}": v for k, v in ratio_cv_parts(geo, true).items()})
-        out.update({f"vs_geodesic_{k}": v for k, v in mad_metrics(pred, geo).items() if k in ("pearson", "spearman", "ratio_cv")})
+        out.update(_scores("vs_geodesic", pred, geo))
     if dataset is not None:
         from madrep.data.neighbours import step_scale
 
@@ -129,11 +134,11 @@ def evaluate_continuous(emb: Any, world: World, config: Any = None, *, dataset: 
     from scipy.spatial.distance import cdist
 
     eu = cdist(src.reshape(len(src), -1) / scale, dst.reshape(len(dst), -1) / scale)  # frames too: no (S, S, *obs) array
-    out.update({f"euclidean_{k}": v for k, v in mad_metrics(eu, true).items() if k in ("pearson", "spearman", "ratio_cv")})
+    out.update(_scores("euclidean", eu, true))
     if reference == "graph":
         g = stitch_reference(dataset, emb.config, seed)
         ref = g.distances_between(src, dst)
-        out.update({f"reference_{k}": v for k, v in mad_metrics(ref, true).items() if k in ("pearson", "spearman", "ratio_cv")})
+        out.update(_scores("reference", ref, true))
         out["reference_unreachable_fraction"] = float(np.mean(~np.isfinite(ref[finite & (true > 0)])))
         if square:
             out["asymmetry_reference"] = asymmetry(np.where(np.isfinite(ref), ref, np.nan), finite & np.isfinite(ref))
