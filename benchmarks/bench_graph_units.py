@@ -36,6 +36,7 @@ from madrep.data.neighbours import stitch_graph
 from madrep.envs.world import resolve_world
 from madrep.errors import BadInput
 from madrep.metrics import mad_metrics
+from madrep.runs import check_obs_shape
 
 DATASETS = {**ENVS, "ogb-medium": "pointmaze-medium-navigate-v0"}  # name prefix -> environment (results.sh views)
 LOCAL = inspect.signature(stitch_graph).parameters["unit_neighbours"].default
@@ -57,6 +58,7 @@ def main() -> None:
             raise BadInput(f"--views: {name!r} is not MAZE-VIEW with MAZE one of {', '.join(DATASETS)}")
         ds = load_dataset(Path(a.work) / f"{name}.hdf5")
         truth = resolve_world(DATASETS[maze], {} if view == "xy" else {"view": view}).truth()
+        check_obs_shape(ds.obs_shape, np.shape(truth.observations)[1:], str(ds.source), f"{DATASETS[maze]} seen through {view}")
         row = {"env_id": DATASETS[maze], "view": view, "transitions": int(ds.n_steps), "local_neighbours": LOCAL}
         power = neighbours.LOCAL_UNIT_POWER  # the default, restored after the full unit
         for key, units, p, along in (("one_unit", 0, power, False), ("local_units", LOCAL, power, False),
